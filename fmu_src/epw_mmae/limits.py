@@ -1,0 +1,45 @@
+"""Allowed ranges of the model's run-time quantities, in one place.
+
+The aircraft file, the FMU inputs and parameters and the harness all check
+against these numbers, so that an allowed value always gives finite,
+meaningful numerics and the error messages agree everywhere.
+
+The bounds are generous physical limits, not design values: they keep the
+state space finite and its matrix exponential well scaled (checked in
+``tests/test_limits.py``: the example at every bound is finite and its
+discretisation has no eigenvalue above 1 + 1e-5).  SI units.
+"""
+
+from __future__ import annotations
+
+__all__ = ["SPEED_OF_SOUND", "V_MIN_FLIGHT", "V_MAX", "RHO_MAX", "B_D_MAX", "D_D_MAX",
+           "H_P_MAX", "GUST_MAX", "RUNWAY_MAX", "N_MODES_MAX", "AIRCRAFT_FILE_MAX_BYTES",
+           "TOML_MAX_DEPTH"]
+
+#: [m/s] sea level ISA; the model is subsonic (Mach of the lift slope < 1)
+SPEED_OF_SOUND = 340.3
+#: [m/s] lowest airspeed in flight.  Far below any stall speed; it bounds the
+#: gust-penetration delay (distance from the nose / V) and with it the input
+#: history the stepper keeps.  On the ground V may be 0.
+V_MIN_FLIGHT = 10.0
+#: [m/s] airspeed or ground speed: V < V_MAX (subsonic)
+V_MAX = SPEED_OF_SOUND
+#: [kg/m3] air density, 0 <= rho <= RHO_MAX (sea level is 1.225)
+RHO_MAX = 2.0
+#: [N/m and N m/rad] bond stiffness b_d1..6: 0 <= b_d <= B_D_MAX (about 2000 times a
+#: production mount's 5e8; a rigid bond needs no more)
+B_D_MAX = 1.0e12
+#: [N s/m and N m s/rad] bond damping d_d1..6: 0 <= d_d <= D_D_MAX
+D_D_MAX = 1.0e10
+#: [N m s] rotors' kinetic moment: |H_p| <= H_P_MAX (about 100 times a D-18T's)
+H_P_MAX = 1.0e7
+#: [m/s] vertical gust velocity: |w_y| <= GUST_MAX (design gusts are below 30)
+GUST_MAX = 100.0
+#: [m] runway elevation under a gear: |h| <= RUNWAY_MAX
+RUNWAY_MAX = 10.0
+#: elastic base modes retained: 1 .. N_MODES_MAX
+N_MODES_MAX = 500
+#: [bytes] largest aircraft file read (the example is about 20 kB)
+AIRCRAFT_FILE_MAX_BYTES = 1_000_000
+#: deepest nesting of tables and arrays accepted in an aircraft file
+TOML_MAX_DEPTH = 8
