@@ -6,26 +6,36 @@
 
 Steps: pythonfmu's FmuBuilder packs the slave script ``fmu_src/EnginePylonWing.py``
 and the model package ``fmu_src/epw_mmae`` (with its data, without
-``__pycache__``) into ``resources/``; then the modelDescription.xml is
-post-processed, because pythonfmu 0.7.0 writes no units, no UnitDefinitions,
-no InitialUnknowns and no DefaultExperiment:
+``__pycache__``) into ``resources/``; then
 
-* a ``unit`` on every Real variable (from ``EnginePylonWing.UNITS``) and the
-  ``<UnitDefinitions>`` with SI base-unit exponents;
-* a check that every variable has a description;
-* ``<InitialUnknowns>``: the outputs and the calculated parameters, as fmpy's
-  validator requires;
-* ``<DefaultExperiment>``;
+* the modelDescription.xml is post-processed, because pythonfmu 0.7.0 writes
+  no units, ranges, UnitDefinitions, InitialUnknowns or DefaultExperiment:
+  a ``unit`` on every Real variable and ``min``/``max`` where the interface
+  (``epw_mmae.interface``) declares them, the ``<UnitDefinitions>`` with SI
+  base-unit exponents, ``<InitialUnknowns>`` (the outputs and the calculated
+  parameters, as fmpy's validator requires) and ``<DefaultExperiment>``;
+* the FMU's guard (``fmu_src/guard/epw_guard.c``, C99) is compiled for
+  linux64 with the system C compiler, and for win64 when the mingw-w64 cross
+  compiler ``x86_64-w64-mingw32-gcc`` is present (Debian:
+  ``apt-get install gcc-mingw-w64-x86-64``).  It becomes the FMU's binary
+  (``binaries/<platform>/EnginePylonWing``) in front of pythonfmu's, which is
+  renamed ``EnginePylonWing_pythonfmu``: it returns the statuses the slave
+  logs (pythonfmu cannot return fmi2Error), checks pointers and buffers, and
+  never calls an instance again after a fatal error.  Without the cross
+  compiler the win64 binary is pythonfmu's own, unguarded (the build says
+  so);
 
-and the result is validated with ``fmpy.validation.validate_fmu``: any problem
-fails the build.  The output units are also checked against the model's own
-(``epw_mmae.statespace``), so the interface cannot drift from the model.
+and the result is validated with ``fmpy.validation.validate_fmu``: any
+problem fails the build.  The output names and units are also checked
+against the model's own (``epw_mmae.statespace``).
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import shutil
+import subprocess
 import sys
 import tempfile
 import zipfile
@@ -37,8 +47,12 @@ ROOT = Path(__file__).resolve().parent
 SRC = ROOT / "fmu_src"
 SCRIPT = SRC / "EnginePylonWing.py"
 PACKAGE = SRC / "epw_mmae"
+GUARD_SOURCE = SRC / "guard" / "epw_guard.c"
 DIST = ROOT / "dist"
 FMU_NAME = "EnginePylonWing.fmu"
+MODEL_IDENTIFIER = "EnginePylonWing"
+INNER_NAME = "EnginePylonWing_pythonfmu"   # pythonfmu's library behind the guard
+MINGW_CC = "x86_64-w64-mingw32-gcc"
 
 DEFAULT_EXPERIMENT = {"startTime": "0.0", "stopTime": "10.0", "stepSize": "0.01"}
 
@@ -73,11 +87,18 @@ class BuildError(RuntimeError):
         super().__init__("FMU build failed:\n  - " + "\n  - ".join(self.problems))
 
 
-def _slave_module():
+def _model_modules():
+    """The model package's interface and aircraft modules (from fmu_src/)."""
     if str(SRC) not in sys.path:
         sys.path.insert(0, str(SRC))
-    import EnginePylonWing  # noqa: E402  (the slave script, for its interface tables)
-    return EnginePylonWing
+    from epw_mmae import aircraft, interface  # noqa: E402
+    return interface, aircraft
+
+
+def fmu_variables():
+    """The FMU's variables (``epw_mmae.interface.fmu_variables`` of the example)."""
+    interface, aircraft = _model_modules()
+    return interface.fmu_variables(aircraft.example_aircraft())
 
 
 def _stage_package(tmp: Path) -> Path:
@@ -89,8 +110,16 @@ def _stage_package(tmp: Path) -> Path:
     return dest
 
 
-def postprocess_model_description(xml_bytes: bytes, units: dict[str, str]) -> bytes:
-    """Units, UnitDefinitions, InitialUnknowns and DefaultExperiment."""
+def _fmi_number(v) -> str:
+    return repr(float(v)) if not isinstance(v, int) or isinstance(v, bool) else str(v)
+
+
+def postprocess_model_description(xml_bytes: bytes, variables) -> bytes:
+    """Units, ranges, UnitDefinitions, InitialUnknowns and DefaultExperiment.
+
+    ``variables``: the interface's table, in value-reference order; the
+    modelDescription must list exactly these.
+    """
     root = ET.fromstring(xml_bytes)
     for el in root.iter():      # drop pythonfmu's pretty-print whitespace before re-indenting
         if el.text is not None and not el.text.strip():
@@ -99,29 +128,37 @@ def postprocess_model_description(xml_bytes: bytes, units: dict[str, str]) -> by
             el.tail = None
     problems = []
     mv = root.find("ModelVariables")
-    variables = list(mv)
+    xml_vars = list(mv)
+    if [v.get("name") for v in xml_vars] != [v.name for v in variables]:
+        problems.append("the modelDescription's variables are not the interface's (names or "
+                        "order differ)")
+        raise BuildError(problems)
     used = set()
     initial_unknowns = []
-    for i, v in enumerate(variables, start=1):
-        name = v.get("name")
-        if not v.get("description"):
+    for i, (x, var) in enumerate(zip(xml_vars, variables), start=1):
+        name = var.name
+        if not x.get("description"):
             problems.append(f"{name}: no description")
-        real = v.find("Real")
-        if real is not None:
-            unit = units.get(name)
-            if unit is None:
-                problems.append(f"{name}: no unit (add it to EnginePylonWing.UNITS)")
-            elif unit not in UNIT_DEFINITIONS:
-                problems.append(f"{name}: unit {unit!r} has no definition in build_fmu.py")
+        el = x.find(var.type)
+        if el is None:
+            problems.append(f"{name}: not a {var.type} in the modelDescription")
+            continue
+        if var.type == "Real":
+            if var.unit is None:
+                problems.append(f"{name}: no unit in epw_mmae.interface")
+            elif var.unit not in UNIT_DEFINITIONS:
+                problems.append(f"{name}: unit {var.unit!r} has no definition in build_fmu.py")
             else:
-                real.set("unit", unit)
-                used.add(unit)
-        caus = v.get("causality")
-        if caus == "calculatedParameter" or (caus == "output" and v.get("initial") != "exact"):
+                el.set("unit", var.unit)
+                used.add(var.unit)
+        if var.type in ("Real", "Integer"):
+            if var.min is not None:
+                el.set("min", _fmi_number(var.min))
+            if var.max is not None:
+                el.set("max", _fmi_number(var.max))
+        caus = x.get("causality")
+        if caus == "calculatedParameter" or (caus == "output" and x.get("initial") != "exact"):
             initial_unknowns.append(i)
-    unknown_units = sorted(set(units) - {v.get("name") for v in variables})
-    if unknown_units:
-        problems.append(f"UNITS names variables that do not exist: {unknown_units}")
     if problems:
         raise BuildError(problems)
 
@@ -152,7 +189,10 @@ def postprocess_model_description(xml_bytes: bytes, units: dict[str, str]) -> by
     return parseString(text).toprettyxml(indent="  ", encoding="UTF-8")
 
 
-def _rewrite_zip(src: Path, dest: Path, md: bytes) -> None:
+def _rewrite_zip(src: Path, dest: Path, md: bytes, binaries=None, renames=None) -> None:
+    """The FMU with the new modelDescription, the guard binaries in place of
+    pythonfmu's (renamed), and no caches; written atomically."""
+    binaries, renames = binaries or {}, renames or {}
     tmp = dest.with_suffix(".fmu.tmp")
     with zipfile.ZipFile(src) as zin, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zout:
         for item in zin.infolist():
@@ -160,43 +200,87 @@ def _rewrite_zip(src: Path, dest: Path, md: bytes) -> None:
                 continue
             if "__pycache__" in item.filename.split("/"):
                 continue
-            zout.writestr(item, zin.read(item.filename))
+            data = zin.read(item.filename)
+            if item.filename in renames:
+                zout.writestr(renames[item.filename], data)
+                zout.writestr(item.filename, Path(binaries[item.filename]).read_bytes())
+                continue
+            zout.writestr(item, data)
         zout.writestr("modelDescription.xml", md)
     tmp.replace(dest)
 
 
-def check_against_model(slave) -> list[str]:
+def check_against_model(variables) -> list[str]:
     """The FMU output names and units exist in the model, in flight and on the ground."""
-    from epw_mmae.aircraft import load_aircraft
+    interface, aircraft = _model_modules()
     from epw_mmae.statespace import build_model
 
-    ac = load_aircraft(None)
+    ac = aircraft.load_aircraft(None)
     problems = []
+    outputs = {v.name: v.unit for v in variables if v.causality == "output"}
     for case in ("flight", "ground"):
         model = build_model(ac, case=case, V=100.0 if case == "flight" else 10.0)
         units = dict(zip(model.output_names, model.output_units))
-        for name in slave.OUTPUT_NAMES:
+        for name, unit in outputs.items():
             if name not in units:
                 problems.append(f"{case}: the model has no output {name!r}")
-            elif units[name] != slave.UNITS[name]:
+            elif units[name] != unit:
                 problems.append(f"{case}: output {name!r} has unit {units[name]!r} in the model, "
-                                f"{slave.UNITS[name]!r} in the FMU")
-        extra = set(model.physical_inputs) - set(slave.PHYSICAL_INPUTS)
+                                f"{unit!r} in the FMU")
+        extra = set(model.physical_inputs) - set(interface.PHYSICAL_INPUTS)
         if extra:
             problems.append(f"{case}: model inputs {sorted(extra)} are not FMU inputs")
     return problems
 
 
-def build(dest_dir: str | Path = DIST, *, check_model: bool = True) -> Path:
+def fmi_include_dir() -> Path:
+    """The FMI 2.0 headers (fmpy ships the standard's headers)."""
+    import fmpy
+    d = Path(fmpy.__file__).resolve().parent / "c-code"
+    if not (d / "fmi2Functions.h").is_file():
+        raise BuildError([f"the FMI 2.0 headers are not in {d} (fmpy installed?)"])
+    return d
+
+
+def compile_guard(platform: str, out: Path, guid: str) -> bool:
+    """Compile the guard for ``platform`` ("linux64" or "win64") into ``out``;
+    False when the compiler for it is not installed (win64 only)."""
+    if platform == "linux64":
+        cc = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
+        if not cc:
+            raise BuildError(["no C compiler (cc/gcc) for the FMU's guard"])
+        cmd = [cc, "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-shared", "-fPIC",
+               "-fvisibility=hidden"]
+        tail = ["-ldl", "-lpthread"]
+    else:
+        cc = shutil.which(MINGW_CC)
+        if not cc:
+            return False
+        cmd = [cc, "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-shared",
+               "-static-libgcc"]
+        tail = []
+    cmd += [f"-I{fmi_include_dir()}", f'-DEPW_GUID="{guid}"', f'-DEPW_INNER_NAME="{INNER_NAME}"',
+            str(GUARD_SOURCE), "-o", str(out)] + tail
+    r = subprocess.run(cmd, capture_output=True, text=True)
+    if r.returncode != 0:
+        raise BuildError([f"compiling the guard for {platform} failed:\n{r.stderr}"])
+    return True
+
+
+def _guid(md: bytes) -> str:
+    return ET.fromstring(md).get("guid")
+
+
+def build(dest_dir: str | Path = DIST, *, check_model: bool = True, quiet: bool = False) -> Path:
     """Build, post-process and validate the FMU; returns its path."""
     from fmpy.validation import validate_fmu
     from pythonfmu import FmuBuilder
 
     dest_dir = Path(dest_dir)
     dest_dir.mkdir(parents=True, exist_ok=True)
-    slave = _slave_module()
+    variables = fmu_variables()
     if check_model:
-        problems = check_against_model(slave)
+        problems = check_against_model(variables)
         if problems:
             raise BuildError(problems)
     with tempfile.TemporaryDirectory(prefix="epw_fmu_build_") as tmp:
@@ -210,13 +294,28 @@ def build(dest_dir: str | Path = DIST, *, check_model: bool = True) -> Path:
             md = z.read("modelDescription.xml")
             names = z.namelist()
         for required in ("resources/EnginePylonWing.py", "resources/epw_mmae/__init__.py",
-                         "resources/epw_mmae/stepping.py", "resources/epw_mmae/data/an124.toml",
+                         "resources/epw_mmae/stepping.py", "resources/epw_mmae/interface.py",
+                         "resources/epw_mmae/data/an124.toml",
                          "binaries/linux64/EnginePylonWing.so"):
             if required not in names:
                 raise BuildError([f"{required} is missing from the FMU"])
-        md = postprocess_model_description(md, slave.UNITS)
+        guid = _guid(md)
+        binaries = {}          # zip name -> file to put there (replacing pythonfmu's)
+        renames = {}           # pythonfmu's binary -> its new name behind the guard
+        for platform, ext in (("linux64", ".so"), ("win64", ".dll")):
+            original = f"binaries/{platform}/{MODEL_IDENTIFIER}{ext}"
+            if original not in names:
+                continue
+            out = tmp / f"guard_{platform}{ext}"
+            if compile_guard(platform, out, guid):
+                binaries[original] = out
+                renames[original] = f"binaries/{platform}/{INNER_NAME}{ext}"
+            elif not quiet:
+                print(f"note: {MINGW_CC} not found: the win64 binary is pythonfmu's own, without "
+                      "the guard (apt-get install gcc-mingw-w64-x86-64)", file=sys.stderr)
+        md = postprocess_model_description(md, variables)
         out = dest_dir / FMU_NAME
-        _rewrite_zip(Path(raw), out, md)
+        _rewrite_zip(Path(raw), out, md, binaries, renames)
     problems = validate_fmu(str(out))
     if problems:
         raise BuildError(["validate_fmu: " + p for p in problems])

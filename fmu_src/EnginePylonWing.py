@@ -2,200 +2,251 @@
 aeroelastic engine-pylon-wing model.
 
 A thin adapter: FMI variables <-> :mod:`epw_mmae` (the model package shipped
-in ``resources/``).  No physics here.
+in ``resources/``).  No physics here; the variables come from
+``epw_mmae.interface``.
 
 * Parameters (fixed): the flight or taxi case, the aircraft file and the
-  run-time settings that change the basic forms.  They override the aircraft
-  file's values.
+  run-time settings that change the basic forms.  They cannot change after
+  initialisation (FMI 2.0: variability fixed); a ``setReal`` then is an error.
 * Inputs: the gust at the nose, the runway elevations and the mount of each
-  engine (bond stiffness and damping, rotors' kinetic moment).  A mount input
-  that really changes re-evaluates the state space (a few ms) and the next
-  step re-discretises it.
-* Outputs: load, motion and bond increments from the 1 g state.
-* Calculated parameters: the coupled aeroelastic modes at the inputs in
-  force when initialisation ends.
+  engine.  A mount input that changes enters the next step through the
+  stepper's low-rank correction (``epw_mmae.stepping``).
+* Outputs: load, motion and bond increments from the 1 g state, computed
+  when read.
+* Calculated parameters: the coupled modes at the end of initialisation.
 
-Failure handling.  pythonfmu 0.7.0 turns *any* Python exception leaving a
-hook into ``fmi2Fatal`` and drops its reference to the instance, so the next
-FMI call on it reads freed memory (the host can crash).  No hook here lets
-an exception out.  pythonfmu also has no way for ``exit_initialization_mode``
-to return ``fmi2Error``: invalid parameters are therefore logged with status
-``fmi2Error`` there (naming parameter, value and allowed range) and the
-instance refuses to step: every ``fmi2DoStep`` returns ``fmi2Discard`` with
-the same message.  A NaN or infinite input discards the step, naming the
-input.  Messages reach the host only with logging on (``loggingOn``).
+How this file is loaded, and why it is written the way it is
+------------------------------------------------------------
+pythonfmu 0.7.0 (``findClass`` in its ``PySlaveInstance.cpp``) imports this
+module by name and then executes its source a second time in the module's
+globals with a separate locals dict; it releases one reference to those
+globals that it never took.  With the module cached in ``sys.modules`` from
+an earlier extraction (fmpy unpacks every ``simulate_fmu`` call into a new
+temporary folder and deletes it afterwards), the second execution ran in
+the globals of a deleted folder, and each instantiation drained one more
+reference from a dict that stays in use: the second ``simulate_fmu`` in a
+process segfaulted and many instances aborted the process at exit.
+Therefore:
+
+* module-level code does nothing that can fail (no file reads; everything
+  is found from the instance's own ``resources`` folder);
+* the second execution (``locals() is not globals()``) removes this module
+  from ``sys.modules`` and gives the globals back the reference pythonfmu
+  takes, so every instantiation imports a fresh copy from its own folder;
+* the model package is loaded from ``resources/epw_mmae`` under a private
+  name per folder (:func:`_model_package`), never from ``sys.modules``:
+  the instance runs the package it was shipped with, whatever else the host
+  has imported.
+
+Failure handling
+----------------
+Any Python exception leaving a hook becomes ``fmi2Fatal`` in pythonfmu and
+drops a reference to the instance, after which the host can crash: no hook
+lets one out.  Problems are logged with the status they mean (error,
+discard, warning); the FMU's own C wrapper around pythonfmu's library
+(``fmu_src/guard/``) returns that status from the FMI call.  A step that is
+discarded leaves the instance as it was.
 """
 
 from __future__ import annotations
 
-import math
-import pickle
-import tomllib
-import traceback
-from collections import OrderedDict
-from pathlib import Path
+import sys as _sys
 
-import numpy as np
+# True on pythonfmu's second execution of this source (see the docstring)
+_REEXECUTED = locals() is not globals()
+
+import ctypes  # noqa: E402
+import hashlib  # noqa: E402
+import importlib.util  # noqa: E402
+import json  # noqa: E402
+import math  # noqa: E402
+import os  # noqa: E402
+import pkgutil  # noqa: E402
+import struct  # noqa: E402
+import weakref  # noqa: E402
+import zlib  # noqa: E402
+
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real, String
 from pythonfmu.enums import Fmi2Initial, Fmi2Status
 
 __all__ = ["EnginePylonWing"]
 
-ENGINES = ("outer", "inner")
-PHYSICAL_INPUTS = ("gust.w_y", "runway.h_nose", "runway.h_main")
-N_MODES_OUT = 20
-BOND_TEXT = ("translation along Ox1 (up)", "translation along Ox2 (forward, rotor axis)",
-             "translation along Ox3", "rotation about Ox1", "rotation about the axis a-a "
-             "(parallel to Ox2 through O_d)", "rotation about Ox3")
+FMU_VERSION = "0.2.0"
+PACKAGE = "epw_mmae"
+_PRIVATE_PREFIX = "_epw_mmae_fmu_"
+
+# the serialised state: magic, version, JSON length, array count, total length
+STATE_MAGIC = b"EPWFMUST"
+STATE_VERSION = 1
+_STATE_HEAD = struct.Struct("<8sIIIQ")
+STATE_MAX_BYTES = 64 << 20
+STATE_MAX_JSON = 1 << 20
+
+_OK, _WARNING, _DISCARD, _ERROR = (Fmi2Status.ok, Fmi2Status.warning, Fmi2Status.discard,
+                                   Fmi2Status.error)
+_PHASES = ("instantiated", "initialisation", "run", "error", "terminated")
 
 
 # --------------------------------------------------------------------------
-# the interface (names are a contract; units and descriptions go into the
-# modelDescription, see build_fmu.py)
+# the model package, privately per resources folder
 # --------------------------------------------------------------------------
 
-def _output_table():
-    rows = []
-    for e in ENGINES:
-        rows.append((f"{e}.pylon_root.M_x", "N.m",
-                     f"bending moment increment M_x in the vertical plane of the {e} pylon at "
-                     "its root"))
-        rows.append((f"{e}.wing_section.M_x", "N.m",
-                     f"wing bending moment increment M_x at the {e} engine station"))
-    rows.append(("wing_root.M_x", "N.m", "wing bending moment increment M_x at the side of body"))
-    for e in ENGINES:
-        rows.append((f"{e}.cm.y", "m", f"{e} engine centre-of-mass vertical displacement "
-                     "increment (aircraft y, up)"))
-        rows.append((f"{e}.cm.z", "m", f"{e} engine centre-of-mass lateral displacement "
-                     "increment (aircraft z, starboard)"))
-        rows.append((f"{e}.cm.a_y", "m/s2", f"{e} engine centre-of-mass vertical acceleration "
-                     "increment (aircraft y, up)"))
-        for k in range(6):
-            rows.append((f"{e}.q_d{k + 1}", "m" if k < 3 else "rad",
-                         f"{e} engine bond deflection q_d{k + 1}: {BOND_TEXT[k]}"))
-        for k in range(6):
-            rows.append((f"{e}.F_d{k + 1}", "N" if k < 3 else "N.m",
-                         f"{e} engine bond force F_d{k + 1} = b_d{k + 1} q_d{k + 1} + "
-                         f"d_d{k + 1} dq_d{k + 1}/dt: {BOND_TEXT[k]}"))
-    return tuple(rows)
-
-
-OUTPUTS = _output_table()
-OUTPUT_NAMES = tuple(r[0] for r in OUTPUTS)
-
-
-def _example_defaults() -> dict:
-    """Start values from the built-in example aircraft file (read with tomllib
-    at import: cheap, and ``__init__`` stays cheap)."""
-    path = Path(__file__).resolve().parent / "epw_mmae" / "data" / "an124.toml"
-    data = tomllib.loads(path.read_text(encoding="utf-8"))
-    st = data.get("settings", {})
-    out = {"fuel_fraction": float(st.get("fuel_fraction", 0.0)),
-           "n_modes": int(st.get("n_modes", 30)), "engines": {}}
-    for e in data["engines"]:
-        m = e["mount"]
-        out["engines"][e["name"]] = {
-            "l_x1": float(e["l_x1"]), "l_x2": float(e["l_x2"]), "H_p": float(e["H_p"]),
-            "b_d": [float(v) for v in m["b_d"]], "d_d": [float(v) for v in m["d_d"]]}
-    missing = set(ENGINES) - set(out["engines"])
-    if missing:
-        raise RuntimeError(f"built-in example: engines {sorted(missing)} missing")
-    return out
-
-
-DEFAULTS = _example_defaults()
-
-
-def _mount_table():
-    rows = []
-    for e in ENGINES:
-        for k in range(6):
-            rows.append((f"{e}.b_d{k + 1}", "N/m" if k < 3 else "N.m/rad",
-                         f"{e} engine bond stiffness b_d{k + 1}: {BOND_TEXT[k]} (>= 0)"))
-        for k in range(6):
-            rows.append((f"{e}.d_d{k + 1}", "N.s/m" if k < 3 else "N.m.s/rad",
-                         f"{e} engine bond damping d_d{k + 1}: {BOND_TEXT[k]} (>= 0)"))
-        rows.append((f"{e}.H_p", "N.m.s", f"{e} engine rotors' kinetic moment about +Ox2 "
-                     "(right-hand rule)"))
-    return tuple(rows)
-
-
-MOUNT_INPUTS = _mount_table()
-
-PHYSICAL_TABLE = (
-    ("gust.w_y", "m/s", "vertical gust velocity at the aircraft nose, positive up (flight); "
-     "it reaches each aerodynamic strip x/V later"),
-    ("runway.h_nose", "m", "runway elevation under the nose gear (taxi, on_ground = true)"),
-    ("runway.h_main", "m", "runway elevation under the main gear (taxi, on_ground = true)"),
-)
-
-PARAMETER_TABLE = (
-    ("V", "m/s", "airspeed in flight, ground speed when taxiing (subsonic: 0 < V < 340.3 in "
-     "flight, 0 <= V < 340.3 on the ground)"),
-    ("rho", "kg/m3", "air density (>= 0)"),
-    ("on_ground", None, "true: taxi on the runway (landing gear, runway inputs); false: "
-     "flight (unsteady aerodynamics, gust input)"),
-    ("fuel_fraction", "1", "wing fuel as a fraction of full tanks, 0 .. 1 (overrides the "
-     "aircraft file)"),
-    ("n_modes", None, "elastic base modes retained, 1 .. 500 (overrides the aircraft file)"),
-    ("aircraft", None, "path of an aircraft TOML file; empty: the built-in An-124-class "
-     "example"),
-) + tuple(
-    (f"{e}.{k}", "m", f"{e} engine centre of mass {'below' if k == 'l_x1' else 'forward of'} "
-     "the bond reference point O_d (>= 0; overrides the aircraft file)")
-    for e in ENGINES for k in ("l_x1", "l_x2"))
-
-MODE_TABLE = tuple(
-    row for k in range(1, N_MODES_OUT + 1) for row in (
-        (f"modes[{k}].f", "Hz", f"frequency of coupled aeroelastic mode {k} (sorted by "
-         "frequency) at V and the inputs at the end of initialisation; 0 if there are fewer "
-         "modes"),
-        (f"modes[{k}].zeta", "1", f"damping ratio of coupled aeroelastic mode {k}")))
-
-#: variable name -> unit (Real variables), for build_fmu.py
-UNITS = {name: unit for name, unit, _ in
-         OUTPUTS + MOUNT_INPUTS + PHYSICAL_TABLE + PARAMETER_TABLE + MODE_TABLE
-         if unit is not None}
-
-
-# --------------------------------------------------------------------------
-# model cache: building the model is the heavy part (~0.5 s); the models are
-# immutable, so instances with the same parameters (and fmi2Reset) share one
-# --------------------------------------------------------------------------
-
-_MODEL_CACHE: OrderedDict = OrderedDict()
-_MODEL_CACHE_SIZE = 4
-
-
-def _api():
-    """The model package (imported on first use, not at build time)."""
-    from epw_mmae import aircraft as aircraft_mod
-    from epw_mmae import statespace, stepping
-    from epw_mmae.engines import EngineInputs
-    return aircraft_mod, statespace, stepping, EngineInputs
-
-
-_isfinite = math.isfinite
-
-
-def _finite(v) -> bool:
+def _model_package(resources: str):
+    """``resources/epw_mmae`` imported under a private name (cached per
+    folder and file identity), with every submodule loaded now: fmpy deletes
+    the folder after a run, and later lazy imports would not find it."""
+    pkg_dir = os.path.join(os.path.realpath(resources), PACKAGE)
+    init = os.path.join(pkg_dir, "__init__.py")
+    st = os.stat(init)
+    ident = f"{pkg_dir}|{st.st_ino}|{st.st_mtime_ns}|{st.st_size}"
+    name = _PRIVATE_PREFIX + hashlib.sha1(ident.encode()).hexdigest()[:16]
+    mod = _sys.modules.get(name)
+    if mod is not None:
+        return mod
+    # forget the private copies of folders that are gone (live instances keep
+    # their own references to the modules they use)
+    for key in [k for k in _sys.modules if k.startswith(_PRIVATE_PREFIX)]:
+        f = getattr(_sys.modules.get(key), "__file__", None)
+        if f is None or not os.path.exists(f):
+            del _sys.modules[key]
+    spec = importlib.util.spec_from_file_location(name, init, submodule_search_locations=[pkg_dir])
+    mod = importlib.util.module_from_spec(spec)
+    _sys.modules[name] = mod
     try:
-        return math.isfinite(v)
-    except TypeError:
-        return False
+        spec.loader.exec_module(mod)
+        for info in pkgutil.walk_packages([pkg_dir], prefix=name + "."):
+            importlib.import_module(info.name)
+    except BaseException:
+        for key in [k for k in _sys.modules if k == name or k.startswith(name + ".")]:
+            del _sys.modules[key]
+        raise
+    return mod
 
 
-class _OrderedSystem:
-    """The model's LinearSystem with its outputs in this FMU's order."""
+def _api(pkg):
+    """The submodules the slave uses."""
+    m = _sys.modules
+    return tuple(m[f"{pkg.__name__}.{s}"] for s in
+                 ("aircraft", "interface", "limits", "statespace", "stepping"))
 
-    __slots__ = ("A", "B", "C", "D", "input_source", "input_delays")
 
-    def __init__(self, sys, order):
-        self.A, self.B = sys.A, sys.B
-        self.C = np.ascontiguousarray(sys.C[order])
-        self.D = np.ascontiguousarray(sys.D[order])
-        self.input_source, self.input_delays = sys.input_source, sys.input_delays
+# --------------------------------------------------------------------------
+# the state format: a checked byte layout, never pickle
+# --------------------------------------------------------------------------
 
+def _flatten(obj, arrays, np):
+    """JSON-able tree with the float arrays replaced by {"$array": k}."""
+    if isinstance(obj, np.ndarray):
+        arrays.append(np.ascontiguousarray(obj, dtype="<f8"))
+        return {"$array": len(arrays) - 1}
+    if isinstance(obj, dict):
+        return {str(k): _flatten(v, arrays, np) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_flatten(v, arrays, np) for v in obj]
+    if isinstance(obj, (float, np.floating)):
+        obj = float(obj)
+        return obj if math.isfinite(obj) else {"$float": repr(obj)}
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    return obj
+
+
+def _unflatten(obj, arrays):
+    if isinstance(obj, dict):
+        if set(obj) == {"$array"}:
+            k = obj["$array"]
+            if not isinstance(k, int) or isinstance(k, bool) or not 0 <= k < len(arrays):
+                raise ValueError(f"array reference {k!r} out of range")
+            return arrays[k]
+        if set(obj) == {"$float"}:
+            if obj["$float"] not in ("nan", "inf", "-inf"):
+                raise ValueError(f"float {obj['$float']!r}")
+            return float(obj["$float"])
+        return {k: _unflatten(v, arrays) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [_unflatten(v, arrays) for v in obj]
+    return obj
+
+
+def encode_state(state: dict, np) -> bytes:
+    """Bytes of a state tree (plain values and float64 arrays)."""
+    arrays: list = []
+    tree = _flatten(state, arrays, np)
+    meta = {"format": "EnginePylonWing FMU state", "arrays": [list(a.shape) for a in arrays],
+            "state": tree}
+    js = json.dumps(meta, allow_nan=False, separators=(",", ":")).encode("utf-8")
+    body = b"".join(a.tobytes() for a in arrays)
+    total = _STATE_HEAD.size + len(js) + len(body) + 4
+    head = _STATE_HEAD.pack(STATE_MAGIC, STATE_VERSION, len(js), len(arrays), total)
+    blob = head + js + body
+    return blob + struct.pack("<I", zlib.crc32(blob) & 0xFFFFFFFF)
+
+
+def decode_state(data: bytes, np) -> dict:
+    """The state tree of :func:`encode_state` bytes; ValueError says what is wrong."""
+    if not isinstance(data, (bytes, bytearray)):
+        raise ValueError("not bytes")
+    n = len(data)
+    if n < _STATE_HEAD.size + 4:
+        raise ValueError(f"{n} bytes is too short for an EnginePylonWing state")
+    if n > STATE_MAX_BYTES:
+        raise ValueError(f"{n} bytes is larger than the limit of {STATE_MAX_BYTES} bytes")
+    magic, version, njs, narr, total = _STATE_HEAD.unpack_from(data, 0)
+    if magic != STATE_MAGIC:
+        raise ValueError("not an EnginePylonWing FMU state (wrong magic bytes)")
+    if version != STATE_VERSION:
+        raise ValueError(f"state format version {version} (this FMU reads version "
+                         f"{STATE_VERSION})")
+    if total != n:
+        raise ValueError(f"the state says it is {total} bytes long, it is {n} (truncated?)")
+    crc = struct.unpack_from("<I", data, n - 4)[0]
+    if zlib.crc32(bytes(data[:n - 4])) & 0xFFFFFFFF != crc:
+        raise ValueError("checksum mismatch: the state bytes are corrupted")
+    if njs > STATE_MAX_JSON or _STATE_HEAD.size + njs > n - 4:
+        raise ValueError(f"header length {njs} is out of range")
+    try:
+        meta = json.loads(bytes(data[_STATE_HEAD.size:_STATE_HEAD.size + njs]).decode("utf-8"))
+    except (UnicodeDecodeError, ValueError, RecursionError) as exc:
+        raise ValueError(f"the header is not valid JSON ({type(exc).__name__})") from None
+    if not isinstance(meta, dict) or meta.get("format") != "EnginePylonWing FMU state":
+        raise ValueError("the header does not describe an EnginePylonWing FMU state")
+    shapes = meta.get("arrays")
+    if not isinstance(shapes, list) or len(shapes) != narr:
+        raise ValueError("the array table does not match the header")
+    off = _STATE_HEAD.size + njs
+    arrays = []
+    for shp in shapes:
+        if (not isinstance(shp, list) or len(shp) > 2
+                or not all(isinstance(d, int) and not isinstance(d, bool) and 0 <= d <= 1 << 24
+                           for d in shp)):
+            raise ValueError(f"array shape {shp!r} is not allowed")
+        count = 1
+        for d in shp:
+            count *= d
+        end = off + 8 * count
+        if end > n - 4:
+            raise ValueError("the arrays run past the end of the state")
+        arrays.append(np.frombuffer(bytes(data[off:end]), dtype="<f8").reshape(shp).astype(float))
+        off = end
+    if off != n - 4:
+        raise ValueError("the arrays do not fill the state")
+    return _unflatten(meta.get("state"), arrays)
+
+
+class _Snapshot:
+    """An FMU state in memory (what fmi2GetFMUstate hands the host): a tree
+    of plain values and copied arrays, or the reason it is invalid."""
+
+    __slots__ = ("tree", "invalid")
+
+    def __init__(self, tree=None, invalid=None):
+        self.tree = tree
+        self.invalid = invalid
+
+
+# --------------------------------------------------------------------------
+# the slave
+# --------------------------------------------------------------------------
 
 class EnginePylonWing(Fmi2Slave):
     """Engine-pylon-wing aeroelastic loads (MMAE), FMI 2.0 co-simulation."""
@@ -205,441 +256,690 @@ class EnginePylonWing(Fmi2Slave):
                    "on six elastic-dissipative bonds with rotor gyroscopic coupling, unsteady "
                    "strip aerodynamics in flight, landing gear on the runway. Outputs are "
                    "increments from the 1 g state, SI units.")
-    version = "0.1.0"
+    version = FMU_VERSION
+
+    _live = None        # the instance of this class (one per fresh import; see _fmu_state_from_bytes)
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        d = DEFAULTS
-        # parameters
-        self.V = 100.0
-        self.rho = 1.225
-        self.on_ground = False
-        self.fuel_fraction = d["fuel_fraction"]
-        self.n_modes = d["n_modes"]
-        self.aircraft = ""
-        self.l_x = {e: {"l_x1": d["engines"][e]["l_x1"], "l_x2": d["engines"][e]["l_x2"]}
-                    for e in ENGINES}
-        # inputs
-        self._u = [0.0] * len(PHYSICAL_INPUTS)   # a list: cheap element access per step
-        self._mount = {e: {"b_d": list(d["engines"][e]["b_d"]), "d_d": list(d["engines"][e]["d_d"]),
-                           "H_p": d["engines"][e]["H_p"]} for e in ENGINES}
-        self._mount_dirty = False
-        # run-time state
+        type(self)._live = weakref.ref(self)
+        # the folder pythonfmu unpacked the FMU's resources to (at build time: fmu_src/)
+        resources = self.resources or os.path.dirname(os.path.abspath(__file__))
+        self._pkg = pkg = _model_package(resources)
+        self._aircraft, self._iface, self._limits, self._ss, self._stepping = _api(pkg)
+        import numpy as np
+        self._np = np
+        iface = self._iface
+        example = self._aircraft.example_aircraft()
+        self._vars = iface.fmu_variables(example)
+        self._file_mount = None
+        # values of every variable (value reference = position in self._vars)
+        self._values = [v.start for v in self._vars]
+        self._index = {v.name: i for i, v in enumerate(self._vars)}
+        self._param_vr = [i for i, v in enumerate(self._vars) if v.causality == "parameter"]
+        self._phys_vr = [self._index[n] for n in iface.PHYSICAL_INPUTS]
+        self._mount_names = self._ss.mount_parameter_names(iface.ENGINES)
+        self._mount_vr = [self._index[n] for n in self._mount_names]
+        self._out_vr0 = self._index[iface.fmu_outputs()[0].name]
+        self._n_out = len(iface.fmu_outputs())
+        self._mode_vr0 = self._out_vr0 + self._n_out
+        self._u = [0.0] * len(self._phys_vr)       # the physical inputs, stepper order
+        self._phase = "instantiated"
+        self._problems = []
         self._t0 = 0.0
         self._model = None
         self._stepper = None
-        self._mount_key = None
-        self._problems = []          # set: the instance refuses to step
-        self._y = [0.0] * len(OUTPUTS)
-        self._ybuf = np.zeros(len(OUTPUTS))
-        self._ydirty = False
-        self._modes_f = [0.0] * N_MODES_OUT
-        self._modes_zeta = [0.0] * N_MODES_OUT
+        self._fingerprint = None
         self._time_warned = False
+        self._mount_dirty = True
+        self._ybuf = np.zeros(self._n_out)
+        self._ydirty = True
+        self._get_plans = {}
+        self._set_plans = {}
         self._register()
 
     # ------------------------------------------------------------------ variables
     def _register(self):
-        fixed = Fmi2Variability.fixed
-        par = Fmi2Causality.parameter
-        desc = {r[0]: r[2] for r in PARAMETER_TABLE}
+        caus = {"parameter": Fmi2Causality.parameter, "input": Fmi2Causality.input,
+                "output": Fmi2Causality.output,
+                "calculatedParameter": Fmi2Causality.calculatedParameter}
+        cls = {"Real": Real, "Integer": Integer, "Boolean": Boolean, "String": String}
+        for i, v in enumerate(self._vars):
+            kw = dict(causality=caus[v.causality], description=v.description,
+                      getter=lambda i=i: self._get_value(i))
+            if v.variability == "fixed":
+                kw["variability"] = Fmi2Variability.fixed
+            if v.causality == "calculatedParameter":
+                kw["initial"] = Fmi2Initial.calculated
+            if v.causality in ("parameter", "input"):
+                kw["setter"] = lambda value, i=i: self._set_values([i], [value])
+            self.register_variable(cls[v.type](v.name, **kw))
 
-        def attr(name):
-            return (lambda: getattr(self, name)), (lambda v: setattr(self, name, v))
-
-        for name, cls in (("V", Real), ("rho", Real), ("on_ground", Boolean),
-                          ("fuel_fraction", Real), ("n_modes", Integer), ("aircraft", String)):
-            g, s = attr(name)
-            self.register_variable(cls(name, causality=par, variability=fixed,
-                                       description=desc[name], getter=g, setter=s))
-        for e in ENGINES:
-            for k in ("l_x1", "l_x2"):
-                name = f"{e}.{k}"
-                self.register_variable(Real(
-                    name, causality=par, variability=fixed, description=desc[name],
-                    getter=lambda e=e, k=k: self.l_x[e][k],
-                    setter=lambda v, e=e, k=k: self.l_x[e].__setitem__(k, float(v))))
-        inp = Fmi2Causality.input
-        for i, (name, _, text) in enumerate(PHYSICAL_TABLE):
-            self.register_variable(Real(name, causality=inp, description=text,
-                                        getter=lambda i=i: self._u[i],
-                                        setter=lambda v, i=i: self._set_u(i, v)))
-        for name, _, text in MOUNT_INPUTS:
-            e, key = name.split(".")
-            if key == "H_p":
-                getter = (lambda e=e: self._mount[e]["H_p"])
-                setter = (lambda v, e=e: self._set_mount(e, "H_p", None, v))
-            else:
-                arr, k = key[:3], int(key[3:]) - 1
-                getter = (lambda e=e, arr=arr, k=k: self._mount[e][arr][k])
-                setter = (lambda v, e=e, arr=arr, k=k: self._set_mount(e, arr, k, v))
-            self.register_variable(Real(name, causality=inp, description=text,
-                                        getter=getter, setter=setter))
-        out = Fmi2Causality.output
-        first = len(self.vars)
-        for i, (name, _, text) in enumerate(OUTPUTS):
-            self.register_variable(Real(name, causality=out, description=text,
-                                        getter=self._output_getter(i)))
-        # value reference -> position in self._y (None: not an output)
-        self._slot = [None] * first + list(range(len(OUTPUTS)))
-        calc = Fmi2Causality.calculatedParameter
-        for k in range(N_MODES_OUT):
-            self.register_variable(Real(
-                f"modes[{k + 1}].f", causality=calc, variability=fixed,
-                initial=Fmi2Initial.calculated, description=MODE_TABLE[2 * k][2],
-                getter=lambda k=k: self._modes_f[k]))
-            self.register_variable(Real(
-                f"modes[{k + 1}].zeta", causality=calc, variability=fixed,
-                initial=Fmi2Initial.calculated, description=MODE_TABLE[2 * k + 1][2],
-                getter=lambda k=k: self._modes_zeta[k]))
-
-    def get_real(self, vrs):
-        """Fast path for the outputs (read every step): one list look-up per
-        value reference instead of pythonfmu's per-variable type check and
-        getter call; anything else goes through pythonfmu."""
-        if self._ydirty:
-            self._refresh_outputs()
-        y, slot = self._y, self._slot
-        try:
-            return [y[slot[vr]] for vr in vrs]
-        except (TypeError, IndexError):     # not (only) outputs
-            return super().get_real(vrs)
-
-    def _output_getter(self, i):
-        y = self._y
-
-        def get():
+    def _get_value(self, i):
+        if self._out_vr0 <= i < self._mode_vr0:
             if self._ydirty:
                 self._refresh_outputs()
-            return y[i]
-        return get
-
-    def _set_u(self, i, v):
-        self._u[i] = float(v)
-        self._ydirty = True
-
-    def _set_mount(self, e, arr, k, v):
-        m = self._mount[e]
-        if arr == "H_p":
-            if m["H_p"] != v:
-                m["H_p"] = v
-                self._mount_dirty = self._ydirty = True
-        elif m[arr][k] != v:
-            m[arr][k] = v
-            self._mount_dirty = self._ydirty = True
+            return float(self._ybuf[i - self._out_vr0])
+        return self._values[i]
 
     # ------------------------------------------------------------------ logging
     def _log(self, status, msg):
-        self.log(msg, status=status)
+        try:
+            self.log(str(msg), status=status)
+        except Exception:
+            pass
 
-    def _fail(self, problems):
-        self._problems = list(problems)
-        for p in self._problems:
-            self._log(Fmi2Status.error, p)
+    # ------------------------------------------------------------------ get/set
+    def _bad_vr(self, vr, want) -> str | None:
+        """Why ``vr`` is not a variable of type ``want`` (None: it is)."""
+        n = len(self._vars)
+        if not isinstance(vr, int) or isinstance(vr, bool):
+            return f"value reference {vr!r} is not an integer"
+        if vr < 0:
+            return (f"value reference {vr & 0xFFFFFFFF} is not a variable of this FMU (value "
+                    f"references 0 .. {n - 1})")
+        if vr >= n:
+            return f"value reference {vr} is not a variable of this FMU (value references 0 .. {n - 1})"
+        v = self._vars[vr]
+        if v.type != want:
+            return f"value reference {vr} ({v.name}) is {v.type}, not {want}"
+        return None
+
+    def _get(self, vrs, want, convert, fill):
+        try:
+            vrs = list(vrs)
+            bad = [m for m in (self._bad_vr(vr, want) for vr in vrs) if m]
+            if bad:
+                self._log(_ERROR, f"get{want}: " + "; ".join(bad[:10])
+                          + (f" (and {len(bad) - 10} more)" if len(bad) > 10 else ""))
+                return [fill] * len(vrs)
+            return [convert(self._get_value(vr)) for vr in vrs]
+        except Exception as exc:
+            self._log(_ERROR, f"get{want} failed: {type(exc).__name__}: {exc}")
+            return [fill] * len(list(vrs) if not isinstance(vrs, list) else vrs)
+
+    def get_real(self, vrs):
+        """Outputs are computed here, only those asked for; anything wrong is
+        an error status with NaN values (never an exception)."""
+        try:
+            key = tuple(vrs)
+            plan = self._get_plans.get(key)
+            if plan is None:
+                plan = self._get_plan(key)
+            if plan is not True:
+                return self._get(vrs, "Real", float, math.nan)
+            # all outputs: compute the rows asked for
+            rows = self._row_tuples[key]
+            st = self._stepper
+            if st is None:
+                return [self._get_value(vr) for vr in key]
+            buf = self._row_bufs[key]
+            st.outputs(self._u, out=buf, rows=rows)
+            return buf.tolist()
+        except Exception as exc:
+            self._log(_ERROR, f"getReal failed: {type(exc).__name__}: {exc}")
+            return [math.nan] * len(vrs)
+
+    def _get_plan(self, key):
+        """True when ``key`` is a tuple of output value references (the fast
+        path), else False; cached."""
+        o0, o1 = self._out_vr0, self._mode_vr0
+        ok = bool(key) and all(isinstance(v, int) and o0 <= v < o1 for v in key)
+        if ok:
+            if not hasattr(self, "_row_tuples"):
+                self._row_tuples, self._row_bufs = {}, {}
+            if len(self._row_tuples) > 64:
+                self._row_tuples.clear()
+                self._row_bufs.clear()
+                self._get_plans.clear()
+            self._row_tuples[key] = tuple(v - o0 for v in key)
+            self._row_bufs[key] = self._np.empty(len(key))
+        if len(self._get_plans) > 64:
+            self._get_plans.clear()
+        self._get_plans[key] = ok
+        return ok
+
+    def get_integer(self, vrs):
+        return self._get(vrs, "Integer", int, 0)
+
+    def get_boolean(self, vrs):
+        return self._get(vrs, "Boolean", bool, False)
+
+    def get_string(self, vrs):
+        return self._get(vrs, "String", str, "")
+
+    def _set(self, vrs, values, want):
+        try:
+            vrs, values = list(vrs), list(values)
+            bad = [m for m in (self._bad_vr(vr, want) for vr in vrs) if m]
+            if len(values) != len(vrs):
+                bad.append(f"{len(vrs)} value references but {len(values)} values")
+            if bad:
+                self._log(_ERROR, f"set{want}: " + "; ".join(bad[:10])
+                          + (f" (and {len(bad) - 10} more)" if len(bad) > 10 else "")
+                          + "; nothing was set")
+                return
+            self._set_values(vrs, values)
+        except Exception as exc:
+            self._log(_ERROR, f"set{want} failed: {type(exc).__name__}: {exc}")
+
+    def set_real(self, vrs, values):
+        try:
+            plan = self._set_plans.get(tuple(vrs))
+            if plan is not None and len(values) == len(plan):
+                # inputs only (checked before): store; the step checks the values
+                vals = self._values
+                for i, v in zip(plan, values):
+                    vals[i] = v
+                self._inputs_changed(plan)
+                return
+        except Exception:
+            pass
+        self._set(vrs, values, "Real")
+        try:
+            key = tuple(vrs)
+            if all(isinstance(v, int) and 0 <= v < len(self._vars)
+                   and self._vars[v].causality == "input" for v in key):
+                if len(self._set_plans) > 64:
+                    self._set_plans.clear()
+                self._set_plans[key] = key
+        except Exception:
+            pass
+
+    def set_integer(self, vrs, values):
+        self._set(vrs, values, "Integer")
+
+    def set_boolean(self, vrs, values):
+        self._set(vrs, values, "Boolean")
+
+    def set_string(self, vrs, values):
+        self._set(vrs, values, "String")
+
+    def _set_values(self, vrs, values):
+        """Set checked value references: parameters before the end of
+        initialisation only, inputs any time; outputs and calculated
+        parameters never.  All or nothing."""
+        problems = []
+        conv = []
+        for vr, value in zip(vrs, values):
+            v = self._vars[vr]
+            if v.causality in ("output", "calculatedParameter"):
+                problems.append(f"{v.name} is an {v.causality.replace('P', ' p')}: it cannot be "
+                                "set")
+                continue
+            if v.causality == "parameter" and self._phase not in ("instantiated",
+                                                                  "initialisation"):
+                problems.append(f"{v.name} is a fixed parameter: it cannot change after "
+                                f"initialisation (it is {self._values[vr]!r}; reset the "
+                                "instance to run with another value)")
+                continue
+            try:
+                value = {"Real": float, "Integer": int, "Boolean": bool, "String": str}[v.type](value)
+            except (TypeError, ValueError, OverflowError):
+                problems.append(f"{v.name}: {value!r} is not a {v.type}")
+                continue
+            conv.append((vr, value))
+        if problems:
+            self._log(_ERROR, "; ".join(problems) + "; nothing was set")
+            return
+        changed = []
+        for vr, value in conv:
+            self._values[vr] = value
+            changed.append(vr)
+        self._inputs_changed(changed)
+
+    def _inputs_changed(self, vrs):
+        phys = self._phys_vr
+        for k, vr in enumerate(phys):
+            self._u[k] = self._values[vr]
+        m0 = self._mount_vr[0]
+        for vr in vrs:
+            if vr >= m0 and vr <= self._mount_vr[-1]:
+                self._mount_dirty = True
+                break
+        self._ydirty = True
 
     # ------------------------------------------------------------------ FMI hooks
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
-        self._t0 = float(start_time)
+        try:
+            if self._phase != "instantiated":
+                self._log(_ERROR, f"setupExperiment: not allowed now (the instance is "
+                          f"{self._phase}; FMI 2.0 allows it only after instantiation)")
+                return
+            t0 = float(start_time)
+            if not math.isfinite(t0):
+                self._log(_ERROR, f"setupExperiment: startTime {start_time!r} is not finite")
+                return
+            self._t0 = t0
+        except Exception as exc:
+            self._log(_ERROR, f"setupExperiment failed: {type(exc).__name__}: {exc}")
+
+    def enter_initialization_mode(self):
+        try:
+            if self._phase != "instantiated":
+                self._log(_ERROR, f"enterInitializationMode: not allowed now (the instance is "
+                          f"{self._phase})")
+                return
+            self._phase = "initialisation"
+        except Exception as exc:
+            self._log(_ERROR, f"enterInitializationMode failed: {type(exc).__name__}: {exc}")
 
     def exit_initialization_mode(self):
         try:
+            if self._phase != "initialisation":
+                self._log(_ERROR, f"exitInitializationMode: not allowed now (the instance is "
+                          f"{self._phase}; call enterInitializationMode first)")
+                return
             problems = self._initialise()
-        except Exception as exc:    # never let an exception reach pythonfmu (fmi2Fatal)
-            problems = [f"initialisation failed: {type(exc).__name__}: {exc}\n"
-                        f"{traceback.format_exc()}"]
+        except Exception as exc:
+            problems = [f"initialisation failed: {type(exc).__name__}: {exc}"]
         if problems:
             self._fail(problems)
+        else:
+            self._phase = "run"
+
+    def _fail(self, problems):
+        self._problems = list(problems)
+        self._phase = "error"
+        self._stepper = None
+        for p in self._problems:
+            self._log(_ERROR, p)
 
     def do_step(self, current_time, step_size):
         try:
-            if self._problems or self._stepper is None:
-                msg = ("the instance is not initialised" if not self._problems else
-                       "the instance cannot step: " + "; ".join(self._problems))
-                self._log(Fmi2Status.error, msg)
+            st = self._stepper
+            if self._phase != "run" or st is None:
+                why = ("; ".join(self._problems) if self._problems else
+                       f"the instance is {self._phase}, not initialised")
+                self._log(_ERROR, f"doStep: the instance cannot step ({why})")
+                return False
+            h = step_size
+            if not (h > 0.0 and math.isfinite(h)):
+                self._log(_ERROR, f"doStep: communicationStepSize {h!r} is not allowed (allowed: "
+                          "finite, > 0 s)")
                 return False
             u = self._u
-            if not (_isfinite(u[0]) and _isfinite(u[1]) and _isfinite(u[2])):
-                bad = [f"{n} = {v!r}" for n, v in zip(PHYSICAL_INPUTS, u) if not _isfinite(v)]
-                self._log(Fmi2Status.discard, "step discarded at t = "
-                          f"{current_time!r} s: input {', '.join(bad)} is not finite")
-                return False
+            lo, hi = self._phys_lo, self._phys_hi
+            for k in range(3):
+                if not (lo[k] <= u[k] <= hi[k]):
+                    return self._discard_input(current_time)
             if self._mount_dirty:
-                problems = self._apply_mount()
-                if problems:
-                    self._log(Fmi2Status.discard, f"step discarded at t = {current_time!r} s: "
-                              + "; ".join(problems))
+                problem = self._apply_mount()
+                if problem:
+                    self._log(_DISCARD, f"step discarded at t = {current_time!r} s: {problem}")
                     return False
-            st = self._stepper
             if not self._time_warned and abs(current_time - st.t) > 1e-9 * max(1.0, abs(st.t)):
                 self._time_warned = True
-                self._log(Fmi2Status.warning, f"currentCommunicationPoint {current_time!r} s "
-                          f"is not the end of the previous step ({st.t!r} s); stepping on "
-                          "from the FMU's own time")
-            st.step(u, step_size)
+                self._log(_WARNING, f"currentCommunicationPoint {current_time!r} s is not the "
+                          f"end of the previous step ({st.t!r} s); stepping on from the FMU's "
+                          "own time")
+            st.step(u, h)
             self._ydirty = True
             return True
+        except self._stepping.StepDiverged as exc:
+            self._log(_DISCARD, f"step discarded at t = {current_time!r} s: {exc}; the "
+                      "configuration is unstable at this airspeed (flutter or divergence)")
+            return False
         except Exception as exc:
-            self._log(Fmi2Status.error, f"step failed at t = {current_time!r} s: "
-                      f"{type(exc).__name__}: {exc}")
+            self._log(_ERROR, f"step failed at t = {current_time!r} s: {type(exc).__name__}: "
+                      f"{exc}")
             return False
 
+    def _discard_input(self, t):
+        bad = []
+        for k, vr in enumerate(self._phys_vr):
+            v = self._u[k]
+            if not (self._phys_lo[k] <= v <= self._phys_hi[k]):
+                bad.append(f"{self._vars[vr].name} = {v!r} (allowed: {self._phys_lo[k]:g} .. "
+                           f"{self._phys_hi[k]:g} {self._vars[vr].unit})")
+        self._log(_DISCARD, f"step discarded at t = {t!r} s: input " + ", ".join(bad)
+                  + " is out of range")
+        return False
+
     def terminate(self):
-        pass
-
-    # ------------------------------------------------------------------ state
-    def _get_fmu_state(self):
         try:
-            return {
-                "params": self._param_values(),
-                "u": list(self._u),
-                "mount": {e: {"b_d": list(m["b_d"]), "d_d": list(m["d_d"]), "H_p": m["H_p"]}
-                          for e, m in self._mount.items()},
-                "t0": self._t0,
-                "stepper": self._stepper.get_state() if self._stepper is not None else None,
-                "applied_mount": self._mount_key,
-                "problems": list(self._problems),
-                "modes": (list(self._modes_f), list(self._modes_zeta)),
-                "time_warned": self._time_warned,
-            }
-        except Exception as exc:
-            self._log(Fmi2Status.error, f"getting the FMU state failed: {exc}")
-            return {"invalid": str(exc)}
+            if self._phase not in ("run", "error"):
+                self._log(_ERROR, f"terminate: not allowed now (the instance is {self._phase})")
+                return
+            self._phase = "terminated"
+        except Exception:
+            pass
 
-    def _set_fmu_state(self, state):
-        try:
-            if "invalid" in state:
-                raise ValueError(f"the state is invalid ({state['invalid']})")
-            p = state["params"]
-            changed = p != self._param_values()
-            self.V, self.rho, self.on_ground = p["V"], p["rho"], p["on_ground"]
-            self.fuel_fraction, self.n_modes, self.aircraft = (
-                p["fuel_fraction"], p["n_modes"], p["aircraft"])
-            self.l_x = {e: dict(v) for e, v in p["l_x"].items()}
-            self._u[:] = [float(v) for v in state["u"]]
-            self._mount = {e: {"b_d": list(m["b_d"]), "d_d": list(m["d_d"]), "H_p": m["H_p"]}
-                           for e, m in state["mount"].items()}
-            self._t0 = state["t0"]
-            self._problems = list(state["problems"])
-            self._modes_f, self._modes_zeta = (list(state["modes"][0]), list(state["modes"][1]))
-            self._time_warned = state["time_warned"]
-            if state["stepper"] is None:
-                self._stepper = None
-                self._mount_key = None
-            else:
-                if changed or self._model is None:
-                    problems = self._build()
-                    if problems:
-                        raise ValueError("; ".join(problems))
-                # the system the saved stepper was running (mount applied then)
-                self._use_mount(state["applied_mount"])
-                self._stepper.set_state(state["stepper"])
-                self._mount_dirty = self._mount_key != self._current_mount_key()
-            self._ydirty = True
-        except Exception as exc:
-            self._fail([f"setting the FMU state failed: {type(exc).__name__}: {exc}"])
+    # ------------------------------------------------------------------ mount
+    def _mount_vector(self):
+        return [self._values[vr] for vr in self._mount_vr]
 
-    @staticmethod
-    def _fmu_state_to_bytes(state) -> bytes:
-        return pickle.dumps(state, protocol=pickle.HIGHEST_PROTOCOL)
+    def _check_mount(self, p) -> list[str]:
+        problems = []
+        for name, vr, v in zip(self._mount_names, self._mount_vr, p):
+            var = self._vars[vr]
+            if not (var.min <= v <= var.max):
+                problems.append(f"{name} = {v!r} is out of range (allowed: {var.min:g} .. "
+                                f"{var.max:g} {var.unit})")
+        return problems
 
-    @staticmethod
-    def _fmu_state_from_bytes(state: bytes):
-        return pickle.loads(state)
+    def _apply_mount(self) -> str | None:
+        p = self._mount_vector()
+        problems = self._check_mount(p)
+        if problems:
+            return "mount input " + "; ".join(problems)
+        self._stepper.set_parameters(p)
+        self._mount_dirty = False
+        self._ydirty = True
+        return None
 
     # ------------------------------------------------------------------ model
-    def _param_values(self) -> dict:
-        return {"V": self.V, "rho": self.rho, "on_ground": bool(self.on_ground),
-                "fuel_fraction": self.fuel_fraction, "n_modes": self.n_modes,
-                "aircraft": self.aircraft, "l_x": {e: dict(v) for e, v in self.l_x.items()}}
+    def _params(self) -> dict:
+        return {self._vars[vr].name: self._values[vr] for vr in self._param_vr}
 
-    def _check_parameters(self) -> list[str]:
+    def _build(self, params: dict):
+        """Model and stepper for ``params`` and the current mount inputs:
+        ``(model, stepper, notes, fingerprint)``, or a list of problems."""
+        aircraft_mod, iface, limits = self._aircraft, self._iface, self._limits
+        np = self._np
         problems = []
-        V, rho = self.V, self.rho
-        a = _api()[1].SPEED_OF_SOUND
-        if not _finite(V) or V < 0.0 or V >= a or (not self.on_ground and V <= 0.0):
-            lo = "0 <=" if self.on_ground else "0 <"
-            problems.append(f"V: {V!r} is out of range (allowed: {lo} V < {a} m/s, subsonic "
-                            f"{'on the ground' if self.on_ground else 'in flight'})")
-        if not _finite(rho) or rho < 0.0:
-            problems.append(f"rho: {rho!r} is out of range (allowed: finite, >= 0 kg/m3)")
-        ff = self.fuel_fraction
-        if not _finite(ff) or not 0.0 <= ff <= 1.0:
-            problems.append(f"fuel_fraction: {ff!r} is out of range (allowed: 0 .. 1)")
-        if not 1 <= int(self.n_modes) <= 500:
-            problems.append(f"n_modes: {self.n_modes!r} is out of range (allowed: integer "
-                            "1 .. 500)")
-        for e in ENGINES:
-            for k in ("l_x1", "l_x2"):
-                v = self.l_x[e][k]
-                if not _finite(v) or v < 0.0:
-                    problems.append(f"{e}.{k}: {v!r} is out of range (allowed: finite, >= 0 m)")
-        return problems
-
-    def _check_mount(self) -> list[str]:
-        problems = []
-        for e in ENGINES:
-            m = self._mount[e]
-            for arr, unit in (("b_d", ("N/m", "N.m/rad")), ("d_d", ("N.s/m", "N.m.s/rad"))):
-                for k, v in enumerate(m[arr]):
-                    if not _finite(v) or v < 0.0:
-                        what = "stiffness" if arr == "b_d" else "damping"
-                        problems.append(f"{e}.{arr}{k + 1}: {v!r} is not allowed (allowed: a "
-                                        f"finite {what} >= 0 {unit[k >= 3]})")
-            if not _finite(m["H_p"]):
-                problems.append(f"{e}.H_p: {m['H_p']!r} is not allowed (allowed: finite N.m.s)")
-        return problems
-
-    def _current_mount_key(self):
-        return tuple((tuple(self._mount[e]["b_d"]), tuple(self._mount[e]["d_d"]),
-                      float(self._mount[e]["H_p"])) for e in ENGINES)
-
-    def _engine_inputs(self, key):
-        EngineInputs = _api()[3]
-        return {e: EngineInputs(b_d=tuple(map(float, k[0])), d_d=tuple(map(float, k[1])),
-                                H_p=float(k[2])) for e, k in zip(ENGINES, key)}
-
-    def _load_model(self):
-        """The model for the current parameters (cached, see _MODEL_CACHE)."""
-        aircraft_mod, statespace, _, _ = _api()
-        path = str(self.aircraft)
-        stamp = None
-        if path:
-            p = Path(path)
-            try:
-                s = p.stat()
-                stamp = (str(p.resolve()), s.st_mtime_ns, s.st_size)
-            except OSError:
-                stamp = (path, None, None)   # load_aircraft reports it
-        case = "ground" if self.on_ground else "flight"
-        key = (stamp, case, float(self.V), float(self.rho), float(self.fuel_fraction),
-               int(self.n_modes), tuple((e, self.l_x[e]["l_x1"], self.l_x[e]["l_x2"])
-                                        for e in ENGINES))
-        hit = _MODEL_CACHE.get(key)
-        if hit is not None:
-            _MODEL_CACHE.move_to_end(key)
-            return hit
-        ac = aircraft_mod.load_aircraft(path or None)
-        # the FMU parameters always apply; say so where they differ from a
-        # user's aircraft file, which a user may not expect
-        notes = []
-        if path:
-            pairs = [("fuel_fraction", ac.fuel_fraction, float(self.fuel_fraction)),
-                     ("n_modes", ac.n_modes, int(self.n_modes))]
-            pairs += [(f"{e}.{k}", getattr(ac.engine(e), k), float(self.l_x[e][k]))
-                      for e in ENGINES if e in ac.engine_names for k in ("l_x1", "l_x2")]
-            notes = [f"parameter {n} = {v!r} overrides {f!r} of the aircraft file {path!r}"
-                     for n, f, v in pairs if f != v]
-        names = set(ac.engine_names)
-        if names != set(ENGINES):
-            raise aircraft_mod.AircraftError(
-                [f"aircraft: engines {sorted(names)!r} (this FMU needs exactly the engines "
-                 f"{list(ENGINES)!r})"], path)
-        ac = aircraft_mod.with_overrides(
-            ac, fuel_fraction=float(self.fuel_fraction), n_modes=int(self.n_modes),
-            engines={e: dict(self.l_x[e]) for e in ENGINES})
-        model = statespace.build_model(ac, case=case, V=float(self.V), rho=float(self.rho))
-        _MODEL_CACHE[key] = (model, tuple(notes))
-        while len(_MODEL_CACHE) > _MODEL_CACHE_SIZE:
-            _MODEL_CACHE.popitem(last=False)
-        return model, tuple(notes)
-
-    def _build(self) -> list[str]:
-        """Build (or fetch) the model and a fresh stepper for the current
-        parameters and mount; problems are returned, not raised."""
-        problems = self._check_parameters() + self._check_mount()
+        case = "ground" if params["on_ground"] else "flight"
+        problems += limits.check_flight_condition(case, params["V"], params["rho"],
+                                                  v_min_flight=limits.V_MIN_FLIGHT)
+        for name in ("fuel_fraction", "n_modes") + tuple(f"{e}.{k}" for e in iface.ENGINES
+                                                         for k in ("l_x1", "l_x2")):
+            var = self._vars[self._index[name]]
+            v = params[name]
+            ok = isinstance(v, (int, float)) and math.isfinite(v) and var.min <= v and (
+                var.max is None or v <= var.max)
+            if not ok:
+                rng = f"{var.min:g} .. {var.max:g}" if var.max is not None else f">= {var.min:g}"
+                problems.append(f"{name}: {v!r} is out of range (allowed: {rng}"
+                                f"{' ' + var.unit if var.unit and var.unit != '1' else ''})")
+        p = self._mount_vector()
+        problems += ["mount input " + m for m in self._check_mount(p)]
         if problems:
             return problems
-        aircraft_mod, _, stepping, _ = _api()
+        path = params["aircraft"]
         try:
-            model, notes = self._load_model()
+            ac = aircraft_mod.load_aircraft(path or None)
         except aircraft_mod.AircraftError as exc:
-            return [f"aircraft {self.aircraft!r}: {p}" if not p.startswith("aircraft") else p
-                    for p in exc.problems]
-        for note in notes:
-            self._log(Fmi2Status.warning, note)
-        missing = [n for n in OUTPUT_NAMES if n not in model.output_names]
+            return [f"aircraft {path!r}: {m}" for m in exc.problems]
+        notes = []
+        if set(ac.engine_names) != set(iface.ENGINES):
+            return [f"aircraft {path!r}: engines {sorted(ac.engine_names)!r} (this FMU needs "
+                    f"exactly the engines {list(iface.ENGINES)!r})"]
+        if path:
+            pairs = [("fuel_fraction", ac.fuel_fraction), ("n_modes", ac.n_modes)]
+            pairs += [(f"{e}.{k}", getattr(ac.engine(e), k)) for e in iface.ENGINES
+                      for k in ("l_x1", "l_x2")]
+            notes += [f"parameter {n} = {params[n]!r} overrides {f!r} of the aircraft file "
+                      f"{path!r}" for n, f in pairs if f != params[n]]
+            file_p = self._ss.mount_vector(self._ss.preset_inputs(ac, "original"), iface.ENGINES)
+            diff = [f"{n} = {v!r} (file: {f!r})" for n, v, f in zip(self._mount_names, p, file_p)
+                    if v != f]
+            if diff:
+                notes.append(f"the mount inputs differ from the mount of the aircraft file "
+                             f"{path!r}: " + ", ".join(diff[:6])
+                             + (f" and {len(diff) - 6} more" if len(diff) > 6 else "")
+                             + "; the inputs apply")
+        try:
+            ac = aircraft_mod.with_overrides(
+                ac, fuel_fraction=float(params["fuel_fraction"]), n_modes=int(params["n_modes"]),
+                engines={e: {k: float(params[f"{e}.{k}"]) for k in ("l_x1", "l_x2")}
+                         for e in iface.ENGINES})
+            model = self._ss.build_model(ac, case=case, V=float(params["V"]),
+                                         rho=float(params["rho"]))
+        except aircraft_mod.AircraftError as exc:
+            return [f"aircraft {path!r}: {m}" if path else m for m in exc.problems]
+        names = [c.name for c in iface.fmu_outputs()]
+        missing = [n for n in names if n not in model.output_names]
         if missing:
             return [f"the model has no outputs {missing!r}"]
-        self._model = model
-        self._order = np.array([model.output_names.index(n) for n in OUTPUT_NAMES])
-        key = self._current_mount_key()
-        self._systems = OrderedDict()
-        sys = self._system_for(key)
-        self._stepper = stepping.DiscreteStepper(sys, PHYSICAL_INPUTS, t0=self._t0, token=key)
-        self._mount_key = key
-        self._mount_dirty = False
-        return []
+        engines = iface.ENGINES
+        ref = self._ss.mount_inputs(p, engines)
+        order = np.array([model.output_names.index(n) for n in names])
+        ss = self._ss
+
+        def rebuild(q):
+            return _Selected(model.system(ss.mount_inputs(q, engines)), order)
+
+        sys0 = _Selected(model.system(ref), order)
+        t = model.mount_terms(ref)
+        terms = _select_terms(t, order, engines, model.aircraft.engine_names, ss)
+        stepper = self._stepping.DiscreteStepper(sys0, iface.PHYSICAL_INPUTS, t0=self._t0,
+                                                 terms=terms, rebuild=rebuild)
+        h = hashlib.sha256()
+        for a in (sys0.A, sys0.B, sys0.C, sys0.D):
+            h.update(np.ascontiguousarray(a).tobytes())
+        return model, stepper, notes, h.hexdigest()
 
     def _initialise(self) -> list[str]:
-        problems = self._build()
-        if problems:
-            return problems
-        model = self._model
-        inputs = self._engine_inputs(self._mount_key)
+        built = self._build(self._params())
+        if isinstance(built, list):
+            return built
+        model, stepper, notes, fp = built
+        for note in notes:
+            self._log(_WARNING, note)
+        self._model, self._stepper, self._fingerprint = model, stepper, fp
+        iface = self._iface
+        bounds = iface.physical_input_bounds()
+        self._phys_lo = [bounds[n][0] for n in iface.PHYSICAL_INPUTS]
+        self._phys_hi = [bounds[n][1] for n in iface.PHYSICAL_INPUTS]
+        self._mount_dirty = False
+        inputs = self._ss.mount_inputs(self._mount_vector(), iface.ENGINES)
         modes = model.modes(inputs, f_max_hz=None)
-        for k in range(N_MODES_OUT):
-            if k < len(modes):
-                self._modes_f[k] = float(modes[k].f_hz)
-                self._modes_zeta[k] = float(modes[k].zeta)
-            else:
-                self._modes_f[k] = self._modes_zeta[k] = 0.0
+        for k in range(iface.N_MODES_OUT):
+            f, z = (float(modes[k].f_hz), float(modes[k].zeta)) if k < len(modes) else (0.0, 0.0)
+            self._values[self._mode_vr0 + 2 * k] = f
+            self._values[self._mode_vr0 + 2 * k + 1] = z
         growth = model.max_growth_rate(inputs)
         if growth > 0.0:
             unstable = [m for m in modes if m.zeta < 0.0]
             names = ", ".join(f"{m.label} ({m.f_hz:.3g} Hz, zeta = {m.zeta:.3g})"
                               for m in unstable) or "a non-oscillatory root"
-            self._log(Fmi2Status.warning,
-                      f"unstable at V = {self.V!r} m/s: an eigenvalue has Re = {growth:.4g} 1/s "
-                      f"> 0 ({names}); the response grows without bound (flutter or "
+            V = self._values[self._index["V"]]
+            self._log(_WARNING, f"unstable at V = {V!r} m/s: an eigenvalue has Re = {growth:.4g} "
+                      f"1/s > 0 ({names}); the response grows without bound (flutter or "
                       "divergence)")
         self._ydirty = True
         return []
 
-    def _system_for(self, key):
-        """The (output-ordered) system of mount ``key``; the last few are kept, so
-        a mount switched back and forth costs neither system() nor expm."""
-        sys = self._systems.get(key)
-        if sys is None:
-            sys = _OrderedSystem(self._model.system(self._engine_inputs(key)), self._order)
-            self._systems[key] = sys
-            while len(self._systems) > 16:
-                self._systems.popitem(last=False)
-        else:
-            self._systems.move_to_end(key)
-        return sys
-
-    def _use_mount(self, key):
-        """Make the stepper run the system of mount ``key`` (cached by token)."""
-        if key == self._mount_key and self._stepper is not None:
-            return
-        self._stepper.set_system(self._system_for(key), token=key)
-        self._mount_key = key
-
-    def _apply_mount(self) -> list[str]:
-        problems = self._check_mount()
-        if problems:
-            return problems
-        key = self._current_mount_key()
-        self._use_mount(key)
-        self._mount_dirty = False
-        return []
-
     def _refresh_outputs(self):
-        """Outputs at the current time for the current inputs (lazily, when
-        read): y = C x + D u(t).  Never raises (a getter must not)."""
+        """All outputs at the current time for the current inputs (for the
+        slow getters); never raises."""
         try:
             st = self._stepper
             if st is None:
-                return
-            if self._mount_dirty and not self._check_mount():
-                self._apply_mount()
-            u = self._u
-            if _isfinite(u[0]) and _isfinite(u[1]) and _isfinite(u[2]):
-                st.outputs(u, out=self._ybuf)
+                self._ybuf[:] = 0.0
             else:
-                self._ybuf[:] = np.nan
-            self._y[:] = self._ybuf.tolist()
+                st.outputs(self._u, out=self._ybuf)
             self._ydirty = False
         except Exception as exc:
-            self._ydirty = False
-            self._log(Fmi2Status.error, f"computing the outputs failed: {exc}")
+            self._ybuf[:] = math.nan
+            self._log(_ERROR, f"computing the outputs failed: {type(exc).__name__}: {exc}")
+
+    # ------------------------------------------------------------------ state
+    def _get_fmu_state(self):
+        try:
+            tree = {
+                "fmu_version": FMU_VERSION, "phase": self._phase,
+                "values": [None if i in range(self._out_vr0, self._mode_vr0) else v
+                           for i, v in enumerate(self._values)],
+                "t0": self._t0, "problems": list(self._problems),
+                "time_warned": self._time_warned, "fingerprint": self._fingerprint,
+                "stepper": self._stepper.get_state() if self._stepper is not None else None,
+            }
+            return _Snapshot(tree=tree)
+        except Exception as exc:
+            self._log(_ERROR, f"getFMUstate failed: {type(exc).__name__}: {exc}")
+            return _Snapshot(invalid=f"getFMUstate failed ({exc})")
+
+    def _check_tree(self, tree) -> list[str]:
+        """Structural checks of a state tree against this FMU's variables."""
+        if not isinstance(tree, dict):
+            return ["the state is not a table"]
+        problems = []
+        if tree.get("phase") not in _PHASES:
+            problems.append(f"phase {tree.get('phase')!r}")
+        vals = tree.get("values")
+        if not isinstance(vals, list) or len(vals) != len(self._vars):
+            return problems + [f"{len(vals) if isinstance(vals, list) else '?'} variable values, "
+                               f"this FMU has {len(self._vars)}"]
+        types = {"Real": (float, int), "Integer": (int,), "Boolean": (bool,), "String": (str,)}
+        for i, (v, var) in enumerate(zip(vals, self._vars)):
+            if self._out_vr0 <= i < self._mode_vr0:
+                if v is not None:
+                    problems.append(f"{var.name}: an output value in the state")
+                continue
+            ok = isinstance(v, types[var.type]) and not (var.type in ("Real", "Integer")
+                                                         and isinstance(v, bool))
+            if ok and var.type == "Real" and not math.isfinite(v):
+                ok = var.causality == "input"        # a NaN input is a stored input value
+            if not ok:
+                problems.append(f"{var.name}: {v!r} is not a {var.type}")
+            elif var.type == "String" and len(v) > 4096:
+                problems.append(f"{var.name}: a string of {len(v)} characters")
+        t0 = tree.get("t0")
+        if not isinstance(t0, float) or not math.isfinite(t0):
+            problems.append(f"t0 = {t0!r}")
+        pr = tree.get("problems")
+        if not isinstance(pr, list) or not all(isinstance(p, str) for p in pr):
+            problems.append("problems is not a list of text")
+        if not isinstance(tree.get("time_warned"), bool):
+            problems.append("time_warned is not a boolean")
+        fp = tree.get("fingerprint")
+        if fp is not None and not isinstance(fp, str):
+            problems.append("fingerprint is not text")
+        if tree.get("phase") == "run" and (tree.get("stepper") is None or fp is None):
+            problems.append("a running state without its stepper")
+        return problems
+
+    def _set_fmu_state(self, state):
+        try:
+            if not isinstance(state, _Snapshot):
+                raise ValueError("not a state of this FMU")
+            if state.invalid is not None:
+                raise ValueError(state.invalid)
+            tree = state.tree
+            problems = self._check_tree(tree)
+            if problems:
+                raise ValueError("; ".join(problems))
+            values = list(tree["values"])
+            for i in range(self._out_vr0, self._mode_vr0):
+                values[i] = None
+            params = {self._vars[vr].name: values[vr] for vr in self._param_vr}
+            model, stepper, fp = self._model, self._stepper, self._fingerprint
+            sst = tree["stepper"]
+            if sst is not None:
+                if model is None or params != self._params() or fp != tree["fingerprint"]:
+                    # another configuration: build it (the aircraft file goes through the
+                    # reader's checks) and make sure it is the model the state was saved with
+                    keep = self._values
+                    self._values = values
+                    try:
+                        built = self._build(params)
+                    finally:
+                        self._values = keep
+                    if isinstance(built, list):
+                        raise ValueError("its configuration cannot be built: " + "; ".join(built))
+                    model, stepper, _, fp = built
+                    if fp != tree["fingerprint"]:
+                        raise ValueError("it was saved with another model (the aircraft file or "
+                                         "the parameters changed since)")
+                problems = stepper.check_state(sst)
+                if problems:
+                    raise ValueError("; ".join(problems))
+                stepper.set_state(sst)
+            else:
+                stepper = None
+            # commit
+            self._values = values
+            self._model, self._stepper, self._fingerprint = (model if sst is not None else None,
+                                                            stepper, fp if sst else None)
+            self._phase = tree["phase"]
+            self._t0 = tree["t0"]
+            self._problems = list(tree["problems"])
+            self._time_warned = tree["time_warned"]
+            iface = self._iface
+            bounds = iface.physical_input_bounds()
+            self._phys_lo = [bounds[n][0] for n in iface.PHYSICAL_INPUTS]
+            self._phys_hi = [bounds[n][1] for n in iface.PHYSICAL_INPUTS]
+            self._inputs_changed(self._mount_vr)
+            self._get_plans.clear()
+            if hasattr(self, "_row_tuples"):
+                self._row_tuples.clear()
+                self._row_bufs.clear()
+        except Exception as exc:
+            self._log(_ERROR, f"setFMUstate: the state is refused ({exc}); the instance is "
+                      "unchanged")
+
+    @classmethod
+    def _fmu_state_to_bytes(cls, state) -> bytes:
+        import numpy as np
+        try:
+            if not isinstance(state, _Snapshot) or state.invalid is not None:
+                raise ValueError("not a valid state of this FMU")
+            return encode_state(state.tree, np)
+        except Exception as exc:
+            # an empty blob (deserialising it is refused with a message)
+            live = cls._live() if cls._live is not None else None
+            if live is not None:
+                live._log(_ERROR, f"serializeFMUstate failed: {type(exc).__name__}: {exc}")
+            return b""
+
+    @classmethod
+    def _fmu_state_from_bytes(cls, data):
+        """Decode the bytes (layout, lengths, checksum, JSON, arrays); a problem
+        is logged through this class's instance (one per fresh import) and
+        gives an invalid state.  What the state holds is checked against the
+        instance when it is set (``_set_fmu_state``)."""
+        import numpy as np
+        try:
+            return _Snapshot(tree=decode_state(bytes(data), np))
+        except Exception as exc:
+            live = cls._live() if cls._live is not None else None
+            msg = f"deSerializeFMUstate: the bytes are refused ({exc})"
+            if live is not None:
+                live._log(_ERROR, msg)
+            return _Snapshot(invalid=msg)
+
+
+class _Selected:
+    """A LinearSystem with its outputs in the FMU's order (a view for the stepper)."""
+
+    __slots__ = ("A", "B", "C", "D", "input_source", "input_delays")
+
+    def __init__(self, sys, order):
+        self.A, self.B = sys.A, sys.B
+        self.C = sys.C[order]
+        self.D = sys.D[order]
+        self.input_source, self.input_delays = sys.input_source, sys.input_delays
+
+
+def _select_terms(t, order, fmu_engines, model_engines, ss):
+    """The model's mount terms with the outputs in the FMU's order and the
+    parameters in the FMU's engine order."""
+    import dataclasses
+    import numpy as np
+    names = ss.mount_parameter_names(fmu_engines)
+    pos = {n: i for i, n in enumerate(t.names)}
+    perm = np.array([pos[n] for n in names])          # FMU parameter k = model parameter perm[k]
+    inv = np.empty_like(perm)
+    inv[perm] = np.arange(perm.size)
+    return dataclasses.replace(t, names=names, p_ref=t.p_ref[perm],
+                               column_param=inv[t.column_param], Ec=t.Ec[order])
+
+
+def _forget_this_module():
+    """pythonfmu's second execution: drop the module from sys.modules, so that
+    the next instantiation imports a fresh copy from its own folder, and give
+    back the reference to the globals that pythonfmu releases."""
+    g = globals()
+    name = g.get("__name__")
+    mod = _sys.modules.get(name)
+    if mod is not None and getattr(mod, "__dict__", None) is g:
+        del _sys.modules[name]
+    try:
+        ctypes.pythonapi.Py_IncRef(ctypes.py_object(g))
+    except Exception:
+        pass
+
+
+if _REEXECUTED:
+    _forget_this_module()

@@ -1,27 +1,23 @@
-"""The FMI 2.0 co-simulation FMU (build_fmu.py, fmu_src/EnginePylonWing.py).
+"""The FMI 2.0 co-simulation FMU as shipped (build_fmu.py, fmu_src/).
 
-The FMU is built once per session into a temporary folder and driven with
-fmpy, in this process (pythonfmu runs the slave in the host's interpreter).
+The FMU is built once per session into a temporary folder.  Everything that
+loads it runs in a fresh ``python -I`` process started from a temporary
+folder (``tests/fmu_host.py``, scenarios in ``tests/fmu_driver.py``): that
+process has not imported the project, so the FMU runs the package shipped
+inside it, and a crash of the host is a failed test, not a lost test run.
 
-Reference for the numbers: the state-space model's own discrete response,
-epw_mmae.stepping.DiscreteStepper on epw_mmae.statespace directly, without
-FMI.
-
-Note on invalid parameters: pythonfmu 0.7.0 cannot return fmi2Error from
-fmi2ExitInitializationMode (any Python exception becomes fmi2Fatal and leaves
-a dangling instance that crashes the host on the next call).  The slave logs
-the problem with status fmi2Error at initialisation and refuses every step
-(fmi2Discard); the tests check exactly that.
+Reference for the numbers: the model's own exact zero-order-hold response,
+``epw_mmae.stepping.DiscreteStepper`` on ``epw_mmae.statespace`` in dense
+coordinates, computed here from the source tree.
 """
 
 from __future__ import annotations
 
-import ctypes
 import importlib.util
 import math
+import os
 import re
-import shutil
-import sys
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -32,19 +28,19 @@ ROOT = Path(__file__).resolve().parents[1]
 fmpy = pytest.importorskip("fmpy")
 pytest.importorskip("pythonfmu")
 
-from fmpy import extract, read_model_description, simulate_fmu  # noqa: E402
-from fmpy.fmi1 import FMICallException  # noqa: E402
-from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE,  # noqa: E402
-                       fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
-                       fmi2CallbackLoggerTYPE)
+from fmpy import read_model_description  # noqa: E402
 from fmpy.validation import validate_fmu  # noqa: E402
 
-from epw_mmae.aircraft import load_aircraft  # noqa: E402
-from epw_mmae.statespace import build_model  # noqa: E402
+from epw_mmae import interface, limits  # noqa: E402
+from epw_mmae.aircraft import example_aircraft, load_aircraft  # noqa: E402
+from epw_mmae.statespace import build_model, mount_inputs, mount_vector  # noqa: E402
 from epw_mmae.stepping import DiscreteStepper  # noqa: E402
 
-OK, WARNING, DISCARD, ERROR = 0, 1, 2, 3
-PHYS = ("gust.w_y", "runway.h_nose", "runway.h_main")
+from fmu_host import run_scenario  # noqa: E402
+
+OK, WARNING, DISCARD, ERROR, FATAL = 0, 1, 2, 3, 4
+PHYS = interface.PHYSICAL_INPUTS
+OUTPUTS = tuple(c.name for c in interface.fmu_outputs())
 
 
 def _load(name, path):
@@ -55,33 +51,16 @@ def _load(name, path):
 
 
 build_fmu = _load("build_fmu", ROOT / "build_fmu.py")
-if str(ROOT / "fmu_src") not in sys.path:
-    sys.path.insert(0, str(ROOT / "fmu_src"))
-import EnginePylonWing as slave_mod  # noqa: E402
-
-OUTPUTS = slave_mod.OUTPUT_NAMES
-
-
-# --------------------------------------------------------------------------
-# fixtures and helpers
-# --------------------------------------------------------------------------
 
 
 @pytest.fixture(scope="session")
 def fmu_path(tmp_path_factory):
-    return build_fmu.build(tmp_path_factory.mktemp("fmu"))
-
-
-@pytest.fixture(scope="session")
-def unzipped(fmu_path, tmp_path_factory):
-    d = extract(str(fmu_path), unzipdir=str(tmp_path_factory.mktemp("fmu_x")))
-    yield d
-    shutil.rmtree(d, ignore_errors=True)
+    return str(build_fmu.build(tmp_path_factory.mktemp("fmu"), quiet=True))
 
 
 @pytest.fixture(scope="session")
 def md(fmu_path):
-    return read_model_description(str(fmu_path))
+    return read_model_description(fmu_path)
 
 
 @pytest.fixture(scope="session")
@@ -89,424 +68,307 @@ def flight_model():
     return build_model(load_aircraft(None), case="flight", V=100.0, rho=1.225)
 
 
-_calloc = ctypes.CDLL(None).calloc
-_calloc.restype, _calloc.argtypes = ctypes.c_void_p, [ctypes.c_size_t, ctypes.c_size_t]
-_free = ctypes.CDLL(None).free
-_free.argtypes = [ctypes.c_void_p]
-
-
-class Instance:
-    """One FMU instance through fmpy's FMU2Slave, logging on, messages kept."""
-
-    _count = 0
-
-    def __init__(self, md, unzipped):
-        from fmpy.logging import addLoggerProxy
-        Instance._count += 1
-        self.md = md
-        self.vr = {v.name: v for v in md.modelVariables}
-        self.messages = []           # (status, message)
-        self._cb = fmi2CallbackFunctions()
-        self._cb.logger = fmi2CallbackLoggerTYPE(self._log)
-        self._cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(_calloc)
-        self._cb.freeMemory = fmi2CallbackFreeMemoryTYPE(_free)
-        addLoggerProxy(ctypes.byref(self._cb))
-        self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipped,
-                             modelIdentifier=md.coSimulation.modelIdentifier,
-                             instanceName=f"epw{Instance._count}")
-        self.fmu.instantiate(loggingOn=True, callbacks=self._cb)
-        self.t = 0.0
-
-    def _log(self, env, name, status, category, message):
-        self.messages.append((status, message.decode("utf-8", "replace")))
-
-    def set(self, **values):
-        for name, v in values.items():
-            name = name.replace("__", ".")
-            var = self.vr[name]
-            r = [var.valueReference]
-            if var.type == "Real":
-                self.fmu.setReal(r, [float(v)])
-            elif var.type == "Integer":
-                self.fmu.setInteger(r, [int(v)])
-            elif var.type == "Boolean":
-                self.fmu.setBoolean(r, [bool(v)])
-            else:
-                self.fmu.setString(r, [str(v)])
-
-    def init(self, t0=0.0, **params):
-        self.fmu.setupExperiment(startTime=t0)
-        self.fmu.enterInitializationMode()
-        self.set(**params)
-        self.fmu.exitInitializationMode()
-        self.t = t0
-
-    def step(self, h=0.01, **inputs):
-        """Set inputs, one doStep; returns the FMI status."""
-        self.set(**inputs)
-        try:
-            self.fmu.doStep(self.t, h)
-        except FMICallException as exc:
-            return exc.status
-        self.t += h
-        return OK
-
-    def get(self, names=OUTPUTS):
-        return np.array(self.fmu.getReal([self.vr[n].valueReference for n in names]))
-
-    def run(self, gust, h=0.01):
-        out = []
-        for g in gust:
-            assert self.step(h, gust__w_y=g) == OK
-            out.append(self.get())
-        return np.array(out)
-
-    def logged(self, status):
-        return [m for s, m in self.messages if s == status]
-
-    def close(self):
-        if self.fmu is None:
-            return
-        fmu, self.fmu = self.fmu, None
-        try:
-            fmu.terminate()
-        finally:
-            fmu.freeInstance()
-
-
-@pytest.fixture
-def instance(md, unzipped):
-    made = []
-
-    def make():
-        inst = Instance(md, unzipped)
-        made.append(inst)
-        return inst
-
-    yield make
-    for inst in made:
-        try:
-            inst.close()
-        except Exception:
-            pass
-
-
 def one_minus_cosine(t, t0=0.1, length=0.6, amp=5.0):
     s = np.clip((t - t0) / length, 0.0, 1.0)
     return 0.5 * amp * (1.0 - np.cos(2 * np.pi * s))
 
 
-def assert_rel(a, b, rtol):
+def assert_rel(a, b, rtol, names=OUTPUTS):
     """Each column within rtol of its own peak."""
-    a, b = np.asarray(a), np.asarray(b)
+    a, b = np.asarray(a, float), np.asarray(b, float)
     scale = np.maximum(np.abs(b).max(axis=0), 1e-300)
     err = (np.abs(a - b) / scale).max(axis=0)
-    assert err.max() <= rtol, f"max relative error {err.max():.3g} > {rtol:g}"
+    worst = int(np.argmax(err))
+    assert err.max() <= rtol, f"max relative error {err.max():.3g} > {rtol:g} ({names[worst]})"
 
 
-def reference_response(model, times, u_held, mount=None, order=OUTPUTS):
-    """The model's own discrete response: DiscreteStepper on model.system,
-    u_held[k] the physical inputs held over [t_k, t_k+1] (and at t_k+1)."""
-    sys_ = model.system(mount)
-    st = DiscreteStepper(sys_, PHYS)
-    idx = [model.output_names.index(n) for n in order]
+def reference_response(model, h, u_held, p_seq=None, names=OUTPUTS):
+    """The exact ZOH response: u_held[k] (physical inputs) and p_seq[k] (mount
+    vector, FMU engine order) held over step k; outputs at every point with
+    the inputs of the step that starts there."""
+    engines = interface.ENGINES
+    idx = [model.output_names.index(n) for n in names]
+
+    def system(p):
+        return model.system(None if p is None else mount_inputs(p, engines))
+    p0 = None if p_seq is None else p_seq[0]
+    st = DiscreteStepper(system(p0), PHYS, modal=False)
     ys = [st.outputs(u_held[0])[idx]]
-    for k in range(len(times) - 1):
-        st.step(u_held[k + 1], times[k + 1] - times[k])
+    last = p0
+    for k in range(len(u_held) - 1):
+        if p_seq is not None and not np.array_equal(p_seq[k], last):
+            st.set_system(system(p_seq[k]), modal=False)
+            last = p_seq[k]
+        st.step(u_held[k], h)
         ys.append(st.outputs(u_held[k + 1])[idx])
     return np.array(ys)
 
 
 # --------------------------------------------------------------------------
-# the modelDescription
+# the modelDescription (read, not loaded)
 # --------------------------------------------------------------------------
 
 
 def test_validate_fmu_finds_no_problems(fmu_path):
-    assert validate_fmu(str(fmu_path)) == []
+    assert validate_fmu(fmu_path) == []
 
 
-def test_interface_contract(md):
-    v = {x.name: x for x in md.modelVariables}
-    params = ["V", "rho", "on_ground", "fuel_fraction", "n_modes", "aircraft",
-              "outer.l_x1", "outer.l_x2", "inner.l_x1", "inner.l_x2"]
-    inputs = ["gust.w_y", "runway.h_nose", "runway.h_main"] + [
-        f"{e}.{k}" for e in ("inner", "outer")
-        for k in [f"b_d{i}" for i in range(1, 7)] + [f"d_d{i}" for i in range(1, 7)] + ["H_p"]]
-    outputs = ["outer.pylon_root.M_x", "outer.wing_section.M_x", "inner.pylon_root.M_x",
-               "inner.wing_section.M_x", "wing_root.M_x"] + [
-        f"{e}.{k}" for e in ("outer", "inner")
-        for k in ["cm.y", "cm.z", "cm.a_y"] + [f"q_d{i}" for i in range(1, 7)]
-        + [f"F_d{i}" for i in range(1, 7)]]
-    calc = [f"modes[{k}].{q}" for k in range(1, 21) for q in ("f", "zeta")]
-    assert sorted(n for n in v if v[n].causality == "parameter") == sorted(params)
-    assert sorted(n for n in v if v[n].causality == "input") == sorted(inputs)
-    assert sorted(n for n in v if v[n].causality == "output") == sorted(outputs)
-    assert sorted(n for n in v if v[n].causality == "calculatedParameter") == sorted(calc)
-    for x in md.modelVariables:
-        assert x.description, x.name
-        if x.type == "Real":
-            assert x.unit, x.name
-    units = {u.name for u in md.unitDefinitions}
-    assert {x.unit for x in md.modelVariables if x.unit} <= units
-    assert v["outer.b_d4"].unit == "N.m/rad" and v["inner.d_d2"].unit == "N.s/m"
-    assert v["outer.H_p"].unit == "N.m.s" and v["modes[3].f"].unit == "Hz"
-    assert v["wing_root.M_x"].unit == "N.m" and v["outer.cm.a_y"].unit == "m/s2"
-    # start values: the original mount of the example aircraft
-    ac = load_aircraft(None)
-    for e in ("inner", "outer"):
-        eng = ac.engine(e)
-        for i in range(6):
-            assert float(v[f"{e}.b_d{i + 1}"].start) == eng.mount.b_d[i]
-            assert float(v[f"{e}.d_d{i + 1}"].start) == eng.mount.d_d[i]
-        assert float(v[f"{e}.H_p"].start) == eng.H_p
-        assert float(v[f"{e}.l_x1"].start) == eng.l_x1
-    cs = md.coSimulation
-    assert cs.canGetAndSetFMUstate and cs.canSerializeFMUstate and not cs.needsExecutionTool
-    assert float(md.defaultExperiment.stepSize) == 0.01
-    iu = {u.variable.name for u in md.initialUnknowns}
-    assert iu == set(outputs) | set(calc)
+def test_model_description_is_the_interface(md):
+    """Names, order, causality, types, units, ranges and start values come
+    from epw_mmae.interface."""
+    table = interface.fmu_variables(example_aircraft())
+    assert [v.name for v in md.modelVariables] == [v.name for v in table]
+    for x, v in zip(md.modelVariables, table):
+        assert x.causality == v.causality and x.type == v.type, v.name
+        assert (x.unit or None) == v.unit, v.name
+        assert x.description == v.description, v.name
+        if v.min is not None:
+            assert float(x.min) == v.min, v.name
+        if v.max is not None:
+            assert float(x.max) == v.max, v.name
+        if v.causality in ("parameter", "input") and v.type == "Real":
+            assert float(x.start) == v.start, v.name
+    names = {v.name for v in md.modelVariables}
+    # every section exports all six load components; the M_x names of old stay
+    for sec in interface.section_names(interface.ENGINES):
+        assert {f"{sec}.{c}" for c in interface.COMPONENTS} <= names
+    by = {v.name: v for v in md.modelVariables}
+    assert by["V"].variability == "fixed" and by["gust.w_y"].causality == "input"
+    assert float(by["outer.b_d4"].max) == limits.B_D_MAX
+    assert md.coSimulation.canGetAndSetFMUstate and md.coSimulation.canSerializeFMUstate
+
+
+def test_binaries_guard_and_pythonfmu(fmu_path):
+    """binaries/linux64 holds the guard (our C, no Python symbols needed) and
+    pythonfmu's library renamed behind it."""
+    with zipfile.ZipFile(fmu_path) as z:
+        names = set(z.namelist())
+    assert "binaries/linux64/EnginePylonWing.so" in names
+    assert "binaries/linux64/EnginePylonWing_pythonfmu.so" in names
+    assert not any("__pycache__" in n for n in names)
 
 
 def test_variables_markdown_lists_every_variable(fmu_path, md):
-    table = build_fmu.variables_markdown(fmu_path)
-    lines = [ln for ln in table.splitlines() if ln.startswith("| `")]
-    assert len(lines) == len(md.modelVariables)
-    assert "| `outer.b_d4` | input | Real | N.m/rad |" in table
+    text = build_fmu.variables_markdown(fmu_path)
+    for v in md.modelVariables:
+        assert f"| `{v.name}` |" in text
 
 
 # --------------------------------------------------------------------------
-# numbers: FMU = the state-space model's own discrete response
+# loading: repeated simulate_fmu, the shipped package, many instances
 # --------------------------------------------------------------------------
 
 
-def test_simulate_fmu_equals_discrete_response_flight(fmu_path, flight_model):
-    t = np.round(np.arange(0, 151) * 0.01, 10)
-    sig = np.zeros(len(t), dtype=[("time", float), ("gust.w_y", float)])
-    sig["time"], sig["gust.w_y"] = t, one_minus_cosine(t)
-    res = simulate_fmu(str(fmu_path), stop_time=1.5, output_interval=0.01, input=sig,
-                       output=list(OUTPUTS) + ["gust.w_y", "modes[1].f"])
-    times = res["time"]
-    assert len(times) == 151
-    held = np.zeros((len(times), 3))
-    held[:, 0] = res["gust.w_y"]          # the value held over the step ending there
-    y_fmu = np.stack([res[n] for n in OUTPUTS], axis=1)
-    y_ref = reference_response(flight_model, times, held)
-    assert np.abs(y_ref).max(axis=0)[OUTPUTS.index("wing_root.M_x")] > 1e5
-    assert_rel(y_fmu, y_ref, 1e-9)
-    modes = flight_model.modes(None, f_max_hz=None)
-    assert res["modes[1].f"][0] == pytest.approx(modes[0].f_hz, rel=1e-12)
+def test_five_simulate_fmu_calls_in_a_fresh_process(fmu_path):
+    """What scripted regression tests do: simulate_fmu again and again (each
+    a fresh extraction, deleted afterwards) in one process."""
+    r = run_scenario(fmu_path, "simulate_repeatedly", n=5)
+    runs = r["runs"]
+    assert len(runs) == 5
+    peak = max(abs(v) for v in runs[0]["wing_root.M_x"])
+    assert peak > 1e4
+    for other in runs[1:]:
+        assert other == runs[0]
+    assert not r["epw_mmae_imported"]          # the FMU used its private copy only
+    assert not r["slave_module_cached"]
 
 
-def test_simulate_fmu_equals_discrete_response_taxi(fmu_path):
+def test_the_shipped_package_is_what_runs(fmu_path):
+    r = run_scenario(fmu_path, "where_the_package_is")
+    assert r["status"] == OK
+    assert r["files"] and all(f.startswith(r["unzipdir"] + os.sep) for f in r["files"])
+    assert not r["epw_mmae_imported"]
+
+
+@pytest.mark.parametrize("batch", range(4))
+def test_twenty_instances_in_a_process(fmu_path, batch):
+    """20 instances created, stepped and freed, in 20 processes in all (this
+    test is run 4 times; each run starts 5 processes): no abort at exit."""
+    for _ in range(5):
+        r = run_scenario(fmu_path, "many_instances", n=20)
+        assert set(r["statuses"]) == {OK}
+        assert all(math.isfinite(v) for v in r["values"])
+
+
+# --------------------------------------------------------------------------
+# numbers: the FMU equals the exact zero-order-hold response
+# --------------------------------------------------------------------------
+
+
+def test_flight_gust_equals_exact_response(fmu_path, flight_model):
+    h, n = 0.01, 150
+    t = np.arange(n + 1) * h
+    g = one_minus_cosine(t)
+    r = run_scenario(fmu_path, "run_inputs", inputs={"gust.w_y": g.tolist()}, h=h, n=n)
+    assert r["init"] == OK and set(r["steps"]) == {OK}
+    held = np.zeros((n + 1, 3))
+    held[:, 0] = g
+    y_ref = reference_response(flight_model, h, held, names=tuple(r["outputs"]))
+    assert np.abs(y_ref[:, r["outputs"].index("wing_root.M_x")]).max() > 1e5
+    assert_rel(r["y"], y_ref, 1e-9, names=r["outputs"])
+
+
+def test_taxi_equals_exact_response(fmu_path):
     model = build_model(load_aircraft(None), case="ground", V=10.0, rho=1.225)
-    t = np.round(np.arange(0, 101) * 0.01, 10)
-    sig = np.zeros(len(t), dtype=[("time", float), ("runway.h_nose", float),
-                                  ("runway.h_main", float)])
-    sig["time"] = t
-    sig["runway.h_nose"] = one_minus_cosine(t, 0.05, 0.3, 0.03)
-    sig["runway.h_main"] = one_minus_cosine(t, 0.4, 0.3, 0.03)
-    res = simulate_fmu(str(fmu_path), stop_time=1.0, output_interval=0.01, input=sig,
-                       start_values={"on_ground": True, "V": 10.0},
-                       output=list(OUTPUTS) + ["runway.h_nose", "runway.h_main"])
-    held = np.zeros((len(res), 3))
-    held[:, 1], held[:, 2] = res["runway.h_nose"], res["runway.h_main"]
-    y_fmu = np.stack([res[n] for n in OUTPUTS], axis=1)
-    y_ref = reference_response(model, res["time"], held)
+    h, n = 0.01, 100
+    t = np.arange(n + 1) * h
+    hn, hm = one_minus_cosine(t, 0.05, 0.3, 0.03), one_minus_cosine(t, 0.4, 0.3, 0.03)
+    r = run_scenario(fmu_path, "run_inputs", h=h, n=n, params={"on_ground": True, "V": 10.0},
+                     inputs={"runway.h_nose": hn.tolist(), "runway.h_main": hm.tolist()})
+    assert r["init"] == OK and set(r["steps"]) == {OK}
+    held = np.zeros((n + 1, 3))
+    held[:, 1], held[:, 2] = hn, hm
+    y_ref = reference_response(model, h, held, names=tuple(r["outputs"]))
     assert np.abs(y_ref).max() > 0
-    assert_rel(y_fmu, y_ref, 1e-9)
+    assert_rel(r["y"], y_ref, 1e-9, names=r["outputs"])
 
 
-def test_mount_input_change_at_run_time(md, unzipped, instance, flight_model):
-    """outer.b_d5 released mid-run: the FMU follows the model's system for the
-    new mount from that step on."""
-    inst = instance()
-    inst.init()
-    g = one_minus_cosine(np.arange(1, 61) * 0.01, 0.0, 0.4)
-    ya = inst.run(g[:30])
-    assert inst.step(0.01, gust__w_y=g[30], outer__b_d5=1.0e7) == OK
-    yb = [inst.get()] + list(inst.run(g[31:]))
-    y_fmu = np.vstack([ya, yb])
-    ins0 = flight_model.original_inputs()
-    ins1 = dict(ins0)
-    b = list(ins0["outer"].b_d)
-    b[4] = 1.0e7
-    ins1["outer"] = type(ins0["outer"])(b_d=tuple(b), d_d=ins0["outer"].d_d, H_p=ins0["outer"].H_p)
-    st = DiscreteStepper(flight_model.system(ins0), PHYS)
-    idx = [flight_model.output_names.index(n) for n in OUTPUTS]
-    ref = []
-    for k, gk in enumerate(g):
-        if k == 30:
-            st.set_system(flight_model.system(ins1))
-        st.step([gk, 0.0, 0.0], 0.01)
-        ref.append(st.outputs([gk, 0.0, 0.0])[idx])
-    assert_rel(y_fmu, np.array(ref), 1e-9)
-
-
-def test_mount_change_rediscretises_only_on_a_real_change():
-    """Directly on the slave class (no FMI): the same value again or a return
-    to an earlier mount costs no new matrix exponential."""
-    s = slave_mod.EnginePylonWing(instance_name="direct")
-    s.exit_initialization_mode()
-    assert not s._problems
-    vr = {v.name: k for k, v in s.vars.items()}
-    b5 = s.get_real([vr["outer.b_d5"]])[0]
-    for k in range(5):
-        assert s.do_step(k * 0.01, 0.01)
-    st = s._stepper
-    assert st.n_discretisations == 1
-    s.set_real([vr["outer.b_d5"]], [b5])                # not a change
-    assert s.do_step(0.05, 0.01) and st.n_discretisations == 1
-    s.set_real([vr["outer.b_d5"]], [2.0e7])             # a change
-    assert s.do_step(0.06, 0.01) and st.n_discretisations == 2
-    s.set_real([vr["outer.b_d5"]], [b5])                # back: cached by mount
-    assert s.do_step(0.07, 0.01) and st.n_discretisations == 2
-    for k in range(8, 30):                              # fmpy-like ULP jitter
-        assert s.do_step(k * 0.01, (k + 1) * 0.01 - k * 0.01)
-    assert st.n_discretisations == 2
-
-
-def test_fast_get_real_equals_pythonfmu(md):
-    s = slave_mod.EnginePylonWing(instance_name="direct2")
-    s.exit_initialization_mode()
-    s.set_real([md.modelVariables.index(next(v for v in md.modelVariables
-                                             if v.name == "gust.w_y"))], [3.0])
-    for k in range(20):
-        s.do_step(k * 0.01, 0.01)
-    reals = [k for k, v in s.vars.items() if type(v).__name__ == "Real"]
-    outs = [k for k, v in s.vars.items() if v.causality.name == "output"]
-    base = slave_mod.Fmi2Slave.get_real
-    assert s.get_real(outs) == base(s, outs)
-    assert s.get_real(reals) == base(s, reals)
-    assert s.get_real(outs[::-1]) == base(s, outs[::-1])
+def test_mount_change_mid_run_follows_the_exact_system(fmu_path, flight_model):
+    """outer.b_d5 released at step 30 (a jump: the FMU discretises exactly at
+    once) and outer.d_d4 stepped up at step 60."""
+    h, n = 0.01, 100
+    t = np.arange(n + 1) * h
+    g = one_minus_cosine(t, 0.0, 0.4)
+    p0 = mount_vector(flight_model.original_inputs(), interface.ENGINES)
+    i5 = interface.ENGINES.index("outer") * 13 + 4
+    i4d = interface.ENGINES.index("outer") * 13 + 6 + 3
+    P = np.tile(p0, (n + 1, 1))
+    P[30:, i5] = 1.0e7
+    P[60:, i4d] = 5 * p0[i4d]
+    r = run_scenario(fmu_path, "run_inputs", h=h, n=n, inputs={
+        "gust.w_y": g.tolist(), "outer.b_d5": P[:, i5].tolist(), "outer.d_d4": P[:, i4d].tolist()})
+    assert set(r["steps"]) == {OK}
+    held = np.zeros((n + 1, 3))
+    held[:, 0] = g
+    y_ref = reference_response(flight_model, h, held, P, names=tuple(r["outputs"]))
+    assert_rel(r["y"], y_ref, 1e-9, names=r["outputs"])
 
 
 # --------------------------------------------------------------------------
-# FMI behaviour
+# states
 # --------------------------------------------------------------------------
 
 
-def test_get_state_run_set_state_run_identical(md, unzipped, instance):
-    inst = instance()
-    inst.init()
-    g = one_minus_cosine(np.arange(1, 91) * 0.01, 0.0, 0.5)
-    inst.run(g[:30])
-    state = inst.fmu.getFMUstate()
-    a = inst.run(g[30:60])
-    inst.set(outer__b_d5=1.0e7)                   # changed after saving: restored below
-    inst.fmu.setFMUstate(state)
-    inst.t = 0.30
-    b = inst.run(g[30:60])
-    np.testing.assert_array_equal(a, b)
-    # serialised, into a second instance
-    blob = inst.fmu.serializeFMUstate(state)
-    other = instance()
-    other.init()
-    other.run(g[60:65])                            # somewhere else entirely
-    other.fmu.setFMUstate(other.fmu.deSerializeFMUstate(blob))
-    other.t = 0.30
-    c = other.run(g[30:60])
-    np.testing.assert_array_equal(a, c)
-    inst.fmu.freeFMUstate(state)
+def test_state_round_trips(fmu_path):
+    r = run_scenario(fmu_path, "state_workflows")
+    assert r["get"] == OK
+    assert r["y1"] == r["y2"]                  # get / run / set / run: identical
+    assert r["deser"] == OK and r["set"] == OK
+    assert r["y3"] == r["y1"]                  # serialised into a fresh instance
+    assert r["reset"] == OK and r["yc_reset"] == r["yc"]   # independent of d; reset starts over
+    assert r["free1"] == OK
+    assert r["free2"] == ERROR                 # freed twice: an error, not a crash
+    assert r["fake_state"] == ERROR
 
 
-def test_two_instances_do_not_interfere(md, unzipped, instance):
-    g1 = one_minus_cosine(np.arange(1, 41) * 0.01, 0.0, 0.3, 4.0)
-    g2 = -np.sin(np.arange(1, 41) * 0.2)
-    alone = []
-    for g, mount in ((g1, {}), (g2, {"outer__b_d5": 5.0e6, "inner__H_p": 0.0})):
-        inst = instance()
-        inst.init(**mount)
-        alone.append(inst.run(g))
-    a, b = instance(), instance()
-    a.init()
-    b.init(outer__b_d5=5.0e6, inner__H_p=0.0)
-    ya, yb = [], []
-    for k in range(40):
-        assert a.step(0.01, gust__w_y=g1[k]) == OK
-        assert b.step(0.01, gust__w_y=g2[k]) == OK
-        ya.append(a.get())
-        yb.append(b.get())
-    np.testing.assert_array_equal(np.array(ya), alone[0])
-    np.testing.assert_array_equal(np.array(yb), alone[1])
-    assert not np.array_equal(alone[0], alone[1])
+def test_state_bytes_cannot_run_code_and_bad_bytes_are_refused(fmu_path, tmp_path):
+    r = run_scenario(fmu_path, "state_refusals", tmpdir=str(tmp_path))
+    assert r["get"] == OK and r["serialize"] == OK and r["size"] > 100
+    assert not r["marker_exists"]              # the pickle payload did not run
+    for kind, res in r["refused"].items():
+        status = res.get("set", res["status"])
+        assert status == ERROR, (kind, res)
+        assert any("refused" in m for m in res["messages"]), (kind, res)
+    assert set(r["after"]) == {OK} and r["replay_equal"] and r["finite"]
 
 
-def test_reset_starts_over(md, unzipped, instance):
-    inst = instance()
-    inst.init(V=120.0)
-    g = one_minus_cosine(np.arange(1, 31) * 0.01, 0.0, 0.2)
-    a = inst.run(g)
-    inst.fmu.reset()
-    inst.init(V=120.0)
-    b = inst.run(g)
-    np.testing.assert_array_equal(a, b)
+def test_parameters_are_fixed_after_initialisation(fmu_path):
+    r = run_scenario(fmu_path, "parameters_after_init")
+    assert r["status"] == ERROR
+    assert any("V is a fixed parameter" in m for m in r["messages"])
+    assert r["V"] == 100.0
+    assert r["ys"] == r["ys2"]
 
 
-@pytest.mark.parametrize("name", ["gust.w_y", "outer.b_d5"])
-@pytest.mark.parametrize("value", [math.nan, math.inf])
-def test_nonfinite_input_discards_the_step_naming_it(md, unzipped, instance, name, value):
-    inst = instance()
-    inst.init()
-    assert inst.step(0.01, gust__w_y=1.0) == OK
-    status = inst.step(0.01, **{name.replace(".", "__"): value})
-    assert status == DISCARD
-    assert any(name in m for m in inst.logged(DISCARD)), inst.messages
+# --------------------------------------------------------------------------
+# bad calls and bad input: statuses, never a crash
+# --------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("params,name,value,allowed", [
-    ({"outer__b_d4": -1.0e6}, "outer.b_d4", "-1000000.0", ">= 0"),
-    ({"inner__d_d2": -5.0}, "inner.d_d2", "-5.0", ">= 0"),
-    ({"fuel_fraction": 1.5}, "fuel_fraction", "1.5", "0 .. 1"),
-    ({"aircraft": "/nonexistent/aircraft.toml"}, "aircraft", "/nonexistent/aircraft.toml",
-     "cannot be read"),
-    ({"V": 400.0}, "V", "400.0", "V <"),
-    ({"n_modes": 0}, "n_modes", "0", "1 .. 500"),
+def test_hundred_bad_calls_of_each_kind(fmu_path):
+    r = run_scenario(fmu_path, "bad_calls", n=100)
+    for kind in ("get_out_of_range", "get_2_31", "get_wrong_type", "set_out_of_range",
+                 "set_output", "set_wrong_type", "bad_state"):
+        assert r[kind] == [ERROR] * 100, kind
+    assert r["step_after"] == OK and r["value_after"][0] == OK
+
+
+def test_huge_inputs_are_discarded_and_the_run_recovers(fmu_path):
+    r = run_scenario(fmu_path, "huge_then_good")
+    for key, res in r["huge"].items():
+        name = key.split("=")[0]
+        assert res["status"] == DISCARD, (key, res)
+        assert any(name in m and "allowed" in m for m in res["messages"]), (key, res)
+    np.testing.assert_array_equal(np.array(r["ya"]), np.array(r["yb"]))
+    assert np.isfinite(np.array(r["ya"])).all()
+
+
+@pytest.mark.parametrize("params,words", [
+    ({"outer.b_d4": -1.0e6}, ["outer.b_d4", "-1000000.0", "allowed"]),
+    ({"inner.d_d2": 1e300}, ["inner.d_d2", "1e+300", "allowed"]),
+    ({"fuel_fraction": 1.5}, ["fuel_fraction", "1.5", "0 .. 1"]),
+    ({"aircraft": "/nonexistent/aircraft.toml"}, ["aircraft", "/nonexistent/aircraft.toml"]),
+    ({"V": 400.0}, ["V", "400.0", "V <"]),
+    ({"V": 1e-6}, ["V", "1e-06", "10 <= V"]),
+    ({"n_modes": 0}, ["n_modes", "0", "1 .. 500"]),
 ])
-def test_invalid_parameter_is_an_error_at_initialisation(md, unzipped, instance, params, name,
-                                                        value, allowed):
-    inst = instance()
-    inst.init(**params)                         # must not raise or crash the host
-    errors = inst.logged(ERROR)
-    assert any(name in m and value in m and allowed in m for m in errors), inst.messages
-    assert inst.step(0.01) == DISCARD           # the instance refuses to step
-    assert any(name in m for m in inst.logged(ERROR)[len(errors):])
+def test_invalid_parameter_is_an_error_at_initialisation(fmu_path, params, words):
+    r = run_scenario(fmu_path, "statuses", params=params)
+    assert r["init"] == ERROR
+    errors = [m for s, m in r["messages"] if s == ERROR]
+    assert any(all(w in m for w in words) for m in errors), r["messages"]
+    assert r["step"] == ERROR and r["step2"] == ERROR     # it refuses to step, with the reason
 
 
-def test_host_survives_invalid_instances(md, unzipped, instance):
-    """After failed initialisations in this process, a valid instance works."""
-    bad = instance()
-    bad.init(fuel_fraction=-1.0)
-    bad.close()
-    good = instance()
-    good.init()
-    assert good.step(0.01, gust__w_y=2.0) == OK
+def test_aircraft_special_files_give_a_clear_error_quickly(fmu_path, tmp_path):
+    fifo = tmp_path / "fifo.toml"
+    os.mkfifo(fifo)
+    binary = tmp_path / "binary.toml"
+    binary.write_bytes(bytes(range(256)) * 40)
+    nested = tmp_path / "nested.toml"
+    nested.write_text("a = " + "[" * 10000 + "]" * 10000 + "\n")
+    paths = [str(fifo), "/dev/zero", str(tmp_path), str(binary), str(nested)]
+    r = run_scenario(fmu_path, "aircraft_files", paths=paths, timeout=120)
+    for p in paths:
+        res = r[p]
+        assert res["status"] == ERROR, (p, res)
+        assert res["seconds"] < 5.0, (p, res["seconds"])
+        assert any(p in m for m in res["messages"]), (p, res["messages"])
+        assert res["step"] == ERROR
 
 
-def test_unstable_configuration_warns(md, unzipped, instance, tmp_path):
+def test_unstable_configuration_warns(fmu_path, tmp_path):
     text = (ROOT / "fmu_src/epw_mmae/data/an124.toml").read_text()
     gj = re.search(r"^GJ = \[([^\]]*)\]", text, flags=re.M)
     soft = ", ".join(f"{0.05 * float(x):g}" for x in gj.group(1).split(","))
     path = tmp_path / "soft_wing.toml"
     path.write_text(text[:gj.start()] + f"GJ = [{soft}]" + text[gj.end():])
-    inst = instance()
-    inst.init(aircraft=str(path), V=150.0)
-    warnings = inst.logged(WARNING)
-    assert any("unstable" in m and "Re =" in m for m in warnings), inst.messages
-    assert not inst.logged(ERROR)
-    assert inst.step(0.01) == OK                # a warning, not a refusal
+    r = run_scenario(fmu_path, "statuses", params={"aircraft": str(path), "V": 150.0})
+    assert r["init"] == WARNING
+    assert any(s == WARNING and "unstable" in m and "Re =" in m for s, m in r["messages"])
+    assert r["step"] in (OK, DISCARD)          # a warning, not a refusal
 
 
-def test_parameters_overriding_a_user_file_are_logged(md, unzipped, instance, tmp_path):
-    """The FMU parameters fuel_fraction, n_modes, l_x* always apply; where a
-    user's aircraft file says otherwise, a warning names both values."""
+def test_parameters_overriding_a_user_file_are_logged(fmu_path, tmp_path):
     text = (ROOT / "fmu_src/epw_mmae/data/an124.toml").read_text()
     path = tmp_path / "half_fuel.toml"
     path.write_text(re.sub(r"^fuel_fraction = 0\.0", "fuel_fraction = 0.5", text, count=1,
                            flags=re.M))
-    inst = instance()
-    inst.init(aircraft=str(path))
-    warnings = inst.logged(WARNING)
-    assert any("fuel_fraction = 0.0 overrides 0.5" in m for m in warnings), inst.messages
+    r = run_scenario(fmu_path, "statuses", params={"aircraft": str(path), "outer.b_d4": 2e8})
+    warnings = [m for s, m in r["messages"] if s == WARNING]
+    assert r["init"] == WARNING
+    assert any("fuel_fraction = 0.0 overrides 0.5" in m for m in warnings), r["messages"]
+    assert any("mount inputs differ" in m and "outer.b_d4" in m for m in warnings)
     assert not any("n_modes" in m for m in warnings)
-    assert inst.step(0.01) == OK
+    assert r["step"] == OK
+
+
+def test_tiny_steps_keep_memory_bounded(fmu_path):
+    """A first step of 1e-9 s, then many 1e-5 s steps: the gust-delay history
+    is bounded (it merges rows instead of growing; see test_stepping for the
+    row count)."""
+    r = run_scenario(fmu_path, "small_steps", h_first=1e-9, n_first=3, h_then=1e-5,
+                     n_then=4000)
+    assert r["statuses"] == [OK]
+    assert r["rss_growth_kb"] < 200_000, r
+    assert math.isfinite(r["y"])

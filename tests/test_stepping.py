@@ -185,18 +185,23 @@ def test_first_order_closed_form():
 # --------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("matrix_form", [True, False])
-def test_whole_step_delays_match_dlsim(monkeypatch, matrix_form):
+PATHS = [dict(modal=True, uniform_path=True), dict(modal=True, uniform_path=False),
+         dict(modal=False, uniform_path=True), dict(modal=False, uniform_path=False)]
+PATH_IDS = ["modal-uniform", "modal-general", "dense-uniform", "dense-general"]
+
+
+@pytest.mark.parametrize("path", PATHS, ids=PATH_IDS)
+def test_whole_step_delays_match_dlsim(path):
     """Delays of 0, 3 and 5 steps: each delayed channel is one held value over
-    each step, so the stepping is exact: dlsim on the shifted sequences."""
-    if not matrix_form:
-        monkeypatch.setattr(stepping, "_use_matrix_form", lambda *a: False)
+    each step, so the stepping is exact: dlsim on the shifted sequences (in
+    modal and dense coordinates, on the window and the time-average path)."""
     h = 0.01
     s = random_system(2, delays=(0.0, 3 * h, 5 * h, 0.0))
     N = 1500  # long enough to compact the history several times
     rng = np.random.default_rng(3)
     U = rng.normal(size=(N + 1, 3))
-    st = DiscreteStepper(s, PHYS)
+    st = DiscreteStepper(s, PHYS, **path)
+    assert st.kind == ("modal" if path["modal"] else "dense")
     y = run(st, U, [h] * N)
     Ad, Bd, Cd, Dd, _ = signal.cont2discrete((s.A, s.B, s.C, s.D), h, method="zoh")
     m, r = delay_split(s.input_delays, h)
@@ -221,18 +226,16 @@ def test_whole_step_delay_is_exactly_one_held_value():
         assert u[0] == U[k + 1, 0]
 
 
-@pytest.mark.parametrize("matrix_form", [True, False])
-def test_fractional_delays_time_average(monkeypatch, matrix_form):
+@pytest.mark.parametrize("path", PATHS, ids=PATH_IDS)
+def test_fractional_delays_time_average(path):
     """τ = 2.4 steps: the channel over a step is the time average of the
     delayed held signal, 0.6 w[k-2] + 0.4 w[k-3]; at the communication point
     it is w[k-3]."""
-    if not matrix_form:
-        monkeypatch.setattr(stepping, "_use_matrix_form", lambda *a: False)
     h = 0.01
     s = random_system(6, delays=(0.0, 2.4 * h), D=True)
     N = 300
     U = np.random.default_rng(7).normal(size=(N + 1, 3))
-    st = DiscreteStepper(s, PHYS)
+    st = DiscreteStepper(s, PHYS, **path)
     y = run(st, U, [h] * N)
     Phi, Gam = discretise_zoh(s.A, s.B, h)
     w = np.vstack([np.zeros((4, 3)), U])          # w[k + 4] = U[k]
@@ -276,7 +279,8 @@ def test_switching_between_uniform_and_general_paths():
     st = DiscreteStepper(s, PHYS)
     y = run(st, U, hs)
     assert_close(y, time_average_reference(s, U, hs), 1e-12)
-    assert st._x_in is not None          # back on the fused path at the end
+    h = st.hist                           # back on the uniform window path at the end
+    assert h.N - st.discretisation(0.01).K + 1 >= h.uni_from
 
 
 def test_uniform_steps_match_exact_reference():
@@ -312,31 +316,13 @@ def test_time_average_is_an_approximation_of_the_exact_solution():
     assert 1e-9 < err < 2e-2
 
 
-def test_general_and_uniform_paths_agree(monkeypatch):
-    """The general (time-stamped overlap) path and the uniform-step path give
-    the same result on a uniform history."""
+def test_general_and_uniform_paths_agree():
+    """The general (time-average from the running integral) path and the
+    uniform-window path give the same result on a uniform history."""
     s = random_system(14, delays=(0.0, 0.04, 0.025))
     U = np.random.default_rng(15).normal(size=(101, 3))
     ya = run(DiscreteStepper(s, PHYS), U, [0.01] * 100)
-    b = DiscreteStepper(s, PHYS)
-    calls = []
-    general = DiscreteStepper._general_step
-
-    def spy(self, h, N):
-        calls.append(N)
-        return general(self, h, N)
-
-    monkeypatch.setattr(DiscreteStepper, "_general_step", spy)
-    orig = b.step
-
-    def step_general(u, h):
-        b._uni_from = b._N + 1   # pretend the run of equal steps was just broken
-        b._fast_d = None
-        orig(u, h)
-
-    b.step = step_general
-    yb = run(b, U, [0.01] * 100)
-    assert len(calls) >= 99   # every step after the first (which lays down the pre-history)
+    yb = run(DiscreteStepper(s, PHYS, uniform_path=False), U, [0.01] * 100)
     assert_close(yb, ya, 1e-12)
 
 
@@ -475,3 +461,41 @@ def test_unused_physical_inputs_ignored():
     st.reset()
     yb = run(st, U2, [0.01] * 30)
     np.testing.assert_array_equal(ya, yb)
+
+
+def test_history_is_bounded_for_tiny_steps():
+    """Steps far shorter than the delays: the history merges its oldest rows
+    instead of growing (at most HISTORY_ROWS), and the result stays the
+    time-average semantics where the rows are not merged."""
+    s = random_system(40, delays=(0.0, 0.03, 0.05))
+    st = DiscreteStepper(s, PHYS)
+    st.step([1.0, 0.0, 0.5], 1e-9)           # a first step of 1 ns lays no huge pre-history
+    assert st.hist.N <= 2 * stepping.HISTORY_ROWS // 4 + 2
+    rng = np.random.default_rng(41)
+    for k in range(3 * stepping.HISTORY_ROWS):
+        st.step(rng.normal(size=3), 1e-6)
+        assert st.hist.N <= stepping.HISTORY_ROWS
+    assert np.isfinite(st.x).all()
+    # back to normal steps: uniform again once the window is uniform
+    for k in range(20):
+        st.step([1.0, 0.0, 0.5], 0.01)
+    assert st.hist.N < stepping.HISTORY_ROWS
+
+
+def test_history_merging_preserves_the_integral():
+    """Merged rows keep the integral of each input (their time average)."""
+    from epw_mmae.stepping import InputHistory
+    h = InputHistory(1, max_rows=64)
+    t = 0.0
+    rng = np.random.default_rng(42)
+    vals = []
+    for k in range(500):
+        v = float(rng.normal())
+        vals.append(v)
+        h.push([v], t, 0.001, 0.001, keep_time=-1.0, keep_rows=8)   # keep everything
+        t += 0.001
+        assert h.N <= 64
+    total = float(np.sum(vals) * 0.001)
+    got = float(h._integral(np.array([t]), np.array([0]))[0] - h._integral(np.array([0.0]),
+                                                                          np.array([0]))[0])
+    assert got == pytest.approx(total, rel=1e-12, abs=1e-12)

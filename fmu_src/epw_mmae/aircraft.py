@@ -24,7 +24,6 @@ import dataclasses
 import math
 import tomllib
 from dataclasses import dataclass, field
-from importlib import resources
 from pathlib import Path
 from typing import Any, Iterable, Mapping
 
@@ -981,7 +980,9 @@ def load_aircraft(path: str | Path | None = None) -> Aircraft:
 
 def example_path() -> Path:
     """Path of the built-in example aircraft file."""
-    return Path(str(resources.files("epw_mmae") / "data" / "an124.toml"))
+    # relative to this file, not importlib.resources by package name: the FMU
+    # loads the package under a private name of its own (fmu_src/EnginePylonWing.py)
+    return Path(__file__).resolve().parent / "data" / "an124.toml"
 
 
 def example_aircraft() -> Aircraft:

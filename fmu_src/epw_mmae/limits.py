@@ -43,3 +43,37 @@ N_MODES_MAX = 500
 AIRCRAFT_FILE_MAX_BYTES = 1_000_000
 #: deepest nesting of tables and arrays accepted in an aircraft file
 TOML_MAX_DEPTH = 8
+
+
+def check_flight_condition(case: str, V: float, rho: float,
+                           v_min_flight: float = 0.0) -> list[str]:
+    """Problems with a flight or taxi condition, one line each (empty: sound).
+
+    Parameters
+    ----------
+    case : {"flight", "ground"}
+    V : float
+        Airspeed in flight, ground speed on the runway [m/s].
+    rho : float
+        Air density [kg/m3].
+    v_min_flight : float
+        Lowest airspeed allowed in flight [m/s]; V = 0 (in vacuo, no
+        aerodynamic forces) is always allowed.  The model accepts any speed,
+        the FMU asks for :data:`V_MIN_FLIGHT`.
+    """
+    import math
+
+    problems = []
+    if case not in ("flight", "ground"):
+        problems.append(f"case: {case!r} is not allowed (allowed: 'flight', 'ground')")
+        return problems
+    lo = v_min_flight if case == "flight" else 0.0
+    number = isinstance(V, (int, float)) and not isinstance(V, bool) and math.isfinite(V)
+    if not (number and (V == 0.0 or lo <= V) and 0.0 <= V < V_MAX):
+        where = "in flight" if case == "flight" else "on the ground"
+        allowed = (f"V = 0 (in vacuo) or {lo:g} <= V < {V_MAX:g} m/s" if lo > 0.0
+                   else f"0 <= V < {V_MAX:g} m/s")
+        problems.append(f"V: {V!r} is out of range (allowed: {allowed} {where}, subsonic)")
+    if not (isinstance(rho, (int, float)) and not isinstance(rho, bool) and math.isfinite(rho) and 0.0 <= rho <= RHO_MAX):
+        problems.append(f"rho: {rho!r} is out of range (allowed: 0 <= rho <= {RHO_MAX:g} kg/m3)")
+    return problems

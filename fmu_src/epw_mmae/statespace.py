@@ -40,17 +40,19 @@ import scipy.linalg as la
 
 from .aero.strips import Strips, StripAero, build_strip_aero
 from .aero.unsteady import helmbold_lift_slope
-from .aircraft import Aircraft, LiftingSurface
+from .aircraft import Aircraft, AircraftError, LiftingSurface
 from .coupled import Mode, label_modes, matrices, track
+from . import interface, limits
 from .engines import EngineInputs, preset_inputs
+from .limits import SPEED_OF_SOUND
 from .structural import StructuralModel, build_structural_model
 from .structure.fe import NDOF, _shape
 
-__all__ = ["LinearSystem", "AeroelasticModel", "build_model", "SPEED_OF_SOUND"]
+__all__ = ["LinearSystem", "AeroelasticModel", "MountTerms", "build_model", "mount_inputs",
+           "mount_parameter_names", "mount_vector", "SPEED_OF_SOUND"]
 
 STRUCTURAL_SHARE = 0.05  # roots whose eigenvector has less q than this are aerodynamic
 NEUTRAL_ROOT_TOL = 1e-2  # [1/s] roots smaller than this are the neutral rigid-body ones
-SPEED_OF_SOUND = 340.3  # [m/s] sea level ISA, for the Mach number of the lift slope
 
 
 @dataclass(frozen=True)
@@ -98,6 +100,66 @@ class LinearSystem:
         for j, s in enumerate(self.input_source):
             E[j, physical.index(s)] = 1.0
         return E
+
+
+MOUNT_KEYS = tuple([f"b_d{k}" for k in range(1, 7)] + [f"d_d{k}" for k in range(1, 7)] + ["H_p"])
+
+
+def mount_parameter_names(engine_names) -> tuple[str, ...]:
+    """Names of the mount parameter vector ``p``: per engine ``b_d1..6``,
+    ``d_d1..6``, ``H_p`` (13 values) [N/m, N m/rad; N s/m, N m s/rad; N m s]."""
+    return tuple(f"{e}.{k}" for e in engine_names for k in MOUNT_KEYS)
+
+
+def mount_vector(inputs: dict[str, EngineInputs], engine_names) -> np.ndarray:
+    """The mount parameter vector ``p`` of :func:`mount_parameter_names`."""
+    return np.array([v for e in engine_names
+                     for v in (*inputs[e].b_d, *inputs[e].d_d, inputs[e].H_p)], float)
+
+
+def mount_inputs(p, engine_names) -> dict[str, EngineInputs]:
+    """Engine inputs from a mount parameter vector (inverse of :func:`mount_vector`)."""
+    p = [float(v) for v in p]
+    out = {}
+    for i, e in enumerate(engine_names):
+        q = p[13 * i:13 * i + 13]
+        out[e] = EngineInputs(b_d=tuple(q[:6]), d_d=tuple(q[6:12]), H_p=q[12])
+    return out
+
+
+@dataclass(frozen=True)
+class MountTerms:
+    """How the mount parameters enter the state space: affinely, each through
+    a term of rank one (a bond) or two (the rotors).
+
+        A(p) = A(p_ref) + E diag(Δp[column_param]) Fᵀ
+        C(p) = C(p_ref) + Ec diag(Δp[column_param]) Fᵀ,      Δp = p − p_ref
+
+    (B and D do not depend on the mount.)
+
+    Attributes
+    ----------
+    names : tuple of str
+        Mount parameters (:func:`mount_parameter_names`).
+    p_ref : ndarray (P,)
+        Reference values [their units].
+    column_param : ndarray (R,) of int
+        Parameter of each rank-one column.
+    order : ndarray (R,) of int
+        2 where the column acts on a displacement (a stiffness: its effect
+        over a step h scales with h²), 1 on a velocity (damping, rotors).
+    E : ndarray (n_x, R)
+    F : ndarray (n_x, R)
+    Ec : ndarray (n_y, R)
+    """
+
+    names: tuple[str, ...]
+    p_ref: np.ndarray
+    column_param: np.ndarray
+    order: np.ndarray
+    E: np.ndarray
+    F: np.ndarray
+    Ec: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -205,63 +267,20 @@ def _strip_set(sm: StructuralModel, mach: float) -> _StripSet:
                      engine=tuple(r["engine"] for r in rows))
 
 
-# Output channels of the FMU contract: per section the bending moment M_x,
-# per engine the CM motion and the six bonds.
 def _output_spec(ac: Aircraft):
-    names, units, desc = [], [], []
-    for e in ac.engine_names:
-        names += [f"{e}.pylon_root.M_x", f"{e}.wing_section.M_x"]
-        units += ["N.m", "N.m"]
-        desc += [f"bending moment increment M_x in the vertical plane of the {e} pylon at its root",
-                 f"wing bending moment increment M_x at the {e} engine station (cut just inboard of "
-                 "the pylon)"]
-    names.append("wing_root.M_x")
-    units.append("N.m")
-    desc.append("wing bending moment increment M_x at the side of body")
-    for e in ac.engine_names:
-        names += [f"{e}.cm.y", f"{e}.cm.z", f"{e}.cm.a_y"]
-        units += ["m", "m", "m/s2"]
-        desc += [f"{e} engine CM vertical displacement (aircraft y, up)",
-                 f"{e} engine CM lateral displacement (aircraft z, starboard)",
-                 f"{e} engine CM vertical acceleration (aircraft y)"]
-        for k in range(6):
-            u = "m" if k < 3 else "rad"
-            names.append(f"{e}.q_d{k + 1}")
-            units.append(u)
-            desc.append(f"{e} engine bond deflection q_d{k + 1} ({_BOND_TEXT[k]})")
-        for k in range(6):
-            u = "N" if k < 3 else "N.m"
-            names.append(f"{e}.F_d{k + 1}")
-            units.append(u)
-            desc.append(f"{e} engine bond force F_d{k + 1} = b_d{k + 1} q_d{k + 1} + d_d{k + 1} "
-                        f"dq_d{k + 1}/dt ({_BOND_TEXT[k]})")
-    # the other five components of every section load, after the FMU's
-    # outputs (the FMU exports M_x; the Python model has all six)
-    comp_text = {"F_x": "shear force along x_s", "F_y": "shear force along y_s (vertical)",
-                 "F_z": "axial force along z_s", "M_y": "bending moment about y_s (in-plane)",
-                 "M_z": "torsion moment about z_s"}
-    for sec in _section_names(ac):
-        for comp in EXTRA_COMPONENTS:
-            names.append(f"{sec}.{comp}")
-            units.append("N" if comp.startswith("F") else "N.m")
-            desc.append(f"{comp_text[comp]} increment at {sec} (section frame)")
-    return tuple(names), tuple(units), tuple(desc)
+    """Names, units and descriptions of the output channels (the interface
+    module's table for this aircraft's engines)."""
+    chans = interface.output_channels(ac.engine_names)
+    return (tuple(c.name for c in chans), tuple(c.unit for c in chans),
+            tuple(c.description for c in chans))
 
 
-EXTRA_COMPONENTS = ("F_x", "F_y", "F_z", "M_y", "M_z")
-_COMPONENT_INDEX = {"F_x": 0, "F_y": 1, "F_z": 2, "M_x": 3, "M_y": 4, "M_z": 5}
+EXTRA_COMPONENTS = tuple(c for c in interface.COMPONENTS if c != "M_x")
+_COMPONENT_INDEX = {c: i for i, c in enumerate(interface.COMPONENTS)}
 
 
-def _section_names(ac: Aircraft) -> list[str]:
-    out = []
-    for e in ac.engine_names:
-        out += [f"{e}.pylon_root", f"{e}.wing_section"]
-    return out + ["wing_root"]
-
-
-_BOND_TEXT = ("translation along Ox1, up", "translation along Ox2, forward",
-              "translation along Ox3", "rotation about Ox1", "rotation about a-a",
-              "rotation about Ox3")
+def _section_names(ac: Aircraft) -> tuple[str, ...]:
+    return interface.section_names(ac.engine_names)
 
 
 @dataclass(frozen=True, eq=False)
@@ -442,6 +461,84 @@ class AeroelasticModel:
                 rows_D.append(d)
         return np.array(rows_C), np.array(rows_D).reshape(len(rows_C), nu)
 
+    def _acceleration_output_map(self) -> np.ndarray:
+        """Λ (n_y, n): the part of each output row that is Λ q̈ (section loads
+        by force summation, engine CM acceleration), as ``_outputs`` builds
+        them from the q̈ rows ``Aq``."""
+        sm = self.structural
+        cm = sm.coupled
+        n = cm.n
+        a = self.aero
+        strip_qdd = None
+        if a is not None:
+            strip_qdd = [a.width[:, None] * lm.qdd for lm in (a.lift, a.moment)]
+
+        def load_row(section, comp):
+            r = sm.loads.L_qdd[section][comp].copy()
+            if strip_qdd is not None:
+                for Sq, Lk in zip(strip_qdd, self._L_strip[section]):
+                    r = r + Lk[comp] @ Sq
+            return r
+
+        rows = {}
+        for sec in _section_names(self.aircraft):
+            for comp, i in _COMPONENT_INDEX.items():
+                rows[f"{sec}.{comp}"] = load_row(sec, i)
+        for e in self.aircraft.engine_names:
+            rows[f"{e}.cm.a_y"] = cm.S_cm[e][1]
+        zero = np.zeros(n)
+        return np.array([rows.get(name, zero) for name in self.output_names])
+
+    def mount_terms(self, inputs: dict[str, EngineInputs] | None = None) -> MountTerms:
+        """The affine mount structure of :meth:`system` about ``inputs``
+        (default: the original mount); see :class:`MountTerms`."""
+        inputs = self.original_inputs() if inputs is None else inputs
+        cm = self.structural.coupled
+        n = cm.n
+        a = self.aero
+        nx = 2 * n + (a.n_w + a.n_g if a is not None else 0)
+        engines = self.aircraft.engine_names
+        names = mount_parameter_names(engines)
+        Mi = self._M_inv
+        Lam = self._acceleration_output_map()
+        out_index = {nm: i for i, nm in enumerate(self.output_names)}
+        E_q, F_cols, col_param, order, direct = [], [], [], [], []
+        for ie, e in enumerate(engines):
+            base = 13 * ie
+            sl = cm.idx_d[e]
+            for k in range(6):
+                s_vec = np.zeros(n)
+                s_vec[sl.start + k] = 1.0
+                for j, block in ((k, 0), (6 + k, 1)):     # b_d: on q; d_d: on q̇
+                    f = np.zeros(nx)
+                    f[block * n:(block + 1) * n] = s_vec
+                    E_q.append(-Mi @ s_vec)
+                    F_cols.append(f)
+                    col_param.append(base + j)
+                    order.append(2 if block == 0 else 1)
+                    direct.append(out_index.get(f"{e}.F_d{k + 1}"))
+            # rotors: G_unit = a3 a1ᵀ − a1 a3ᵀ (F_aᵀ G_G F_a with G_G's pattern)
+            a1, a3 = cm.F_a[e][0], cm.F_a[e][2]
+            for e_vec, f_vec in ((-Mi @ a3, a1), (Mi @ a1, a3)):
+                f = np.zeros(nx)
+                f[n:2 * n] = f_vec
+                E_q.append(e_vec)
+                F_cols.append(f)
+                col_param.append(base + 12)
+                order.append(1)
+                direct.append(None)
+        E_q = np.array(E_q).T                       # (n, R)
+        R = E_q.shape[1]
+        E = np.zeros((nx, R))
+        E[n:2 * n] = E_q
+        Ec = Lam @ E_q
+        for c, row in enumerate(direct):
+            if row is not None:                     # F_dk = b_k q_dk + d_k dq_dk/dt
+                Ec[row, c] += 1.0
+        return MountTerms(names=names, p_ref=mount_vector(inputs, engines),
+                          column_param=np.array(col_param, np.intp),
+                          order=np.array(order, np.intp), E=E, F=np.array(F_cols).T, Ec=Ec)
+
     # ------------------------------------------------------------------
     def eigenvalues(self, inputs=None) -> np.ndarray:
         """All eigenvalues of A [1/s]."""
@@ -519,9 +616,10 @@ def build_model(aircraft: Aircraft, case: str = "flight", V: float = 100.0, rho:
         A validated aircraft.
     case : {"flight", "ground"}
     V : float
-        Airspeed in flight, ground speed on the runway [m/s], >= 0.
+        Airspeed in flight, ground speed on the runway [m/s]
+        (:func:`epw_mmae.limits.check_flight_condition` gives the ranges).
     rho : float
-        Air density [kg/m^3], >= 0.
+        Air density [kg/m^3], 0 .. ``limits.RHO_MAX``.
     n_modes : int, optional
         Elastic base modes (default: the aircraft's setting).
     aero_on_ground : bool
@@ -532,7 +630,16 @@ def build_model(aircraft: Aircraft, case: str = "flight", V: float = 100.0, rho:
         (speed sweeps).
     gust_terms : {2, 3}
         Küssner approximation.
+
+    Raises
+    ------
+    AircraftError
+        A flight condition out of range (every problem in one error).
     """
+    problems = limits.check_flight_condition(case, V, rho)
+    if problems:
+        raise AircraftError(problems, "flight condition")
+    V, rho = float(V), float(rho)
     if structural is None:
         structural = build_structural_model(aircraft, case, n_modes)
     sm = structural

@@ -17,69 +17,119 @@ exact:
 
     x(t+h) = Φ x(t) + Γ u,    Φ = e^{A h},    Γ = ∫_0^h e^{A s} ds B,
 
-and both come out of one matrix exponential of the augmented matrix
-(the method of ``scipy.signal.cont2discrete(..., method="zoh")`` and of the
-comment in ``scipy.signal.lsim``):
+from one matrix exponential of the augmented matrix (the method of
+``scipy.signal.cont2discrete(..., method="zoh")``):
 
     expm( [[A, B], [0, 0]] h ) = [[Φ, Γ], [0, I]].
 
-Delayed channels
-----------------
-Over a step ``[t, t+h]`` channel ``j`` sees ``w(s - τ_j)``, the *delayed held
-signal*.  The stepper keeps a time-stamped history of the held physical
-values (start time and length of every step), and feeds each channel the
-time average of its delayed held signal over the step:
+Modal form
+----------
+Stepping runs in coordinates ξ with x = P ξ in which Φ is block diagonal:
+the eigenvectors of A (a complex-conjugate pair as the real and imaginary
+parts of one complex coordinate, a real root as one real coordinate) and,
+for eigenvalues whose eigenvectors are nearly parallel (the neutral
+altitude/flight-path pair of the free aircraft, a Jordan block split by
+round-off), a small real block from the real Schur form decoupled from the
+rest by a Sylvester equation.  Then
 
-    ū_j = (1/h) ∫_t^{t+h} w_src(j)(s - τ_j) ds.
+    Φ_ξ = diag(e^{λ h}) ⊕ e^{T_11 h},   Γ_ξ = diag(h φ1(λ h)) B_ξ ⊕ ...,
+    φ1(z) = (e^z − 1)/z,
 
-When ``τ_j`` is a whole number of (equal) steps the delayed signal is one held
-value over the whole step and the result is exact; otherwise it is a linear
-interpolation between the two held values the delayed window overlaps (the
-exact answer would weight them by the matrix exponential over the two
-sub-intervals).  Time alignments within 1e-9 of a step are snapped to it, so
-a delay of "3 steps" computed in floating point is still exactly 3 steps.
-Before the start time the system is at rest with zero input (``x = 0`` is
-the 1 g equilibrium), so the physical inputs count as zero there.
+so a new step size costs O(n n_u), and a step costs O(n) for the
+propagation plus the input products.  The form is used only where it is
+exact to round-off: when P is not well conditioned (:data:`COND_MAX`), or
+when what the blocks leave out of P⁻¹ A P (the round-off of the
+eigenvectors, large for a badly scaled A) would couple the modes by more
+than :data:`MODAL_STEP_TOL` over a step, the dense Φ and Γ of the system's
+own coordinates are used instead (``kind == "dense"``).
+
+Delayed channels and the input history
+--------------------------------------
+Over a step ``[t, t+h]`` channel ``j`` sees ``w(s − τ_j)``, the *delayed held
+signal*; it gets the time average of it over the step,
+
+    ū_j = (1/h) ∫_t^{t+h} w_src(j)(s − τ_j) ds,
+
+exact when ``τ_j`` is a whole number of equal steps (the delayed signal is
+one held value), a linear interpolation between the two held values the
+window overlaps otherwise.  :class:`InputHistory` keeps the held values with
+their start times and lengths and the running integral of each input, so
+that any window costs O(log N).  Its length is bounded
+(:data:`HISTORY_ROWS`): rows no delay reaches any more are dropped, and when
+the steps are so short that the longest delay spans more rows than that, the
+oldest rows are merged pairwise into their time averages (a smoothing of
+the delayed input over at most ``2 τ_max / HISTORY_ROWS``).  Before the
+start time the system is at rest with zero input.  With uniform steps the
+delayed channels are a fixed linear map ``S`` of a window of the last held
+values: ``G = Γ_ξ S`` is cached and the input enters as one product with a
+slice of the history.
 
 Outputs at a communication point are ``y(t) = C x(t) + D u(t)`` with
-``u_j(t) = w_src(j)(t - τ_j)``: the current input for undelayed channels, the
-held value active at ``t - τ_j`` (right-continuous) for delayed ones.
+``u_j(t) = w_src(j)(t − τ_j)`` (right-continuous); they are computed only
+when asked for, and only the rows asked for.
+
+Live parameters (the mount)
+---------------------------
+With :class:`epw_mmae.statespace.MountTerms` the stepper takes a parameter
+vector ``p`` at run time.  The parameters enter A and C affinely through
+low-rank terms, ``A(p) = A(p_ref) + E ΔP Fᵀ``; over a step the term
+``f = ΔP Fᵀ x`` acts as an input to the reference system, taken linear in
+time over the step and solved implicitly (a trapezoid-type exponential
+integrator: the reference part stays exact):
+
+    x_{k+1} = Φ x_k + Γ ū + (Ψ0 − Ψ1) E f_k + Ψ1 E f_{k+1},
+    Ψ0 = ∫_0^h e^{A(h−s)} ds = h φ1(A h),   Ψ1 = ∫_0^h e^{A(h−s)} s/h ds = h φ2(A h),
+
+with φ2(z) = (e^z − 1 − z)/z²; ``f_{k+1}`` comes from a system of the size of
+the *changed* parameters.  Its local error is of order
+``h³ ‖E ΔP Fᵀ‖ ‖A‖² ‖x‖ / 12``.  The size of the change over one step is
+measured by ``κ = Σ_k |Δp_k| ‖E_k‖ ‖F_k‖ h^{order_k}`` (order 2 for a
+stiffness, 1 for a damping or the rotors); when κ exceeds
+:data:`KAPPA_MAX`, or a change has been held for :data:`SETTLE_STEPS`
+steps, the system is discretised exactly at the new ``p``, which becomes
+the reference (``n_rediscretisations`` counts them).  So a large jump of a
+parameter is stepped exactly from the step it happens in, and a small one is
+exact again after a few steps.
 
 Step sizes and the cache
 ------------------------
-Variable steps work: the history is time-stamped.  ``(Φ, Γ)`` and the delay
-patterns are cached, keyed on the step size rounded to 1e-9 relative
-(fmpy's ``communicationStepSize`` jitters by a few ULPs from step to step)
-and on a version token of the system (the system is rebuilt when mount
-parameters change); a step re-discretises only when the step size or the
-system really changes.
-
-The hot path for a constant step is one ``numpy.dot`` into a preallocated
-buffer: with uniform steps the delayed channels are a fixed linear map ``S``
-of a window of the last held values, ``G = Γ S`` is cached with ``Φ``, and
-
-    x(t+h) = [Φ | G] [x; window].
-
-With non-uniform steps (or right after a change of step size) the general
-path computes the overlaps of each delayed window with the time-stamped
-history instead; with very long delays in steps a gather form replaces the
-matrix form (``_use_matrix_form``).
+Variable steps work: the history is time-stamped.  Discretisations are
+cached, keyed on the step size rounded to 1e-9 relative (fmpy's
+``communicationStepSize`` jitters by a few ULPs from step to step) and on the
+system version; nothing is allocated per step on the uniform path.
 """
 
 from __future__ import annotations
 
 import math
 from collections import OrderedDict
-from typing import Any, Hashable, Sequence
+from typing import Any, Callable, Hashable, Mapping, Sequence
 
 import numpy as np
 import scipy.linalg as la
 
-__all__ = ["discretise_zoh", "step_size_key", "delay_split", "DiscreteStepper",
-           "SNAP_TOL", "KEY_REL"]
+__all__ = ["discretise_zoh", "step_size_key", "delay_split", "DiscreteStepper", "InputHistory",
+           "StepDiverged", "SNAP_TOL", "KEY_REL", "HISTORY_ROWS", "KAPPA_MAX", "SETTLE_STEPS",
+           "COND_MAX"]
 
-KEY_REL = 1e-9    # step sizes that agree to this relative precision share a cache entry
-SNAP_TOL = 1e-9   # time alignments within this fraction of a step are snapped to it
+KEY_REL = 1e-9      # step sizes that agree to this relative precision share a cache entry
+SNAP_TOL = 1e-9     # time alignments within this fraction of a step are snapped to it
+HISTORY_ROWS = 1 << 14   # held input rows kept at most (memory: 5 floats per row and input)
+KAPPA_MAX = 10.0    # largest parameter change (κ, see above) stepped by the low-rank correction
+KAPPA_SUM_MAX = 1.0   # largest sum of κ over the steps since the last exact discretisation
+SETTLE_STEPS = 32   # a parameter change held this many steps is discretised exactly
+COND_MAX = 1e7      # largest condition number of the modal transformation P
+MODAL_STEP_TOL = 1e-12  # largest mode coupling per step the modal form may leave out
+STATE_VERSION = 2
+
+
+class StepDiverged(ArithmeticError):
+    """A step would have made the state non-finite (it was not taken)."""
+
+
+# --------------------------------------------------------------------------
+# discretisation formulas
+# --------------------------------------------------------------------------
 
 
 def discretise_zoh(A: np.ndarray, B: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
@@ -92,12 +142,56 @@ def discretise_zoh(A: np.ndarray, B: np.ndarray, h: float) -> tuple[np.ndarray, 
     A = np.asarray(A, float)
     B = np.asarray(B, float)
     n, nu = A.shape[0], B.shape[1]
-    # build an exponential matrix: expm([[A, B], [0, 0]] h) = [[Φ, Γ], [0, I]]
     em = np.zeros((n + nu, n + nu))
     em[:n, :n] = A * h
     em[:n, n:] = B * h
     ms = la.expm(em)
     return np.ascontiguousarray(ms[:n, :n]), np.ascontiguousarray(ms[:n, n:])
+
+
+def _hold_integrals(A: np.ndarray, B: np.ndarray, E: np.ndarray, h: float):
+    """Φ, Γ = Ψ0 B (zero-order hold) and Ψ0 E, Ψ1 E (first-order hold) from
+    one exponential (the triangle-hold augmentation of cont2discrete 'foh'):
+
+        expm([[A h, B h, E h, 0], [0, 0, 0, 0], [0, 0, 0, I], [0, 0, 0, 0]])
+          = [[Φ, Γ, Ψ0 E, Ψ1 E], ...].
+    """
+    n, nu, r = A.shape[0], B.shape[1], E.shape[1]
+    m = n + nu + 2 * r
+    em = np.zeros((m, m))
+    em[:n, :n] = A * h
+    em[:n, n:n + nu] = B * h
+    em[:n, n + nu:n + nu + r] = E * h
+    em[n + nu:n + nu + r, n + nu + r:] = np.eye(r)
+    ms = la.expm(em)
+    c = np.ascontiguousarray
+    return (c(ms[:n, :n]), c(ms[:n, n:n + nu]), c(ms[:n, n + nu:n + nu + r]),
+            c(ms[:n, n + nu + r:]))
+
+
+def _phi1(z: np.ndarray) -> np.ndarray:
+    """(e^z − 1)/z, accurate near 0 (series below |z| = 0.05)."""
+    z = np.asarray(z)
+    small = np.abs(z) < 0.05
+    zs = np.where(small, 0.0, z)
+    out = np.where(small, 0.0, np.expm1(zs) / np.where(small, 1.0, zs))
+    if small.any():
+        w = z[small]
+        out[small] = 1 + w / 2 * (1 + w / 3 * (1 + w / 4 * (1 + w / 5 * (1 + w / 6 * (1 + w / 7)))))
+    return out
+
+
+def _phi2(z: np.ndarray) -> np.ndarray:
+    """(e^z − 1 − z)/z², accurate near 0 (series below |z| = 0.05)."""
+    z = np.asarray(z)
+    small = np.abs(z) < 0.05
+    zs = np.where(small, 1.0, z)
+    out = np.where(small, 0.0, (np.expm1(zs) - zs) / (zs * zs))
+    if small.any():
+        w = z[small]
+        out[small] = 0.5 * (1 + w / 3 * (1 + w / 4 * (1 + w / 5 * (1 + w / 6 * (1 + w / 7 * (
+            1 + w / 8))))))
+    return out
 
 
 def step_size_key(h: float) -> tuple[int, int]:
@@ -119,57 +213,20 @@ def delay_split(delays: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
     return m.astype(np.intp), r
 
 
-def _use_matrix_form(K: int, n_src: int, nu: int) -> bool:
-    """The matrix form G = Γ S costs about n K n_src per step, the gather form
-    about n n_u plus a few numpy calls: take the matrix form while it is not
-    much larger."""
-    return K * max(n_src, 1) <= max(4 * nu + 128, 256)
+def _cmul_rows(c: np.ndarray, M: np.ndarray) -> np.ndarray:
+    """Rows 2k, 2k+1 of M are the real and imaginary parts of a complex row;
+    multiply each complex row by c[k]."""
+    re, im = M[0::2], M[1::2]
+    out = np.empty_like(M)
+    cr, ci = c.real[:, None], c.imag[:, None]
+    out[0::2] = cr * re - ci * im
+    out[1::2] = ci * re + cr * im
+    return out
 
 
-class _Discrete:
-    """Everything cached for one (system version, step size)."""
-
-    __slots__ = ("h", "hkey", "Phi", "Gamma", "m", "r", "K", "Kw", "p", "K_out",
-                 "matrix_form", "M", "srcs", "Dout_blocks", "i_r", "m_r", "src_r", "r_r", "omr_r")
-
-    def __init__(self, sysd: "_SystemData", h: float):
-        self.h = h
-        self.hkey = step_size_key(h)
-        self.Phi, self.Gamma = discretise_zoh(sysd.A, sysd.B, h)
-        m, r = delay_split(sysd.delays, h)
-        self.m, self.r = m, r
-        # over the step: ū_j = (1 - r_j) w[N - m_j] + r_j w[N - m_j - 1]   (row N: this step's hold)
-        self.K = int(m.max()) + 2 if m.size else 2
-        # at a communication point: u_j(t) = w[N - p_j]                     (row N: the current input)
-        p = np.where(r > 0.0, m + 1, m)
-        self.p = p
-        self.K_out = int(p.max()) + 1 if p.size else 1
-        i_r = np.nonzero(r > 0.0)[0]
-        self.i_r, self.m_r, self.src_r = i_r, m[i_r], sysd.src[i_r]
-        self.r_r, self.omr_r = r[i_r], 1.0 - r[i_r]
-        self.srcs = sysd.sources_used
-        self.matrix_form = _use_matrix_form(max(self.K, self.K_out), len(self.srcs), sysd.nu)
-        self.M = None
-        self.Dout_blocks = []
-        # the newest m_min rows feed no channel (the shortest delay): not in the window
-        self.Kw = self.K - (int(m.min()) if m.size else 0)
-        if not self.matrix_form:
-            return
-        # x(t+h) = [Φ | Γ S_1 | Γ S_2 ...] @ [x; window_1; window_2 ...], window_s the
-        # held values of physical input s in rows N-K+1 .. N-K+Kw (oldest first)
-        blocks = [self.Phi]
-        for s in self.srcs:
-            j = np.nonzero(sysd.src == s)[0]
-            S = np.zeros((sysd.nu, self.K))
-            S[j, self.K - 1 - m[j]] += 1.0 - r[j]
-            jr = j[r[j] > 0.0]
-            S[jr, self.K - 2 - m[jr]] += r[jr]
-            blocks.append(self.Gamma @ S[:, :self.Kw])
-            if sysd.D_nonzero:
-                So = np.zeros((sysd.nu, self.K_out))
-                So[j, self.K_out - 1 - p[j]] = 1.0
-                self.Dout_blocks.append((s, np.ascontiguousarray(sysd.D @ So)))
-        self.M = np.ascontiguousarray(np.hstack(blocks))
+# --------------------------------------------------------------------------
+# the system, validated
+# --------------------------------------------------------------------------
 
 
 class _SystemData:
@@ -225,14 +282,497 @@ class _SystemData:
         self.D_nonzero = bool(np.any(D))
 
 
+# --------------------------------------------------------------------------
+# modal coordinates
+# --------------------------------------------------------------------------
+
+
+class _Base:
+    """One system version in stepping coordinates ξ (x = P ξ).
+
+    ``kind`` "modal": ξ = [pairs (re, im interleaved) | real roots | block];
+    "dense": ξ = x.  Everything here is independent of the step size.
+    """
+
+    def __init__(self, sysd: _SystemData, terms, modal: bool = True):
+        self.sysd = sysd
+        self.terms = terms
+        n = sysd.n
+        self.n = n
+        self.R_off = 0.0
+        self.kind = "dense"
+        self.n_pairs = self.n_real = self.n_block = 0
+        P = Pinv = None
+        if modal and n:
+            try:
+                P, Pinv, parts = _modal_basis(sysd.A)
+            except (la.LinAlgError, ValueError):
+                parts = None
+            if parts is not None:
+                self.kind = "modal"
+                self.lam_c, self.lam_r, self.T11 = parts
+                self.n_pairs, self.n_real, self.n_block = (len(self.lam_c), len(self.lam_r),
+                                                           self.T11.shape[0])
+                # what the block-diagonal form leaves out: P⁻¹ A P minus its blocks.
+                # Over a step it couples the modes by about h·R_off (the round-off of
+                # the eigenvectors, large when A is badly scaled)
+                R = Pinv @ sysd.A @ P
+                npair, nr = self.n_pairs, self.n_real
+                for k in range(npair):
+                    R[2 * k:2 * k + 2, 2 * k:2 * k + 2] = 0.0
+                i = np.arange(2 * npair, 2 * npair + nr)
+                R[i, i] = 0.0
+                R[2 * npair + nr:, 2 * npair + nr:] = 0.0
+                self.R_off = float(np.abs(R).max()) if R.size else 0.0
+        self._set_basis(P, Pinv)
+
+    def dense_fallback(self) -> None:
+        """Step in the system's own coordinates from now on."""
+        self.kind = "dense"
+        self.n_pairs = self.n_real = self.n_block = 0
+        self._set_basis(None, None)
+
+    def _set_basis(self, P, Pinv) -> None:
+        sysd, terms, n = self.sysd, self.terms, self.sysd.n
+        if self.kind == "dense":
+            P = np.eye(n)
+            Pinv = np.eye(n)
+        self.P, self.Pinv = P, Pinv
+        self.B = np.ascontiguousarray(Pinv @ sysd.B)
+        self.C = np.ascontiguousarray(sysd.C @ P)
+        if terms is not None:
+            self.E = np.ascontiguousarray(Pinv @ terms.E)
+            self.F = np.ascontiguousarray(terms.F.T @ P)          # (R, n)
+            self.Ec = np.ascontiguousarray(terms.Ec)
+            w = np.linalg.norm(terms.E, axis=0) * np.linalg.norm(terms.F, axis=0)
+            self.col_weight = w
+
+    def to_xi(self, x: np.ndarray) -> np.ndarray:
+        return self.Pinv @ x
+
+    def to_x(self, xi: np.ndarray) -> np.ndarray:
+        return self.P @ xi
+
+
+def _modal_basis(A: np.ndarray):
+    """Real block-diagonalising basis of A, or ``(None, None, None)`` when it
+    is not well conditioned.
+
+    Returns P, P⁻¹ and (λ of the complex pairs with Im > 0, real λ, T_11):
+    ξ = [Re z_1, Im z_1, ..., real roots, block] with x = P ξ.
+    """
+    n = A.shape[0]
+    lam, V = la.eig(A)
+    V = V / np.linalg.norm(V, axis=0)
+    try:
+        Vi = la.inv(V)
+    except la.LinAlgError:
+        Vi = None
+    # eigenvalue condition numbers (normalised right vectors): ‖left vector‖
+    kap = np.linalg.norm(Vi, axis=1) if Vi is not None else np.full(n, np.inf)
+    bad = kap > 1e4
+    block_idx = np.zeros(0, np.intp)
+    T11 = np.zeros((0, 0))
+    if bad.any():
+        scale = max(1.0, float(np.abs(lam).max()))
+        mu = lam[bad]
+        tol = 1e-6 * scale + 1e-3 * np.abs(mu).max()
+        # every eigenvalue close to a badly conditioned one joins the block
+        near = (np.abs(lam[:, None] - mu[None, :]) < tol).any(axis=1)
+        near |= (np.abs(lam[:, None] - mu.conj()[None, :]) < tol).any(axis=1)
+        sel_mu = lam[near]
+
+        def select(x, y):
+            z = complex(x, y)
+            return bool(np.any(np.abs(sel_mu - z) < tol) or np.any(np.abs(sel_mu.conj() - z) < tol))
+
+        T, Z, sdim = la.schur(A, output="real", sort=select)
+        s = int(sdim)
+        if s == 0 or s == n:
+            return None, None, None
+        T11, T12, T22 = T[:s, :s], T[:s, s:], T[s:, s:]
+        # [[I, X], [0, I]]⁻¹ T [[I, X], [0, I]] = T11 ⊕ T22 when T11 X − X T22 = −T12
+        X = la.solve_sylvester(T11, -T22, -T12)
+        lam2, W = la.eig(T22)
+        W = W / np.linalg.norm(W, axis=0)
+        Q1 = Z[:, :s]
+        Q2 = Z[:, :s] @ X + Z[:, s:]
+        Vrest = Q2 @ W                                   # eigenvectors of the rest
+        lam_rest = lam2
+        # left part for the rest: rows of W⁻¹ [ -X ; I ]ᵀ-ish through Zᵀ
+        Wi = la.inv(W)
+        Lrest = Wi @ Z[:, s:].T                          # z_rest = Lrest x
+        L1 = Z[:, :s].T - X @ Z[:, s:].T                 # z_1 = L1 x
+        block_basis, block_left = Q1, L1
+    else:
+        lam_rest, Vrest, Lrest = lam, V, Vi
+        block_basis = np.zeros((n, 0))
+        block_left = np.zeros((0, n))
+    # pairs and real roots of the rest
+    im = lam_rest.imag
+    scale = np.maximum(np.abs(lam_rest), 1.0)
+    real = np.abs(im) <= 1e-12 * scale
+    pos = (im > 0) & ~real
+    neg = (im < 0) & ~real
+    if pos.sum() != neg.sum():
+        return None, None, None
+    ip = np.nonzero(pos)[0]
+    ir = np.nonzero(real)[0]
+    cols, rows = [], []
+    for i in ip:
+        v, w = Vrest[:, i], Lrest[i]
+        cols += [2 * v.real, -2 * v.imag]
+        rows += [w.real, w.imag]
+    for i in ir:
+        v, w = Vrest[:, i], Lrest[i]
+        # a real root: v and w real up to round-off (normalise their phase)
+        ph = v[np.argmax(np.abs(v))]
+        ph = ph / abs(ph)
+        cols.append((v / ph).real)
+        rows.append((w * ph).real)
+    P = np.column_stack(cols + [block_basis[:, k] for k in range(block_basis.shape[1])])
+    Pinv = np.vstack(rows + [block_left[k] for k in range(block_left.shape[0])])
+    if P.shape != (n, n):
+        return None, None, None
+    cond = np.linalg.cond(P)
+    resid = np.abs(Pinv @ P - np.eye(n)).max()
+    if not np.isfinite(cond) or cond > COND_MAX or resid > 1e-8:
+        return None, None, None
+    Pinv = la.inv(P)                 # consistent to round-off
+    lam_c = lam_rest[ip]
+    lam_r = lam_rest[ir].real
+    return P, Pinv, (lam_c, lam_r, T11)
+
+
+class _Discrete:
+    """Everything cached for one (base, step size)."""
+
+    def __init__(self, base: _Base, h: float):
+        self.h = h
+        self.hkey = step_size_key(h)
+        self.base = base
+        sysd = base.sysd
+        n, nu = sysd.n, sysd.nu
+        if base.kind == "modal":
+            npair, nr, nb = base.n_pairs, base.n_real, base.n_block
+            zc = base.lam_c * h
+            zr = base.lam_r * h
+            self.ec = np.exp(zc)
+            self.er = np.exp(zr)
+            self.c_sl = slice(0, 2 * npair)
+            self.r_sl = slice(2 * npair, 2 * npair + nr)
+            self.b_sl = slice(2 * npair + nr, n)
+            Bx = base.B
+            G = np.empty((n, nu))
+            G[self.c_sl] = _cmul_rows(h * _phi1(zc), Bx[self.c_sl])
+            G[self.r_sl] = (h * _phi1(zr))[:, None] * Bx[self.r_sl]
+            if nb:
+                Eb, Gb = discretise_zoh(base.T11, Bx[self.b_sl], h)
+                G[self.b_sl] = Gb
+                self.Eb = Eb
+            else:
+                self.Eb = None
+            self.Phi = None
+            self.Gamma = G
+        else:
+            self.Phi, self.Gamma = discretise_zoh(sysd.A, sysd.B, h)
+        self._psi = None
+        # delays as whole steps m and fractions r
+        m, r = delay_split(sysd.delays, h)
+        self.m, self.r = m, r
+        self.K = int(m.max()) + 2 if m.size else 2
+        p = np.where(r > 0.0, m + 1, m)
+        self.p = p
+        self.K_out = int(p.max()) + 1 if p.size else 1
+        self.Kw = self.K - (int(m.min()) if m.size else 0)
+        self.srcs = sysd.sources_used
+        # ū_j = (1 − r_j) w[N − m_j] + r_j w[N − m_j − 1]; window of source s:
+        # rows N−K+1 .. N−K+Kw (oldest first)
+        self.windows = []
+        if self.K <= HISTORY_ROWS // 4:
+            for s in self.srcs:
+                j = np.nonzero(sysd.src == s)[0]
+                S = np.zeros((nu, self.K))
+                S[j, self.K - 1 - m[j]] += 1.0 - r[j]
+                jr = j[r[j] > 0.0]
+                S[jr, self.K - 2 - m[jr]] += r[jr]
+                self.windows.append((s, np.ascontiguousarray(self.Gamma @ S[:, :self.Kw])))
+        self.uniform_ok = bool(self.windows) or nu == 0
+
+    def propagate(self, xi: np.ndarray, out: np.ndarray) -> None:
+        """out = Φ_ξ ξ."""
+        if self.Phi is not None:
+            np.dot(self.Phi, xi, out=out)
+            return
+        c, r, b = self.c_sl, self.r_sl, self.b_sl
+        if c.stop:
+            np.multiply(self.ec, xi[c].view(np.complex128), out=out[c].view(np.complex128))
+        if r.stop > r.start:
+            np.multiply(self.er, xi[r], out=out[r])
+        if self.Eb is not None:
+            np.dot(self.Eb, xi[b], out=out[b])
+
+    def psi(self):
+        """(Ψ0 − Ψ1) E and Ψ1 E in ξ (n, R), computed on first use."""
+        if self._psi is None:
+            base, h = self.base, self.h
+            if base.kind == "modal":
+                zc = base.lam_c * h
+                zr = base.lam_r * h
+                E = base.E
+                P0 = np.empty_like(E)
+                P1 = np.empty_like(E)
+                c, r, b = self.c_sl, self.r_sl, self.b_sl
+                P0[c] = _cmul_rows(h * _phi1(zc), E[c])
+                P1[c] = _cmul_rows(h * _phi2(zc), E[c])
+                P0[r] = (h * _phi1(zr))[:, None] * E[r]
+                P1[r] = (h * _phi2(zr))[:, None] * E[r]
+                if base.n_block:
+                    _, _, p0, p1 = _hold_integrals(base.T11, np.zeros((base.n_block, 0)), E[b], h)
+                    P0[b], P1[b] = p0, p1
+            else:
+                _, _, P0, P1 = _hold_integrals(base.sysd.A, np.zeros((base.n, 0)), base.E, h)
+            self._psi = (np.ascontiguousarray(P0 - P1), np.ascontiguousarray(P1))
+        return self._psi
+
+
+# --------------------------------------------------------------------------
+# the input history
+# --------------------------------------------------------------------------
+
+
+class InputHistory:
+    """The held physical inputs over time, bounded in length.
+
+    Row ``k`` holds ``W[:, k]`` over ``[T[k], T[k] + H[k])``; ``S[:, k]`` is the
+    integral of each input from the first row's start to ``T[k]``; ``Hk[k]``
+    is the step size the row was taken with as a cache key (NaN for merged
+    rows), so a run of equal steps is recognised exactly.
+
+    Parameters
+    ----------
+    n_src : int
+        Number of physical inputs.
+    max_rows : int
+        Rows kept at most (see the module docstring).
+    """
+
+    def __init__(self, n_src: int, max_rows: int = HISTORY_ROWS):
+        self.n_src = int(n_src)
+        self.max_rows = int(max_rows)
+        self.clear()
+
+    def clear(self) -> None:
+        self._alloc(64)
+        self.N = 0
+        self.uni_from = 0
+
+    def _alloc(self, cap: int) -> None:
+        self.cap = cap
+        self.W = np.zeros((self.n_src, cap))
+        self.S = np.zeros((self.n_src, cap))
+        self.T = np.zeros(cap)
+        self.H = np.zeros(cap)
+        self.Hk = np.full(cap, np.nan)
+
+    def lay_zero_rows(self, t0: float, h: float, count: int) -> None:
+        """``count`` zero rows of length ``h`` ending at ``t0`` (the state of rest
+        before the start, laid out for the uniform path)."""
+        count = min(int(count), self.max_rows // 4)
+        if count + 16 > self.cap:
+            self._alloc(min(self.max_rows, 1 << int(math.ceil(math.log2(count + 64)))))
+        self.T[:count] = t0 - h * np.arange(count, 0, -1)
+        self.H[:count] = h
+        self.Hk[:count] = h
+        self.W[:, :count] = 0.0
+        self.S[:, :count] = 0.0
+        self.N = count
+        self.uni_from = 0
+
+    def push(self, w, t: float, h: float, hkey: float, keep_time: float, keep_rows: int) -> int:
+        """Append the row held over ``[t, t+h)``; returns its index.
+
+        ``keep_time``: rows ending before it may be dropped; ``keep_rows``: the
+        newest rows always kept (the uniform window).
+        """
+        N = self.N
+        if N >= self.cap:
+            self._make_room(keep_time, keep_rows)
+            N = self.N
+        W, S = self.W, self.S
+        for i in range(self.n_src):
+            W[i, N] = w[i]
+        if N:
+            k = N - 1
+            for i in range(self.n_src):
+                S[i, N] = S[i, k] + W[i, k] * self.H[k]
+            if self.Hk[k] != hkey:
+                self._prev_uni = self.uni_from
+                self.uni_from = N
+            else:
+                self._prev_uni = self.uni_from
+        else:
+            S[:, 0] = 0.0
+            self._prev_uni = self.uni_from
+            self.uni_from = 0
+        self.T[N] = t
+        self.H[N] = h
+        self.Hk[N] = hkey
+        self.N = N + 1
+        return N
+
+    def pop(self) -> None:
+        """Undo the last :meth:`push` (a step that was not taken)."""
+        self.N -= 1
+        self.uni_from = self._prev_uni
+
+    def _make_room(self, keep_time: float, keep_rows: int) -> None:
+        N, cap = self.N, self.cap
+        ends = self.T[:N] + self.H[:N]
+        k = int(np.searchsorted(ends, keep_time, side="right"))
+        k = max(0, min(k, N - max(keep_rows, 2)))
+        if k >= cap // 4:
+            self._shift(k)
+            return
+        if cap < self.max_rows:
+            new = min(2 * cap, self.max_rows)
+            for name in ("W", "S"):
+                a = np.zeros((self.n_src, new))
+                a[:, :cap] = getattr(self, name)
+                setattr(self, name, a)
+            for name, fill in (("T", 0.0), ("H", 0.0), ("Hk", np.nan)):
+                a = np.full(new, fill)
+                a[:cap] = getattr(self, name)
+                setattr(self, name, a)
+            self.cap = new
+            if k:
+                self._shift(k)
+            return
+        if k:
+            self._shift(k)
+            if self.N < self.cap - self.cap // 8:
+                return
+        # dense history (steps much shorter than the delays): merge the older
+        # rows pairwise into their time averages
+        N = self.N
+        keep = min(max(keep_rows, 2), N // 2)
+        m = (N - keep) // 2 * 2            # rows to merge, an even number
+        a, b = slice(0, m, 2), slice(1, m, 2)
+        Ha, Hb = self.H[a], self.H[b]
+        Wm = (self.W[:, a] * Ha + self.W[:, b] * Hb) / (Ha + Hb)
+        h2 = m // 2
+        self.W[:, :h2] = Wm
+        self.S[:, :h2] = self.S[:, a]
+        self.T[:h2] = self.T[a]
+        self.H[:h2] = Ha + Hb
+        self.Hk[:h2] = np.nan
+        rest = slice(m, N)
+        L = N - m
+        self.W[:, h2:h2 + L] = self.W[:, rest]
+        self.S[:, h2:h2 + L] = self.S[:, rest]
+        self.T[h2:h2 + L] = self.T[rest]
+        self.H[h2:h2 + L] = self.H[rest]
+        self.Hk[h2:h2 + L] = self.Hk[rest]
+        self.N = h2 + L
+        self.uni_from = max(self.uni_from - (m - h2), h2)
+
+    def _shift(self, k: int) -> None:
+        N = self.N
+        L = N - k
+        for name in ("W", "S"):
+            a = getattr(self, name)
+            a[:, :L] = a[:, k:N]
+        self.S[:, :L] -= self.S[:, :1].copy()      # rebase the running integral
+        for name in ("T", "H", "Hk"):
+            a = getattr(self, name)
+            a[:L] = a[k:N]
+        self.Hk[L:] = np.nan
+        self.N = L
+        self.uni_from = max(self.uni_from - k, 0)
+
+    def averages(self, a: np.ndarray, h: float, src: np.ndarray) -> np.ndarray:
+        """Time average of each source ``src[j]`` over ``[a_j, a_j + h)`` (zero
+        input before the first row)."""
+        return (self._integral(a + h, src) - self._integral(a, src)) / h
+
+    def _integral(self, x: np.ndarray, src: np.ndarray) -> np.ndarray:
+        N = self.N
+        k = np.searchsorted(self.T[:N], x, side="right") - 1
+        k = np.maximum(k, 0)
+        return self.S[src, k] + self.W[src, k] * np.maximum(x - self.T[k], 0.0)
+
+    def values_at(self, tq: np.ndarray, src: np.ndarray) -> np.ndarray:
+        """The held value of ``src[j]`` active at ``tq[j]`` (right-continuous;
+        zero before the first row)."""
+        k = np.searchsorted(self.T[:self.N], tq, side="right") - 1
+        return np.where(k >= 0, self.W[src, np.maximum(k, 0)], 0.0)
+
+    # the state, as plain arrays
+    def get_state(self) -> dict[str, Any]:
+        N = self.N
+        return {"W": self.W[:, :N].copy(), "S": self.S[:, :N].copy(), "T": self.T[:N].copy(),
+                "H": self.H[:N].copy(), "Hk": self.Hk[:N].copy(), "uni_from": int(self.uni_from)}
+
+    def check_state(self, st: Mapping) -> list[str]:
+        """Problems with a history state (empty: it can be restored)."""
+        problems = []
+        try:
+            T, H, Hk = (np.asarray(st[k], float) for k in ("T", "H", "Hk"))
+            W, S = np.asarray(st["W"], float), np.asarray(st["S"], float)
+        except (KeyError, TypeError, ValueError) as exc:
+            return [f"history: {exc}"]
+        N = T.shape[0] if T.ndim == 1 else -1
+        if N < 0 or N > self.max_rows:
+            return [f"history: {T.shape} rows (allowed: 0 .. {self.max_rows})"]
+        for name, a, shape in (("H", H, (N,)), ("Hk", Hk, (N,)), ("W", W, (self.n_src, N)),
+                               ("S", S, (self.n_src, N))):
+            if a.shape != shape:
+                problems.append(f"history.{name}: shape {a.shape}, expected {shape}")
+        if problems:
+            return problems
+        if not (np.isfinite(T).all() and np.isfinite(H).all() and np.isfinite(W).all()
+                and np.isfinite(S).all()):
+            problems.append("history: NaN or inf in T, H, W or S")
+        elif N and (np.any(H <= 0.0) or np.any(np.abs(T[1:] - (T[:-1] + H[:-1]))
+                                               > 1e-9 * np.maximum(1.0, np.abs(T[1:])))):
+            problems.append("history: rows are not contiguous steps of positive length")
+        elif N and np.any(np.abs(S[:, 1:] - (S[:, :-1] + W[:, :-1] * H[:-1]))
+                          > 1e-9 * (1.0 + np.abs(S[:, 1:]))):
+            problems.append("history: running integral S does not match W and H")
+        u = st.get("uni_from")
+        if not isinstance(u, int) or not 0 <= u <= max(N, 0):
+            problems.append(f"history.uni_from: {u!r} (allowed: 0 .. {N})")
+        return problems
+
+    def set_state(self, st: Mapping) -> None:
+        N = len(st["T"])
+        cap = 64
+        while cap < N + 16:
+            cap *= 2
+        self._alloc(min(max(cap, 64), max(self.max_rows, N + 16)))
+        self.W[:, :N] = st["W"]
+        self.S[:, :N] = st["S"]
+        self.T[:N] = st["T"]
+        self.H[:N] = st["H"]
+        self.Hk[:N] = st["Hk"]
+        self.N = N
+        self.uni_from = int(st["uni_from"])
+        self._prev_uni = self.uni_from
+
+
+# --------------------------------------------------------------------------
+# the stepper
+# --------------------------------------------------------------------------
+
 class DiscreteStepper:
     """Exact zero-order-hold stepping of a :class:`LinearSystem` with delayed
-    input channels.
+    input channels, and optionally live parameters.
 
     Parameters
     ----------
     system : LinearSystem
-        ``A, B, C, D, input_source, input_delays`` are used.
+        ``A, B, C, D, input_source, input_delays`` are used; with ``terms``
+        it is the system at ``terms.p_ref``.
     physical_inputs : sequence of str, optional
         Names and order of the physical input vector ``u_phys`` passed to
         :meth:`step` and :meth:`outputs`; default: the distinct
@@ -243,84 +783,116 @@ class DiscreteStepper:
     token : hashable, optional
         Version token of ``system`` for the cache (see :meth:`set_system`).
     cache_size : int
-        Number of (system, step size) discretisations kept (least recently
-        used dropped first).
+        Number of (system, step size) discretisations kept.
+    terms : MountTerms, optional
+        The affine parameter structure; enables :meth:`set_parameters`.
+    rebuild : callable, optional
+        ``rebuild(p) -> LinearSystem``: the exact system at parameters ``p``
+        (needed with ``terms`` for the exact re-discretisations).
+    modal : bool
+        Step in modal coordinates where they are well conditioned.
+    uniform_path : bool
+        Take the window product of uniform steps where it applies (the
+        general time-average path otherwise; both give the same numbers, the
+        first is faster).
 
     Attributes
     ----------
     n_discretisations : int
-        Matrix exponentials computed so far (the cache misses).
+        Discretisations computed so far (cache misses).
+    n_rediscretisations : int
+        Exact re-discretisations caused by parameter changes.
     """
 
     def __init__(self, system, physical_inputs: Sequence[str] | None = None, *, t0: float = 0.0,
-                 token: Hashable | None = None, cache_size: int = 16):
+                 token: Hashable | None = None, cache_size: int = 16, terms=None,
+                 rebuild: Callable | None = None, modal: bool = True, uniform_path: bool = True):
         if physical_inputs is None:
             physical_inputs = tuple(dict.fromkeys(system.input_source))
         self.physical_inputs = tuple(physical_inputs)
         self.n_phys = len(self.physical_inputs)
         self.cache_size = int(cache_size)
+        self.modal = bool(modal)
+        self.uniform_path = bool(uniform_path)
+        self._terms = terms
+        self._rebuild = rebuild
+        if terms is not None and rebuild is None:
+            raise ValueError("DiscreteStepper: terms need rebuild(p) for the exact "
+                             "re-discretisations")
         self._cache: OrderedDict = OrderedDict()      # (token, step key) -> _Discrete
-        self._systems: OrderedDict = OrderedDict()    # token -> validated _SystemData
+        self._bases: OrderedDict = OrderedDict()      # token -> _Base
         self._next_token = 0
         self.n_discretisations = 0
-        self._sys = None
-        self._x = None
+        self.n_rediscretisations = 0
+        self._base = None
+        self._xi = None
+        self.hist = InputHistory(self.n_phys)
+        self._kappa_sum = 0.0
+        if terms is not None:
+            self._p = np.array(terms.p_ref, float)
+            self._p_ref = self._p.copy()
+            if token is None:
+                token = ("p", tuple(self._p_ref.tolist()))
         self.set_system(system, token)
         self.reset(t0)
 
     # ------------------------------------------------------------------ system
     @property
     def system(self):
-        """The current :class:`LinearSystem`."""
-        return self._sys.system
+        """The current reference :class:`LinearSystem`."""
+        return self._base.sysd.system
 
     @property
     def token(self):
-        """Version token of the current system."""
-        return self._sys.token
+        """Version token of the current reference system."""
+        return self._base.sysd.token
 
-    def set_system(self, system, token: Hashable | None = None) -> None:
+    @property
+    def kind(self) -> str:
+        """``"modal"`` or ``"dense"``: the coordinates the stepper runs in."""
+        return self._base.kind
+
+    def set_system(self, system, token: Hashable | None = None, *, modal: bool | None = None) -> None:
         """Switch to another system with the same states (the same model with
-        other mount parameters): the state and the input history carry over.
+        other parameters): the state and the input history carry over.
 
-        ``token`` identifies the system in the discretisation cache: pass the
-        same token for the same system (e.g. the tuple of its mount
-        parameters) to reuse its discretisations; by default every call gets
-        a new token.
+        ``token`` identifies the system in the cache: pass the same token for
+        the same system to reuse its discretisations; by default every call
+        gets a new token.
         """
         if token is None:
             token = ("auto", self._next_token)
             self._next_token += 1
-        sysd = self._systems.get(token)
-        if sysd is None or sysd.system is not system:
+        base = self._bases.get(token)
+        if base is None or base.sysd.system is not system:
             sysd = _SystemData(system, self.physical_inputs, token)
-            self._systems[token] = sysd
-            while len(self._systems) > self.cache_size:
-                self._systems.popitem(last=False)
+            if self._base is not None and sysd.n != self._base.n:
+                raise ValueError(f"set_system: the new system has {sysd.n} states, the stepper "
+                                 f"{self._base.n}; build a new DiscreteStepper instead")
+            base = _Base(sysd, self._terms, self.modal if modal is None else modal)
+            self._bases[token] = base
+            while len(self._bases) > self.cache_size:
+                self._bases.popitem(last=False)
         else:
-            self._systems.move_to_end(token)
-        if self._sys is not None and sysd.n != self._sys.n:
-            raise ValueError(f"set_system: the new system has {sysd.n} states, the stepper "
-                             f"{self._sys.n}; build a new DiscreteStepper instead")
-        self._sys = sysd
+            self._bases.move_to_end(token)
+        x = None if self._xi is None else self._base.to_x(self._xi)
+        self._base = base
         self._last_h = None
         self._last_d = None
-        self._fast_d = None
-        self._exact = {}              # exact step size -> discretisation of this system
-        if self._x is not None:
-            self._alloc_work()
+        self._exact = {}
+        self._out_cache = None
+        if x is not None:
+            self._alloc_work(base.to_xi(x))
+        if self._terms is not None:
+            self._dp_changed()
 
-    def _alloc_work(self):
-        s = self._sys
-        self._z = None          # [x; windows] buffers of the matrix form, sized on use
-        self._zn = None
-        self._x_in = None       # the z buffer whose head is x (None: x is its own array)
-        self._xn = np.empty(s.n)
-        self._tmp = np.empty(s.n)
-        self._ybuf = np.empty(s.ny)
-        self._ytmp = np.empty(s.ny)
-        self._ubuf = np.empty(s.nu)
-        self._ubuf2 = np.empty(s.nu)
+    def _alloc_work(self, xi: np.ndarray) -> None:
+        n = self._base.n
+        self._xi = np.ascontiguousarray(xi, float).copy()
+        self._xn = np.empty(n)
+        self._tmp = np.empty(n)
+        self._ubuf = np.empty(self._base.sysd.nu)
+        self._out_cache = None
 
     def discretisation(self, h: float) -> _Discrete:
         """The cached discretisation for the step ``h`` (computed on a miss)."""
@@ -330,10 +902,21 @@ class DiscreteStepper:
         if d is not None:
             self._last_h, self._last_d = h, d
             return d
-        key = (self._sys.token, step_size_key(h))
+        base = self._base
+        if base.kind == "modal" and base.R_off * h > MODAL_STEP_TOL:
+            # the modal form would not be exact to round-off at this step size
+            x = base.to_x(self._xi)
+            base.dense_fallback()
+            self._alloc_work(base.to_xi(x))
+            for k in [k for k, v in self._cache.items() if v.base is base]:
+                del self._cache[k]
+            self._exact = {}
+            if self._terms is not None:
+                self._dp_changed()
+        key = (self._base.sysd.token, step_size_key(h))
         d = self._cache.get(key)
-        if d is None:
-            d = _Discrete(self._sys, float(h))
+        if d is None or d.base is not self._base:
+            d = _Discrete(self._base, float(h))
             self.n_discretisations += 1
             self._cache[key] = d
             while len(self._cache) > self.cache_size:
@@ -346,29 +929,85 @@ class DiscreteStepper:
         self._last_h, self._last_d = h, d
         return d
 
+    # ------------------------------------------------------------------ parameters
+    @property
+    def parameters(self) -> np.ndarray:
+        """The live parameter vector ``p`` (a copy)."""
+        return self._p.copy()
+
+    def set_parameters(self, p) -> None:
+        """Parameters for the next steps (held over each step, like the inputs)."""
+        p = np.asarray(p, float)
+        if self._terms is None:
+            raise ValueError("set_parameters: this stepper has no parameter terms")
+        if p.shape != self._p.shape or not np.isfinite(p).all():
+            raise ValueError(f"set_parameters: expected {self._p.shape[0]} finite values")
+        if not np.array_equal(p, self._p):
+            self._p[:] = p
+            self._dp_changed()
+
+    def _dp_changed(self) -> None:
+        """Prepare the correction for p − p_ref."""
+        t = self._terms
+        dp = (self._p - self._p_ref)[t.column_param]
+        act = np.nonzero(dp)[0]
+        self._act = act
+        self._dp_col = dp
+        self._settle = 0
+        self._corr = None            # per (discretisation): the step matrices
+        self._out_cache = None
+
+    def _kappa(self, h: float) -> float:
+        act = self._act
+        if not act.size:
+            return 0.0
+        w = self._base.col_weight[act] * np.abs(self._dp_col[act])
+        return float(np.sum(w * h ** self._terms.order[act]))
+
+    def _correction(self, d: _Discrete):
+        """Matrices of the implicit correction for the current Δp and step."""
+        c = self._corr
+        if c is not None and c[0] is d:
+            return c
+        act = self._act
+        P0a, P1 = d.psi()
+        Fd = self._dp_col[act][:, None] * self._base.F[act]            # (a, n)
+        Psa = np.ascontiguousarray(P0a[:, act])
+        Psb = np.ascontiguousarray(P1[:, act])
+        N = Fd @ Psb
+        Mi = np.eye(act.size) - N
+        try:
+            Q = np.ascontiguousarray(la.solve(Mi, Fd))
+        except la.LinAlgError:
+            Q = None
+        if Q is None or not np.isfinite(Q).all():
+            c = (d, None, None, None, None)
+        else:
+            c = (d, np.ascontiguousarray(Fd), Psa, Q, Psb)
+        self._corr = c
+        self._fbuf = np.empty(act.size)
+        return c
+
+    def _rediscretise(self) -> None:
+        """Make the current parameters the exact reference."""
+        self._kappa_sum = 0.0
+        p = self._p.copy()
+        system = self._rebuild(p)
+        self._p_ref = p
+        self.n_rediscretisations += 1
+        # the same model: where the modal form did not hold it will not now
+        self.set_system(system, token=("p", tuple(p.tolist())),
+                        modal=self.modal and self._base.kind == "modal")
+
     # ------------------------------------------------------------------ state
     def reset(self, t0: float = 0.0) -> None:
         """Back to rest (x = 0, no input history) at time ``t0``; the cache stays."""
         self._t0 = float(t0)
         self._t = float(t0)
-        self._x = np.zeros(self._sys.n)
-        self._alloc_work()      # x is its own array
-        self._fast_d = None
-        self._init_history(64)
+        self._alloc_work(np.zeros(self._base.n))
+        self.hist.clear()
         self._started = False
         self._n_steps = 0
-
-    def _init_history(self, cap: int):
-        # One row per step: held values W[source, row], start time T, length H,
-        # step-size key.  After the first step rows [0, pad) are the zero
-        # pre-history (x = 0 at t0 is the state of rest with zero input).
-        self._W = np.zeros((self.n_phys, cap))
-        self._T = np.zeros(cap)
-        self._H = np.zeros(cap)
-        self._key = [None] * cap
-        self._cap = cap
-        self._N = 0             # index of the next row (the current hold)
-        self._uni_from = 0      # first row of the run of equal step sizes ending at row N-1
 
     @property
     def t(self) -> float:
@@ -377,8 +1016,8 @@ class DiscreteStepper:
 
     @property
     def x(self) -> np.ndarray:
-        """Current state (a copy)."""
-        return self._x.copy()
+        """Current state in the system's own coordinates (a copy)."""
+        return self._base.to_x(self._xi)
 
     @property
     def n_steps(self) -> int:
@@ -386,99 +1025,103 @@ class DiscreteStepper:
         return self._n_steps
 
     def get_state(self) -> dict[str, Any]:
-        """The whole stepping state as a plain picklable dict (deep copies)."""
-        N = self._N
-        return {
-            "version": 1,
-            "n_states": self._sys.n,
-            "physical_inputs": self.physical_inputs,
-            "t0": self._t0, "t": self._t, "x": self._x.copy(),
-            "W": self._W[:, :N].copy(), "T": self._T[:N].copy(), "H": self._H[:N].copy(),
-            "key": list(self._key[:N]), "uni_from": self._uni_from,
-            "started": self._started, "n_steps": self._n_steps,
+        """The whole stepping state as plain values and float arrays (copies)."""
+        st = {
+            "version": STATE_VERSION, "n_states": self._base.n,
+            "physical_inputs": list(self.physical_inputs), "kind": self._base.kind,
+            "t0": self._t0, "t": self._t, "started": self._started, "n_steps": self._n_steps,
+            "xi": self._xi.copy(), "x": self.x,
+            "history": self.hist.get_state(),
         }
+        if self._terms is not None:
+            st["p"] = self._p.copy()
+            st["p_ref"] = self._p_ref.copy()
+            st["settle"] = int(self._settle)
+            st["kappa_sum"] = float(self._kappa_sum)
+        return st
 
-    def set_state(self, state: dict[str, Any]) -> None:
-        """Restore a state from :meth:`get_state` (copied: the argument is not kept)."""
-        if not isinstance(state, dict) or state.get("version") != 1:
-            raise ValueError("set_state: not a DiscreteStepper state (version 1)")
-        if state["n_states"] != self._sys.n or \
-                tuple(state["physical_inputs"]) != self.physical_inputs:
-            raise ValueError("set_state: the state belongs to a system with "
-                             f"{state['n_states']} states and inputs {state['physical_inputs']}, "
-                             f"the stepper has {self._sys.n} and {self.physical_inputs}")
-        N = len(state["T"])
-        self._init_history(max(64, 2 * N))
-        self._W[:, :N] = state["W"]
-        self._T[:N] = state["T"]
-        self._H[:N] = state["H"]
-        self._key[:N] = list(state["key"])
-        self._N = N
-        self._uni_from = int(state["uni_from"])
-        self._started = bool(state["started"])
+    def check_state(self, state: Mapping) -> list[str]:
+        """Problems with ``state`` (empty: :meth:`set_state` will take it)."""
+        if not isinstance(state, Mapping):
+            return ["stepper state: not a mapping"]
+        if state.get("version") != STATE_VERSION:
+            return [f"stepper state: version {state.get('version')!r} (expected "
+                    f"{STATE_VERSION})"]
+        problems = []
+        n = self._base.n
+        if state.get("n_states") != n:
+            problems.append(f"stepper state: {state.get('n_states')!r} states, this model has {n}")
+        if list(state.get("physical_inputs", [])) != list(self.physical_inputs):
+            problems.append(f"stepper state: inputs {state.get('physical_inputs')!r}, this model "
+                            f"has {list(self.physical_inputs)!r}")
+        for k in ("t0", "t"):
+            v = state.get(k)
+            if not isinstance(v, float) or not math.isfinite(v):
+                problems.append(f"stepper state: {k} = {v!r} (allowed: finite float)")
+        if not isinstance(state.get("started"), bool):
+            problems.append("stepper state: 'started' is not a boolean")
+        ns = state.get("n_steps")
+        if not isinstance(ns, int) or isinstance(ns, bool) or ns < 0:
+            problems.append(f"stepper state: n_steps = {ns!r} (allowed: integer >= 0)")
+        for k in ("xi", "x"):
+            a = state.get(k)
+            if not isinstance(a, np.ndarray) or a.shape != (n,) or not np.isfinite(a).all():
+                problems.append(f"stepper state: {k} is not {n} finite values")
+        if state.get("kind") not in ("modal", "dense"):
+            problems.append(f"stepper state: kind {state.get('kind')!r}")
+        if self._terms is not None:
+            P = self._p.shape[0]
+            for k in ("p", "p_ref"):
+                a = state.get(k)
+                if not isinstance(a, np.ndarray) or a.shape != (P,) or not np.isfinite(a).all():
+                    problems.append(f"stepper state: {k} is not {P} finite values")
+            s = state.get("settle")
+            if not isinstance(s, int) or isinstance(s, bool) or s < 0:
+                problems.append(f"stepper state: settle = {s!r}")
+            ks = state.get("kappa_sum")
+            if not isinstance(ks, float) or not math.isfinite(ks) or ks < 0.0:
+                problems.append(f"stepper state: kappa_sum = {ks!r}")
+        elif "p" in state:
+            problems.append("stepper state: has parameters, this stepper has none")
+        h = state.get("history")
+        if not isinstance(h, Mapping):
+            problems.append("stepper state: no history")
+        else:
+            problems += self.hist.check_state(h)
+        return problems
+
+    def set_state(self, state: Mapping) -> None:
+        """Restore a state from :meth:`get_state` (checked first; copied).
+
+        Raises
+        ------
+        ValueError
+            Every problem with ``state``; nothing is changed then.
+        """
+        problems = self.check_state(state)
+        if problems:
+            raise ValueError("set_state: " + "; ".join(problems))
+        if self._terms is not None:
+            p_ref = np.array(state["p_ref"], float)
+            if not np.array_equal(p_ref, self._p_ref):
+                self._p_ref = p_ref
+                self.set_system(self._rebuild(p_ref), token=("p", tuple(p_ref.tolist())))
+            self._p[:] = state["p"]
+            self._dp_changed()
+            self._settle = int(state["settle"])
+            self._kappa_sum = float(state["kappa_sum"])
+        if state["kind"] == self._base.kind:
+            xi = np.array(state["xi"], float)
+        else:
+            xi = self._base.to_xi(np.array(state["x"], float))
+        self._alloc_work(xi)
+        self.hist.set_state(state["history"])
         self._t0 = float(state["t0"])
         self._t = float(state["t"])
-        self._x = np.array(state["x"], float)
-        self._x_in = None
-        self._fast_d = None
+        self._started = bool(state["started"])
         self._n_steps = int(state["n_steps"])
-
-    # ------------------------------------------------------------------ history
-    def _start_history(self, d: _Discrete):
-        """First step: lay down enough zero rows (the pre-history) for the
-        uniform-step path at this step size."""
-        pad = max(d.K, d.K_out)
-        if pad + 16 > self._T.shape[0]:
-            self._init_history(pad + 64)
-        self._T[:pad] = self._t0 - d.h * np.arange(pad, 0, -1)
-        self._H[:pad] = d.h
-        self._key[:pad] = [d.hkey] * pad
-        self._N = pad
-        self._uni_from = 0
-        self._started = True
-
-    def _write_row(self, N: int, u_phys) -> None:
-        W = self._W
-        names = self.physical_inputs
-        for i in range(self.n_phys):
-            v = u_phys[i]
-            if not math.isfinite(v):
-                raise ValueError(f"physical input {names[i]}: {v!r} is not allowed (allowed: "
-                                 "finite)")
-            W[i, N] = v
-
-    def _make_room(self) -> None:
-        """Drop the rows no delay reaches any more, or grow the buffers."""
-        N = self._N
-        cap = self._T.shape[0]
-        ends = self._T[:N] + self._H[:N]
-        hmax = float(self._H[:N].max()) if N else 0.0
-        keep_t = self._t - self._sys.tau_max - 2.0 * hmax
-        d = self._last_d
-        need = (max(d.K, d.K_out) + 1) if d is not None else 2
-        k = int(np.searchsorted(ends, keep_t, side="right"))
-        k = max(0, min(k, N - need))
-        if k < cap // 4:
-            new = 2 * cap
-            W = np.zeros((self.n_phys, new))
-            W[:, :cap] = self._W
-            self._W = W
-            for name in ("_T", "_H"):
-                a = np.zeros(new)
-                a[:cap] = getattr(self, name)
-                setattr(self, name, a)
-            self._key += [None] * (new - cap)
-            self._cap = new
-            return
-        L = N - k
-        self._W[:, :L] = self._W[:, k:N]
-        self._W[:, L:] = 0.0
-        self._T[:L] = self._T[k:N]
-        self._H[:L] = self._H[k:N]
-        self._key[:L] = self._key[k:N]
-        self._key[L:] = [None] * (cap - L)
-        self._N = L
-        self._uni_from = max(self._uni_from - k, 0)
+        self._last_h = None
+        self._last_d = None
 
     # ------------------------------------------------------------------ stepping
     def step(self, u_phys, h: float) -> None:
@@ -495,176 +1138,122 @@ class DiscreteStepper:
         ------
         ValueError
             A step size or an input that is not finite (the state is unchanged).
+        StepDiverged
+            The step would make the state non-finite (the state is unchanged).
         """
-        d = self._exact.get(h)
-        if d is not None and d is self._fast_d and self._N < self._cap:
-            self._fast_step(d, u_phys, h)
-            return
-        self._fast_d = None
         if not (h > 0.0 and math.isfinite(h)):
             raise ValueError(f"step size h: {h!r} is not allowed (allowed: finite, > 0 s)")
+        for i in range(self.n_phys):
+            if not math.isfinite(u_phys[i]):
+                raise ValueError(f"physical input {self.physical_inputs[i]}: {u_phys[i]!r} is "
+                                 "not allowed (allowed: finite)")
+        if self._terms is not None and self._act.size:
+            self._settle += 1
+            kappa = self._kappa(h)
+            self._kappa_sum += kappa
+            if (self._settle > SETTLE_STEPS or kappa > KAPPA_MAX
+                    or self._kappa_sum > KAPPA_SUM_MAX):
+                self._rediscretise()
         d = self._last_d if h == self._last_h else self.discretisation(h)
+        base = self._base
+        sysd = base.sysd
+        hist = self.hist
         if not self._started:
-            self._start_history(d)
-        N = self._N
-        if N >= self._cap:
-            self._make_room()
-            N = self._N
-        self._write_row(N, u_phys)
-        self._T[N] = self._t
-        self._H[N] = h
-        key = self._key
-        if key[N - 1] != d.hkey:
-            self._uni_from = N
-        key[N] = d.hkey
-        self._N = N + 1
+            hist.lay_zero_rows(self._t0, d.h, max(d.K, d.K_out))
+            self._started = True
+        keep_time = self._t - sysd.tau_max - 2.0 * h
+        N = hist.push(u_phys, self._t, h, d.h, keep_time, max(d.K, d.K_out) + 1)
 
-        s = self._sys
-        lo = N - d.K + 1
-        if d.matrix_form and lo >= self._uni_from and lo >= 0:
-            # x(t+h) = M [x; windows]: one dot into the other buffer
-            z, zn, n = self._z, self._zn, s.n
-            if z is None or z.shape[0] != d.M.shape[1]:
-                z = np.zeros(d.M.shape[1])
-                zn = np.zeros(d.M.shape[1])
-            if self._x_in is not z:
-                z[:n] = self._x
-            W, Kw = self._W, d.Kw
-            c = n
-            for src in d.srcs:
-                z[c:c + Kw] = W[src, lo:lo + Kw]
-                c += Kw
-            np.dot(d.M, z, out=zn[:n])
-            self._z, self._zn = zn, z
-            self._x = zn[:n]
-            self._x_in = zn
-            # the next step of the same size takes the fast path (_fast_step)
-            self._fast_d = d
-            self._heads = {id(z): z[:n], id(zn): zn[:n]}
-        else:
-            x, xn, tmp = self._x, self._xn, self._tmp
-            np.dot(d.Phi, x, out=xn)
-            if s.nu:
-                if lo >= self._uni_from and lo >= 0:
-                    self._gather_step(d, N)
-                else:
-                    self._general_step(h, N)
+        xi, xn, tmp = self._xi, self._xn, self._tmp
+        d.propagate(xi, xn)
+        if sysd.nu:
+            lo = N - d.K + 1
+            if d.windows and self.uniform_path and lo >= hist.uni_from and lo >= 0:
+                W, Kw = hist.W, d.Kw
+                for s, G in d.windows:
+                    np.dot(G, W[s, lo:lo + Kw], out=tmp)
+                    np.add(xn, tmp, out=xn)
+            else:
+                self._ubuf[:] = hist.averages(self._t - sysd.delays, h, sysd.src)
                 np.dot(d.Gamma, self._ubuf, out=tmp)
                 np.add(xn, tmp, out=xn)
-            self._xn = x if self._x_in is None else np.empty(s.n)
-            self._x = xn
-            self._x_in = None
+        if self._terms is not None and self._act.size:
+            _, Fd, Psa, Q, Psb = self._correction(d)
+            if Fd is None:           # the implicit system is singular: be exact instead
+                hist.pop()
+                self._rediscretise()
+                return self.step(u_phys, h)
+            f = self._fbuf
+            np.dot(Fd, xi, out=f)
+            np.dot(Psa, f, out=tmp)
+            np.add(xn, tmp, out=xn)
+            np.dot(Q, xn, out=f)
+            np.dot(Psb, f, out=tmp)
+            np.add(xn, tmp, out=xn)
+        if not math.isfinite(float(np.dot(xn, xn))):
+            hist.pop()
+            raise StepDiverged(f"the step at t = {self._t!r} s would make the state "
+                               "non-finite (the response grows without bound)")
+        self._xi, self._xn = xn, xi
         self._t += h
         self._n_steps += 1
-
-    def _fast_step(self, d: _Discrete, u_phys, h: float) -> None:
-        """Another step of the size of the previous one on the matrix path
-        (the run of equal steps only gets longer): the general step without
-        its checks."""
-        N = self._N
-        self._write_row(N, u_phys)
-        self._T[N] = self._t
-        self._H[N] = h
-        self._key[N] = d.hkey
-        self._N = N + 1
-        lo = N - d.K + 1
-        z, zn, W, Kw = self._z, self._zn, self._W, d.Kw
-        c = self._sys.n
-        for src in d.srcs:
-            z[c:c + Kw] = W[src, lo:lo + Kw]
-            c += Kw
-        head = self._heads[id(zn)]
-        np.dot(d.M, z, out=head)
-        self._z, self._zn = zn, z
-        self._x = head
-        self._x_in = zn
-        self._t += h
-        self._n_steps += 1
-
-    def _gather_step(self, d: _Discrete, N: int) -> None:
-        """Uniform steps: ū_j = (1 - r_j) w[N - m_j] + r_j w[N - m_j - 1]."""
-        s = self._sys
-        W = self._W
-        u = self._ubuf
-        u[:] = W[s.src, N - d.m]
-        if d.i_r.size:
-            u[d.i_r] = d.omr_r * u[d.i_r] + d.r_r * W[d.src_r, N - d.m_r - 1]
-
-    def _general_step(self, h: float, N: int) -> None:
-        """Any step history: the time average of the delayed held signal over
-        the step, from its overlaps with the time-stamped rows."""
-        s = self._sys
-        a = self._t - s.delays               # window [a, a + h) of each channel
-        b = a + h
-        T = self._T[:N + 1]
-        E = T + self._H[:N + 1]
-        lo = max(int(np.searchsorted(E, a.min(), side="right")) - 1, 0)
-        ov = np.minimum(b[:, None], E[None, lo:]) - np.maximum(a[:, None], T[None, lo:])
-        wts = np.clip(ov * (1.0 / h), 0.0, None)
-        wts[wts < SNAP_TOL] = 0.0
-        wts[np.abs(wts - 1.0) < SNAP_TOL] = 1.0
-        vals = self._W[:, lo:N + 1][s.src]
-        # windows reaching before the first row: zero input there (rest before t0)
-        self._ubuf[:] = np.einsum("jk,jk->j", wts, vals)
 
     # ------------------------------------------------------------------ outputs
-    def outputs(self, u_phys, out: np.ndarray | None = None) -> np.ndarray:
+    def _output_maps(self, rows):
+        """C and D of the selected output rows in ξ, with the parameter
+        correction folded in (cached per selection)."""
+        c = self._out_cache
+        if c is not None and c[0] is rows:
+            return c
+        base = self._base
+        sel = slice(None) if rows is None else np.asarray(rows, np.intp)
+        Cs = base.C[sel]
+        if self._terms is not None and self._act.size:
+            act = self._act
+            Cs = Cs + (base.Ec[sel][:, act] * self._dp_col[act]) @ base.F[act]
+        Ds = base.sysd.D[sel]
+        c = (rows, np.ascontiguousarray(Cs), np.ascontiguousarray(Ds),
+             bool(np.any(Ds)), np.empty(Cs.shape[0]), np.empty(Cs.shape[0]))
+        self._out_cache = c
+        return c
+
+    def outputs(self, u_phys, out: np.ndarray | None = None, rows=None) -> np.ndarray:
         """``y(t) = C x(t) + D u(t)`` with ``u_phys`` the physical inputs at ``t``.
 
-        Returns a new array, or fills ``out`` (shape (n_y,)) and returns it.
+        Parameters
+        ----------
+        u_phys : sequence of float
+        out : ndarray, optional
+            Filled and returned (shape (n_y,) or (len(rows),)).
+        rows : tuple of int, optional
+            Only these output rows (pass the same tuple object every time:
+            its maps are cached by identity).
         """
-        s = self._sys
-        y = self._ybuf if out is None else out
-        np.dot(s.C, self._x, out=y)
-        if s.D_nonzero:
-            d = self._last_d
-            N = self._prepare_current_row(u_phys)
-            lo = N - d.K_out + 1 if d is not None else -1
-            if (d is not None and d.matrix_form and self._started and self._key[N - 1] == d.hkey
-                    and lo >= self._uni_from and lo >= 0):
-                ytmp = self._ytmp
-                W = self._W
-                for src, Do in d.Dout_blocks:
-                    np.dot(Do, W[src, lo:N + 1], out=ytmp)
-                    np.add(y, ytmp, out=y)
-            else:
-                self._channels_at_t(u_phys, N)
-                np.dot(s.D, self._ubuf2, out=self._ytmp)
-                np.add(y, self._ytmp, out=y)
+        _, Cs, Ds, d_nonzero, ybuf, ytmp = self._output_maps(rows)
+        y = ybuf if out is None else out
+        np.dot(Cs, self._xi, out=y)
+        if d_nonzero:
+            u = self._channels_at_t(u_phys)
+            np.dot(Ds, u, out=ytmp)
+            np.add(y, ytmp, out=y)
         return y.copy() if out is None else y
 
     def input_channels(self, u_phys) -> np.ndarray:
         """``u(t)``: every channel's value at the current time [input units]."""
-        N = self._prepare_current_row(u_phys)
-        self._channels_at_t(u_phys, N)
-        return self._ubuf2.copy()
+        return self._channels_at_t(u_phys).copy()
 
-    def _prepare_current_row(self, u_phys) -> int:
-        """Write the current input tentatively into row N (the next step
-        overwrites it with the value it holds)."""
-        N = self._N
-        if N >= self._T.shape[0]:
-            self._make_room()
-            N = self._N
-        self._write_row(N, u_phys)
-        return N
-
-    def _channels_at_t(self, u_phys, N: int) -> None:
-        s = self._sys
-        u = self._ubuf2
-        W = self._W
-        if not self._started:
-            # no step yet: the delayed channels still see the zero pre-history
-            u[:] = np.where(s.delayed, 0.0, W[s.src, N])
-            return
-        d = self._last_d
-        if d is not None and self._key[N - 1] == d.hkey and N - d.K_out + 1 >= self._uni_from \
-                and N - d.K_out + 1 >= 0:
-            u[:] = W[s.src, N - d.p]
-            return
-        # any history: the held value active at t - τ_j (right-continuous, snapped)
-        T = self._T[:N]
-        tq = self._t - s.delays + SNAP_TOL * self._H[N - 1]
-        k = np.searchsorted(T, tq, side="right") - 1
-        vals = np.where(k >= 0, W[s.src, np.maximum(k, 0)], 0.0)
-        u[:] = np.where(s.delayed, vals, W[s.src, N])
+    def _channels_at_t(self, u_phys) -> np.ndarray:
+        sysd = self._base.sysd
+        cur = np.array([float(u_phys[i]) for i in range(self.n_phys)])
+        u = self._ubuf
+        if not self._started or not sysd.delayed.any():
+            u[:] = np.where(sysd.delayed, 0.0, cur[sysd.src])
+            return u
+        hist = self.hist
+        snap = SNAP_TOL * hist.H[hist.N - 1]
+        tq = self._t - sysd.delays + snap
+        vals = hist.values_at(tq, sysd.src)
+        # a delay shorter than the snap tolerance reads the current input
+        now = tq >= self._t
+        u[:] = np.where(sysd.delayed & ~now, vals, cur[sysd.src])
+        return u

@@ -1,0 +1,763 @@
+/*
+ * EnginePylonWing FMU guard: the FMI 2.0 co-simulation entry points of the
+ * Python FMU, in front of pythonfmu's own library.
+ *
+ * pythonfmu 0.7.0's library (shipped beside this one as
+ * EPW_INNER_NAME.so / .dll) maps every Python exception to fmi2Fatal and
+ * cannot return fmi2Error or fmi2Warning at all; after a fatal status it has
+ * released the Python instance, and the next call on it reads freed memory.
+ * This wrapper:
+ *
+ *   - returns the status the Python slave means: the slave logs each problem
+ *     with its status (warning, discard, error), the wrapper sees the log
+ *     (it always asks the library for every message; errors and discarded
+ *     steps always reach the host, other messages only what the host asked
+ *     for with loggingOn and its categories) and returns the worst status logged
+ *     during the call, or the library's own when that is worse;
+ *   - never calls into an instance again after a fatal status (every later
+ *     call is an error, freeing it frees only the wrapper's part);
+ *   - checks what the host hands in before the library sees it: the
+ *     instance pointer (instances live in a registry: an unknown or freed
+ *     pointer is an error, a second free is ignored), null arrays, the FMU
+ *     state pointers (each instance knows the states it made), the size of
+ *     a serialisation buffer, the GUID and the FMU type at instantiation;
+ *   - passes message text to the host's logger as "%s" (pythonfmu passes it
+ *     as the format string).
+ *
+ * C99, libc (and libdl / kernel32) only.  It holds no model data.
+ */
+
+#ifndef _WIN32
+#define _GNU_SOURCE     /* dladdr */
+#endif
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#ifdef _WIN32
+#include <windows.h>
+#else
+#include <dlfcn.h>
+#include <pthread.h>
+#endif
+
+#include "fmi2Functions.h"
+
+#ifndef EPW_INNER_NAME
+#define EPW_INNER_NAME "EnginePylonWing_pythonfmu"
+#endif
+#ifndef EPW_GUID
+#define EPW_GUID ""
+#endif
+
+#define GUARD_MAGIC 0x45505747u       /* "EPWG" */
+#define MAX_STATE_BYTES ((size_t)64 << 20)
+
+/* ------------------------------------------------------------------------ */
+/* the library behind                                                        */
+/* ------------------------------------------------------------------------ */
+
+typedef struct {
+    fmi2InstantiateTYPE *instantiate;
+    fmi2FreeInstanceTYPE *freeInstance;
+    fmi2SetupExperimentTYPE *setupExperiment;
+    fmi2EnterInitializationModeTYPE *enterInitializationMode;
+    fmi2ExitInitializationModeTYPE *exitInitializationMode;
+    fmi2TerminateTYPE *terminate;
+    fmi2ResetTYPE *reset;
+    fmi2GetRealTYPE *getReal;
+    fmi2GetIntegerTYPE *getInteger;
+    fmi2GetBooleanTYPE *getBoolean;
+    fmi2GetStringTYPE *getString;
+    fmi2SetRealTYPE *setReal;
+    fmi2SetIntegerTYPE *setInteger;
+    fmi2SetBooleanTYPE *setBoolean;
+    fmi2SetStringTYPE *setString;
+    fmi2GetFMUstateTYPE *getFMUstate;
+    fmi2SetFMUstateTYPE *setFMUstate;
+    fmi2FreeFMUstateTYPE *freeFMUstate;
+    fmi2SerializedFMUstateSizeTYPE *serializedFMUstateSize;
+    fmi2SerializeFMUstateTYPE *serializeFMUstate;
+    fmi2DeSerializeFMUstateTYPE *deSerializeFMUstate;
+    fmi2DoStepTYPE *doStep;
+    fmi2GetRealStatusTYPE *getRealStatus;
+    fmi2GetBooleanStatusTYPE *getBooleanStatus;
+} Inner;
+
+static Inner inner;
+static int inner_loaded = 0;
+static char inner_error[8192];
+
+#ifdef _WIN32
+static HMODULE inner_handle = NULL;
+static CRITICAL_SECTION guard_lock;
+static LONG lock_ready = 0;
+static void lock(void)
+{
+    if (InterlockedCompareExchange(&lock_ready, 1, 0) == 0) {
+        InitializeCriticalSection(&guard_lock);
+        InterlockedExchange(&lock_ready, 2);
+    }
+    while (lock_ready != 2) Sleep(0);
+    EnterCriticalSection(&guard_lock);
+}
+static void unlock(void) { LeaveCriticalSection(&guard_lock); }
+static void *inner_symbol(const char *name) { return (void *)GetProcAddress(inner_handle, name); }
+#else
+static void *inner_handle = NULL;
+static pthread_mutex_t guard_lock = PTHREAD_MUTEX_INITIALIZER;
+static void lock(void) { pthread_mutex_lock(&guard_lock); }
+static void unlock(void) { pthread_mutex_unlock(&guard_lock); }
+static void *inner_symbol(const char *name) { return dlsym(inner_handle, name); }
+#endif
+
+/* Load the library behind from the folder of this one (called locked). */
+static int load_inner(void)
+{
+    if (inner_loaded) return 1;
+#ifdef _WIN32
+    wchar_t path[4096];
+    HMODULE self = NULL;
+    if (!GetModuleHandleExW(GET_MODULE_HANDLE_EX_FLAG_FROM_ADDRESS |
+                                GET_MODULE_HANDLE_EX_FLAG_UNCHANGED_REFCOUNT,
+                            (LPCWSTR)(void *)&load_inner, &self)) {
+        snprintf(inner_error, sizeof inner_error, "cannot find the FMU's own library");
+        return 0;
+    }
+    DWORD n = GetModuleFileNameW(self, path, 4096);
+    if (n == 0 || n >= 4096 - 64) {
+        snprintf(inner_error, sizeof inner_error, "the FMU's library path is too long");
+        return 0;
+    }
+    wchar_t *slash = wcsrchr(path, L'\\');
+    if (!slash) slash = wcsrchr(path, L'/');
+    if (!slash) {
+        snprintf(inner_error, sizeof inner_error, "unexpected library path");
+        return 0;
+    }
+    swprintf(slash + 1, 4096 - (size_t)(slash + 1 - path), L"%hs.dll", EPW_INNER_NAME);
+    inner_handle = LoadLibraryExW(path, NULL, LOAD_WITH_ALTERED_SEARCH_PATH);
+    if (!inner_handle) {
+        snprintf(inner_error, sizeof inner_error,
+                 "cannot load pythonfmu's library %s.dll (error %lu): the host needs Python "
+                 "3.11+ with numpy and scipy", EPW_INNER_NAME, (unsigned long)GetLastError());
+        return 0;
+    }
+#else
+    Dl_info info;
+    char path[4096];
+    if (!dladdr((void *)&load_inner, &info) || !info.dli_fname) {
+        snprintf(inner_error, sizeof inner_error, "cannot find the FMU's own library");
+        return 0;
+    }
+    const char *slash = strrchr(info.dli_fname, '/');
+    size_t dir = slash ? (size_t)(slash - info.dli_fname) + 1 : 0;
+    if (dir + strlen(EPW_INNER_NAME) + 4 >= sizeof path) {
+        snprintf(inner_error, sizeof inner_error, "the FMU's library path is too long");
+        return 0;
+    }
+    memcpy(path, info.dli_fname, dir);
+    snprintf(path + dir, sizeof path - dir, "%s.so", EPW_INNER_NAME);
+    inner_handle = dlopen(path, RTLD_NOW | RTLD_LOCAL);
+    if (!inner_handle) {
+        const char *e = dlerror();
+        snprintf(inner_error, sizeof inner_error,
+                 "cannot load pythonfmu's library %s (%s): a C host needs the Python library "
+                 "loaded (e.g. LD_PRELOAD=libpython3.11.so.1.0) and numpy and scipy on "
+                 "PYTHONPATH", path, e ? e : "unknown error");
+        return 0;
+    }
+#endif
+#define SYM(field, name)                                                                      \
+    do {                                                                                      \
+        *(void **)(&inner.field) = inner_symbol(name);                                        \
+        if (!inner.field) {                                                                   \
+            snprintf(inner_error, sizeof inner_error, "pythonfmu's library has no %s", name); \
+            return 0;                                                                         \
+        }                                                                                     \
+    } while (0)
+    SYM(instantiate, "fmi2Instantiate");
+    SYM(freeInstance, "fmi2FreeInstance");
+    SYM(setupExperiment, "fmi2SetupExperiment");
+    SYM(enterInitializationMode, "fmi2EnterInitializationMode");
+    SYM(exitInitializationMode, "fmi2ExitInitializationMode");
+    SYM(terminate, "fmi2Terminate");
+    SYM(reset, "fmi2Reset");
+    SYM(getReal, "fmi2GetReal");
+    SYM(getInteger, "fmi2GetInteger");
+    SYM(getBoolean, "fmi2GetBoolean");
+    SYM(getString, "fmi2GetString");
+    SYM(setReal, "fmi2SetReal");
+    SYM(setInteger, "fmi2SetInteger");
+    SYM(setBoolean, "fmi2SetBoolean");
+    SYM(setString, "fmi2SetString");
+    SYM(getFMUstate, "fmi2GetFMUstate");
+    SYM(setFMUstate, "fmi2SetFMUstate");
+    SYM(freeFMUstate, "fmi2FreeFMUstate");
+    SYM(serializedFMUstateSize, "fmi2SerializedFMUstateSize");
+    SYM(serializeFMUstate, "fmi2SerializeFMUstate");
+    SYM(deSerializeFMUstate, "fmi2DeSerializeFMUstate");
+    SYM(doStep, "fmi2DoStep");
+    SYM(getRealStatus, "fmi2GetRealStatus");
+    SYM(getBooleanStatus, "fmi2GetBooleanStatus");
+#undef SYM
+    inner_loaded = 1;
+    return 1;
+}
+
+#ifndef _WIN32
+/* Unload the library behind with this one (its own unload hook ends its
+ * Python state).  On Windows it stays loaded: FreeLibrary from DllMain is
+ * not safe. */
+__attribute__((destructor)) static void guard_unload(void)
+{
+    if (inner_handle) {
+        dlclose(inner_handle);
+        inner_handle = NULL;
+        inner_loaded = 0;
+    }
+}
+#endif
+
+/* ------------------------------------------------------------------------ */
+/* instances                                                                 */
+/* ------------------------------------------------------------------------ */
+
+typedef struct Guard {
+    unsigned magic;
+    fmi2Component c;                 /* the library's instance */
+    fmi2CallbackFunctions host;      /* the host's callbacks (copied) */
+    fmi2CallbackFunctions mine;      /* what the library gets: our logger */
+    char *name;
+    int logging;                     /* the host's loggingOn */
+    size_t ncat;
+    char **cats;                     /* the host's categories (none: all) */
+    int dead;                        /* the library returned fmi2Fatal */
+    fmi2Status worst;                /* worst status logged during the current call */
+    fmi2FMUstate *states;            /* the states this instance made */
+    size_t nstates, capstates;
+    struct Guard *next;
+} Guard;
+
+static Guard *registry = NULL;
+
+static Guard *lookup(fmi2Component c)
+{
+    Guard *g;
+    if (!c) return NULL;
+    lock();
+    for (g = registry; g; g = g->next)
+        if ((void *)g == c) break;
+    unlock();
+    return (g && g->magic == GUARD_MAGIC) ? g : NULL;
+}
+
+static int category_on(const Guard *g, const char *cat)
+{
+    size_t k;
+    if (!g->logging) return 0;
+    if (g->ncat == 0) return 1;
+    for (k = 0; k < g->ncat; k++) {
+        if (strcmp(g->cats[k], "logAll") == 0) return 1;
+        if (cat && strcmp(g->cats[k], cat) == 0) return 1;
+    }
+    return 0;
+}
+
+/* Errors and discarded steps always reach the host; the rest only when it
+ * turned logging on (and asked for the category). */
+static int forward(const Guard *g, fmi2Status s, const char *cat)
+{
+    return (s >= fmi2Discard && s != fmi2Pending) || category_on(g, cat);
+}
+
+static const char *status_category(fmi2Status s)
+{
+    switch (s) {
+    case fmi2Warning: return "logStatusWarning";
+    case fmi2Discard: return "logStatusDiscard";
+    case fmi2Error: return "logStatusError";
+    case fmi2Fatal: return "logStatusFatal";
+    default: return "logAll";
+    }
+}
+
+/* The library's messages: remember the worst status, forward what the host
+ * asked for.  pythonfmu passes the text as the format with no arguments. */
+static void guard_logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status status,
+                         fmi2String category, fmi2String message, ...)
+{
+    Guard *g = (Guard *)env;
+    (void)name;
+    if (!g || g->magic != GUARD_MAGIC) return;
+    if (status > g->worst && status != fmi2Pending) g->worst = status;
+    if (forward(g, status, category) && g->host.logger)
+        g->host.logger(g->host.componentEnvironment, g->name, status,
+                       category ? category : status_category(status), "%s",
+                       message ? message : "");
+}
+
+/* A message of the wrapper's own. */
+static void glog(Guard *g, fmi2Status status, const char *fmt, ...)
+{
+    char buf[1024];
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(buf, sizeof buf, fmt, ap);
+    va_end(ap);
+    if (forward(g, status, status_category(status)) && g->host.logger)
+        g->host.logger(g->host.componentEnvironment, g->name, status, status_category(status),
+                       "%s", buf);
+}
+
+static char *dup_str(const char *s)
+{
+    size_t n = strlen(s) + 1;
+    char *d = (char *)malloc(n);
+    if (d) memcpy(d, s, n);
+    return d;
+}
+
+static void free_cats(Guard *g)
+{
+    size_t k;
+    for (k = 0; k < g->ncat; k++) free(g->cats[k]);
+    free(g->cats);
+    g->cats = NULL;
+    g->ncat = 0;
+}
+
+static int state_index(const Guard *g, fmi2FMUstate s)
+{
+    size_t k;
+    for (k = 0; k < g->nstates; k++)
+        if (g->states[k] == s) return (int)k;
+    return -1;
+}
+
+static int add_state(Guard *g, fmi2FMUstate s)
+{
+    if (g->nstates == g->capstates) {
+        size_t cap = g->capstates ? 2 * g->capstates : 8;
+        fmi2FMUstate *p = (fmi2FMUstate *)realloc(g->states, cap * sizeof *p);
+        if (!p) return 0;
+        g->states = p;
+        g->capstates = cap;
+    }
+    g->states[g->nstates++] = s;
+    return 1;
+}
+
+static void drop_state(Guard *g, int k)
+{
+    g->states[k] = g->states[--g->nstates];
+}
+
+/* The status of a call: the library's, or worse if the slave logged worse. */
+static fmi2Status finish(Guard *g, fmi2Status st)
+{
+    if (st == fmi2Fatal) {
+        g->dead = 1;
+        return fmi2Fatal;
+    }
+    if (g->worst > st && g->worst <= fmi2Error) st = g->worst;
+    return st;
+}
+
+#define BEGIN(fname)                                                                          \
+    Guard *g = lookup(c);                                                                     \
+    if (!g) return fmi2Error;                                                                 \
+    if (g->dead) {                                                                            \
+        glog(g, fmi2Error, "%s: the instance was lost after a fatal error; free it", fname); \
+        return fmi2Error;                                                                     \
+    }                                                                                         \
+    g->worst = fmi2OK
+
+#define NEED(cond, fname, what)                                                               \
+    do {                                                                                      \
+        if (!(cond)) {                                                                        \
+            glog(g, fmi2Error, "%s: %s", fname, what);                                        \
+            return fmi2Error;                                                                 \
+        }                                                                                     \
+    } while (0)
+
+/* ------------------------------------------------------------------------ */
+/* FMI 2.0                                                                   */
+/* ------------------------------------------------------------------------ */
+
+const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
+
+const char *fmi2GetVersion(void) { return fmi2Version; }
+
+fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
+                              fmi2String fmuResourceLocation,
+                              const fmi2CallbackFunctions *functions, fmi2Boolean visible,
+                              fmi2Boolean loggingOn)
+{
+    Guard tmp, *g;
+    int ok;
+    if (!functions || !functions->logger) return NULL;
+    memset(&tmp, 0, sizeof tmp);
+    tmp.magic = GUARD_MAGIC;
+    tmp.host = *functions;
+    tmp.logging = loggingOn ? 1 : 0;
+    tmp.name = (char *)(instanceName ? instanceName : "");
+    if (fmuType != fmi2CoSimulation) {
+        glog(&tmp, fmi2Error, "fmi2Instantiate: this FMU is for co-simulation only "
+             "(fmuType = %d)", (int)fmuType);
+        return NULL;
+    }
+    if (EPW_GUID[0] && (!fmuGUID || strcmp(fmuGUID, EPW_GUID) != 0)) {
+        glog(&tmp, fmi2Error, "fmi2Instantiate: GUID %s is not this FMU's %s (a "
+             "modelDescription.xml of another build?)", fmuGUID ? fmuGUID : "(null)", EPW_GUID);
+        return NULL;
+    }
+    if (!fmuResourceLocation || !fmuResourceLocation[0]) {
+        glog(&tmp, fmi2Error, "fmi2Instantiate: no fmuResourceLocation");
+        return NULL;
+    }
+    lock();
+    ok = load_inner();
+    unlock();
+    if (!ok) {
+        glog(&tmp, fmi2Error, "fmi2Instantiate: %s", inner_error);
+        return NULL;
+    }
+    g = (Guard *)calloc(1, sizeof *g);
+    if (!g) return NULL;
+    *g = tmp;
+    g->name = dup_str(instanceName ? instanceName : "");
+    g->logging = loggingOn ? 1 : 0;
+    g->mine = *functions;
+    g->mine.logger = guard_logger;
+    g->mine.componentEnvironment = (fmi2ComponentEnvironment)g;
+    g->worst = fmi2OK;
+    if (!g->name) {
+        free(g);
+        return NULL;
+    }
+    /* the library logs everything to us; we filter for the host */
+    g->c = inner.instantiate(instanceName, fmuType, fmuGUID, fmuResourceLocation, &g->mine,
+                             visible, fmi2True);
+    if (!g->c) {
+        free(g->name);
+        free(g);
+        return NULL;
+    }
+    lock();
+    g->next = registry;
+    registry = g;
+    unlock();
+    return (fmi2Component)g;
+}
+
+void fmi2FreeInstance(fmi2Component c)
+{
+    Guard *g = lookup(c), **p;
+    size_t k;
+    if (!g) return;                  /* unknown or already freed */
+    lock();
+    for (p = &registry; *p; p = &(*p)->next)
+        if (*p == g) {
+            *p = g->next;
+            break;
+        }
+    unlock();
+    if (!g->dead) {
+        for (k = 0; k < g->nstates; k++) inner.freeFMUstate(g->c, &g->states[k]);
+        inner.freeInstance(g->c);
+    }
+    free(g->states);
+    free_cats(g);
+    g->magic = 0;
+    free(g->name);
+    free(g);
+}
+
+fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nCategories,
+                               const fmi2String categories[])
+{
+    size_t k;
+    BEGIN("fmi2SetDebugLogging");
+    NEED(nCategories == 0 || categories, "fmi2SetDebugLogging", "categories is NULL");
+    free_cats(g);
+    g->logging = loggingOn ? 1 : 0;
+    if (nCategories) {
+        g->cats = (char **)calloc(nCategories, sizeof *g->cats);
+        if (!g->cats) return fmi2Error;
+        for (k = 0; k < nCategories; k++) {
+            g->cats[k] = dup_str(categories[k] ? categories[k] : "");
+            if (!g->cats[k]) {
+                free_cats(g);
+                return fmi2Error;
+            }
+            g->ncat = k + 1;
+        }
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined,
+                               fmi2Real tolerance, fmi2Real startTime,
+                               fmi2Boolean stopTimeDefined, fmi2Real stopTime)
+{
+    BEGIN("fmi2SetupExperiment");
+    return finish(g, inner.setupExperiment(g->c, toleranceDefined, tolerance, startTime,
+                                           stopTimeDefined, stopTime));
+}
+
+fmi2Status fmi2EnterInitializationMode(fmi2Component c)
+{
+    BEGIN("fmi2EnterInitializationMode");
+    return finish(g, inner.enterInitializationMode(g->c));
+}
+
+fmi2Status fmi2ExitInitializationMode(fmi2Component c)
+{
+    BEGIN("fmi2ExitInitializationMode");
+    return finish(g, inner.exitInitializationMode(g->c));
+}
+
+fmi2Status fmi2Terminate(fmi2Component c)
+{
+    BEGIN("fmi2Terminate");
+    return finish(g, inner.terminate(g->c));
+}
+
+fmi2Status fmi2Reset(fmi2Component c)
+{
+    BEGIN("fmi2Reset");
+    return finish(g, inner.reset(g->c));
+}
+
+#define GETSET(fn, field, T)                                                                  \
+    fmi2Status fn(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, T value[])     \
+    {                                                                                         \
+        BEGIN(#fn);                                                                           \
+        if (nvr == 0) return fmi2OK;                                                          \
+        NEED(vr && value, #fn, "vr or value is NULL");                                        \
+        NEED(nvr <= (size_t)1 << 24, #fn, "too many value references");                       \
+        return finish(g, inner.field(g->c, vr, nvr, value));                                  \
+    }
+
+GETSET(fmi2GetReal, getReal, fmi2Real)
+GETSET(fmi2GetInteger, getInteger, fmi2Integer)
+GETSET(fmi2GetBoolean, getBoolean, fmi2Boolean)
+GETSET(fmi2GetString, getString, fmi2String)
+GETSET(fmi2SetReal, setReal, const fmi2Real)
+GETSET(fmi2SetInteger, setInteger, const fmi2Integer)
+GETSET(fmi2SetBoolean, setBoolean, const fmi2Boolean)
+
+fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                         const fmi2String value[])
+{
+    size_t k;
+    BEGIN("fmi2SetString");
+    if (nvr == 0) return fmi2OK;
+    NEED(vr && value, "fmi2SetString", "vr or value is NULL");
+    NEED(nvr <= (size_t)1 << 24, "fmi2SetString", "too many value references");
+    for (k = 0; k < nvr; k++)
+        NEED(value[k], "fmi2SetString", "a string value is NULL");
+    return finish(g, inner.setString(g->c, vr, nvr, value));
+}
+
+fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
+{
+    fmi2Status st;
+    fmi2FMUstate s = NULL;
+    int k;
+    BEGIN("fmi2GetFMUstate");
+    NEED(FMUstate, "fmi2GetFMUstate", "FMUstate is NULL");
+    if (*FMUstate) {                 /* the host gives an old state back to be reused */
+        k = state_index(g, *FMUstate);
+        NEED(k >= 0, "fmi2GetFMUstate", "*FMUstate is not a state of this instance");
+        inner.freeFMUstate(g->c, &g->states[k]);
+        drop_state(g, k);
+        *FMUstate = NULL;
+    }
+    st = finish(g, inner.getFMUstate(g->c, &s));
+    if (st <= fmi2Warning && s) {
+        if (!add_state(g, s)) {
+            inner.freeFMUstate(g->c, &s);
+            return fmi2Error;
+        }
+        *FMUstate = s;
+    } else if (s && !g->dead) {
+        inner.freeFMUstate(g->c, &s);
+    }
+    return st;
+}
+
+fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate)
+{
+    BEGIN("fmi2SetFMUstate");
+    NEED(FMUstate && state_index(g, FMUstate) >= 0, "fmi2SetFMUstate",
+         "FMUstate is not a state of this instance (made by fmi2GetFMUstate or "
+         "fmi2DeSerializeFMUstate on it, and not freed)");
+    return finish(g, inner.setFMUstate(g->c, FMUstate));
+}
+
+fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
+{
+    int k;
+    BEGIN("fmi2FreeFMUstate");
+    if (!FMUstate || !*FMUstate) return fmi2OK;
+    k = state_index(g, *FMUstate);
+    NEED(k >= 0, "fmi2FreeFMUstate", "*FMUstate is not a state of this instance (freed twice?)");
+    inner.freeFMUstate(g->c, &g->states[k]);
+    drop_state(g, k);
+    *FMUstate = NULL;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, size_t *size)
+{
+    fmi2Status st;
+    BEGIN("fmi2SerializedFMUstateSize");
+    NEED(size, "fmi2SerializedFMUstateSize", "size is NULL");
+    NEED(FMUstate && state_index(g, FMUstate) >= 0, "fmi2SerializedFMUstateSize",
+         "FMUstate is not a state of this instance");
+    st = finish(g, inner.serializedFMUstateSize(g->c, FMUstate, size));
+    if (st <= fmi2Warning && *size == 0) {
+        glog(g, fmi2Error, "fmi2SerializedFMUstateSize: the state cannot be serialised");
+        return fmi2Error;
+    }
+    return st;
+}
+
+fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byte bytes[],
+                                 size_t size)
+{
+    size_t need = 0;
+    fmi2Status st;
+    BEGIN("fmi2SerializeFMUstate");
+    NEED(FMUstate && state_index(g, FMUstate) >= 0, "fmi2SerializeFMUstate",
+         "FMUstate is not a state of this instance");
+    NEED(bytes || size == 0, "fmi2SerializeFMUstate", "bytes is NULL");
+    st = finish(g, inner.serializedFMUstateSize(g->c, FMUstate, &need));
+    if (st > fmi2Warning) return st;
+    if (need == 0) {
+        glog(g, fmi2Error, "fmi2SerializeFMUstate: the state cannot be serialised");
+        return fmi2Error;
+    }
+    if (size < need) {
+        glog(g, fmi2Error, "fmi2SerializeFMUstate: the buffer of %lu bytes is smaller than the "
+             "state's %lu bytes (ask fmi2SerializedFMUstateSize)", (unsigned long)size,
+             (unsigned long)need);
+        return fmi2Error;
+    }
+    g->worst = fmi2OK;
+    return finish(g, inner.serializeFMUstate(g->c, FMUstate, bytes, need));
+}
+
+fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedState[],
+                                   size_t size, fmi2FMUstate *FMUstate)
+{
+    fmi2Status st;
+    fmi2FMUstate s = NULL;
+    BEGIN("fmi2DeSerializeFMUstate");
+    NEED(FMUstate, "fmi2DeSerializeFMUstate", "FMUstate is NULL");
+    NEED(serializedState || size == 0, "fmi2DeSerializeFMUstate", "serializedState is NULL");
+    if (size > MAX_STATE_BYTES) {
+        glog(g, fmi2Error, "fmi2DeSerializeFMUstate: %lu bytes is larger than the limit of %lu "
+             "bytes", (unsigned long)size, (unsigned long)MAX_STATE_BYTES);
+        return fmi2Error;
+    }
+    st = finish(g, inner.deSerializeFMUstate(g->c, serializedState ? serializedState : "",
+                                             size, &s));
+    if (st > fmi2Warning || !s) {
+        if (s && !g->dead) inner.freeFMUstate(g->c, &s);
+        *FMUstate = NULL;
+        return st > fmi2Warning ? st : fmi2Error;
+    }
+    if (!add_state(g, s)) {
+        inner.freeFMUstate(g->c, &s);
+        return fmi2Error;
+    }
+    *FMUstate = s;
+    return st;
+}
+
+fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vUnknown[],
+                                        size_t nUnknown, const fmi2ValueReference vKnown[],
+                                        size_t nKnown, const fmi2Real dvKnown[],
+                                        fmi2Real dvUnknown[])
+{
+    BEGIN("fmi2GetDirectionalDerivative");
+    (void)vUnknown; (void)nUnknown; (void)vKnown; (void)nKnown; (void)dvKnown; (void)dvUnknown;
+    glog(g, fmi2Error, "fmi2GetDirectionalDerivative: not provided by this FMU");
+    return fmi2Error;
+}
+
+fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[],
+                                       size_t nvr, const fmi2Integer order[],
+                                       const fmi2Real value[])
+{
+    BEGIN("fmi2SetRealInputDerivatives");
+    (void)vr; (void)nvr; (void)order; (void)value;
+    glog(g, fmi2Error, "fmi2SetRealInputDerivatives: not provided (canInterpolateInputs is false)");
+    return fmi2Error;
+}
+
+fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[],
+                                        size_t nvr, const fmi2Integer order[], fmi2Real value[])
+{
+    BEGIN("fmi2GetRealOutputDerivatives");
+    (void)vr; (void)nvr; (void)order; (void)value;
+    glog(g, fmi2Error, "fmi2GetRealOutputDerivatives: not provided (maxOutputDerivativeOrder is 0)");
+    return fmi2Error;
+}
+
+fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
+                      fmi2Real communicationStepSize, fmi2Boolean noSetFMUStatePriorToCurrentPoint)
+{
+    BEGIN("fmi2DoStep");
+    return finish(g, inner.doStep(g->c, currentCommunicationPoint, communicationStepSize,
+                                  noSetFMUStatePriorToCurrentPoint));
+}
+
+fmi2Status fmi2CancelStep(fmi2Component c)
+{
+    BEGIN("fmi2CancelStep");
+    glog(g, fmi2Error, "fmi2CancelStep: not provided (doStep never returns fmi2Pending)");
+    return fmi2Error;
+}
+
+fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value)
+{
+    BEGIN("fmi2GetStatus");
+    (void)s; (void)value;
+    glog(g, fmi2Discard, "fmi2GetStatus: not provided (doStep never returns fmi2Pending)");
+    return fmi2Discard;
+}
+
+fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value)
+{
+    BEGIN("fmi2GetRealStatus");
+    NEED(value, "fmi2GetRealStatus", "value is NULL");
+    return finish(g, inner.getRealStatus(g->c, s, value));
+}
+
+fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value)
+{
+    BEGIN("fmi2GetIntegerStatus");
+    (void)s; (void)value;
+    glog(g, fmi2Discard, "fmi2GetIntegerStatus: no integer status");
+    return fmi2Discard;
+}
+
+fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value)
+{
+    BEGIN("fmi2GetBooleanStatus");
+    NEED(value, "fmi2GetBooleanStatus", "value is NULL");
+    return finish(g, inner.getBooleanStatus(g->c, s, value));
+}
+
+fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value)
+{
+    BEGIN("fmi2GetStringStatus");
+    (void)s; (void)value;
+    glog(g, fmi2Discard, "fmi2GetStringStatus: no string status");
+    return fmi2Discard;
+}
