@@ -22,6 +22,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
+import stat
 import tomllib
 from dataclasses import dataclass, field
 from importlib import resources
@@ -30,8 +32,11 @@ from typing import Any, Iterable, Mapping
 
 import numpy as np
 
+from . import limits
+
 __all__ = [
     "AircraftError",
+    "AircraftModelError",
     "Table",
     "PointMass",
     "Fuselage",
@@ -61,10 +66,30 @@ class AircraftError(ValueError):
         allowed.
     """
 
+    #: at most this many problems are kept; the rest are counted in one last line
+    MAX_PROBLEMS = 100
+
     def __init__(self, problems: Iterable[str], source: str = "aircraft description"):
-        self.problems = list(problems)
+        problems = list(problems)
+        n = len(problems)
+        if n > self.MAX_PROBLEMS:
+            problems = problems[:self.MAX_PROBLEMS] + [
+                f"... and {n - self.MAX_PROBLEMS} more problem(s), not listed"]
+        self.problems = problems
+        self.source = source
         lines = "\n  - ".join(self.problems)
-        super().__init__(f"{len(self.problems)} problem(s) in {source}:\n  - {lines}")
+        super().__init__(f"{n} problem(s) in {source}:\n  - {lines}")
+
+
+class AircraftModelError(AircraftError):
+    """A validated aircraft whose model cannot be built (or would be
+    meaningless): a singular mass matrix, a structure with too many or too
+    few rigid-body modes, more retained modes than the structure has, ...
+
+    Raised by :func:`epw_mmae.build_structural_model` and
+    :func:`epw_mmae.statespace.build_model` with the likely cause in words;
+    the numerical exception behind it is chained (``__cause__``).
+    """
 
 
 # --------------------------------------------------------------------------
@@ -502,8 +527,38 @@ class Aircraft:
 # --------------------------------------------------------------------------
 
 
+def _show(v: Any, limit: int = 60) -> str:
+    """``repr(v)`` cut to about ``limit`` characters for a message."""
+    try:
+        r = repr(v)
+    except (RecursionError, ValueError):   # nested too deep; an int of > 4300 digits
+        return f"<a {type(v).__name__}>"
+    return r if len(r) <= limit else f"{r[:limit - 20]}... ({len(r)} characters)"
+
+
+def _key(k: Any) -> str:
+    """A key for a message: as written, or cut and quoted when long or odd."""
+    return k if isinstance(k, str) and len(k) <= 60 and k.isprintable() else _show(k)
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _float(v: int | float) -> float:
+    """float(v), infinite for an integer too large for a float."""
+    try:
+        return float(v)
+    except OverflowError:
+        return math.inf if v > 0 else -math.inf
+
+
 class _Reader:
-    """Reads typed values out of nested dicts, recording problems by key path."""
+    """Reads typed values out of nested dicts, recording problems by key path.
+
+    Every number read is checked finite; ``lo``/``hi`` bound it
+    (``lo_open``: strictly above ``lo``).
+    """
 
     def __init__(self):
         self.problems: list[str] = []
@@ -517,15 +572,24 @@ class _Reader:
             self.problem(f"{path}{key}: missing (a table is required)")
             return {}
         if not isinstance(v, dict):
-            self.problem(f"{path}{key}: {v!r} is not a table")
+            self.problem(f"{path}{key}: {_show(v)} is not a table")
             return {}
+        return v
+
+    def array_of_tables(self, d: Mapping, key: str, path: str) -> list:
+        """An optional array of tables ([[key]]); [] when absent or wrong."""
+        v = d.get(key, [])
+        if not isinstance(v, list):
+            self.problem(f"{path}{key}: {_show(v)} must be an array of tables [[{path}{key}]]")
+            return []
         return v
 
     def unknown(self, d: Mapping, allowed: Iterable[str], path: str):
         allowed = set(allowed)
         for k in d:
             if k not in allowed:
-                self.problem(f"{path}{k}: unknown key (allowed: {', '.join(sorted(allowed))})")
+                self.problem(f"{path}{_key(k)}: unknown key "
+                             f"(allowed: {', '.join(sorted(allowed))})")
 
     def number(self, d: Mapping, key: str, path: str, *, default=None, lo=None, hi=None,
                lo_open=False, required=True) -> float:
@@ -535,12 +599,11 @@ class _Reader:
             self.problem(f"{path}{key}: missing (a number is required)")
             return float("nan")
         v = d[key]
-        if isinstance(v, bool) or not isinstance(v, (int, float)):
-            self.problem(f"{path}{key}: {v!r} is not a number")
+        if not _is_number(v):
+            self.problem(f"{path}{key}: {_show(v)} is not a number")
             return float("nan")
-        v = float(v)
         self._range(v, f"{path}{key}", lo, hi, lo_open)
-        return v
+        return _float(v)
 
     def integer(self, d: Mapping, key: str, path: str, *, default=None, lo=None, hi=None) -> int:
         if key not in d:
@@ -550,7 +613,7 @@ class _Reader:
             return 0
         v = d[key]
         if isinstance(v, bool) or not isinstance(v, int):
-            self.problem(f"{path}{key}: {v!r} is not an integer")
+            self.problem(f"{path}{key}: {_show(v)} is not an integer")
             return 0
         self._range(v, f"{path}{key}", lo, hi, False)
         return int(v)
@@ -563,29 +626,28 @@ class _Reader:
             return ""
         v = d[key]
         if not isinstance(v, str):
-            self.problem(f"{path}{key}: {v!r} is not a string")
+            self.problem(f"{path}{key}: {_show(v)} is not a string")
             return ""
         return v
 
-    def vector(self, d: Mapping, key: str, path: str, n: int, *, lo=None, default=None):
+    def vector(self, d: Mapping, key: str, path: str, n: int, *, lo=None, hi=None,
+               lo_open=False, default=None):
+        """A list of exactly ``n`` finite numbers, each within lo .. hi."""
         if key not in d:
             if default is not None:
                 return tuple(default)
             self.problem(f"{path}{key}: missing (a list of {n} numbers is required)")
             return tuple([float("nan")] * n)
         v = d[key]
-        if (not isinstance(v, list) or len(v) != n
-                or any(isinstance(x, bool) or not isinstance(x, (int, float)) for x in v)):
-            self.problem(f"{path}{key}: {v!r} is not a list of {n} numbers")
+        if not isinstance(v, list) or len(v) != n or not all(_is_number(x) for x in v):
+            self.problem(f"{path}{key}: {_show(v)} is not a list of {n} numbers")
             return tuple([float("nan")] * n)
-        out = tuple(float(x) for x in v)
-        if lo is not None:
-            for i, x in enumerate(out):
-                self._range(x, f"{path}{key}[{i}]", lo, None, False)
-        return out
+        for i, x in enumerate(v):
+            self._range(x, f"{path}{key}[{i}]", lo, hi, lo_open)
+        return tuple(_float(x) for x in v)
 
-    def tab(self, d: Mapping, key: str, path: str, s: tuple, *, lo=None, lo_open=False,
-            default=None) -> Table:
+    def tab(self, d: Mapping, key: str, path: str, s: tuple, *, lo=None, hi=None,
+            lo_open=False, default=None) -> Table:
         """A distribution: a number (constant) or a list matching the stations."""
         if key not in d:
             if default is not None:
@@ -593,40 +655,46 @@ class _Reader:
             self.problem(f"{path}{key}: missing (a number or a list of {len(s)} numbers)")
             return Table(s, tuple([float("nan")] * len(s)))
         v = d[key]
-        if isinstance(v, (int, float)) and not isinstance(v, bool):
-            vals = tuple([float(v)] * len(s))
-        elif (isinstance(v, list) and len(v) == len(s)
-              and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v)):
-            vals = tuple(float(x) for x in v)
-        else:
-            self.problem(f"{path}{key}: {v!r} is neither a number nor a list of "
-                         f"{len(s)} numbers (one per station)")
-            return Table(s, tuple([float("nan")] * len(s)))
-        for i, x in enumerate(vals):
-            self._range(x, f"{path}{key}[{i}]", lo, None, lo_open)
-        return Table(s, vals)
+        if _is_number(v):
+            self._range(v, f"{path}{key}", lo, hi, lo_open)
+            return Table(s, tuple([_float(v)] * len(s)))
+        if isinstance(v, list) and len(v) == len(s) and all(_is_number(x) for x in v):
+            for i, x in enumerate(v):
+                self._range(x, f"{path}{key}[{i}]", lo, hi, lo_open)
+            return Table(s, tuple(_float(x) for x in v))
+        self.problem(f"{path}{key}: {_show(v)} is neither a number nor a list of "
+                     f"{len(s)} numbers (one per station)")
+        return Table(s, tuple([float("nan")] * len(s)))
 
-    def _range(self, v, name, lo, hi, lo_open):
-        if not math.isfinite(v):
-            self.problem(f"{name}: {v!r} is not finite")
-            return
-        if lo is not None and (v < lo or (lo_open and v == lo)):
-            self.problem(f"{name}: {v!r} is out of range (allowed: {'>' if lo_open else '>='} {lo}"
-                         + (f" and <= {hi})" if hi is not None else ")"))
-        elif hi is not None and v > hi:
-            self.problem(f"{name}: {v!r} is out of range (allowed: <= {hi})")
+    def _range(self, v, name, lo, hi, lo_open) -> bool:
+        """Record a problem unless ``v`` is finite and within the range;
+        True when it is."""
+        x = _float(v)
+        if not math.isfinite(x):
+            self.problem(f"{name}: {_show(v)} is " + ("not finite" if isinstance(v, float)
+                                                      else "too large for a float"))
+            return False
+        if (lo is not None and (x < lo or (lo_open and x == lo))) or (hi is not None and x > hi):
+            allowed = " and ".join(([f"{'>' if lo_open else '>='} {lo}"] if lo is not None else [])
+                                   + ([f"<= {hi}"] if hi is not None else []))
+            self.problem(f"{name}: {_show(v)} is out of range (allowed: {allowed})")
+            return False
+        return True
 
     def stations(self, d: Mapping, key: str, path: str, lo: float, hi: float) -> tuple:
         v = d.get(key)
-        if (not isinstance(v, list) or len(v) < 2
-                or any(isinstance(x, bool) or not isinstance(x, (int, float)) for x in v)):
-            self.problem(f"{path}{key}: {v!r} must be a list of at least 2 increasing numbers")
+        if not isinstance(v, list) or len(v) < 2 or not all(_is_number(x) for x in v):
+            self.problem(f"{path}{key}: {_show(v)} must be a list of at least 2 increasing "
+                         "numbers")
+            return (lo, hi)
+        if not all(math.isfinite(_float(x)) for x in v):
+            self.problem(f"{path}{key}: {_show(v)} must be finite numbers")
             return (lo, hi)
         s = tuple(float(x) for x in v)
         if any(b <= a for a, b in zip(s, s[1:])):
-            self.problem(f"{path}{key}: {list(s)} must be strictly increasing")
+            self.problem(f"{path}{key}: {_show(list(s))} must be strictly increasing")
         if abs(s[0] - lo) > 1e-9 * max(1.0, abs(lo)) or abs(s[-1] - hi) > 1e-9 * max(1.0, abs(hi)):
-            self.problem(f"{path}{key}: {list(s)} must run from {lo} to {hi}")
+            self.problem(f"{path}{key}: {_show(list(s))} must run from {lo} to {hi}")
         return s
 
 
@@ -647,7 +715,7 @@ def _read_surface(r: _Reader, d: Mapping, path: str, fuel: bool) -> LiftingSurfa
         side_of_body=r.number(d, "side_of_body", path, default=0.0, lo=0.0),
         n_elements=r.integer(d, "n_elements", path, lo=2, hi=400),
         chord=r.tab(d, "chord", path, eta, lo=0.0, lo_open=True),
-        ea_chord_fraction=r.tab(d, "ea_chord_fraction", path, eta, default=0.4, lo=0.0),
+        ea_chord_fraction=r.tab(d, "ea_chord_fraction", path, eta, default=0.4, lo=0.0, hi=1.0),
         EI_vertical=r.tab(d, "EI_vertical", path, eta, lo=0.0, lo_open=True),
         EI_inplane=r.tab(d, "EI_inplane", path, eta, lo=0.0, lo_open=True),
         GJ=r.tab(d, "GJ", path, eta, lo=0.0, lo_open=True),
@@ -660,6 +728,15 @@ def _read_surface(r: _Reader, d: Mapping, path: str, fuel: bool) -> LiftingSurfa
         lift_slope=r.number(d, "lift_slope", path, lo=0.0, lo_open=True, hi=10.0, required=False),
         n_strips=r.integer(d, "n_strips", path, default=16, lo=1, hi=200),
     )
+
+
+_NAME_MAX = 64
+
+
+def _is_name(name: str) -> bool:
+    """An engine name: an ASCII identifier (it becomes part of output names
+    such as ``outer.pylon_root.M_x``)."""
+    return len(name) <= _NAME_MAX and name.isascii() and name.isidentifier()
 
 
 _MOUNT_KEYS = ("b_d", "d_d", "note")
@@ -700,10 +777,10 @@ def _parse(data: Mapping[str, Any]) -> tuple[Aircraft | None, list[str]]:
     xs = r.stations(fu, "x", "fuselage.", min(x_nose, x_tail), max(x_nose, x_tail)) \
         if math.isfinite(x_nose) and math.isfinite(x_tail) else (0.0, 1.0)
     pms = []
-    for i, pm in enumerate(fu.get("point_masses", [])):
+    for i, pm in enumerate(r.array_of_tables(fu, "point_masses", "fuselage.")):
         p = f"fuselage.point_masses[{i}]."
         if not isinstance(pm, dict):
-            r.problem(f"{p[:-1]}: {pm!r} is not a table")
+            r.problem(f"{p[:-1]}: {_show(pm)} is not a table")
             continue
         r.unknown(pm, ("name", "x", "mass", "I_z", "note"), p)
         x = r.number(pm, "x", p)
@@ -728,20 +805,20 @@ def _parse(data: Mapping[str, Any]) -> tuple[Aircraft | None, list[str]]:
         else None
     support = r.string(st, "support", "settings.", default="free")
     if support not in ("free", "clamped"):
-        r.problem(f"settings.support: {support!r} is not allowed (allowed: free, clamped)")
+        r.problem(f"settings.support: {_show(support)} is not allowed (allowed: free, clamped)")
 
     engines = []
-    eng_list = data.get("engines", [])
-    if not isinstance(eng_list, list):
-        r.problem(f"engines: {eng_list!r} must be an array of tables [[engines]]")
-        eng_list = []
-    for i, e in enumerate(eng_list):
+    for i, e in enumerate(r.array_of_tables(data, "engines", "")):
         p = f"engines[{i}]."
         if not isinstance(e, dict):
             r.problem(f"{p[:-1]}: not a table")
             continue
         r.unknown(e, _ENGINE_KEYS, p)
         name = r.string(e, "name", p)
+        if name and not _is_name(name):
+            r.problem(f"{p}name: {_show(name)} is not allowed (allowed: an identifier of at most "
+                      f"{_NAME_MAX} letters, digits and underscores, not starting with a digit)")
+            name = ""
         if name:
             p = f"engines.{name}."
         m = r.table(e, "mount", p)
@@ -754,10 +831,10 @@ def _parse(data: Mapping[str, Any]) -> tuple[Aircraft | None, list[str]]:
             l_x1=r.number(e, "l_x1", p, lo=0.0),
             l_x2=r.number(e, "l_x2", p, lo=0.0),
             mass=r.number(e, "mass", p, lo=0.0, lo_open=True),
-            inertia=r.vector(e, "inertia", p, 3, lo=0.0),
-            H_p=r.number(e, "H_p", p, default=0.0),
-            mount=Mount(b_d=r.vector(m, "b_d", p + "mount.", 6, lo=0.0),
-                        d_d=r.vector(m, "d_d", p + "mount.", 6, lo=0.0)),
+            inertia=r.vector(e, "inertia", p, 3, lo=0.0, lo_open=True),
+            H_p=r.number(e, "H_p", p, default=0.0, lo=-limits.H_P_MAX, hi=limits.H_P_MAX),
+            mount=Mount(b_d=r.vector(m, "b_d", p + "mount.", 6, lo=0.0, hi=limits.B_D_MAX),
+                        d_d=r.vector(m, "d_d", p + "mount.", 6, lo=0.0, hi=limits.D_D_MAX)),
             nacelle_length=r.number(e, "nacelle_length", p, lo=0.0, lo_open=True),
             nacelle_diameter=r.number(e, "nacelle_diameter", p, lo=0.0, lo_open=True),
             pylon=Pylon(
@@ -774,7 +851,7 @@ def _parse(data: Mapping[str, Any]) -> tuple[Aircraft | None, list[str]]:
         ))
 
     gear = []
-    for i, g in enumerate(data.get("gear", [])):
+    for i, g in enumerate(r.array_of_tables(data, "gear", "")):
         p = f"gear[{i}]."
         if not isinstance(g, dict):
             r.problem(f"{p[:-1]}: not a table")
@@ -792,7 +869,7 @@ def _parse(data: Mapping[str, Any]) -> tuple[Aircraft | None, list[str]]:
     schemes = {}
     sc = data.get("schemes", {})
     if not isinstance(sc, dict):
-        r.problem(f"schemes: {sc!r} is not a table")
+        r.problem(f"schemes: {_show(sc)} is not a table")
         sc = {}
     for key, s in sc.items():
         p = f"schemes.{key}."
@@ -800,9 +877,12 @@ def _parse(data: Mapping[str, Any]) -> tuple[Aircraft | None, list[str]]:
             r.problem(f"{p[:-1]}: not a table")
             continue
         r.unknown(s, ("bond", "b", "d", "note"), p)
+        if key == "original":
+            r.problem(f"{p[:-1]}: the name 'original' is reserved for the file's own mount "
+                      "(allowed: any other name)")
         schemes[key] = ReleasedScheme(bond=r.integer(s, "bond", p, lo=1, hi=6),
-                                      b=r.number(s, "b", p, lo=0.0),
-                                      d=r.number(s, "d", p, lo=0.0))
+                                      b=r.number(s, "b", p, lo=0.0, hi=limits.B_D_MAX),
+                                      d=r.number(s, "d", p, lo=0.0, hi=limits.D_D_MAX))
 
     fatigue = None
     if "fatigue" in data:
@@ -851,87 +931,191 @@ def _distance_to_axis(surface: LiftingSurface, p: np.ndarray) -> tuple[float, fl
     return eta, dist
 
 
+#: attachment points may lie this fraction of the semi-span outboard of the tip [1]
+SPAN_TOLERANCE = 0.05
+#: a pylon (root to attachment point) is at most this many local wing chords long [1]
+PYLON_MAX_CHORDS = 2.0
+#: a pylon is at least this long [m]
+PYLON_MIN_LENGTH = 0.1
+
+
+def _nonfinite(obj: Any, path: str = "") -> list[str]:
+    """Problems for every number in ``obj`` (an Aircraft or a part of it) that
+    is not finite, by key path; an explicit stack, no recursion."""
+    problems = []
+    stack = [(obj, path)]
+    while stack:
+        v, p = stack.pop()
+        if isinstance(v, bool) or v is None or isinstance(v, str):
+            continue
+        if isinstance(v, (int, float)):
+            if not math.isfinite(v):
+                problems.append(f"{p}: {v!r} is not finite")
+        elif isinstance(v, Table):
+            for k, x in enumerate(v.values):
+                stack.append((x, f"{p}[{k}]"))
+            for k, x in enumerate(v.s):
+                stack.append((x, f"{p} stations[{k}]"))
+        elif dataclasses.is_dataclass(v):
+            for fld in dataclasses.fields(v):
+                if fld.name not in ("name", "sources", "section"):
+                    stack.append((getattr(v, fld.name), f"{p}.{fld.name}" if p else fld.name))
+        elif isinstance(v, Mapping):
+            for k, x in v.items():
+                stack.append((x, f"{p}.{k}" if p else str(k)))
+        elif isinstance(v, (tuple, list)):
+            if p == "engines" or p == "gear":
+                for x in v:
+                    stack.append((x, f"{p}.{getattr(x, 'name', '?')}"))
+            else:
+                for k, x in enumerate(v):
+                    stack.append((x, f"{p}[{k}]"))
+    return problems[::-1]
+
+
+def _surface_checks(s: LiftingSurface, nm: str, f: Fuselage) -> list[str]:
+    problems = []
+    if not f.x_tail <= s.root[0] <= f.x_nose:
+        problems.append(f"{nm}.root: x = {s.root[0]} m is not on the fuselage "
+                        f"(allowed: {f.x_tail} .. {f.x_nose} m)")
+    if abs(s.root[2]) > 1e-9:
+        problems.append(f"{nm}.root: z = {s.root[2]} m must be 0 (the plane of symmetry)")
+    if not 0.0 <= s.side_of_body < s.semi_span:
+        problems.append(f"{nm}.side_of_body: {s.side_of_body} m is out of range "
+                        f"(allowed: 0 .. {s.semi_span} m, the semi-span)")
+    # the mass axis lies within the chord: from the leading edge, a fraction
+    # ea of the chord forward of the elastic axis, to the trailing edge
+    for k, eta in enumerate(s.mass_offset.s):
+        c, ea, off = float(s.chord(eta)), float(s.ea_chord_fraction(eta)), s.mass_offset.values[k]
+        if not -(1.0 - ea) * c <= off <= ea * c:
+            problems.append(f"{nm}.mass_offset[{k}]: {off} m at span fraction {eta:g} puts the "
+                            f"mass axis outside the chord (allowed: {-(1.0 - ea) * c:.4g} .. "
+                            f"{ea * c:.4g} m, trailing to leading edge of the {c:.4g} m chord)")
+    return problems
+
+
+def _engine_checks(e: Engine, w: LiftingSurface) -> list[str]:
+    problems = []
+    p = f"engines.{e.name}."
+    for k, v in (("l_x1", e.l_x1), ("l_x2", e.l_x2)):
+        if not 0.0 <= v <= 20.0:
+            problems.append(f"{p}{k}: {v!r} is out of range (allowed: 0 .. 20 m)")
+    if not e.mass > 0:
+        problems.append(f"{p}mass: {e.mass!r} is out of range (allowed: > 0 kg)")
+    for k, v in enumerate(e.inertia):
+        if not v > 0:
+            problems.append(f"{p}inertia[{k}]: {v!r} is out of range (allowed: > 0 kg m2)")
+    if not abs(e.H_p) <= limits.H_P_MAX:
+        problems.append(f"{p}H_p: {e.H_p!r} is out of range "
+                        f"(allowed: -{limits.H_P_MAX:g} .. {limits.H_P_MAX:g} N m s)")
+    for k in range(6):
+        if not 0.0 <= e.mount.b_d[k] <= limits.B_D_MAX:
+            problems.append(f"{p}mount.b_d[{k}] (b_d{k + 1}): {e.mount.b_d[k]!r} is out of "
+                            f"range (allowed: 0 .. {limits.B_D_MAX:g})")
+        if not 0.0 <= e.mount.d_d[k] <= limits.D_D_MAX:
+            problems.append(f"{p}mount.d_d[{k}] (d_d{k + 1}): {e.mount.d_d[k]!r} is out of "
+                            f"range (allowed: 0 .. {limits.D_D_MAX:g})")
+    # where the pylon root and the attachment point are across the span
+    z_max = w.semi_span * (1.0 + SPAN_TOLERANCE)
+    off_span = False
+    for key, pt in (("pylon.root", e.pylon.root), ("attach", e.attach)):
+        z = pt[2]
+        if z < 0.0:
+            off_span = True
+            problems.append(f"{p}{key}: z = {z:g} m is on the port side, {-z:.2f} m across the "
+                            "plane of symmetry (allowed: z >= 0: the model is the starboard half)")
+        elif z > z_max:
+            off_span = True
+            problems.append(f"{p}{key}: z = {z:g} m is {z - w.semi_span:.2f} m outboard of the "
+                            f"wing tip at z = {w.semi_span:g} m, outside the span (allowed: "
+                            f"0 .. {z_max:.2f} m, the semi-span plus {100 * SPAN_TOLERANCE:g} %)")
+    root = np.asarray(e.pylon.root)
+    eta, dist = _distance_to_axis(w, root)
+    side = w.side_of_body / w.semi_span
+    chord = None
+    if not side < eta < 1.0:
+        if not off_span:
+            problems.append(f"{p}pylon.root: {list(e.pylon.root)} is at span fraction {eta:.3f} "
+                            f"of the wing, outside the span (allowed: {side:.3f} .. 1, outboard "
+                            "of the side of body)")
+    else:
+        chord = float(w.chord(eta))
+        if dist > chord:
+            problems.append(f"{p}pylon.root: {list(e.pylon.root)} is {dist:.2f} m from the "
+                            f"wing elastic axis: the pylon does not reach the wing (allowed: "
+                            f"within one local chord, {chord:.2f} m)")
+    length = float(np.linalg.norm(np.asarray(e.attach) - root))
+    if length < PYLON_MIN_LENGTH:
+        problems.append(f"{p}attach: {list(e.attach)} is less than {PYLON_MIN_LENGTH} m from the "
+                        f"pylon root {list(e.pylon.root)} (the pylon needs a length)")
+    elif chord is not None and not off_span and length > PYLON_MAX_CHORDS * chord:
+        problems.append(f"{p}attach: {list(e.attach)} is {length:.2f} m from the pylon root "
+                        f"{list(e.pylon.root)}, a pylon longer than {PYLON_MAX_CHORDS:g} local "
+                        f"wing chords (allowed: {PYLON_MIN_LENGTH} .. "
+                        f"{PYLON_MAX_CHORDS * chord:.2f} m)")
+    return problems
+
+
 def check(ac: Aircraft) -> list[str]:
     """Problems that involve several parts; empty when the aircraft is sound.
 
-    Scalar ranges are checked when the file is read; this checks geometry and
-    consistency, and the values that overrides can change.
+    Scalar ranges are checked when the file is read; this checks that every
+    number is finite, geometry and consistency, and the values that
+    overrides can change (so it also vets an Aircraft built in code).
+
+    Geometry: the wing and tail roots on the plane of symmetry and on the
+    fuselage; each surface's mass axis within its chord; each pylon root on
+    the wing within a local chord of its elastic axis, outboard of the side
+    of body; pylon roots and engine attachment points on the starboard side
+    (z >= 0) and within the span (z up to the semi-span plus
+    ``SPAN_TOLERANCE``); each pylon between ``PYLON_MIN_LENGTH`` [m] and
+    ``PYLON_MAX_CHORDS`` local chords long.
     """
-    problems = []
-    if not 0.0 <= ac.fuel_fraction <= 1.0 or not math.isfinite(ac.fuel_fraction):
+    problems = _nonfinite(ac)
+    if problems:
+        return problems      # the checks below compare numbers
+    if not 0.0 <= ac.fuel_fraction <= 1.0:
         problems.append(f"fuel_fraction: {ac.fuel_fraction!r} is out of range (allowed: 0 .. 1)")
-    if not (isinstance(ac.n_modes, int) and 1 <= ac.n_modes <= 500):
-        problems.append(f"n_modes: {ac.n_modes!r} is out of range (allowed: integer 1 .. 500)")
+    if not (isinstance(ac.n_modes, int) and 1 <= ac.n_modes <= limits.N_MODES_MAX):
+        problems.append(f"n_modes: {_show(ac.n_modes)} is out of range "
+                        f"(allowed: integer 1 .. {limits.N_MODES_MAX})")
     if not 0.0 <= ac.modal_damping <= 0.5:
         problems.append(f"modal_damping: {ac.modal_damping!r} is out of range (allowed: 0 .. 0.5)")
     w, f = ac.wing, ac.fuselage
-    if not f.x_tail <= w.root[0] <= f.x_nose:
-        problems.append(f"wing.root: x = {w.root[0]} is not on the fuselage "
-                        f"(allowed: {f.x_tail} .. {f.x_nose})")
-    if ac.tail is not None and not f.x_tail <= ac.tail.root[0] <= f.x_nose:
-        problems.append(f"tail.root: x = {ac.tail.root[0]} is not on the fuselage "
-                        f"(allowed: {f.x_tail} .. {f.x_nose})")
     for s, nm in ((w, "wing"), (ac.tail, "tail")):
-        if s is None:
-            continue
-        if abs(s.root[2]) > 1e-9:
-            problems.append(f"{nm}.root: z = {s.root[2]} must be 0 (the plane of symmetry)")
-        if not 0.0 <= s.side_of_body < s.semi_span:
-            problems.append(f"{nm}.side_of_body: {s.side_of_body} is out of range "
-                            f"(allowed: 0 .. {s.semi_span})")
+        if s is not None:
+            problems += _surface_checks(s, nm, f)
     names = [e.name for e in ac.engines]
-    for n in set(names):
+    for n in sorted(set(names)):
         if names.count(n) > 1:
             problems.append(f"engines.{n}.name: {n!r} is used by {names.count(n)} engines "
                             "(names must be unique)")
-    for e in ac.engines:
-        p = f"engines.{e.name}."
-        for k, v in (("l_x1", e.l_x1), ("l_x2", e.l_x2)):
-            if not (math.isfinite(v) and 0.0 <= v <= 20.0):
-                problems.append(f"{p}{k}: {v!r} is out of range (allowed: 0 .. 20 m)")
-        for k, v in (("mass", e.mass),):
-            if not (math.isfinite(v) and v > 0):
-                problems.append(f"{p}{k}: {v!r} is out of range (allowed: > 0 kg)")
-        if not math.isfinite(e.H_p):
-            problems.append(f"{p}H_p: {e.H_p!r} is not finite")
-        for k in range(6):
-            if not (math.isfinite(e.mount.b_d[k]) and e.mount.b_d[k] >= 0):
-                problems.append(f"{p}mount.b_d[{k}] (b_d{k + 1}): {e.mount.b_d[k]!r} is out of "
-                                "range (allowed: >= 0)")
-            if not (math.isfinite(e.mount.d_d[k]) and e.mount.d_d[k] >= 0):
-                problems.append(f"{p}mount.d_d[{k}] (d_d{k + 1}): {e.mount.d_d[k]!r} is out of "
-                                "range (allowed: >= 0)")
-        root = np.asarray(e.pylon.root)
-        eta, dist = _distance_to_axis(w, root)
-        side = w.side_of_body / w.semi_span
-        if not side < eta < 1.0:
-            problems.append(f"{p}pylon.root: {list(e.pylon.root)} is at span fraction {eta:.3f} of "
-                            f"the wing, outside the span (allowed: {side:.3f} .. 1, outboard of "
-                            "the side of body)")
-        else:
-            chord = float(w.chord(eta))
-            if dist > chord:
-                problems.append(f"{p}pylon.root: {list(e.pylon.root)} is {dist:.2f} m from the "
-                                f"wing elastic axis: the pylon does not reach the wing (allowed: "
-                                f"within one local chord, {chord:.2f} m)")
-        if np.linalg.norm(np.asarray(e.attach) - root) < 0.1:
-            problems.append(f"{p}attach: {list(e.attach)} is less than 0.1 m from the pylon root "
-                            f"{list(e.pylon.root)} (the pylon needs a length)")
+    if w.semi_span > 0:
+        for e in ac.engines:
+            problems += _engine_checks(e, w)
+    legs = [g.name for g in ac.gear]
     for g in ac.gear:
         if not f.x_tail <= g.x <= f.x_nose:
-            problems.append(f"gear.{g.name}.x: {g.x} is outside the fuselage "
-                            f"(allowed: {f.x_tail} .. {f.x_nose})")
+            problems.append(f"gear.{g.name}.x: {g.x} m is outside the fuselage "
+                            f"(allowed: {f.x_tail} .. {f.x_nose} m)")
         if g.name not in ("nose", "main"):
-            problems.append(f"gear.{g.name}.name: {g.name!r} is not allowed (allowed: nose, main)")
+            problems.append(f"gear.{g.name}.name: {_show(g.name)} is not allowed "
+                            "(allowed: nose, main)")
+    for n in ("nose", "main"):
+        if legs.count(n) > 1:
+            problems.append(f"gear.{n}: {legs.count(n)} legs are named {n!r} (allowed: one nose "
+                            "and one main leg; the main leg stands for all main struts of the "
+                            "side)")
     if ac.fatigue is not None:
         allowed = (["wing_root"] + [f"{e.name}.wing_section" for e in ac.engines]
                    + [f"{e.name}.pylon_root" for e in ac.engines])
         if ac.fatigue.section not in allowed:
-            problems.append(f"fatigue.section: {ac.fatigue.section!r} is not a load section "
+            problems.append(f"fatigue.section: {_show(ac.fatigue.section)} is not a load section "
                             f"(allowed: {', '.join(allowed)})")
     for k, s in ac.schemes.items():
-        if s.b < 0 or s.d < 0:
-            problems.append(f"schemes.{k}: b = {s.b}, d = {s.d} must be >= 0")
+        if not (0.0 <= s.b <= limits.B_D_MAX and 0.0 <= s.d <= limits.D_D_MAX):
+            problems.append(f"schemes.{k}: b = {s.b}, d = {s.d} are out of range (allowed: "
+                            f"b 0 .. {limits.B_D_MAX:g}, d 0 .. {limits.D_D_MAX:g})")
     return problems
 
 
@@ -952,6 +1136,176 @@ def parse_aircraft(data: Mapping[str, Any], source: str = "aircraft description"
     return validate(ac, source)
 
 
+# --------------------------------------------------------------------------
+# reading the file: a bounded, non-blocking read of a regular UTF-8 file
+# --------------------------------------------------------------------------
+
+_FILE_KINDS = ((stat.S_ISDIR, "a directory"), (stat.S_ISFIFO, "a FIFO"),
+               (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"),
+               (stat.S_ISSOCK, "a socket"))
+
+
+def _file_kind(mode: int) -> str:
+    """What a non-regular file is, in words (``a FIFO``, ``a directory``, ...)."""
+    for test, name in _FILE_KINDS:
+        if test(mode):
+            return name
+    return "a special file"
+
+
+def _size_words(n_bytes: int) -> str:
+    """A size in words: ``5 MB``, ``20 kB``, ``312 bytes`` (decimal units)."""
+    if n_bytes >= 1_000_000:
+        return f"{n_bytes / 1e6:.3g} MB"
+    if n_bytes >= 1000:
+        return f"{n_bytes / 1e3:.3g} kB"
+    return f"{n_bytes} bytes"
+
+
+def _too_large(n_bytes: int | None) -> str:
+    lim = limits.AIRCRAFT_FILE_MAX_BYTES
+    size = (f"is {_size_words(n_bytes)} ({n_bytes} bytes)" if n_bytes is not None
+            else f"is more than {lim} bytes")
+    return f"{size}, larger than the {_size_words(lim)} limit ({lim} bytes)"
+
+
+def _read_text(path: Path) -> str:
+    """The text of an aircraft file, read safely.
+
+    Only a regular file is opened (checked with ``stat`` before opening, and
+    on the open descriptor, opened non-blocking so that a FIFO swapped in
+    between cannot block); at most ``limits.AIRCRAFT_FILE_MAX_BYTES`` + 1
+    bytes are read; the bytes must be UTF-8 text without NUL characters.
+
+    Raises
+    ------
+    AircraftError
+        One problem naming the file and the cause.
+    """
+    name = str(path)
+    lim = limits.AIRCRAFT_FILE_MAX_BYTES
+
+    def fail(cause: str) -> AircraftError:
+        return AircraftError([f"aircraft: {name!r} {cause}"], name)
+
+    try:
+        st = os.stat(path)
+    except (OSError, ValueError) as exc:      # ValueError: a NUL character in the path
+        raise fail(f"cannot be read ({getattr(exc, 'strerror', None) or exc})") from None
+    if not stat.S_ISREG(st.st_mode):
+        raise fail(f"is {_file_kind(st.st_mode)}, not a regular file")
+    if st.st_size > lim:
+        raise fail(_too_large(st.st_size))
+    flags = (os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_NOCTTY", 0)
+             | getattr(os, "O_CLOEXEC", 0) | getattr(os, "O_BINARY", 0))
+    try:
+        fd = os.open(path, flags)
+    except OSError as exc:
+        raise fail(f"cannot be read ({exc.strerror or exc})") from None
+    chunks = []
+    try:
+        st = os.fstat(fd)     # the file opened, which may not be the one checked above
+        if not stat.S_ISREG(st.st_mode):
+            raise fail(f"is {_file_kind(st.st_mode)}, not a regular file")
+        if st.st_size > lim:
+            raise fail(_too_large(st.st_size))
+        remaining = lim + 1
+        while remaining > 0:
+            chunk = os.read(fd, min(remaining, 1 << 16))
+            if not chunk:
+                break
+            chunks.append(chunk)
+            remaining -= len(chunk)
+    except OSError as exc:
+        raise fail(f"cannot be read ({exc.strerror or exc})") from None
+    finally:
+        os.close(fd)
+    raw = b"".join(chunks)
+    if len(raw) > lim:
+        raise fail(_too_large(None))
+    nul = raw.find(b"\0")
+    if nul >= 0:
+        raise fail(f"is not UTF-8 text (binary?): a NUL byte at offset {nul}")
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise fail(f"is not UTF-8 text (binary?): byte 0x{raw[exc.start]:02x} at offset "
+                   f"{exc.start} is not valid UTF-8") from None
+
+
+def _bracket_depth(text: str) -> int:
+    """Deepest nesting of ``[`` and ``{`` in TOML text, outside strings and
+    comments (used to put a number on a file too deep for the parser)."""
+    depth = deepest = 0
+    i, n = 0, len(text)
+    while i < n:
+        c = text[i]
+        if c == "#":
+            j = text.find("\n", i)
+            i = n if j < 0 else j
+        elif c in "\"'":
+            quote = c * 3 if text.startswith(c * 3, i) else c
+            i += len(quote)
+            while i < n and not text.startswith(quote, i):
+                if c == '"' and text[i] == "\\":
+                    i += 1              # an escape in a basic string
+                elif len(quote) == 1 and text[i] == "\n":
+                    break               # an unterminated one-line string
+                i += 1
+            i += len(quote) - 1
+        elif c in "[{":
+            depth += 1
+            deepest = max(deepest, depth)
+        elif c in "]}":
+            depth = max(depth - 1, 0)
+        i += 1
+    return deepest
+
+
+def _nesting_depth(data: Any) -> int:
+    """Deepest nesting of tables and arrays in parsed TOML (the document
+    itself is level 0, ``a = [[1]]`` is 2), with an explicit stack: any depth
+    is measured without recursion."""
+    deepest = 0
+    stack = [(data, 0)]
+    while stack:
+        v, d = stack.pop()
+        deepest = max(deepest, d)
+        for x in (v.values() if isinstance(v, dict) else v):
+            if isinstance(x, (dict, list)):
+                stack.append((x, d + 1))
+    return deepest
+
+
+def _parse_toml(text: str, name: str) -> dict:
+    """Parse TOML text, its nesting at most ``limits.TOML_MAX_DEPTH`` levels.
+
+    Raises
+    ------
+    AircraftError
+        One problem naming the file and the cause.
+    """
+    lim = limits.TOML_MAX_DEPTH
+
+    def fail(cause: str) -> AircraftError:
+        return AircraftError([f"aircraft: {name!r} {cause}"], name)
+
+    try:
+        data = tomllib.loads(text)
+    except RecursionError:
+        depth = _bracket_depth(text)
+        raise fail(f"nests {depth} levels deep (allowed: {lim})" if depth > lim else
+                   f"nests too deeply for the TOML reader (allowed: {lim} levels)") from None
+    except MemoryError:
+        raise fail("is too large or too deeply nested to read (out of memory)") from None
+    except ValueError as exc:     # TOMLDecodeError, or an integer of more than 4300 digits
+        raise fail(f"is not valid TOML ({exc})") from None
+    depth = _nesting_depth(data)
+    if depth > lim:
+        raise fail(f"nests {depth} levels deep (allowed: {lim})")
+    return data
+
+
 def load_aircraft(path: str | Path | None = None) -> Aircraft:
     """Read and validate an aircraft file.
 
@@ -959,7 +1313,10 @@ def load_aircraft(path: str | Path | None = None) -> Aircraft:
     ----------
     path : str or Path, optional
         A TOML file; ``None`` or ``""`` for the built-in example
-        (An-124-class half aircraft).
+        (An-124-class half aircraft).  It must be a regular file (not a
+        directory, FIFO or device) of at most
+        ``limits.AIRCRAFT_FILE_MAX_BYTES`` bytes of UTF-8 text, nested at
+        most ``limits.TOML_MAX_DEPTH`` levels deep.
 
     Raises
     ------
@@ -969,13 +1326,7 @@ def load_aircraft(path: str | Path | None = None) -> Aircraft:
     if path is None or str(path) == "":
         return example_aircraft()
     p = Path(path)
-    try:
-        data = tomllib.loads(p.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise AircraftError([f"aircraft: {str(p)!r} cannot be read ({exc.strerror or exc})"],
-                            str(p)) from None
-    except tomllib.TOMLDecodeError as exc:
-        raise AircraftError([f"aircraft: {str(p)!r} is not valid TOML ({exc})"], str(p)) from None
+    data = _parse_toml(_read_text(p), str(p))
     return parse_aircraft(data, str(p))
 
 

@@ -43,7 +43,7 @@ from .aero.unsteady import helmbold_lift_slope
 from .aircraft import Aircraft, LiftingSurface
 from .coupled import Mode, label_modes, matrices, track
 from .engines import EngineInputs, preset_inputs
-from .structural import StructuralModel, build_structural_model
+from .structural import StructuralModel, build_structural_model, model_errors
 from .structure.fe import NDOF, _shape
 
 __all__ = ["LinearSystem", "AeroelasticModel", "build_model", "SPEED_OF_SOUND"]
@@ -508,6 +508,7 @@ def _without_dead_gust_states(aero: StripAero) -> StripAero:
         x_g_names=tuple(n for n, k in zip(aero.x_g_names, keep) if k))
 
 
+@model_errors
 def build_model(aircraft: Aircraft, case: str = "flight", V: float = 100.0, rho: float = 1.225,
                 n_modes: int | None = None, aero_on_ground: bool = False,
                 structural: StructuralModel | None = None, gust_terms: int = 2) -> AeroelasticModel:

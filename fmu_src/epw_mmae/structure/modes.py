@@ -22,9 +22,49 @@ import scipy.linalg as la
 
 from .model import Structure
 
-__all__ = ["BasicForms", "basic_forms"]
+__all__ = ["BasicForms", "basic_forms", "RigidModeCountError", "ModeCountError"]
 
 RIGID_FREQ_TOL_HZ = 0.05  # round-off puts the rigid modes at a few mHz
+
+
+class RigidModeCountError(RuntimeError):
+    """The base structure has more or fewer rigid-body modes than its support
+    allows (a part not connected, or round-off swamping the lowest modes).
+
+    Attributes
+    ----------
+    case : str
+        ``flight`` or ``ground``.
+    n_rigid, expected : int
+        Modes found below ``RIGID_FREQ_TOL_HZ`` and the number the support
+        allows (3 free in flight: surge, plunge, pitch; 1 on the gear: surge;
+        0 clamped).
+    f_hz : ndarray
+        The lowest natural frequencies [Hz] (up to 8).
+    shapes : ndarray (n_dof, n_rigid)
+        The modes found below ``RIGID_FREQ_TOL_HZ`` (reduced DOFs).
+    """
+
+    def __init__(self, case: str, n_rigid: int, expected: int, f_hz, shapes):
+        self.case, self.n_rigid, self.expected = case, n_rigid, expected
+        self.f_hz = np.asarray(f_hz)
+        self.shapes = shapes
+        super().__init__(f"base structure ({case}) has {n_rigid} rigid-body modes, "
+                         f"expected {expected}: a part is not connected or over-constrained")
+
+
+class ModeCountError(ValueError):
+    """More elastic modes requested than the base structure has.
+
+    Attributes
+    ----------
+    n_modes, available : int
+    """
+
+    def __init__(self, n_modes: int, available: int):
+        self.n_modes, self.available = n_modes, available
+        super().__init__(f"n_modes: {n_modes} is out of range (allowed: 1 .. {available}"
+                         " for this structure)")
 
 
 @dataclass(frozen=True)
@@ -110,12 +150,10 @@ def basic_forms(st: Structure, n_modes: int | None = None) -> BasicForms:
     free = st.aircraft.support == "free"
     expected = (3 if st.case == "flight" else 1) if free else 0
     if n_rigid != expected:
-        raise RuntimeError(f"base structure ({st.case}) has {n_rigid} rigid-body modes, "
-                           f"expected {expected}: a part is not connected or over-constrained")
+        raise RigidModeCountError(st.case, n_rigid, expected, f[:8], V[:, rigid])
     elastic = np.where(~rigid)[0][:n_modes]
     if len(elastic) < n_modes:
-        raise ValueError(f"n_modes: {n_modes} is out of range (allowed: 1 .. {int((~rigid).sum())}"
-                         " for this structure)")
+        raise ModeCountError(n_modes, int((~rigid).sum()))
     phis, kinds = [], []
     # independent-DOF representation of full-DOF rigid vectors: the reduced
     # coordinates are a subset of the full ones, T selects them back.
