@@ -527,6 +527,40 @@ class Aircraft:
 # --------------------------------------------------------------------------
 
 
+# Generous physical bounds of the file's values (SI), far beyond any aircraft:
+# they keep every number of the model finite and the finite-element eigen
+# problem within double precision.  The mount values (b_d, d_d, H_p and the
+# schemes' b, d) are bounded by :mod:`epw_mmae.limits`.
+#: [m] every coordinate, span, chord, mass offset and nacelle size
+LENGTH_MAX = 1000.0
+#: [N m^2] bending and torsional stiffness EI, GJ; [N] axial stiffness EA
+STIFFNESS_MAX = 1.0e15
+#: [kg/m] structural and fuel mass per unit length
+MASS_PER_LENGTH_MAX = 1.0e6
+#: [kg m] section mass moment of inertia per unit length
+INERTIA_PER_LENGTH_MAX = 1.0e8
+#: [kg] an engine, a point mass, an unsprung mass
+MASS_MAX = 1.0e7
+#: [kg m^2] pitch inertia of a point mass
+INERTIA_MAX = 1.0e11
+#: [m/s^2] acceleration of gravity
+GRAVITY_MAX = 100.0
+#: stations of a table (fuselage x, surface eta)
+STATIONS_MAX = 100
+#: engines of the half aircraft
+ENGINES_MAX = 8
+#: point masses on the fuselage
+POINT_MASSES_MAX = 100
+#: nodes of the finite-element model (about 6 DOFs each; the example has 70):
+#: the dense eigen-analysis of the largest allowed model takes about 10 s and
+#: 1 GB
+MODEL_MAX_NODES = 400
+
+_STIFF = dict(lo=0.0, lo_open=True, hi=STIFFNESS_MAX)
+_MPL = dict(lo=0.0, hi=MASS_PER_LENGTH_MAX)
+_IPL = dict(lo=0.0, hi=INERTIA_PER_LENGTH_MAX)
+
+
 def _show(v: Any, limit: int = 60) -> str:
     """``repr(v)`` cut to about ``limit`` characters for a message."""
     try:
@@ -576,11 +610,15 @@ class _Reader:
             return {}
         return v
 
-    def array_of_tables(self, d: Mapping, key: str, path: str) -> list:
-        """An optional array of tables ([[key]]); [] when absent or wrong."""
+    def array_of_tables(self, d: Mapping, key: str, path: str, max_count: int) -> list:
+        """An optional array of tables ([[key]]) of at most ``max_count``
+        entries; [] when absent or wrong."""
         v = d.get(key, [])
         if not isinstance(v, list):
             self.problem(f"{path}{key}: {_show(v)} must be an array of tables [[{path}{key}]]")
+            return []
+        if len(v) > max_count:
+            self.problem(f"{path}{key}: {len(v)} entries are too many (allowed: up to {max_count})")
             return []
         return v
 
@@ -690,6 +728,10 @@ class _Reader:
         if not all(math.isfinite(_float(x)) for x in v):
             self.problem(f"{path}{key}: {_show(v)} must be finite numbers")
             return (lo, hi)
+        if len(v) > STATIONS_MAX:
+            self.problem(f"{path}{key}: {len(v)} stations are too many (allowed: 2 .. "
+                         f"{STATIONS_MAX})")
+            return (lo, hi)
         s = tuple(float(x) for x in v)
         if any(b <= a for a, b in zip(s, s[1:])):
             self.problem(f"{path}{key}: {_show(list(s))} must be strictly increasing")
@@ -708,22 +750,22 @@ def _read_surface(r: _Reader, d: Mapping, path: str, fuel: bool) -> LiftingSurfa
     r.unknown(d, _SURFACE_KEYS, path)
     eta = r.stations(d, "eta", path, 0.0, 1.0)
     return LiftingSurface(
-        root=r.vector(d, "root", path, 3),
+        root=r.vector(d, "root", path, 3, lo=-LENGTH_MAX, hi=LENGTH_MAX),
         sweep_deg=r.number(d, "sweep_deg", path, lo=-60.0, hi=60.0),
         dihedral_deg=r.number(d, "dihedral_deg", path, default=0.0, lo=-20.0, hi=20.0),
-        semi_span=r.number(d, "semi_span", path, lo=0.0, lo_open=True),
-        side_of_body=r.number(d, "side_of_body", path, default=0.0, lo=0.0),
+        semi_span=r.number(d, "semi_span", path, lo=0.0, lo_open=True, hi=LENGTH_MAX),
+        side_of_body=r.number(d, "side_of_body", path, default=0.0, lo=0.0, hi=LENGTH_MAX),
         n_elements=r.integer(d, "n_elements", path, lo=2, hi=400),
-        chord=r.tab(d, "chord", path, eta, lo=0.0, lo_open=True),
+        chord=r.tab(d, "chord", path, eta, lo=0.0, lo_open=True, hi=LENGTH_MAX),
         ea_chord_fraction=r.tab(d, "ea_chord_fraction", path, eta, default=0.4, lo=0.0, hi=1.0),
-        EI_vertical=r.tab(d, "EI_vertical", path, eta, lo=0.0, lo_open=True),
-        EI_inplane=r.tab(d, "EI_inplane", path, eta, lo=0.0, lo_open=True),
-        GJ=r.tab(d, "GJ", path, eta, lo=0.0, lo_open=True),
-        EA=r.tab(d, "EA", path, eta, lo=0.0, lo_open=True),
-        mass_per_length=r.tab(d, "mass_per_length", path, eta, lo=0.0),
-        mass_offset=r.tab(d, "mass_offset", path, eta, default=0.0),
-        polar_inertia_per_length=r.tab(d, "polar_inertia_per_length", path, eta, lo=0.0),
-        fuel_mass_per_length=(r.tab(d, "fuel_mass_per_length", path, eta, lo=0.0, default=0.0)
+        EI_vertical=r.tab(d, "EI_vertical", path, eta, **_STIFF),
+        EI_inplane=r.tab(d, "EI_inplane", path, eta, **_STIFF),
+        GJ=r.tab(d, "GJ", path, eta, **_STIFF),
+        EA=r.tab(d, "EA", path, eta, **_STIFF),
+        mass_per_length=r.tab(d, "mass_per_length", path, eta, **_MPL),
+        mass_offset=r.tab(d, "mass_offset", path, eta, default=0.0, lo=-LENGTH_MAX, hi=LENGTH_MAX),
+        polar_inertia_per_length=r.tab(d, "polar_inertia_per_length", path, eta, **_IPL),
+        fuel_mass_per_length=(r.tab(d, "fuel_mass_per_length", path, eta, default=0.0, **_MPL)
                               if fuel else Table(eta, tuple([0.0] * len(eta)))),
         lift_slope=r.number(d, "lift_slope", path, lo=0.0, lo_open=True, hi=10.0, required=False),
         n_strips=r.integer(d, "n_strips", path, default=16, lo=1, hi=200),
@@ -765,37 +807,37 @@ def _parse(data: Mapping[str, Any]) -> tuple[Aircraft | None, list[str]]:
     fuel_fraction = r.number(st, "fuel_fraction", "settings.", default=0.0, lo=0.0, hi=1.0)
     n_modes = r.integer(st, "n_modes", "settings.", default=30, lo=1, hi=500)
     modal_damping = r.number(st, "modal_damping", "settings.", default=0.02, lo=0.0, hi=0.5)
-    gravity = r.number(st, "gravity", "settings.", default=9.80665, lo=0.0)
+    gravity = r.number(st, "gravity", "settings.", default=9.80665, lo=0.0, hi=GRAVITY_MAX)
 
     fu = r.table(data, "fuselage", "")
     r.unknown(fu, _FUSELAGE_KEYS, "fuselage.")
-    x_nose = r.number(fu, "x_nose", "fuselage.")
-    x_tail = r.number(fu, "x_tail", "fuselage.")
+    x_nose = r.number(fu, "x_nose", "fuselage.", lo=-LENGTH_MAX, hi=LENGTH_MAX)
+    x_tail = r.number(fu, "x_tail", "fuselage.", lo=-LENGTH_MAX, hi=LENGTH_MAX)
     if math.isfinite(x_nose) and math.isfinite(x_tail) and x_tail >= x_nose:
         r.problem(f"fuselage.x_tail: {x_tail} must be aft of (less than) x_nose = {x_nose} "
                   "(x points forward)")
     xs = r.stations(fu, "x", "fuselage.", min(x_nose, x_tail), max(x_nose, x_tail)) \
         if math.isfinite(x_nose) and math.isfinite(x_tail) else (0.0, 1.0)
     pms = []
-    for i, pm in enumerate(r.array_of_tables(fu, "point_masses", "fuselage.")):
+    for i, pm in enumerate(r.array_of_tables(fu, "point_masses", "fuselage.", POINT_MASSES_MAX)):
         p = f"fuselage.point_masses[{i}]."
         if not isinstance(pm, dict):
             r.problem(f"{p[:-1]}: {_show(pm)} is not a table")
             continue
         r.unknown(pm, ("name", "x", "mass", "I_z", "note"), p)
-        x = r.number(pm, "x", p)
+        x = r.number(pm, "x", p, lo=-LENGTH_MAX, hi=LENGTH_MAX)
         if math.isfinite(x) and not (min(x_nose, x_tail) <= x <= max(x_nose, x_tail)):
             r.problem(f"{p}x: {x} is outside the fuselage (allowed: {x_tail} .. {x_nose})")
         pms.append(PointMass(name=r.string(pm, "name", p, default=f"mass{i}"), x=x,
-                             mass=r.number(pm, "mass", p, lo=0.0),
-                             I_z=r.number(pm, "I_z", p, default=0.0, lo=0.0)))
+                             mass=r.number(pm, "mass", p, lo=0.0, hi=MASS_MAX),
+                             I_z=r.number(pm, "I_z", p, default=0.0, lo=0.0, hi=INERTIA_MAX)))
     fuselage = Fuselage(
-        x_nose=x_nose, x_tail=x_tail, y=r.number(fu, "y", "fuselage.", default=0.0),
+        x_nose=x_nose, x_tail=x_tail, y=r.number(fu, "y", "fuselage.", default=0.0, lo=-LENGTH_MAX, hi=LENGTH_MAX),
         n_elements=r.integer(fu, "n_elements", "fuselage.", lo=2, hi=400),
-        EI_vertical=r.tab(fu, "EI_vertical", "fuselage.", xs, lo=0.0, lo_open=True),
-        EA=r.tab(fu, "EA", "fuselage.", xs, lo=0.0, lo_open=True),
-        mass_per_length=r.tab(fu, "mass_per_length", "fuselage.", xs, lo=0.0),
-        pitch_inertia_per_length=r.tab(fu, "pitch_inertia_per_length", "fuselage.", xs, lo=0.0,
+        EI_vertical=r.tab(fu, "EI_vertical", "fuselage.", xs, **_STIFF),
+        EA=r.tab(fu, "EA", "fuselage.", xs, **_STIFF),
+        mass_per_length=r.tab(fu, "mass_per_length", "fuselage.", xs, **_MPL),
+        pitch_inertia_per_length=r.tab(fu, "pitch_inertia_per_length", "fuselage.", xs, **_IPL,
                                        default=0.0),
         point_masses=tuple(pms),
     )
@@ -808,7 +850,7 @@ def _parse(data: Mapping[str, Any]) -> tuple[Aircraft | None, list[str]]:
         r.problem(f"settings.support: {_show(support)} is not allowed (allowed: free, clamped)")
 
     engines = []
-    for i, e in enumerate(r.array_of_tables(data, "engines", "")):
+    for i, e in enumerate(r.array_of_tables(data, "engines", "", ENGINES_MAX)):
         p = f"engines[{i}]."
         if not isinstance(e, dict):
             r.problem(f"{p[:-1]}: not a table")
@@ -827,31 +869,32 @@ def _parse(data: Mapping[str, Any]) -> tuple[Aircraft | None, list[str]]:
         r.unknown(py, _PYLON_KEYS, p + "pylon.")
         engines.append(Engine(
             name=name,
-            attach=r.vector(e, "attach", p, 3),
+            attach=r.vector(e, "attach", p, 3, lo=-LENGTH_MAX, hi=LENGTH_MAX),
             l_x1=r.number(e, "l_x1", p, lo=0.0),
             l_x2=r.number(e, "l_x2", p, lo=0.0),
-            mass=r.number(e, "mass", p, lo=0.0, lo_open=True),
+            mass=r.number(e, "mass", p, lo=0.0, lo_open=True, hi=MASS_MAX),
             inertia=r.vector(e, "inertia", p, 3, lo=0.0, lo_open=True),
             H_p=r.number(e, "H_p", p, default=0.0, lo=-limits.H_P_MAX, hi=limits.H_P_MAX),
             mount=Mount(b_d=r.vector(m, "b_d", p + "mount.", 6, lo=0.0, hi=limits.B_D_MAX),
                         d_d=r.vector(m, "d_d", p + "mount.", 6, lo=0.0, hi=limits.D_D_MAX)),
-            nacelle_length=r.number(e, "nacelle_length", p, lo=0.0, lo_open=True),
-            nacelle_diameter=r.number(e, "nacelle_diameter", p, lo=0.0, lo_open=True),
+            nacelle_length=r.number(e, "nacelle_length", p, lo=0.0, lo_open=True, hi=LENGTH_MAX),
+            nacelle_diameter=r.number(e, "nacelle_diameter", p, lo=0.0, lo_open=True, hi=LENGTH_MAX),
             pylon=Pylon(
-                root=r.vector(py, "root", p + "pylon.", 3),
+                root=r.vector(py, "root", p + "pylon.", 3, lo=-LENGTH_MAX, hi=LENGTH_MAX),
                 n_elements=r.integer(py, "n_elements", p + "pylon.", default=4, lo=1, hi=100),
-                EI_vertical=r.number(py, "EI_vertical", p + "pylon.", lo=0.0, lo_open=True),
-                EI_lateral=r.number(py, "EI_lateral", p + "pylon.", lo=0.0, lo_open=True),
-                GJ=r.number(py, "GJ", p + "pylon.", lo=0.0, lo_open=True),
-                EA=r.number(py, "EA", p + "pylon.", lo=0.0, lo_open=True),
-                mass_per_length=r.number(py, "mass_per_length", p + "pylon.", lo=0.0),
+                EI_vertical=r.number(py, "EI_vertical", p + "pylon.", **_STIFF),
+                EI_lateral=r.number(py, "EI_lateral", p + "pylon.", **_STIFF),
+                GJ=r.number(py, "GJ", p + "pylon.", **_STIFF),
+                EA=r.number(py, "EA", p + "pylon.", **_STIFF),
+                mass_per_length=r.number(py, "mass_per_length", p + "pylon.", **_MPL),
                 polar_inertia_per_length=r.number(py, "polar_inertia_per_length", p + "pylon.",
-                                                  lo=0.0, lo_open=True),
+                                                  lo=0.0, lo_open=True,
+                                                  hi=INERTIA_PER_LENGTH_MAX),
             ),
         ))
 
     gear = []
-    for i, g in enumerate(r.array_of_tables(data, "gear", "")):
+    for i, g in enumerate(r.array_of_tables(data, "gear", "", 2)):
         p = f"gear[{i}]."
         if not isinstance(g, dict):
             r.problem(f"{p[:-1]}: not a table")
@@ -859,11 +902,11 @@ def _parse(data: Mapping[str, Any]) -> tuple[Aircraft | None, list[str]]:
         r.unknown(g, _GEAR_KEYS, p)
         gear.append(GearLeg(
             name=r.string(g, "name", p),
-            x=r.number(g, "x", p),
-            oleo_stiffness=r.number(g, "oleo_stiffness", p, lo=0.0, lo_open=True),
-            oleo_damping=r.number(g, "oleo_damping", p, lo=0.0),
-            tyre_stiffness=r.number(g, "tyre_stiffness", p, lo=0.0, lo_open=True),
-            unsprung_mass=r.number(g, "unsprung_mass", p, lo=0.0, lo_open=True),
+            x=r.number(g, "x", p, lo=-LENGTH_MAX, hi=LENGTH_MAX),
+            oleo_stiffness=r.number(g, "oleo_stiffness", p, lo=0.0, lo_open=True, hi=limits.B_D_MAX),
+            oleo_damping=r.number(g, "oleo_damping", p, lo=0.0, hi=limits.D_D_MAX),
+            tyre_stiffness=r.number(g, "tyre_stiffness", p, lo=0.0, lo_open=True, hi=limits.B_D_MAX),
+            unsprung_mass=r.number(g, "unsprung_mass", p, lo=0.0, lo_open=True, hi=MASS_MAX),
         ))
 
     schemes = {}
@@ -1002,9 +1045,14 @@ def _engine_checks(e: Engine, w: LiftingSurface) -> list[str]:
             problems.append(f"{p}{k}: {v!r} is out of range (allowed: 0 .. 20 m)")
     if not e.mass > 0:
         problems.append(f"{p}mass: {e.mass!r} is out of range (allowed: > 0 kg)")
+    # a rigid body's radius of gyration lies within its size
+    size = max(e.nacelle_length, e.nacelle_diameter)
+    i_max = e.mass * size ** 2
     for k, v in enumerate(e.inertia):
-        if not v > 0:
-            problems.append(f"{p}inertia[{k}]: {v!r} is out of range (allowed: > 0 kg m2)")
+        if not 0 < v <= i_max:
+            problems.append(f"{p}inertia[{k}]: {v!r} is out of range (allowed: > 0 and <= "
+                            f"{i_max:.4g} kg m2, the mass times the largest nacelle size "
+                            f"{size:g} m squared: a radius of gyration within the nacelle)")
     if not abs(e.H_p) <= limits.H_P_MAX:
         problems.append(f"{p}H_p: {e.H_p!r} is out of range "
                         f"(allowed: -{limits.H_P_MAX:g} .. {limits.H_P_MAX:g} N m s)")
@@ -1056,6 +1104,22 @@ def _engine_checks(e: Engine, w: LiftingSurface) -> list[str]:
     return problems
 
 
+def node_estimate(ac: Aircraft) -> dict[str, int]:
+    """Upper bound of the finite-element nodes of each part (the model
+    merges coincident stations, so it may have fewer)."""
+    f, w, t = ac.fuselage, ac.wing, ac.tail
+    n = {"fuselage": f.n_elements + 1 + len(f.EI_vertical.s) + len(f.mass_per_length.s) + 2
+         + len(ac.gear) + len(f.point_masses),
+         "wing": w.n_elements + 1 + len(w.chord.s) + len(w.EI_vertical.s) + 1 + len(ac.engines)}
+    if t is not None:
+        n["tail"] = t.n_elements + 1 + len(t.chord.s) + len(t.EI_vertical.s) + 1
+    if ac.engines:
+        n["pylons"] = sum(e.pylon.n_elements + 1 for e in ac.engines)
+    if ac.gear:
+        n["gear"] = len(ac.gear)
+    return n
+
+
 def check(ac: Aircraft) -> list[str]:
     """Problems that involve several parts; empty when the aircraft is sound.
 
@@ -1085,6 +1149,12 @@ def check(ac: Aircraft) -> list[str]:
     for s, nm in ((w, "wing"), (ac.tail, "tail")):
         if s is not None:
             problems += _surface_checks(s, nm, f)
+    nodes = node_estimate(ac)
+    if sum(nodes.values()) > MODEL_MAX_NODES:
+        parts = ", ".join(f"{k} {v}" for k, v in nodes.items())
+        problems.append(f"n_elements: the model would have up to {sum(nodes.values())} "
+                        f"finite-element nodes ({parts}), more than the {MODEL_MAX_NODES} "
+                        "allowed (reduce the n_elements of the fuselage, wing, tail or pylons)")
     names = [e.name for e in ac.engines]
     for n in sorted(set(names)):
         if names.count(n) > 1:

@@ -180,20 +180,45 @@ def _mechanism_part(st: Structure, shapes: np.ndarray) -> str | None:
     return st.component[int(np.argmax(amp))]
 
 
+def _round_off(st: Structure) -> tuple[float, str]:
+    """The round-off level of the base structure's eigen-analysis: the
+    frequency [Hz] below which double precision cannot tell a mode from a
+    rigid-body one, about sqrt(eps max K_ii/M_ii) / 2 pi (max K_ii/M_ii is a
+    lower bound of the largest eigenvalue), and where that stiffest DOF is,
+    in words, with the shortest element there."""
+    dK, dM = np.diag(st.K), np.diag(st.M)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = np.where(dM > 0, dK / dM, 0.0)
+    if not r.size or not np.all(np.isfinite(r)):
+        return float("inf"), "a DOF with no mass"
+    j = int(np.argmax(r))
+    node = int(st.full_index[j]) // 6
+    lengths = [float(np.linalg.norm(st.coords[el.a] - st.coords[el.b]))
+               for el in st.elements if node in (el.a, el.b)]
+    short = f", where the elements are {min(lengths):.3g} m long" if lengths else ""
+    return float(np.sqrt(np.finfo(float).eps * r[j]) / (2 * np.pi)), _where(st, j) + short
+
+
 def _rigid_count(st: Structure, exc: RigidModeCountError) -> str:
     what = {"flight": "surge, plunge and pitch", "ground": "surge on the landing gear"}
     allowed = what[exc.case] if st.aircraft.support == "free" else "none: the fuselage is clamped"
     f = ", ".join(f"{x:.3g}" for x in exc.f_hz[:max(exc.expected, exc.n_rigid) + 1])
     head = (f"the base structure has {exc.n_rigid} rigid-body modes instead of {exc.expected} "
             f"({allowed}; lowest natural frequencies {f} Hz, rigid below {RIGID_FREQ_TOL_HZ} Hz)")
+    f_round, where = _round_off(st)
+    if f_round > 0.2 * RIGID_FREQ_TOL_HZ:
+        return (f"{head}: the eigen-analysis is too stiff for double precision, its round-off "
+                f"reaches about {f_round:.2g} Hz: the stiffest point is {where} (check for "
+                "elements too short for their stiffness (fewer n_elements, or a station "
+                "almost on another: a gear leg, point mass or table station close to a node), "
+                "a stiffness far too large, or a mass or inertia far too small)")
     if exc.n_rigid > exc.expected:
         part = _mechanism_part(st, exc.shapes)
         moved = f"; the extra mode moves the {part} most" if part else ""
         return (f"{head}: a part is not connected or far too flexible (check pylon attach "
                 f"points and links, and stiffnesses far too small){moved}")
-    return (f"{head}: round-off hides rigid-body motion, the stiffness and mass values span too "
-            "many orders of magnitude for the eigen-solver (check stiffnesses far too large "
-            "or masses and inertias far too small)")
+    return (f"{head}: a rigid-body motion is restrained (check the support and the landing "
+            "gear)")
 
 
 def _coupled_mass(cm: CoupledModel) -> str | None:
