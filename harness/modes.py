@@ -7,6 +7,7 @@ paper's two released schemes.
 from __future__ import annotations
 
 from epw_mmae import build_structural_model, load_aircraft
+from epw_mmae.aircraft import AircraftError
 from epw_mmae.engines import SCHEMES
 
 __all__ = ["mode_table", "format_table"]
@@ -33,8 +34,21 @@ def mode_table(aircraft: str | None = None, schemes=SCHEMES, f_max_hz: float = 1
     list of dict
         One record per mode: ``scheme``, ``label``, ``f_hz`` [Hz], ``zeta``
         [1], ``re_lambda``, ``im_lambda`` [1/s], ``engine``.
+
+    Raises
+    ------
+    AircraftError
+        The file cannot be read or is not a sound aircraft, its model cannot
+        be built, or it has engines but not the released schemes asked for
+        (``python -m harness modes`` prints the problems and exits with
+        status 2).
     """
     ac = load_aircraft(aircraft)
+    missing = [s for s in schemes if s != "original" and s not in ac.schemes]
+    if ac.engines and missing:
+        raise AircraftError([f"schemes.{s}: missing (the mode table lists the released-mount "
+                             f"scheme {s!r}; add a [schemes.{s}] table with bond, b and d)"
+                             for s in missing], aircraft or "built-in example")
     model = build_structural_model(ac, case)
     rows = []
     ref = None

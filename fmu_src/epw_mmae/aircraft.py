@@ -596,6 +596,9 @@ class _Reader:
 
     def __init__(self):
         self.problems: list[str] = []
+        #: a value was replaced by a placeholder (0, "", an empty table, ...):
+        #: the checks across parts would report nonsense about it
+        self.incomplete = False
 
     def problem(self, msg: str):
         self.problems.append(msg)
@@ -604,9 +607,11 @@ class _Reader:
         v = d.get(key)
         if v is None:
             self.problem(f"{path}{key}: missing (a table is required)")
+            self.incomplete = True
             return {}
         if not isinstance(v, dict):
             self.problem(f"{path}{key}: {_show(v)} is not a table")
+            self.incomplete = True
             return {}
         return v
 
@@ -616,9 +621,11 @@ class _Reader:
         v = d.get(key, [])
         if not isinstance(v, list):
             self.problem(f"{path}{key}: {_show(v)} must be an array of tables [[{path}{key}]]")
+            self.incomplete = True
             return []
         if len(v) > max_count:
             self.problem(f"{path}{key}: {len(v)} entries are too many (allowed: up to {max_count})")
+            self.incomplete = True
             return []
         return v
 
@@ -648,10 +655,12 @@ class _Reader:
             if default is not None:
                 return default
             self.problem(f"{path}{key}: missing (an integer is required)")
+            self.incomplete = True
             return 0
         v = d[key]
         if isinstance(v, bool) or not isinstance(v, int):
             self.problem(f"{path}{key}: {_show(v)} is not an integer")
+            self.incomplete = True
             return 0
         self._range(v, f"{path}{key}", lo, hi, False)
         return int(v)
@@ -661,10 +670,12 @@ class _Reader:
             if default is not None:
                 return default
             self.problem(f"{path}{key}: missing (a string is required)")
+            self.incomplete = True
             return ""
         v = d[key]
         if not isinstance(v, str):
             self.problem(f"{path}{key}: {_show(v)} is not a string")
+            self.incomplete = True
             return ""
         return v
 
@@ -713,8 +724,8 @@ class _Reader:
                                                       else "too large for a float"))
             return False
         if (lo is not None and (x < lo or (lo_open and x == lo))) or (hi is not None and x > hi):
-            allowed = " and ".join(([f"{'>' if lo_open else '>='} {lo}"] if lo is not None else [])
-                                   + ([f"<= {hi}"] if hi is not None else []))
+            allowed = " and ".join(([f"{'>' if lo_open else '>='} {lo:g}"] if lo is not None
+                                    else []) + ([f"<= {hi:g}"] if hi is not None else []))
             self.problem(f"{name}: {_show(v)} is out of range (allowed: {allowed})")
             return False
         return True
@@ -724,13 +735,16 @@ class _Reader:
         if not isinstance(v, list) or len(v) < 2 or not all(_is_number(x) for x in v):
             self.problem(f"{path}{key}: {_show(v)} must be a list of at least 2 increasing "
                          "numbers")
+            self.incomplete = True
             return (lo, hi)
         if not all(math.isfinite(_float(x)) for x in v):
             self.problem(f"{path}{key}: {_show(v)} must be finite numbers")
+            self.incomplete = True
             return (lo, hi)
         if len(v) > STATIONS_MAX:
             self.problem(f"{path}{key}: {len(v)} stations are too many (allowed: 2 .. "
                          f"{STATIONS_MAX})")
+            self.incomplete = True
             return (lo, hi)
         s = tuple(float(x) for x in v)
         if any(b <= a for a, b in zip(s, s[1:])):
@@ -798,7 +812,10 @@ _FUSELAGE_KEYS = ("x_nose", "x_tail", "y", "n_elements", "x", "EI_vertical", "EA
                   "mass_per_length", "pitch_inertia_per_length", "point_masses", "note")
 
 
-def _parse(data: Mapping[str, Any]) -> tuple[Aircraft | None, list[str]]:
+def _parse(data: Mapping[str, Any]) -> tuple[Aircraft, list[str], bool]:
+    """(aircraft, problems, incomplete): the aircraft as read, with NaN or
+    other placeholders where a value is missing or of the wrong type
+    (``incomplete``)."""
     r = _Reader()
     r.unknown(data, _TOP_KEYS, "")
 
@@ -952,9 +969,7 @@ def _parse(data: Mapping[str, Any]) -> tuple[Aircraft | None, list[str]]:
         fuel_fraction=fuel_fraction, n_modes=n_modes, modal_damping=modal_damping,
         gravity=gravity, support=support, schemes=schemes, fatigue=fatigue, sources=r.string(data, "sources", "", default=""),
     )
-    if r.problems:
-        return None, r.problems
-    return ac, []
+    return ac, r.problems, r.incomplete
 
 
 # --------------------------------------------------------------------------
@@ -1198,12 +1213,33 @@ def validate(ac: Aircraft, source: str = "aircraft description") -> Aircraft:
     return ac
 
 
+def _problem_key(problem: str) -> str:
+    return problem.split(":", 1)[0].split(" ", 1)[0]
+
+
 def parse_aircraft(data: Mapping[str, Any], source: str = "aircraft description") -> Aircraft:
-    """Validate a parsed TOML mapping into an :class:`Aircraft`."""
-    ac, problems = _parse(data)
+    """Validate a parsed TOML mapping into an :class:`Aircraft`.
+
+    Raises
+    ------
+    AircraftError
+        With every problem: those of the values as read and, unless a value
+        is missing or unreadable, those of the checks across parts
+        (:func:`check`) on the keys not already named.
+    """
+    depth = _nesting_depth(data)
+    if depth > limits.TOML_MAX_DEPTH:
+        raise AircraftError([f"aircraft: nests {depth} levels deep "
+                             f"(allowed: {limits.TOML_MAX_DEPTH})"], source)
+    ac, problems, incomplete = _parse(data)
+    if not incomplete and not _nonfinite(ac):
+        named = [_problem_key(p) for p in problems]
+        problems += [p for p in check(ac)
+                     if not any(k.startswith(_problem_key(p)) or _problem_key(p).startswith(k)
+                                for k in named)]
     if problems:
         raise AircraftError(problems, source)
-    return validate(ac, source)
+    return ac
 
 
 # --------------------------------------------------------------------------
@@ -1426,11 +1462,19 @@ def with_overrides(ac: Aircraft, *, fuel_fraction: float | None = None, n_modes:
         [m, m, N m s, kg].
     """
     changes = {}
+    problems = []
+
+    def number(name: str, v) -> float:
+        try:
+            return float(v)
+        except (TypeError, ValueError, OverflowError):
+            problems.append(f"{name}: {_show(v)} is not a number")
+            return float("nan")
+
     if fuel_fraction is not None:
-        changes["fuel_fraction"] = float(fuel_fraction)
+        changes["fuel_fraction"] = number("fuel_fraction", fuel_fraction)
     if n_modes is not None:
         changes["n_modes"] = n_modes
-    problems = []
     if engines:
         new = []
         names = {e.name for e in ac.engines}
@@ -1444,10 +1488,12 @@ def with_overrides(ac: Aircraft, *, fuel_fraction: float | None = None, n_modes:
                 problems.append(f"engines.{e.name}.{k}: cannot be overridden "
                                 "(allowed: l_x1, l_x2, H_p, mass)")
                 ch.pop(k)
-            new.append(dataclasses.replace(e, **{k: float(v) for k, v in ch.items()}))
+            new.append(dataclasses.replace(
+                e, **{k: number(f"engines.{e.name}.{k}", v) for k, v in ch.items()}))
         changes["engines"] = tuple(new)
     out = dataclasses.replace(ac, **changes)
-    problems += check(out)
+    named = [_problem_key(p) for p in problems]
+    problems += [p for p in check(out) if _problem_key(p) not in named]
     if problems:
         raise AircraftError(problems, "run-time settings")
     return out

@@ -252,6 +252,11 @@ def _check_arguments(ac: Aircraft, case: str, n_modes) -> None:
         raise AircraftModelError(
             [f"settings.support: {ac.support!r} cannot stand on the landing gear (allowed: "
              "case 'flight' only; case 'ground' needs support = 'free')"], _source(ac, case))
+    legs = sorted(g.name for g in ac.gear)
+    if case == "ground" and legs != ["main", "nose"]:
+        raise AircraftModelError(
+            [f"gear: legs {legs} cannot hold the aircraft on the ground (allowed: a nose and a "
+             "main leg, [[gear]] tables with name = 'nose' and 'main')"], _source(ac, case))
 
 
 def _check_call(arguments: dict) -> None:
