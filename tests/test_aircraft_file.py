@@ -33,7 +33,7 @@ import scipy.linalg as la
 
 from epw_mmae import AircraftError, build_structural_model, example_aircraft, load_aircraft
 from epw_mmae import limits
-from epw_mmae.aircraft import AircraftModelError, example_path, with_overrides
+from epw_mmae.aircraft import B_D_MIN, AircraftModelError, example_path, with_overrides
 from epw_mmae.statespace import build_model
 from epw_mmae.structure.modes import ModeCountError, RigidModeCountError
 from test_aircraft_fuzz import to_toml
@@ -273,7 +273,7 @@ def test_huge_bond_stiffness_names_the_key(tmp_path):
     d["schemes"]["fig1"]["d"] = 1e300
     _engine(d, "outer")["H_p"] = -1e300
     probs = _problems(tmp_path, d)
-    assert (f"engines.inner.mount.b_d[0]: 1e+300 is out of range (allowed: >= 0 and <= "
+    assert (f"engines.inner.mount.b_d[0]: 1e+300 is out of range (allowed: >= {B_D_MIN:g} and <= "
             f"{limits.B_D_MAX:g})") in probs
     assert any(p.startswith("schemes.fig1.d: 1e+300 is out of range") for p in probs)
     assert any(p.startswith("engines.outer.H_p: -1e+300 is out of range") for p in probs)
@@ -422,12 +422,10 @@ def _cli(*args) -> subprocess.CompletedProcess:
 def test_modes_cli_reports_problems_with_status_2(tmp_path):
     bad = copy.deepcopy(_data())
     _engine(bad, "outer")["attach"][2] = -19.79
-    for path, expected in ((_write(tmp_path, bad), "engines.outer.attach"),
-                           (tmp_path, "is a directory, not a regular file")):
-        res = _cli("--aircraft", str(path))
-        assert res.returncode == 2, res
-        assert "Traceback" not in res.stderr and res.stdout == ""
-        assert expected in res.stderr
+    res = _cli("--aircraft", str(_write(tmp_path, bad)))
+    assert res.returncode == 2, res
+    assert "Traceback" not in res.stderr and res.stdout == ""
+    assert "engines.outer.attach: z = -19.79 m is on the port side" in res.stderr
     d = _data()
     _massless_wing(d)
     res = _cli("--aircraft", str(_write(tmp_path, d, "massless.toml")), "--json")

@@ -9,7 +9,8 @@ text cut or a line dropped.  The contract: every mutant gives either
 
 - a valid mode table with finite numbers: ``load_aircraft`` succeeds and
   ``build_structural_model(ac, case).modes()`` has finite ``f_hz`` and
-  ``zeta`` for every mode (``case`` is ``flight``, every fourth mutant
+  ``zeta`` for every mode, computed without a numerical warning (overflow,
+  an ill-conditioned solve) (``case`` is ``flight``, every fourth mutant
   ``ground``), or
 - one :class:`~epw_mmae.AircraftError` with at least one problem,
 
@@ -36,6 +37,7 @@ import sys
 import tempfile
 import tomllib
 import traceback
+import warnings
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -178,6 +180,39 @@ def m_number(rng, data, nodes):
     return f"number {p}: {v!r} -> {_short(parent[k])}"
 
 
+def m_integer(rng, data, nodes):
+    """An integer (element counts, n_modes, a bond number) set to another
+    value, in or out of its range."""
+    n = _pick(rng, nodes, lambda n: isinstance(n[2], int) and not isinstance(n[2], bool))
+    if n is None:
+        return None
+    parent, k, v, p = n
+    parent[k] = rng.choice((0, 1, 2, 3, 7, 50, 100, 200, 400, 401, 500, 501))
+    return f"integer {p}: {v!r} -> {parent[k]!r}"
+
+
+STRINGS = ("clamped", "free", "", "inner", "outer", "nose", "main", "wing_root", "a.b",
+           "x" * 300, "\u00fcn\u00efcode", "original", "fig1")
+
+
+def m_string(rng, data, nodes):
+    """A string (names, the support, the fatigue section) set to another."""
+    n = _pick(rng, nodes, lambda n: isinstance(n[2], str))
+    if n is None:
+        return None
+    parent, k, v, p = n
+    parent[k] = rng.choice(STRINGS)
+    return f"string {p}: {_short(v)} -> {_short(parent[k])}"
+
+
+def m_support(rng, data, nodes):
+    """The aircraft clamped at the fuselage (a cantilevered wing)."""
+    if not isinstance(data.get("settings"), dict):
+        return None
+    data["settings"]["support"] = "clamped"
+    return "settings.support = 'clamped'"
+
+
 def m_array(rng, data, nodes):
     """All numbers of an array scaled, negated or set to one special value."""
     n = _pick(rng, nodes, lambda n: isinstance(n[2], list) and n[2] and all(map(_is_num, n[2])))
@@ -256,7 +291,7 @@ def m_text(rng, text: str) -> tuple[str, str]:
 
 
 DATA_MUTATIONS = (m_rename, m_remove, m_add, m_type, m_number, m_number, m_array, m_length,
-                  m_count)
+                  m_count, m_integer, m_string, m_support)
 
 
 def _short(v, n: int = 50) -> str:
@@ -295,22 +330,30 @@ def run_one(seed: int, folder: Path) -> dict | None:
     path.write_text(text, encoding="utf-8")
     report = {"seed": seed, "case": case, "mutations": what}
     try:
-        try:
-            ac = load_aircraft(path)
-        except AircraftError as exc:
-            if not exc.problems or not str(exc):
-                return {**report, "failure": "AircraftError without problems"}
-            return None
-        try:
-            modes = build_structural_model(ac, case).modes()
-        except AircraftError as exc:
-            if not exc.problems:
-                return {**report, "failure": "AircraftError without problems"}
-            return None
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            try:
+                ac = load_aircraft(path)
+            except AircraftError as exc:
+                if not exc.problems or not str(exc):
+                    return {**report, "failure": "AircraftError without problems"}
+                return None
+            try:
+                modes = build_structural_model(ac, case).modes()
+            except AircraftError as exc:
+                if not exc.problems:
+                    return {**report, "failure": "AircraftError without problems"}
+                return None
         bad = [(m.label, m.f_hz, m.zeta) for m in modes
                if not (np.isfinite(m.f_hz) and np.isfinite(m.zeta))]
         if bad:
             return {**report, "failure": f"modes with non-finite numbers: {bad}"}
+        # a mode table computed through overflow or an ill-conditioned solve
+        # is nonsense, even when its numbers are finite
+        numerical = [f"{w.category.__name__}: {w.message}" for w in caught
+                     if issubclass(w.category, RuntimeWarning)]
+        if numerical:
+            return {**report, "failure": f"modes computed with numerical warnings: {numerical}"}
         return None
     except Exception as exc:    # the contract is broken: report it
         return {**report, "failure": f"{type(exc).__name__}: {exc}",

@@ -533,6 +533,11 @@ class Aircraft:
 # schemes' b, d) are bounded by :mod:`epw_mmae.limits`.
 #: [m] every coordinate, span, chord, mass offset and nacelle size
 LENGTH_MAX = 1000.0
+#: [N/m, N m/rad] least stiffness of a bond of the file's mount and of a
+#: released scheme's added spring: a bond of zero stiffness leaves the engine
+#: free, a zero-frequency mechanism (the bound is about 1e-9 of a production
+#: bond; the FMU's run-time inputs may still be 0)
+B_D_MIN = 1.0
 #: [N m^2] bending and torsional stiffness EI, GJ; [N] axial stiffness EA
 STIFFNESS_MAX = 1.0e15
 #: [kg/m] structural and fuel mass per unit length
@@ -543,6 +548,9 @@ INERTIA_PER_LENGTH_MAX = 1.0e8
 MASS_MAX = 1.0e7
 #: [kg m^2] pitch inertia of a point mass
 INERTIA_MAX = 1.0e11
+#: [1] an engine's radius of gyration about each axis is at least this
+#: fraction of its smallest nacelle size (and at most its largest size)
+GYRATION_MIN_FRACTION = 0.01
 #: [m/s^2] acceleration of gravity
 GRAVITY_MAX = 100.0
 #: stations of a table (fuselage x, surface eta)
@@ -892,7 +900,7 @@ def _parse(data: Mapping[str, Any]) -> tuple[Aircraft, list[str], bool]:
             mass=r.number(e, "mass", p, lo=0.0, lo_open=True, hi=MASS_MAX),
             inertia=r.vector(e, "inertia", p, 3, lo=0.0, lo_open=True),
             H_p=r.number(e, "H_p", p, default=0.0, lo=-limits.H_P_MAX, hi=limits.H_P_MAX),
-            mount=Mount(b_d=r.vector(m, "b_d", p + "mount.", 6, lo=0.0, hi=limits.B_D_MAX),
+            mount=Mount(b_d=r.vector(m, "b_d", p + "mount.", 6, lo=B_D_MIN, hi=limits.B_D_MAX),
                         d_d=r.vector(m, "d_d", p + "mount.", 6, lo=0.0, hi=limits.D_D_MAX)),
             nacelle_length=r.number(e, "nacelle_length", p, lo=0.0, lo_open=True, hi=LENGTH_MAX),
             nacelle_diameter=r.number(e, "nacelle_diameter", p, lo=0.0, lo_open=True, hi=LENGTH_MAX),
@@ -941,7 +949,7 @@ def _parse(data: Mapping[str, Any]) -> tuple[Aircraft, list[str], bool]:
             r.problem(f"{p[:-1]}: the name 'original' is reserved for the file's own mount "
                       "(allowed: any other name)")
         schemes[key] = ReleasedScheme(bond=r.integer(s, "bond", p, lo=1, hi=6),
-                                      b=r.number(s, "b", p, lo=0.0, hi=limits.B_D_MAX),
+                                      b=r.number(s, "b", p, lo=B_D_MIN, hi=limits.B_D_MAX),
                                       d=r.number(s, "d", p, lo=0.0, hi=limits.D_D_MAX))
 
     fatigue = None
@@ -1006,7 +1014,9 @@ def _nonfinite(obj: Any, path: str = "") -> list[str]:
         v, p = stack.pop()
         if isinstance(v, bool) or v is None or isinstance(v, str):
             continue
-        if isinstance(v, (int, float)):
+        if isinstance(v, int):
+            continue                  # any size: Python integers are exact
+        if isinstance(v, float):
             if not math.isfinite(v):
                 problems.append(f"{p}: {v!r} is not finite")
         elif isinstance(v, Table):
@@ -1060,21 +1070,24 @@ def _engine_checks(e: Engine, w: LiftingSurface) -> list[str]:
             problems.append(f"{p}{k}: {v!r} is out of range (allowed: 0 .. 20 m)")
     if not e.mass > 0:
         problems.append(f"{p}mass: {e.mass!r} is out of range (allowed: > 0 kg)")
-    # a rigid body's radius of gyration lies within its size
+    # a rigid body's radius of gyration lies within its size, and is not
+    # a vanishing part of it
     size = max(e.nacelle_length, e.nacelle_diameter)
-    i_max = e.mass * size ** 2
+    r_min = GYRATION_MIN_FRACTION * min(e.nacelle_length, e.nacelle_diameter)
+    i_min, i_max = e.mass * r_min * r_min, e.mass * size * size
     for k, v in enumerate(e.inertia):
-        if not 0 < v <= i_max:
-            problems.append(f"{p}inertia[{k}]: {v!r} is out of range (allowed: > 0 and <= "
-                            f"{i_max:.4g} kg m2, the mass times the largest nacelle size "
-                            f"{size:g} m squared: a radius of gyration within the nacelle)")
+        if not i_min <= v <= i_max:
+            problems.append(f"{p}inertia[{k}]: {v!r} is out of range (allowed: {i_min:.4g} .. "
+                            f"{i_max:.4g} kg m2: a radius of gyration from "
+                            f"{100 * GYRATION_MIN_FRACTION:g} % of the smallest nacelle size "
+                            f"to the largest, {size:g} m)")
     if not abs(e.H_p) <= limits.H_P_MAX:
         problems.append(f"{p}H_p: {e.H_p!r} is out of range "
                         f"(allowed: -{limits.H_P_MAX:g} .. {limits.H_P_MAX:g} N m s)")
     for k in range(6):
-        if not 0.0 <= e.mount.b_d[k] <= limits.B_D_MAX:
+        if not B_D_MIN <= e.mount.b_d[k] <= limits.B_D_MAX:
             problems.append(f"{p}mount.b_d[{k}] (b_d{k + 1}): {e.mount.b_d[k]!r} is out of "
-                            f"range (allowed: 0 .. {limits.B_D_MAX:g})")
+                            f"range (allowed: {B_D_MIN:g} .. {limits.B_D_MAX:g})")
         if not 0.0 <= e.mount.d_d[k] <= limits.D_D_MAX:
             problems.append(f"{p}mount.d_d[{k}] (d_d{k + 1}): {e.mount.d_d[k]!r} is out of "
                             f"range (allowed: 0 .. {limits.D_D_MAX:g})")
@@ -1198,9 +1211,9 @@ def check(ac: Aircraft) -> list[str]:
             problems.append(f"fatigue.section: {_show(ac.fatigue.section)} is not a load section "
                             f"(allowed: {', '.join(allowed)})")
     for k, s in ac.schemes.items():
-        if not (0.0 <= s.b <= limits.B_D_MAX and 0.0 <= s.d <= limits.D_D_MAX):
+        if not (B_D_MIN <= s.b <= limits.B_D_MAX and 0.0 <= s.d <= limits.D_D_MAX):
             problems.append(f"schemes.{k}: b = {s.b}, d = {s.d} are out of range (allowed: "
-                            f"b 0 .. {limits.B_D_MAX:g}, d 0 .. {limits.D_D_MAX:g})")
+                            f"b {B_D_MIN:g} .. {limits.B_D_MAX:g}, d 0 .. {limits.D_D_MAX:g})")
     return problems
 
 
@@ -1234,7 +1247,15 @@ def parse_aircraft(data: Mapping[str, Any], source: str = "aircraft description"
     ac, problems, incomplete = _parse(data)
     if not incomplete and not _nonfinite(ac):
         named = [_problem_key(p) for p in problems]
-        problems += [p for p in check(ac)
+        try:
+            more = check(ac)
+        except (ArithmeticError, ValueError):
+            # values out of range (already reported) can break a check that
+            # trusts them; the checks run in full once they are fixed
+            if not problems:
+                raise
+            more = []
+        problems += [p for p in more
                      if not any(k.startswith(_problem_key(p)) or _problem_key(p).startswith(k)
                                 for k in named)]
     if problems:

@@ -187,7 +187,7 @@ def _round_off(st: Structure) -> tuple[float, str]:
     lower bound of the largest eigenvalue), and where that stiffest DOF is,
     in words, with the shortest element there."""
     dK, dM = np.diag(st.K), np.diag(st.M)
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(all="ignore"):
         r = np.where(dM > 0, dK / dM, 0.0)
     if not r.size or not np.all(np.isfinite(r)):
         return float("inf"), "a DOF with no mass"
@@ -221,24 +221,33 @@ def _rigid_count(st: Structure, exc: RigidModeCountError) -> str:
             "gear)")
 
 
+#: the coupled mass matrix must have a condition number below this [1] (the
+#: example's is about 4e6): above it the solves of the coupled modes lose
+#: all but a few digits
+COUPLED_MASS_COND_MAX = 1.0e12
+
+
 def _coupled_mass(cm: CoupledModel) -> str | None:
     """Where the coupled mass matrix (base modes and engine bonds) is not
-    positive definite, in words; None when it is."""
-    try:
-        la.cholesky(cm.M, lower=True)
-        return None
-    except (la.LinAlgError, ValueError):
-        pass
+    positive definite or nearly singular, in words; None when it is sound."""
+    if not np.all(np.isfinite(cm.M)):
+        return ("the coupled mass matrix contains infinite or NaN numbers (check engine masses "
+                "and inertias many orders of magnitude too large)")
     lam, V = la.eigh(cm.M)
+    if lam[0] > lam[-1] / COUPLED_MASS_COND_MAX:
+        return None
+    what = ("is not positive definite" if lam[0] <= 0 else
+            f"is nearly singular (condition number {lam[-1] / lam[0]:.2g}, allowed: up to "
+            f"{COUPLED_MASS_COND_MAX:g})")
     j = int(np.argmax(np.abs(V[:, 0])))
     for name, sl in cm.idx_d.items():
         if sl.start <= j < sl.stop:
             k = j - sl.start
-            return (f"the coupled mass matrix is not positive definite: engine {name} has no "
-                    f"inertia for its bond {k + 1} motion ({BOND_NAMES[k]}) (check "
-                    f"engines.{name}.mass, inertia, l_x1 and l_x2)")
-    return (f"the coupled mass matrix is not positive definite: base mode "
-            f"{cm.coordinate_names()[j]} has no inertia (smallest eigenvalue {lam[0]:.3g})")
+            return (f"the coupled mass matrix {what}: engine {name} has almost no inertia for "
+                    f"its bond {k + 1} motion ({BOND_NAMES[k]}) (check engines.{name}.mass, "
+                    "inertia, l_x1 and l_x2)")
+    return (f"the coupled mass matrix {what}: base mode {cm.coordinate_names()[j]} has almost "
+            f"no inertia (smallest eigenvalue {lam[0]:.3g})")
 
 
 def _not_finite(forms: BasicForms) -> bool:
