@@ -319,8 +319,13 @@ def mutant(seed: int) -> tuple[str, list[str], str]:
 
 
 # ------------------------------------------------------------------ one run
-def run_one(seed: int, folder: Path) -> dict | None:
-    """Run mutant ``seed``; None when it keeps the contract, else a report."""
+def run_one(seed: int, folder: Path, outcomes: dict | None = None) -> dict | None:
+    """Run mutant ``seed``; None when it keeps the contract, else a report.
+    ``outcomes`` counts ``file error``, ``model error`` and ``modes``."""
+    def count(what: str) -> None:
+        if outcomes is not None:
+            outcomes[what] = outcomes.get(what, 0) + 1
+
     import numpy as np
 
     from epw_mmae import AircraftError, build_structural_model, load_aircraft
@@ -337,12 +342,14 @@ def run_one(seed: int, folder: Path) -> dict | None:
             except AircraftError as exc:
                 if not exc.problems or not str(exc):
                     return {**report, "failure": "AircraftError without problems"}
+                count("file error")
                 return None
             try:
                 modes = build_structural_model(ac, case).modes()
             except AircraftError as exc:
                 if not exc.problems:
                     return {**report, "failure": "AircraftError without problems"}
+                count("model error")
                 return None
         bad = [(m.label, m.f_hz, m.zeta) for m in modes
                if not (np.isfinite(m.f_hz) and np.isfinite(m.zeta))]
@@ -354,6 +361,7 @@ def run_one(seed: int, folder: Path) -> dict | None:
                      if issubclass(w.category, RuntimeWarning)]
         if numerical:
             return {**report, "failure": f"modes computed with numerical warnings: {numerical}"}
+        count("modes")
         return None
     except Exception as exc:    # the contract is broken: report it
         return {**report, "failure": f"{type(exc).__name__}: {exc}",
@@ -362,13 +370,14 @@ def run_one(seed: int, folder: Path) -> dict | None:
         path.unlink(missing_ok=True)
 
 
-def run_batch(seed0: int, n: int, progress: Path | None) -> list[dict]:
+def run_batch(seed0: int, n: int, progress: Path | None,
+              outcomes: dict | None = None) -> list[dict]:
     failures = []
     with tempfile.TemporaryDirectory() as tmp:
         for seed in range(seed0, seed0 + n):
             if progress is not None:
                 progress.write_text(str(seed))
-            r = run_one(seed, Path(tmp))
+            r = run_one(seed, Path(tmp), outcomes)
             if r is not None:
                 failures.append(r)
     return failures
@@ -384,9 +393,9 @@ def test_fuzzed_aircraft_files_give_modes_or_one_aircraft_error(tmp_path):
     n, seed0 = _settings()
     progress = tmp_path / "progress"
     out = tmp_path / "failures.json"
-    # generous: about 0.1-0.3 s a mutant on the 2-core machine; a hang is
-    # what this catches, not slowness
-    timeout = 120.0 + 3.0 * n
+    # generous: under 0.1 s a mutant on average on the 2-core machine, 10 s at
+    # most (a model at the size limit); a hang is what this catches, not slowness
+    timeout = 60.0 + 1.0 * n
     cmd = [sys.executable, str(Path(__file__).resolve()), "--seed", str(seed0), "--n", str(n),
            "--progress", str(progress), "--out", str(out)]
     env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
@@ -413,12 +422,16 @@ def main(argv=None) -> int:
     ap.add_argument("--progress", type=Path, default=None)
     ap.add_argument("--out", type=Path, default=None)
     ap.add_argument("--show", action="store_true", help="print each mutant's mutations")
+    ap.add_argument("--stats", action="store_true", help="print the count of each outcome")
     args = ap.parse_args(argv)
     sys.path.insert(0, str(ROOT / "fmu_src"))
     if args.show:
         for seed in range(args.seed, args.seed + args.n):
             print(seed, *mutant(seed)[1:])
-    failures = run_batch(args.seed, args.n, args.progress)
+    outcomes: dict = {}
+    failures = run_batch(args.seed, args.n, args.progress, outcomes)
+    if args.stats:
+        print(json.dumps({**outcomes, "failures": len(failures)}))
     if args.out is not None:
         args.out.write_text(json.dumps(failures, indent=1))
     if failures and args.out is None:

@@ -559,9 +559,10 @@ STATIONS_MAX = 100
 ENGINES_MAX = 8
 #: point masses on the fuselage
 POINT_MASSES_MAX = 100
-#: nodes of the finite-element model (about 6 DOFs each; the example has 70):
-#: the dense eigen-analysis of the largest allowed model takes about 10 s and
-#: 1 GB
+#: nodes of the finite-element model, as bounded by :func:`node_estimate`
+#: (about 6 DOFs each; the example has 84 nodes, its estimate is 105): the
+#: dense eigen-analysis of the largest allowed models took under 10 s and
+#: 0.7 GB on the 2-core development machine
 MODEL_MAX_NODES = 400
 
 _STIFF = dict(lo=0.0, lo_open=True, hi=STIFFNESS_MAX)
@@ -632,7 +633,8 @@ class _Reader:
             self.incomplete = True
             return []
         if len(v) > max_count:
-            self.problem(f"{path}{key}: {len(v)} entries are too many (allowed: up to {max_count})")
+            self.problem(f"{path}{key}: {len(v)} entries are too many "
+                         f"(allowed: up to {max_count})")
             self.incomplete = True
             return []
         return v
@@ -785,7 +787,8 @@ def _read_surface(r: _Reader, d: Mapping, path: str, fuel: bool) -> LiftingSurfa
         GJ=r.tab(d, "GJ", path, eta, **_STIFF),
         EA=r.tab(d, "EA", path, eta, **_STIFF),
         mass_per_length=r.tab(d, "mass_per_length", path, eta, **_MPL),
-        mass_offset=r.tab(d, "mass_offset", path, eta, default=0.0, lo=-LENGTH_MAX, hi=LENGTH_MAX),
+        mass_offset=r.tab(d, "mass_offset", path, eta, default=0.0, lo=-LENGTH_MAX,
+                          hi=LENGTH_MAX),
         polar_inertia_per_length=r.tab(d, "polar_inertia_per_length", path, eta, **_IPL),
         fuel_mass_per_length=(r.tab(d, "fuel_mass_per_length", path, eta, default=0.0, **_MPL)
                               if fuel else Table(eta, tuple([0.0] * len(eta)))),
@@ -857,7 +860,8 @@ def _parse(data: Mapping[str, Any]) -> tuple[Aircraft, list[str], bool]:
                              mass=r.number(pm, "mass", p, lo=0.0, hi=MASS_MAX),
                              I_z=r.number(pm, "I_z", p, default=0.0, lo=0.0, hi=INERTIA_MAX)))
     fuselage = Fuselage(
-        x_nose=x_nose, x_tail=x_tail, y=r.number(fu, "y", "fuselage.", default=0.0, lo=-LENGTH_MAX, hi=LENGTH_MAX),
+        x_nose=x_nose, x_tail=x_tail,
+        y=r.number(fu, "y", "fuselage.", default=0.0, lo=-LENGTH_MAX, hi=LENGTH_MAX),
         n_elements=r.integer(fu, "n_elements", "fuselage.", lo=2, hi=400),
         EI_vertical=r.tab(fu, "EI_vertical", "fuselage.", xs, **_STIFF),
         EA=r.tab(fu, "EA", "fuselage.", xs, **_STIFF),
@@ -886,6 +890,7 @@ def _parse(data: Mapping[str, Any]) -> tuple[Aircraft, list[str], bool]:
             r.problem(f"{p}name: {_show(name)} is not allowed (allowed: an identifier of at most "
                       f"{_NAME_MAX} letters, digits and underscores, not starting with a digit)")
             name = ""
+            r.incomplete = True
         if name:
             p = f"engines.{name}."
         m = r.table(e, "mount", p)
@@ -902,8 +907,10 @@ def _parse(data: Mapping[str, Any]) -> tuple[Aircraft, list[str], bool]:
             H_p=r.number(e, "H_p", p, default=0.0, lo=-limits.H_P_MAX, hi=limits.H_P_MAX),
             mount=Mount(b_d=r.vector(m, "b_d", p + "mount.", 6, lo=B_D_MIN, hi=limits.B_D_MAX),
                         d_d=r.vector(m, "d_d", p + "mount.", 6, lo=0.0, hi=limits.D_D_MAX)),
-            nacelle_length=r.number(e, "nacelle_length", p, lo=0.0, lo_open=True, hi=LENGTH_MAX),
-            nacelle_diameter=r.number(e, "nacelle_diameter", p, lo=0.0, lo_open=True, hi=LENGTH_MAX),
+            nacelle_length=r.number(e, "nacelle_length", p, lo=0.0, lo_open=True,
+                                    hi=LENGTH_MAX),
+            nacelle_diameter=r.number(e, "nacelle_diameter", p, lo=0.0, lo_open=True,
+                                      hi=LENGTH_MAX),
             pylon=Pylon(
                 root=r.vector(py, "root", p + "pylon.", 3, lo=-LENGTH_MAX, hi=LENGTH_MAX),
                 n_elements=r.integer(py, "n_elements", p + "pylon.", default=4, lo=1, hi=100),
@@ -928,9 +935,11 @@ def _parse(data: Mapping[str, Any]) -> tuple[Aircraft, list[str], bool]:
         gear.append(GearLeg(
             name=r.string(g, "name", p),
             x=r.number(g, "x", p, lo=-LENGTH_MAX, hi=LENGTH_MAX),
-            oleo_stiffness=r.number(g, "oleo_stiffness", p, lo=0.0, lo_open=True, hi=limits.B_D_MAX),
+            oleo_stiffness=r.number(g, "oleo_stiffness", p, lo=0.0, lo_open=True,
+                                    hi=limits.B_D_MAX),
             oleo_damping=r.number(g, "oleo_damping", p, lo=0.0, hi=limits.D_D_MAX),
-            tyre_stiffness=r.number(g, "tyre_stiffness", p, lo=0.0, lo_open=True, hi=limits.B_D_MAX),
+            tyre_stiffness=r.number(g, "tyre_stiffness", p, lo=0.0, lo_open=True,
+                                    hi=limits.B_D_MAX),
             unsprung_mass=r.number(g, "unsprung_mass", p, lo=0.0, lo_open=True, hi=MASS_MAX),
         ))
 

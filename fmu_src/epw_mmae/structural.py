@@ -353,6 +353,8 @@ def build_structural_model(ac: Aircraft, case: str = "flight",
         raise fail(f"{key}: {exc.n_modes} is out of range (allowed: 1 .. {exc.available} for "
                    f"this structure, which has {exc.available} elastic modes; add elements "
                    "(n_elements) or retain fewer modes)") from exc
+    except MemoryError as exc:
+        raise fail(_explain(exc)) from exc
     except Exception as exc:
         raise fail(_singular_mass(st) or _explain(exc)) from exc
     if _not_finite(forms):
