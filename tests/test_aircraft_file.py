@@ -382,6 +382,19 @@ def test_too_fine_mesh_is_named(tmp_path):
     assert isinstance(err.__cause__, RigidModeCountError)
 
 
+def test_rotation_without_translation_is_named(tmp_path):
+    # clamped at the fuselage, the tail (mass axis on its elastic axis) has
+    # a torsion mode with round-off translations: no 1 m normalisation
+    err = _model_error(tmp_path, lambda d: d["settings"].update(support="clamped"))
+    assert "turns the tail" in err.problems[0] and "a rotation with no translation" in \
+        err.problems[0]
+    d = _data()
+    d["settings"]["support"] = "clamped"
+    d["tail"]["mass_offset"] = [-0.3, -0.1]
+    modes = build_structural_model(load_aircraft(_write(tmp_path, d))).modes()
+    assert modes and all(np.isfinite(m.f_hz) and m.f_hz > 0 for m in modes)
+
+
 def test_more_modes_than_the_structure_has(tmp_path):
     err = _model_error(tmp_path, lambda d: d["settings"].update(n_modes=500))
     assert err.problems[0].startswith("settings.n_modes: 500 is out of range (allowed: 1 .. ")

@@ -206,11 +206,17 @@ def m_string(rng, data, nodes):
 
 
 def m_support(rng, data, nodes):
-    """The aircraft clamped at the fuselage (a cantilevered wing)."""
+    """The aircraft clamped at the fuselage (a cantilevered wing), as it is,
+    without its tail, or with the tail's mass axis off its elastic axis."""
     if not isinstance(data.get("settings"), dict):
         return None
     data["settings"]["support"] = "clamped"
-    return "settings.support = 'clamped'"
+    kind = rng.choice(("as it is", "without tail", "tail mass offset"))
+    if kind == "without tail":
+        data.pop("tail", None)
+    elif kind == "tail mass offset" and isinstance(data.get("tail"), dict):
+        data["tail"]["mass_offset"] = -0.2
+    return f"settings.support = 'clamped' ({kind})"
 
 
 def m_array(rng, data, nodes):

@@ -189,8 +189,11 @@ def _round_off(st: Structure) -> tuple[float, str]:
     dK, dM = np.diag(st.K), np.diag(st.M)
     with np.errstate(all="ignore"):
         r = np.where(dM > 0, dK / dM, 0.0)
-    if not r.size or not np.all(np.isfinite(r)):
-        return float("inf"), "a DOF with no mass"
+    if not r.size:
+        return float("inf"), "nowhere: the structure has no DOF"
+    if not np.all(np.isfinite(r)):
+        j = int(np.argmin(np.where(np.isfinite(r), np.inf, dM)))
+        return float("inf"), f"{_where(st, j)}, with a mass of {dM[j]:.3g} (almost none)"
     j = int(np.argmax(r))
     node = int(st.full_index[j]) // 6
     lengths = [float(np.linalg.norm(st.coords[el.a] - st.coords[el.b]))
@@ -248,6 +251,36 @@ def _coupled_mass(cm: CoupledModel) -> str | None:
                     "inertia, l_x1 and l_x2)")
     return (f"the coupled mass matrix {what}: base mode {cm.coordinate_names()[j]} has almost "
             f"no inertia (smallest eigenvalue {lam[0]:.3g})")
+
+
+#: [rad/m] largest rotation of a base mode normalised to a largest
+#: translation of 1 m (the example's modes turn at most about 5 rad, the
+#: Goland wing's 14): above it the mode's translations are round-off and the
+#: normalisation, with every generalised mass, meaningless
+ROTATION_PER_TRANSLATION_MAX = 1.0e6
+
+
+def _normalisation(forms: BasicForms) -> str | None:
+    """A base mode that rotates with (almost) no translation, in words; None
+    when every mode has a meaningful largest translation."""
+    st = forms.structure
+    u = forms.phi_gh.reshape(st.n_nodes, 6, forms.n_h)
+    translation = np.abs(u[:, :3, :]).max(axis=(0, 1))
+    rotation = np.abs(u[:, 3:, :]).max(axis=(0, 1))
+    with np.errstate(all="ignore"):
+        ratio = np.where(translation > 0, rotation / translation, np.inf)
+    bad = [j for j in range(forms.n_h) if forms.kind[j] == "elastic"
+           and not ratio[j] <= ROTATION_PER_TRANSLATION_MAX]
+    if not bad:
+        return None
+    j = bad[0]
+    node = int(np.argmax(np.abs(u[:, 3:, j]).max(axis=1)))
+    return (f"the base mode h{j + 1} ({forms.f_hz[j]:.3g} Hz) turns the {st.component[node]} "
+            f"{ratio[j]:.3g} rad per metre of its largest translation (allowed: up to "
+            f"{ROTATION_PER_TRANSLATION_MAX:g}): a rotation with no translation, whose "
+            "normalisation to a 1 m translation is meaningless (typically torsion of a part "
+            "whose mass axis lies on its elastic axis, mass_offset = 0, held by a clamped "
+            "support: give it a mass offset, or leave it out)")
 
 
 def _not_finite(forms: BasicForms) -> bool:
@@ -360,6 +393,9 @@ def build_structural_model(ac: Aircraft, case: str = "flight",
     if _not_finite(forms):
         raise fail("the basic forms contain infinite or NaN numbers: values overflowed (check "
                    "masses, stiffnesses or lengths many orders of magnitude too large)")
+    problem = _normalisation(forms)
+    if problem:
+        raise fail(problem)
     try:
         cm = build_coupled(forms)
         problem = _coupled_mass(cm)
