@@ -192,6 +192,21 @@ def test_integer_too_long_for_python_is_invalid_toml(tmp_path):
         load_aircraft(p)
 
 
+def test_byte_order_mark_is_named(tmp_path):
+    p = tmp_path / "bom.toml"
+    p.write_bytes(b"\xef\xbb\xbf" + example_path().read_bytes())
+    with pytest.raises(AircraftError, match="starts with a byte-order mark"):
+        load_aircraft(p)
+
+
+def test_errors_survive_pickling():
+    # e.g. raised in a worker process of a parallel study
+    import pickle
+    err = pickle.loads(pickle.dumps(AircraftModelError(["x: 1 is out of range"], "file.toml")))
+    assert type(err) is AircraftModelError
+    assert err.problems == ["x: 1 is out of range"] and err.source == "file.toml"
+
+
 def test_example_file_reads_as_the_built_in_example():
     assert load_aircraft(example_path()) == example_aircraft()
 

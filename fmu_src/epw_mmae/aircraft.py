@@ -80,6 +80,10 @@ class AircraftError(ValueError):
         lines = "\n  - ".join(self.problems)
         super().__init__(f"{n} problem(s) in {source}:\n  - {lines}")
 
+    def __reduce__(self):
+        # pickled whole (e.g. from a worker process), not rebuilt from the message
+        return type(self), (self.problems, self.source)
+
 
 class AircraftModelError(AircraftError):
     """A validated aircraft whose model cannot be built (or would be
@@ -1051,6 +1055,9 @@ def _nonfinite(obj: Any, path: str = "") -> list[str]:
 
 
 def _surface_checks(s: LiftingSurface, nm: str, f: Fuselage) -> list[str]:
+    """Problems of the wing or tail ``s`` (called ``nm``): its root on the
+    fuselage and the plane of symmetry, the side of body within the span, the
+    mass axis within the chord at every station."""
     problems = []
     if not f.x_tail <= s.root[0] <= f.x_nose:
         problems.append(f"{nm}.root: x = {s.root[0]} m is not on the fuselage "
@@ -1072,6 +1079,9 @@ def _surface_checks(s: LiftingSurface, nm: str, f: Fuselage) -> list[str]:
 
 
 def _engine_checks(e: Engine, w: LiftingSurface) -> list[str]:
+    """Problems of engine ``e`` on the wing ``w``: the ranges overrides can
+    change, the inertia against the nacelle's size, the mount bounds, and
+    the geometry of its pylon (see :func:`check`)."""
     problems = []
     p = f"engines.{e.name}."
     for k, v in (("l_x1", e.l_x1), ("l_x2", e.l_x2)):
@@ -1435,7 +1445,9 @@ def _parse_toml(text: str, name: str) -> dict:
     except MemoryError:
         raise fail("is too large or too deeply nested to read (out of memory)") from None
     except ValueError as exc:     # TOMLDecodeError, or an integer of more than 4300 digits
-        raise fail(f"is not valid TOML ({exc})") from None
+        bom = (": it starts with a byte-order mark (save it as UTF-8 without BOM)"
+               if text.startswith("\ufeff") else "")
+        raise fail(f"is not valid TOML ({exc}){bom}") from None
     depth = _nesting_depth(data)
     if depth > lim:
         raise fail(f"nests {depth} levels deep (allowed: {lim})")

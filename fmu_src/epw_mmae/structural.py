@@ -203,6 +203,9 @@ def _round_off(st: Structure) -> tuple[float, str]:
 
 
 def _rigid_count(st: Structure, exc: RigidModeCountError) -> str:
+    """Too many or too few rigid-body modes, in words: round-off when the
+    eigen-analysis is too stiff, else a mechanism (the part it moves) or a
+    restrained rigid-body motion."""
     what = {"flight": "surge, plunge and pitch", "ground": "surge on the landing gear"}
     allowed = what[exc.case] if st.aircraft.support == "free" else "none: the fuselage is clamped"
     f = ", ".join(f"{x:.3g}" for x in exc.f_hz[:max(exc.expected, exc.n_rigid) + 1])
