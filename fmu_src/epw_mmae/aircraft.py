@@ -22,6 +22,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
+import stat
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -29,8 +31,11 @@ from typing import Any, Iterable, Mapping
 
 import numpy as np
 
+from . import limits
+
 __all__ = [
     "AircraftError",
+    "AircraftModelError",
     "Table",
     "PointMass",
     "Fuselage",
@@ -60,10 +65,34 @@ class AircraftError(ValueError):
         allowed.
     """
 
+    #: at most this many problems are kept; the rest are counted in one last line
+    MAX_PROBLEMS = 100
+
     def __init__(self, problems: Iterable[str], source: str = "aircraft description"):
-        self.problems = list(problems)
+        problems = list(problems)
+        n = len(problems)
+        if n > self.MAX_PROBLEMS:
+            problems = problems[:self.MAX_PROBLEMS] + [
+                f"... and {n - self.MAX_PROBLEMS} more problem(s), not listed"]
+        self.problems = problems
+        self.source = source
         lines = "\n  - ".join(self.problems)
-        super().__init__(f"{len(self.problems)} problem(s) in {source}:\n  - {lines}")
+        super().__init__(f"{n} problem(s) in {source}:\n  - {lines}")
+
+    def __reduce__(self):
+        # pickled whole (e.g. from a worker process), not rebuilt from the message
+        return type(self), (self.problems, self.source)
+
+
+class AircraftModelError(AircraftError):
+    """A validated aircraft whose model cannot be built (or would be
+    meaningless): a singular mass matrix, a structure with too many or too
+    few rigid-body modes, more retained modes than the structure has, ...
+
+    Raised by :func:`epw_mmae.build_structural_model` and
+    :func:`epw_mmae.statespace.build_model` with the likely cause in words;
+    the numerical exception behind it is chained (``__cause__``).
+    """
 
 
 # --------------------------------------------------------------------------
@@ -501,11 +530,87 @@ class Aircraft:
 # --------------------------------------------------------------------------
 
 
+# Generous physical bounds of the file's values (SI), far beyond any aircraft:
+# they keep every number of the model finite and the finite-element eigen
+# problem within double precision.  The mount values (b_d, d_d, H_p and the
+# schemes' b, d) are bounded by :mod:`epw_mmae.limits`.
+#: [m] every coordinate, span, chord, mass offset and nacelle size
+LENGTH_MAX = 1000.0
+#: [N/m, N m/rad] least stiffness of a bond of the file's mount and of a
+#: released scheme's added spring: a bond of zero stiffness leaves the engine
+#: free, a zero-frequency mechanism (the bound is about 1e-9 of a production
+#: bond; the FMU's run-time inputs may still be 0)
+B_D_MIN = 1.0
+#: [N m^2] bending and torsional stiffness EI, GJ; [N] axial stiffness EA
+STIFFNESS_MAX = 1.0e15
+#: [kg/m] structural and fuel mass per unit length
+MASS_PER_LENGTH_MAX = 1.0e6
+#: [kg m] section mass moment of inertia per unit length
+INERTIA_PER_LENGTH_MAX = 1.0e8
+#: [kg] an engine, a point mass, an unsprung mass
+MASS_MAX = 1.0e7
+#: [kg m^2] pitch inertia of a point mass
+INERTIA_MAX = 1.0e11
+#: [1] an engine's radius of gyration about each axis is at least this
+#: fraction of its smallest nacelle size (and at most its largest size)
+GYRATION_MIN_FRACTION = 0.01
+#: [m/s^2] acceleration of gravity
+GRAVITY_MAX = 100.0
+#: stations of a table (fuselage x, surface eta)
+STATIONS_MAX = 100
+#: engines of the half aircraft
+ENGINES_MAX = 8
+#: point masses on the fuselage
+POINT_MASSES_MAX = 100
+#: nodes of the finite-element model, as bounded by :func:`node_estimate`
+#: (about 6 DOFs each; the example has 84 nodes, its estimate is 105): the
+#: dense eigen-analysis of the largest allowed models took under 10 s and
+#: 0.7 GB on the 2-core development machine
+MODEL_MAX_NODES = 400
+
+_STIFF = dict(lo=0.0, lo_open=True, hi=STIFFNESS_MAX)
+_MPL = dict(lo=0.0, hi=MASS_PER_LENGTH_MAX)
+_IPL = dict(lo=0.0, hi=INERTIA_PER_LENGTH_MAX)
+
+
+def _show(v: Any, limit: int = 60) -> str:
+    """``repr(v)`` cut to about ``limit`` characters for a message."""
+    try:
+        r = repr(v)
+    except (RecursionError, ValueError):   # nested too deep; an int of > 4300 digits
+        return f"<a {type(v).__name__}>"
+    return r if len(r) <= limit else f"{r[:limit - 20]}... ({len(r)} characters)"
+
+
+def _key(k: Any) -> str:
+    """A key for a message: as written, or cut and quoted when long or odd."""
+    return k if isinstance(k, str) and len(k) <= 60 and k.isprintable() else _show(k)
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _float(v: int | float) -> float:
+    """float(v), infinite for an integer too large for a float."""
+    try:
+        return float(v)
+    except OverflowError:
+        return math.inf if v > 0 else -math.inf
+
+
 class _Reader:
-    """Reads typed values out of nested dicts, recording problems by key path."""
+    """Reads typed values out of nested dicts, recording problems by key path.
+
+    Every number read is checked finite; ``lo``/``hi`` bound it
+    (``lo_open``: strictly above ``lo``).
+    """
 
     def __init__(self):
         self.problems: list[str] = []
+        #: a value was replaced by a placeholder (0, "", an empty table, ...):
+        #: the checks across parts would report nonsense about it
+        self.incomplete = False
 
     def problem(self, msg: str):
         self.problems.append(msg)
@@ -514,17 +619,35 @@ class _Reader:
         v = d.get(key)
         if v is None:
             self.problem(f"{path}{key}: missing (a table is required)")
+            self.incomplete = True
             return {}
         if not isinstance(v, dict):
-            self.problem(f"{path}{key}: {v!r} is not a table")
+            self.problem(f"{path}{key}: {_show(v)} is not a table")
+            self.incomplete = True
             return {}
+        return v
+
+    def array_of_tables(self, d: Mapping, key: str, path: str, max_count: int) -> list:
+        """An optional array of tables ([[key]]) of at most ``max_count``
+        entries; [] when absent or wrong."""
+        v = d.get(key, [])
+        if not isinstance(v, list):
+            self.problem(f"{path}{key}: {_show(v)} must be an array of tables [[{path}{key}]]")
+            self.incomplete = True
+            return []
+        if len(v) > max_count:
+            self.problem(f"{path}{key}: {len(v)} entries are too many "
+                         f"(allowed: up to {max_count})")
+            self.incomplete = True
+            return []
         return v
 
     def unknown(self, d: Mapping, allowed: Iterable[str], path: str):
         allowed = set(allowed)
         for k in d:
             if k not in allowed:
-                self.problem(f"{path}{k}: unknown key (allowed: {', '.join(sorted(allowed))})")
+                self.problem(f"{path}{_key(k)}: unknown key "
+                             f"(allowed: {', '.join(sorted(allowed))})")
 
     def number(self, d: Mapping, key: str, path: str, *, default=None, lo=None, hi=None,
                lo_open=False, required=True) -> float:
@@ -534,22 +657,23 @@ class _Reader:
             self.problem(f"{path}{key}: missing (a number is required)")
             return float("nan")
         v = d[key]
-        if isinstance(v, bool) or not isinstance(v, (int, float)):
-            self.problem(f"{path}{key}: {v!r} is not a number")
+        if not _is_number(v):
+            self.problem(f"{path}{key}: {_show(v)} is not a number")
             return float("nan")
-        v = float(v)
         self._range(v, f"{path}{key}", lo, hi, lo_open)
-        return v
+        return _float(v)
 
     def integer(self, d: Mapping, key: str, path: str, *, default=None, lo=None, hi=None) -> int:
         if key not in d:
             if default is not None:
                 return default
             self.problem(f"{path}{key}: missing (an integer is required)")
+            self.incomplete = True
             return 0
         v = d[key]
         if isinstance(v, bool) or not isinstance(v, int):
-            self.problem(f"{path}{key}: {v!r} is not an integer")
+            self.problem(f"{path}{key}: {_show(v)} is not an integer")
+            self.incomplete = True
             return 0
         self._range(v, f"{path}{key}", lo, hi, False)
         return int(v)
@@ -559,32 +683,33 @@ class _Reader:
             if default is not None:
                 return default
             self.problem(f"{path}{key}: missing (a string is required)")
+            self.incomplete = True
             return ""
         v = d[key]
         if not isinstance(v, str):
-            self.problem(f"{path}{key}: {v!r} is not a string")
+            self.problem(f"{path}{key}: {_show(v)} is not a string")
+            self.incomplete = True
             return ""
         return v
 
-    def vector(self, d: Mapping, key: str, path: str, n: int, *, lo=None, default=None):
+    def vector(self, d: Mapping, key: str, path: str, n: int, *, lo=None, hi=None,
+               lo_open=False, default=None):
+        """A list of exactly ``n`` finite numbers, each within lo .. hi."""
         if key not in d:
             if default is not None:
                 return tuple(default)
             self.problem(f"{path}{key}: missing (a list of {n} numbers is required)")
             return tuple([float("nan")] * n)
         v = d[key]
-        if (not isinstance(v, list) or len(v) != n
-                or any(isinstance(x, bool) or not isinstance(x, (int, float)) for x in v)):
-            self.problem(f"{path}{key}: {v!r} is not a list of {n} numbers")
+        if not isinstance(v, list) or len(v) != n or not all(_is_number(x) for x in v):
+            self.problem(f"{path}{key}: {_show(v)} is not a list of {n} numbers")
             return tuple([float("nan")] * n)
-        out = tuple(float(x) for x in v)
-        if lo is not None:
-            for i, x in enumerate(out):
-                self._range(x, f"{path}{key}[{i}]", lo, None, False)
-        return out
+        for i, x in enumerate(v):
+            self._range(x, f"{path}{key}[{i}]", lo, hi, lo_open)
+        return tuple(_float(x) for x in v)
 
-    def tab(self, d: Mapping, key: str, path: str, s: tuple, *, lo=None, lo_open=False,
-            default=None) -> Table:
+    def tab(self, d: Mapping, key: str, path: str, s: tuple, *, lo=None, hi=None,
+            lo_open=False, default=None) -> Table:
         """A distribution: a number (constant) or a list matching the stations."""
         if key not in d:
             if default is not None:
@@ -592,40 +717,53 @@ class _Reader:
             self.problem(f"{path}{key}: missing (a number or a list of {len(s)} numbers)")
             return Table(s, tuple([float("nan")] * len(s)))
         v = d[key]
-        if isinstance(v, (int, float)) and not isinstance(v, bool):
-            vals = tuple([float(v)] * len(s))
-        elif (isinstance(v, list) and len(v) == len(s)
-              and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v)):
-            vals = tuple(float(x) for x in v)
-        else:
-            self.problem(f"{path}{key}: {v!r} is neither a number nor a list of "
-                         f"{len(s)} numbers (one per station)")
-            return Table(s, tuple([float("nan")] * len(s)))
-        for i, x in enumerate(vals):
-            self._range(x, f"{path}{key}[{i}]", lo, None, lo_open)
-        return Table(s, vals)
+        if _is_number(v):
+            self._range(v, f"{path}{key}", lo, hi, lo_open)
+            return Table(s, tuple([_float(v)] * len(s)))
+        if isinstance(v, list) and len(v) == len(s) and all(_is_number(x) for x in v):
+            for i, x in enumerate(v):
+                self._range(x, f"{path}{key}[{i}]", lo, hi, lo_open)
+            return Table(s, tuple(_float(x) for x in v))
+        self.problem(f"{path}{key}: {_show(v)} is neither a number nor a list of "
+                     f"{len(s)} numbers (one per station)")
+        return Table(s, tuple([float("nan")] * len(s)))
 
-    def _range(self, v, name, lo, hi, lo_open):
-        if not math.isfinite(v):
-            self.problem(f"{name}: {v!r} is not finite")
-            return
-        if lo is not None and (v < lo or (lo_open and v == lo)):
-            self.problem(f"{name}: {v!r} is out of range (allowed: {'>' if lo_open else '>='} {lo}"
-                         + (f" and <= {hi})" if hi is not None else ")"))
-        elif hi is not None and v > hi:
-            self.problem(f"{name}: {v!r} is out of range (allowed: <= {hi})")
+    def _range(self, v, name, lo, hi, lo_open) -> bool:
+        """Record a problem unless ``v`` is finite and within the range;
+        True when it is."""
+        x = _float(v)
+        if not math.isfinite(x):
+            self.problem(f"{name}: {_show(v)} is " + ("not finite" if isinstance(v, float)
+                                                      else "too large for a float"))
+            return False
+        if (lo is not None and (x < lo or (lo_open and x == lo))) or (hi is not None and x > hi):
+            allowed = " and ".join(([f"{'>' if lo_open else '>='} {lo:g}"] if lo is not None
+                                    else []) + ([f"<= {hi:g}"] if hi is not None else []))
+            self.problem(f"{name}: {_show(v)} is out of range (allowed: {allowed})")
+            return False
+        return True
 
     def stations(self, d: Mapping, key: str, path: str, lo: float, hi: float) -> tuple:
         v = d.get(key)
-        if (not isinstance(v, list) or len(v) < 2
-                or any(isinstance(x, bool) or not isinstance(x, (int, float)) for x in v)):
-            self.problem(f"{path}{key}: {v!r} must be a list of at least 2 increasing numbers")
+        if not isinstance(v, list) or len(v) < 2 or not all(_is_number(x) for x in v):
+            self.problem(f"{path}{key}: {_show(v)} must be a list of at least 2 increasing "
+                         "numbers")
+            self.incomplete = True
+            return (lo, hi)
+        if not all(math.isfinite(_float(x)) for x in v):
+            self.problem(f"{path}{key}: {_show(v)} must be finite numbers")
+            self.incomplete = True
+            return (lo, hi)
+        if len(v) > STATIONS_MAX:
+            self.problem(f"{path}{key}: {len(v)} stations are too many (allowed: 2 .. "
+                         f"{STATIONS_MAX})")
+            self.incomplete = True
             return (lo, hi)
         s = tuple(float(x) for x in v)
         if any(b <= a for a, b in zip(s, s[1:])):
-            self.problem(f"{path}{key}: {list(s)} must be strictly increasing")
+            self.problem(f"{path}{key}: {_show(list(s))} must be strictly increasing")
         if abs(s[0] - lo) > 1e-9 * max(1.0, abs(lo)) or abs(s[-1] - hi) > 1e-9 * max(1.0, abs(hi)):
-            self.problem(f"{path}{key}: {list(s)} must run from {lo} to {hi}")
+            self.problem(f"{path}{key}: {_show(list(s))} must run from {lo} to {hi}")
         return s
 
 
@@ -639,26 +777,36 @@ def _read_surface(r: _Reader, d: Mapping, path: str, fuel: bool) -> LiftingSurfa
     r.unknown(d, _SURFACE_KEYS, path)
     eta = r.stations(d, "eta", path, 0.0, 1.0)
     return LiftingSurface(
-        root=r.vector(d, "root", path, 3),
+        root=r.vector(d, "root", path, 3, lo=-LENGTH_MAX, hi=LENGTH_MAX),
         sweep_deg=r.number(d, "sweep_deg", path, lo=-60.0, hi=60.0),
         dihedral_deg=r.number(d, "dihedral_deg", path, default=0.0, lo=-20.0, hi=20.0),
-        semi_span=r.number(d, "semi_span", path, lo=0.0, lo_open=True),
-        side_of_body=r.number(d, "side_of_body", path, default=0.0, lo=0.0),
+        semi_span=r.number(d, "semi_span", path, lo=0.0, lo_open=True, hi=LENGTH_MAX),
+        side_of_body=r.number(d, "side_of_body", path, default=0.0, lo=0.0, hi=LENGTH_MAX),
         n_elements=r.integer(d, "n_elements", path, lo=2, hi=400),
-        chord=r.tab(d, "chord", path, eta, lo=0.0, lo_open=True),
-        ea_chord_fraction=r.tab(d, "ea_chord_fraction", path, eta, default=0.4, lo=0.0),
-        EI_vertical=r.tab(d, "EI_vertical", path, eta, lo=0.0, lo_open=True),
-        EI_inplane=r.tab(d, "EI_inplane", path, eta, lo=0.0, lo_open=True),
-        GJ=r.tab(d, "GJ", path, eta, lo=0.0, lo_open=True),
-        EA=r.tab(d, "EA", path, eta, lo=0.0, lo_open=True),
-        mass_per_length=r.tab(d, "mass_per_length", path, eta, lo=0.0),
-        mass_offset=r.tab(d, "mass_offset", path, eta, default=0.0),
-        polar_inertia_per_length=r.tab(d, "polar_inertia_per_length", path, eta, lo=0.0),
-        fuel_mass_per_length=(r.tab(d, "fuel_mass_per_length", path, eta, lo=0.0, default=0.0)
+        chord=r.tab(d, "chord", path, eta, lo=0.0, lo_open=True, hi=LENGTH_MAX),
+        ea_chord_fraction=r.tab(d, "ea_chord_fraction", path, eta, default=0.4, lo=0.0, hi=1.0),
+        EI_vertical=r.tab(d, "EI_vertical", path, eta, **_STIFF),
+        EI_inplane=r.tab(d, "EI_inplane", path, eta, **_STIFF),
+        GJ=r.tab(d, "GJ", path, eta, **_STIFF),
+        EA=r.tab(d, "EA", path, eta, **_STIFF),
+        mass_per_length=r.tab(d, "mass_per_length", path, eta, **_MPL),
+        mass_offset=r.tab(d, "mass_offset", path, eta, default=0.0, lo=-LENGTH_MAX,
+                          hi=LENGTH_MAX),
+        polar_inertia_per_length=r.tab(d, "polar_inertia_per_length", path, eta, **_IPL),
+        fuel_mass_per_length=(r.tab(d, "fuel_mass_per_length", path, eta, default=0.0, **_MPL)
                               if fuel else Table(eta, tuple([0.0] * len(eta)))),
         lift_slope=r.number(d, "lift_slope", path, lo=0.0, lo_open=True, hi=10.0, required=False),
         n_strips=r.integer(d, "n_strips", path, default=16, lo=1, hi=200),
     )
+
+
+_NAME_MAX = 64
+
+
+def _is_name(name: str) -> bool:
+    """An engine name: an ASCII identifier (it becomes part of output names
+    such as ``outer.pylon_root.M_x``)."""
+    return len(name) <= _NAME_MAX and name.isascii() and name.isidentifier()
 
 
 _MOUNT_KEYS = ("b_d", "d_d", "note")
@@ -678,7 +826,10 @@ _FUSELAGE_KEYS = ("x_nose", "x_tail", "y", "n_elements", "x", "EI_vertical", "EA
                   "mass_per_length", "pitch_inertia_per_length", "point_masses", "note")
 
 
-def _parse(data: Mapping[str, Any]) -> tuple[Aircraft | None, list[str]]:
+def _parse(data: Mapping[str, Any]) -> tuple[Aircraft, list[str], bool]:
+    """(aircraft, problems, incomplete): the aircraft as read, with NaN or
+    other placeholders where a value is missing or of the wrong type
+    (``incomplete``)."""
     r = _Reader()
     r.unknown(data, _TOP_KEYS, "")
 
@@ -687,37 +838,38 @@ def _parse(data: Mapping[str, Any]) -> tuple[Aircraft | None, list[str]]:
     fuel_fraction = r.number(st, "fuel_fraction", "settings.", default=0.0, lo=0.0, hi=1.0)
     n_modes = r.integer(st, "n_modes", "settings.", default=30, lo=1, hi=500)
     modal_damping = r.number(st, "modal_damping", "settings.", default=0.02, lo=0.0, hi=0.5)
-    gravity = r.number(st, "gravity", "settings.", default=9.80665, lo=0.0)
+    gravity = r.number(st, "gravity", "settings.", default=9.80665, lo=0.0, hi=GRAVITY_MAX)
 
     fu = r.table(data, "fuselage", "")
     r.unknown(fu, _FUSELAGE_KEYS, "fuselage.")
-    x_nose = r.number(fu, "x_nose", "fuselage.")
-    x_tail = r.number(fu, "x_tail", "fuselage.")
+    x_nose = r.number(fu, "x_nose", "fuselage.", lo=-LENGTH_MAX, hi=LENGTH_MAX)
+    x_tail = r.number(fu, "x_tail", "fuselage.", lo=-LENGTH_MAX, hi=LENGTH_MAX)
     if math.isfinite(x_nose) and math.isfinite(x_tail) and x_tail >= x_nose:
         r.problem(f"fuselage.x_tail: {x_tail} must be aft of (less than) x_nose = {x_nose} "
                   "(x points forward)")
     xs = r.stations(fu, "x", "fuselage.", min(x_nose, x_tail), max(x_nose, x_tail)) \
         if math.isfinite(x_nose) and math.isfinite(x_tail) else (0.0, 1.0)
     pms = []
-    for i, pm in enumerate(fu.get("point_masses", [])):
+    for i, pm in enumerate(r.array_of_tables(fu, "point_masses", "fuselage.", POINT_MASSES_MAX)):
         p = f"fuselage.point_masses[{i}]."
         if not isinstance(pm, dict):
-            r.problem(f"{p[:-1]}: {pm!r} is not a table")
+            r.problem(f"{p[:-1]}: {_show(pm)} is not a table")
             continue
         r.unknown(pm, ("name", "x", "mass", "I_z", "note"), p)
-        x = r.number(pm, "x", p)
+        x = r.number(pm, "x", p, lo=-LENGTH_MAX, hi=LENGTH_MAX)
         if math.isfinite(x) and not (min(x_nose, x_tail) <= x <= max(x_nose, x_tail)):
             r.problem(f"{p}x: {x} is outside the fuselage (allowed: {x_tail} .. {x_nose})")
         pms.append(PointMass(name=r.string(pm, "name", p, default=f"mass{i}"), x=x,
-                             mass=r.number(pm, "mass", p, lo=0.0),
-                             I_z=r.number(pm, "I_z", p, default=0.0, lo=0.0)))
+                             mass=r.number(pm, "mass", p, lo=0.0, hi=MASS_MAX),
+                             I_z=r.number(pm, "I_z", p, default=0.0, lo=0.0, hi=INERTIA_MAX)))
     fuselage = Fuselage(
-        x_nose=x_nose, x_tail=x_tail, y=r.number(fu, "y", "fuselage.", default=0.0),
+        x_nose=x_nose, x_tail=x_tail,
+        y=r.number(fu, "y", "fuselage.", default=0.0, lo=-LENGTH_MAX, hi=LENGTH_MAX),
         n_elements=r.integer(fu, "n_elements", "fuselage.", lo=2, hi=400),
-        EI_vertical=r.tab(fu, "EI_vertical", "fuselage.", xs, lo=0.0, lo_open=True),
-        EA=r.tab(fu, "EA", "fuselage.", xs, lo=0.0, lo_open=True),
-        mass_per_length=r.tab(fu, "mass_per_length", "fuselage.", xs, lo=0.0),
-        pitch_inertia_per_length=r.tab(fu, "pitch_inertia_per_length", "fuselage.", xs, lo=0.0,
+        EI_vertical=r.tab(fu, "EI_vertical", "fuselage.", xs, **_STIFF),
+        EA=r.tab(fu, "EA", "fuselage.", xs, **_STIFF),
+        mass_per_length=r.tab(fu, "mass_per_length", "fuselage.", xs, **_MPL),
+        pitch_inertia_per_length=r.tab(fu, "pitch_inertia_per_length", "fuselage.", xs, **_IPL,
                                        default=0.0),
         point_masses=tuple(pms),
     )
@@ -727,20 +879,21 @@ def _parse(data: Mapping[str, Any]) -> tuple[Aircraft | None, list[str]]:
         else None
     support = r.string(st, "support", "settings.", default="free")
     if support not in ("free", "clamped"):
-        r.problem(f"settings.support: {support!r} is not allowed (allowed: free, clamped)")
+        r.problem(f"settings.support: {_show(support)} is not allowed (allowed: free, clamped)")
 
     engines = []
-    eng_list = data.get("engines", [])
-    if not isinstance(eng_list, list):
-        r.problem(f"engines: {eng_list!r} must be an array of tables [[engines]]")
-        eng_list = []
-    for i, e in enumerate(eng_list):
+    for i, e in enumerate(r.array_of_tables(data, "engines", "", ENGINES_MAX)):
         p = f"engines[{i}]."
         if not isinstance(e, dict):
             r.problem(f"{p[:-1]}: not a table")
             continue
         r.unknown(e, _ENGINE_KEYS, p)
         name = r.string(e, "name", p)
+        if name and not _is_name(name):
+            r.problem(f"{p}name: {_show(name)} is not allowed (allowed: an identifier of at most "
+                      f"{_NAME_MAX} letters, digits and underscores, not starting with a digit)")
+            name = ""
+            r.incomplete = True
         if name:
             p = f"engines.{name}."
         m = r.table(e, "mount", p)
@@ -749,31 +902,34 @@ def _parse(data: Mapping[str, Any]) -> tuple[Aircraft | None, list[str]]:
         r.unknown(py, _PYLON_KEYS, p + "pylon.")
         engines.append(Engine(
             name=name,
-            attach=r.vector(e, "attach", p, 3),
+            attach=r.vector(e, "attach", p, 3, lo=-LENGTH_MAX, hi=LENGTH_MAX),
             l_x1=r.number(e, "l_x1", p, lo=0.0),
             l_x2=r.number(e, "l_x2", p, lo=0.0),
-            mass=r.number(e, "mass", p, lo=0.0, lo_open=True),
-            inertia=r.vector(e, "inertia", p, 3, lo=0.0),
-            H_p=r.number(e, "H_p", p, default=0.0),
-            mount=Mount(b_d=r.vector(m, "b_d", p + "mount.", 6, lo=0.0),
-                        d_d=r.vector(m, "d_d", p + "mount.", 6, lo=0.0)),
-            nacelle_length=r.number(e, "nacelle_length", p, lo=0.0, lo_open=True),
-            nacelle_diameter=r.number(e, "nacelle_diameter", p, lo=0.0, lo_open=True),
+            mass=r.number(e, "mass", p, lo=0.0, lo_open=True, hi=MASS_MAX),
+            inertia=r.vector(e, "inertia", p, 3, lo=0.0, lo_open=True),
+            H_p=r.number(e, "H_p", p, default=0.0, lo=-limits.H_P_MAX, hi=limits.H_P_MAX),
+            mount=Mount(b_d=r.vector(m, "b_d", p + "mount.", 6, lo=B_D_MIN, hi=limits.B_D_MAX),
+                        d_d=r.vector(m, "d_d", p + "mount.", 6, lo=0.0, hi=limits.D_D_MAX)),
+            nacelle_length=r.number(e, "nacelle_length", p, lo=0.0, lo_open=True,
+                                    hi=LENGTH_MAX),
+            nacelle_diameter=r.number(e, "nacelle_diameter", p, lo=0.0, lo_open=True,
+                                      hi=LENGTH_MAX),
             pylon=Pylon(
-                root=r.vector(py, "root", p + "pylon.", 3),
+                root=r.vector(py, "root", p + "pylon.", 3, lo=-LENGTH_MAX, hi=LENGTH_MAX),
                 n_elements=r.integer(py, "n_elements", p + "pylon.", default=4, lo=1, hi=100),
-                EI_vertical=r.number(py, "EI_vertical", p + "pylon.", lo=0.0, lo_open=True),
-                EI_lateral=r.number(py, "EI_lateral", p + "pylon.", lo=0.0, lo_open=True),
-                GJ=r.number(py, "GJ", p + "pylon.", lo=0.0, lo_open=True),
-                EA=r.number(py, "EA", p + "pylon.", lo=0.0, lo_open=True),
-                mass_per_length=r.number(py, "mass_per_length", p + "pylon.", lo=0.0),
+                EI_vertical=r.number(py, "EI_vertical", p + "pylon.", **_STIFF),
+                EI_lateral=r.number(py, "EI_lateral", p + "pylon.", **_STIFF),
+                GJ=r.number(py, "GJ", p + "pylon.", **_STIFF),
+                EA=r.number(py, "EA", p + "pylon.", **_STIFF),
+                mass_per_length=r.number(py, "mass_per_length", p + "pylon.", **_MPL),
                 polar_inertia_per_length=r.number(py, "polar_inertia_per_length", p + "pylon.",
-                                                  lo=0.0, lo_open=True),
+                                                  lo=0.0, lo_open=True,
+                                                  hi=INERTIA_PER_LENGTH_MAX),
             ),
         ))
 
     gear = []
-    for i, g in enumerate(data.get("gear", [])):
+    for i, g in enumerate(r.array_of_tables(data, "gear", "", 2)):
         p = f"gear[{i}]."
         if not isinstance(g, dict):
             r.problem(f"{p[:-1]}: not a table")
@@ -781,17 +937,19 @@ def _parse(data: Mapping[str, Any]) -> tuple[Aircraft | None, list[str]]:
         r.unknown(g, _GEAR_KEYS, p)
         gear.append(GearLeg(
             name=r.string(g, "name", p),
-            x=r.number(g, "x", p),
-            oleo_stiffness=r.number(g, "oleo_stiffness", p, lo=0.0, lo_open=True),
-            oleo_damping=r.number(g, "oleo_damping", p, lo=0.0),
-            tyre_stiffness=r.number(g, "tyre_stiffness", p, lo=0.0, lo_open=True),
-            unsprung_mass=r.number(g, "unsprung_mass", p, lo=0.0, lo_open=True),
+            x=r.number(g, "x", p, lo=-LENGTH_MAX, hi=LENGTH_MAX),
+            oleo_stiffness=r.number(g, "oleo_stiffness", p, lo=0.0, lo_open=True,
+                                    hi=limits.B_D_MAX),
+            oleo_damping=r.number(g, "oleo_damping", p, lo=0.0, hi=limits.D_D_MAX),
+            tyre_stiffness=r.number(g, "tyre_stiffness", p, lo=0.0, lo_open=True,
+                                    hi=limits.B_D_MAX),
+            unsprung_mass=r.number(g, "unsprung_mass", p, lo=0.0, lo_open=True, hi=MASS_MAX),
         ))
 
     schemes = {}
     sc = data.get("schemes", {})
     if not isinstance(sc, dict):
-        r.problem(f"schemes: {sc!r} is not a table")
+        r.problem(f"schemes: {_show(sc)} is not a table")
         sc = {}
     for key, s in sc.items():
         p = f"schemes.{key}."
@@ -799,9 +957,12 @@ def _parse(data: Mapping[str, Any]) -> tuple[Aircraft | None, list[str]]:
             r.problem(f"{p[:-1]}: not a table")
             continue
         r.unknown(s, ("bond", "b", "d", "note"), p)
+        if key == "original":
+            r.problem(f"{p[:-1]}: the name 'original' is reserved for the file's own mount "
+                      "(allowed: any other name)")
         schemes[key] = ReleasedScheme(bond=r.integer(s, "bond", p, lo=1, hi=6),
-                                      b=r.number(s, "b", p, lo=0.0),
-                                      d=r.number(s, "d", p, lo=0.0))
+                                      b=r.number(s, "b", p, lo=B_D_MIN, hi=limits.B_D_MAX),
+                                      d=r.number(s, "d", p, lo=0.0, hi=limits.D_D_MAX))
 
     fatigue = None
     if "fatigue" in data:
@@ -828,9 +989,7 @@ def _parse(data: Mapping[str, Any]) -> tuple[Aircraft | None, list[str]]:
         fuel_fraction=fuel_fraction, n_modes=n_modes, modal_damping=modal_damping,
         gravity=gravity, support=support, schemes=schemes, fatigue=fatigue, sources=r.string(data, "sources", "", default=""),
     )
-    if r.problems:
-        return None, r.problems
-    return ac, []
+    return ac, r.problems, r.incomplete
 
 
 # --------------------------------------------------------------------------
@@ -850,87 +1009,229 @@ def _distance_to_axis(surface: LiftingSurface, p: np.ndarray) -> tuple[float, fl
     return eta, dist
 
 
+#: attachment points may lie this fraction of the semi-span outboard of the tip [1]
+SPAN_TOLERANCE = 0.05
+#: a pylon (root to attachment point) is at most this many local wing chords long [1]
+PYLON_MAX_CHORDS = 2.0
+#: a pylon is at least this long [m]
+PYLON_MIN_LENGTH = 0.1
+
+
+def _nonfinite(obj: Any, path: str = "") -> list[str]:
+    """Problems for every number in ``obj`` (an Aircraft or a part of it) that
+    is not finite, by key path; an explicit stack, no recursion."""
+    problems = []
+    stack = [(obj, path)]
+    while stack:
+        v, p = stack.pop()
+        if isinstance(v, bool) or v is None or isinstance(v, str):
+            continue
+        if isinstance(v, int):
+            continue                  # any size: Python integers are exact
+        if isinstance(v, float):
+            if not math.isfinite(v):
+                problems.append(f"{p}: {v!r} is not finite")
+        elif isinstance(v, Table):
+            for k, x in enumerate(v.values):
+                stack.append((x, f"{p}[{k}]"))
+            for k, x in enumerate(v.s):
+                stack.append((x, f"{p} stations[{k}]"))
+        elif dataclasses.is_dataclass(v):
+            for fld in dataclasses.fields(v):
+                if fld.name not in ("name", "sources", "section"):
+                    stack.append((getattr(v, fld.name), f"{p}.{fld.name}" if p else fld.name))
+        elif isinstance(v, Mapping):
+            for k, x in v.items():
+                stack.append((x, f"{p}.{k}" if p else str(k)))
+        elif isinstance(v, (tuple, list)):
+            if p == "engines" or p == "gear":
+                for x in v:
+                    stack.append((x, f"{p}.{getattr(x, 'name', '?')}"))
+            else:
+                for k, x in enumerate(v):
+                    stack.append((x, f"{p}[{k}]"))
+    return problems[::-1]
+
+
+def _surface_checks(s: LiftingSurface, nm: str, f: Fuselage) -> list[str]:
+    """Problems of the wing or tail ``s`` (called ``nm``): its root on the
+    fuselage and the plane of symmetry, the side of body within the span, the
+    mass axis within the chord at every station."""
+    problems = []
+    if not f.x_tail <= s.root[0] <= f.x_nose:
+        problems.append(f"{nm}.root: x = {s.root[0]} m is not on the fuselage "
+                        f"(allowed: {f.x_tail} .. {f.x_nose} m)")
+    if abs(s.root[2]) > 1e-9:
+        problems.append(f"{nm}.root: z = {s.root[2]} m must be 0 (the plane of symmetry)")
+    if not 0.0 <= s.side_of_body < s.semi_span:
+        problems.append(f"{nm}.side_of_body: {s.side_of_body} m is out of range "
+                        f"(allowed: 0 .. {s.semi_span} m, the semi-span)")
+    # the mass axis lies within the chord: from the leading edge, a fraction
+    # ea of the chord forward of the elastic axis, to the trailing edge
+    for k, eta in enumerate(s.mass_offset.s):
+        c, ea, off = float(s.chord(eta)), float(s.ea_chord_fraction(eta)), s.mass_offset.values[k]
+        if not -(1.0 - ea) * c <= off <= ea * c:
+            problems.append(f"{nm}.mass_offset[{k}]: {off} m at span fraction {eta:g} puts the "
+                            f"mass axis outside the chord (allowed: {-(1.0 - ea) * c:.4g} .. "
+                            f"{ea * c:.4g} m, trailing to leading edge of the {c:.4g} m chord)")
+    return problems
+
+
+def _engine_checks(e: Engine, w: LiftingSurface) -> list[str]:
+    """Problems of engine ``e`` on the wing ``w``: the ranges overrides can
+    change, the inertia against the nacelle's size, the mount bounds, and
+    the geometry of its pylon (see :func:`check`)."""
+    problems = []
+    p = f"engines.{e.name}."
+    for k, v in (("l_x1", e.l_x1), ("l_x2", e.l_x2)):
+        if not 0.0 <= v <= 20.0:
+            problems.append(f"{p}{k}: {v!r} is out of range (allowed: 0 .. 20 m)")
+    if not e.mass > 0:
+        problems.append(f"{p}mass: {e.mass!r} is out of range (allowed: > 0 kg)")
+    # a rigid body's radius of gyration lies within its size, and is not
+    # a vanishing part of it
+    size = max(e.nacelle_length, e.nacelle_diameter)
+    r_min = GYRATION_MIN_FRACTION * min(e.nacelle_length, e.nacelle_diameter)
+    i_min, i_max = e.mass * r_min * r_min, e.mass * size * size
+    for k, v in enumerate(e.inertia):
+        if not i_min <= v <= i_max:
+            problems.append(f"{p}inertia[{k}]: {v!r} is out of range (allowed: {i_min:.4g} .. "
+                            f"{i_max:.4g} kg m2: a radius of gyration from "
+                            f"{100 * GYRATION_MIN_FRACTION:g} % of the smallest nacelle size "
+                            f"to the largest, {size:g} m)")
+    if not abs(e.H_p) <= limits.H_P_MAX:
+        problems.append(f"{p}H_p: {e.H_p!r} is out of range "
+                        f"(allowed: -{limits.H_P_MAX:g} .. {limits.H_P_MAX:g} N m s)")
+    for k in range(6):
+        if not B_D_MIN <= e.mount.b_d[k] <= limits.B_D_MAX:
+            problems.append(f"{p}mount.b_d[{k}] (b_d{k + 1}): {e.mount.b_d[k]!r} is out of "
+                            f"range (allowed: {B_D_MIN:g} .. {limits.B_D_MAX:g})")
+        if not 0.0 <= e.mount.d_d[k] <= limits.D_D_MAX:
+            problems.append(f"{p}mount.d_d[{k}] (d_d{k + 1}): {e.mount.d_d[k]!r} is out of "
+                            f"range (allowed: 0 .. {limits.D_D_MAX:g})")
+    # where the pylon root and the attachment point are across the span
+    z_max = w.semi_span * (1.0 + SPAN_TOLERANCE)
+    off_span = False
+    for key, pt in (("pylon.root", e.pylon.root), ("attach", e.attach)):
+        z = pt[2]
+        if z < 0.0:
+            off_span = True
+            problems.append(f"{p}{key}: z = {z:g} m is on the port side, {-z:.2f} m across the "
+                            "plane of symmetry (allowed: z >= 0: the model is the starboard half)")
+        elif z > z_max:
+            off_span = True
+            problems.append(f"{p}{key}: z = {z:g} m is {z - w.semi_span:.2f} m outboard of the "
+                            f"wing tip at z = {w.semi_span:g} m, outside the span (allowed: "
+                            f"0 .. {z_max:.2f} m, the semi-span plus {100 * SPAN_TOLERANCE:g} %)")
+    root = np.asarray(e.pylon.root)
+    eta, dist = _distance_to_axis(w, root)
+    side = w.side_of_body / w.semi_span
+    chord = None
+    if not side < eta < 1.0:
+        if not off_span:
+            problems.append(f"{p}pylon.root: {list(e.pylon.root)} is at span fraction {eta:.3f} "
+                            f"of the wing, outside the span (allowed: {side:.3f} .. 1, outboard "
+                            "of the side of body)")
+    else:
+        chord = float(w.chord(eta))
+        if dist > chord:
+            problems.append(f"{p}pylon.root: {list(e.pylon.root)} is {dist:.2f} m from the "
+                            f"wing elastic axis: the pylon does not reach the wing (allowed: "
+                            f"within one local chord, {chord:.2f} m)")
+    length = float(np.linalg.norm(np.asarray(e.attach) - root))
+    if length < PYLON_MIN_LENGTH:
+        problems.append(f"{p}attach: {list(e.attach)} is less than {PYLON_MIN_LENGTH} m from the "
+                        f"pylon root {list(e.pylon.root)} (the pylon needs a length)")
+    elif chord is not None and not off_span and length > PYLON_MAX_CHORDS * chord:
+        problems.append(f"{p}attach: {list(e.attach)} is {length:.2f} m from the pylon root "
+                        f"{list(e.pylon.root)}, a pylon longer than {PYLON_MAX_CHORDS:g} local "
+                        f"wing chords (allowed: {PYLON_MIN_LENGTH} .. "
+                        f"{PYLON_MAX_CHORDS * chord:.2f} m)")
+    return problems
+
+
+def node_estimate(ac: Aircraft) -> dict[str, int]:
+    """Upper bound of the finite-element nodes of each part (the model
+    merges coincident stations, so it may have fewer)."""
+    f, w, t = ac.fuselage, ac.wing, ac.tail
+    n = {"fuselage": f.n_elements + 1 + len(f.EI_vertical.s) + len(f.mass_per_length.s) + 2
+         + len(ac.gear) + len(f.point_masses),
+         "wing": w.n_elements + 1 + len(w.chord.s) + len(w.EI_vertical.s) + 1 + len(ac.engines)}
+    if t is not None:
+        n["tail"] = t.n_elements + 1 + len(t.chord.s) + len(t.EI_vertical.s) + 1
+    if ac.engines:
+        n["pylons"] = sum(e.pylon.n_elements + 1 for e in ac.engines)
+    if ac.gear:
+        n["gear"] = len(ac.gear)
+    return n
+
+
 def check(ac: Aircraft) -> list[str]:
     """Problems that involve several parts; empty when the aircraft is sound.
 
-    Scalar ranges are checked when the file is read; this checks geometry and
-    consistency, and the values that overrides can change.
+    Scalar ranges are checked when the file is read; this checks that every
+    number is finite, geometry and consistency, and the values that
+    overrides can change (so it also vets an Aircraft built in code).
+
+    Geometry: the wing and tail roots on the plane of symmetry and on the
+    fuselage; each surface's mass axis within its chord; each pylon root on
+    the wing within a local chord of its elastic axis, outboard of the side
+    of body; pylon roots and engine attachment points on the starboard side
+    (z >= 0) and within the span (z up to the semi-span plus
+    ``SPAN_TOLERANCE``); each pylon between ``PYLON_MIN_LENGTH`` [m] and
+    ``PYLON_MAX_CHORDS`` local chords long.
     """
-    problems = []
-    if not 0.0 <= ac.fuel_fraction <= 1.0 or not math.isfinite(ac.fuel_fraction):
+    problems = _nonfinite(ac)
+    if problems:
+        return problems      # the checks below compare numbers
+    if not 0.0 <= ac.fuel_fraction <= 1.0:
         problems.append(f"fuel_fraction: {ac.fuel_fraction!r} is out of range (allowed: 0 .. 1)")
-    if not (isinstance(ac.n_modes, int) and 1 <= ac.n_modes <= 500):
-        problems.append(f"n_modes: {ac.n_modes!r} is out of range (allowed: integer 1 .. 500)")
+    if not (isinstance(ac.n_modes, int) and 1 <= ac.n_modes <= limits.N_MODES_MAX):
+        problems.append(f"n_modes: {_show(ac.n_modes)} is out of range "
+                        f"(allowed: integer 1 .. {limits.N_MODES_MAX})")
     if not 0.0 <= ac.modal_damping <= 0.5:
         problems.append(f"modal_damping: {ac.modal_damping!r} is out of range (allowed: 0 .. 0.5)")
     w, f = ac.wing, ac.fuselage
-    if not f.x_tail <= w.root[0] <= f.x_nose:
-        problems.append(f"wing.root: x = {w.root[0]} is not on the fuselage "
-                        f"(allowed: {f.x_tail} .. {f.x_nose})")
-    if ac.tail is not None and not f.x_tail <= ac.tail.root[0] <= f.x_nose:
-        problems.append(f"tail.root: x = {ac.tail.root[0]} is not on the fuselage "
-                        f"(allowed: {f.x_tail} .. {f.x_nose})")
     for s, nm in ((w, "wing"), (ac.tail, "tail")):
-        if s is None:
-            continue
-        if abs(s.root[2]) > 1e-9:
-            problems.append(f"{nm}.root: z = {s.root[2]} must be 0 (the plane of symmetry)")
-        if not 0.0 <= s.side_of_body < s.semi_span:
-            problems.append(f"{nm}.side_of_body: {s.side_of_body} is out of range "
-                            f"(allowed: 0 .. {s.semi_span})")
+        if s is not None:
+            problems += _surface_checks(s, nm, f)
+    nodes = node_estimate(ac)
+    if sum(nodes.values()) > MODEL_MAX_NODES:
+        parts = ", ".join(f"{k} {v}" for k, v in nodes.items())
+        problems.append(f"n_elements: the model would have up to {sum(nodes.values())} "
+                        f"finite-element nodes ({parts}), more than the {MODEL_MAX_NODES} "
+                        "allowed (reduce the n_elements of the fuselage, wing, tail or pylons)")
     names = [e.name for e in ac.engines]
-    for n in set(names):
+    for n in sorted(set(names)):
         if names.count(n) > 1:
             problems.append(f"engines.{n}.name: {n!r} is used by {names.count(n)} engines "
                             "(names must be unique)")
-    for e in ac.engines:
-        p = f"engines.{e.name}."
-        for k, v in (("l_x1", e.l_x1), ("l_x2", e.l_x2)):
-            if not (math.isfinite(v) and 0.0 <= v <= 20.0):
-                problems.append(f"{p}{k}: {v!r} is out of range (allowed: 0 .. 20 m)")
-        for k, v in (("mass", e.mass),):
-            if not (math.isfinite(v) and v > 0):
-                problems.append(f"{p}{k}: {v!r} is out of range (allowed: > 0 kg)")
-        if not math.isfinite(e.H_p):
-            problems.append(f"{p}H_p: {e.H_p!r} is not finite")
-        for k in range(6):
-            if not (math.isfinite(e.mount.b_d[k]) and e.mount.b_d[k] >= 0):
-                problems.append(f"{p}mount.b_d[{k}] (b_d{k + 1}): {e.mount.b_d[k]!r} is out of "
-                                "range (allowed: >= 0)")
-            if not (math.isfinite(e.mount.d_d[k]) and e.mount.d_d[k] >= 0):
-                problems.append(f"{p}mount.d_d[{k}] (d_d{k + 1}): {e.mount.d_d[k]!r} is out of "
-                                "range (allowed: >= 0)")
-        root = np.asarray(e.pylon.root)
-        eta, dist = _distance_to_axis(w, root)
-        side = w.side_of_body / w.semi_span
-        if not side < eta < 1.0:
-            problems.append(f"{p}pylon.root: {list(e.pylon.root)} is at span fraction {eta:.3f} of "
-                            f"the wing, outside the span (allowed: {side:.3f} .. 1, outboard of "
-                            "the side of body)")
-        else:
-            chord = float(w.chord(eta))
-            if dist > chord:
-                problems.append(f"{p}pylon.root: {list(e.pylon.root)} is {dist:.2f} m from the "
-                                f"wing elastic axis: the pylon does not reach the wing (allowed: "
-                                f"within one local chord, {chord:.2f} m)")
-        if np.linalg.norm(np.asarray(e.attach) - root) < 0.1:
-            problems.append(f"{p}attach: {list(e.attach)} is less than 0.1 m from the pylon root "
-                            f"{list(e.pylon.root)} (the pylon needs a length)")
+    if w.semi_span > 0:
+        for e in ac.engines:
+            problems += _engine_checks(e, w)
+    legs = [g.name for g in ac.gear]
     for g in ac.gear:
         if not f.x_tail <= g.x <= f.x_nose:
-            problems.append(f"gear.{g.name}.x: {g.x} is outside the fuselage "
-                            f"(allowed: {f.x_tail} .. {f.x_nose})")
+            problems.append(f"gear.{g.name}.x: {g.x} m is outside the fuselage "
+                            f"(allowed: {f.x_tail} .. {f.x_nose} m)")
         if g.name not in ("nose", "main"):
-            problems.append(f"gear.{g.name}.name: {g.name!r} is not allowed (allowed: nose, main)")
+            problems.append(f"gear.{g.name}.name: {_show(g.name)} is not allowed "
+                            "(allowed: nose, main)")
+    for n in ("nose", "main"):
+        if legs.count(n) > 1:
+            problems.append(f"gear.{n}: {legs.count(n)} legs are named {n!r} (allowed: one nose "
+                            "and one main leg; the main leg stands for all main struts of the "
+                            "side)")
     if ac.fatigue is not None:
         allowed = (["wing_root"] + [f"{e.name}.wing_section" for e in ac.engines]
                    + [f"{e.name}.pylon_root" for e in ac.engines])
         if ac.fatigue.section not in allowed:
-            problems.append(f"fatigue.section: {ac.fatigue.section!r} is not a load section "
+            problems.append(f"fatigue.section: {_show(ac.fatigue.section)} is not a load section "
                             f"(allowed: {', '.join(allowed)})")
     for k, s in ac.schemes.items():
-        if s.b < 0 or s.d < 0:
-            problems.append(f"schemes.{k}: b = {s.b}, d = {s.d} must be >= 0")
+        if not (B_D_MIN <= s.b <= limits.B_D_MAX and 0.0 <= s.d <= limits.D_D_MAX):
+            problems.append(f"schemes.{k}: b = {s.b}, d = {s.d} are out of range (allowed: "
+                            f"b {B_D_MIN:g} .. {limits.B_D_MAX:g}, d 0 .. {limits.D_D_MAX:g})")
     return problems
 
 
@@ -943,12 +1244,213 @@ def validate(ac: Aircraft, source: str = "aircraft description") -> Aircraft:
     return ac
 
 
+def _problem_key(problem: str) -> str:
+    return problem.split(":", 1)[0].split(" ", 1)[0]
+
+
 def parse_aircraft(data: Mapping[str, Any], source: str = "aircraft description") -> Aircraft:
-    """Validate a parsed TOML mapping into an :class:`Aircraft`."""
-    ac, problems = _parse(data)
+    """Validate a parsed TOML mapping into an :class:`Aircraft`.
+
+    Raises
+    ------
+    AircraftError
+        With every problem: those of the values as read and, unless a value
+        is missing or unreadable, those of the checks across parts
+        (:func:`check`) on the keys not already named.
+    """
+    depth = _nesting_depth(data)
+    if depth > limits.TOML_MAX_DEPTH:
+        raise AircraftError([f"aircraft: nests {depth} levels deep "
+                             f"(allowed: {limits.TOML_MAX_DEPTH})"], source)
+    ac, problems, incomplete = _parse(data)
+    if not incomplete and not _nonfinite(ac):
+        named = [_problem_key(p) for p in problems]
+        try:
+            more = check(ac)
+        except (ArithmeticError, ValueError):
+            # values out of range (already reported) can break a check that
+            # trusts them; the checks run in full once they are fixed
+            if not problems:
+                raise
+            more = []
+        problems += [p for p in more
+                     if not any(k.startswith(_problem_key(p)) or _problem_key(p).startswith(k)
+                                for k in named)]
     if problems:
         raise AircraftError(problems, source)
-    return validate(ac, source)
+    return ac
+
+
+# --------------------------------------------------------------------------
+# reading the file: a bounded, non-blocking read of a regular UTF-8 file
+# --------------------------------------------------------------------------
+
+_FILE_KINDS = ((stat.S_ISDIR, "a directory"), (stat.S_ISFIFO, "a FIFO"),
+               (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"),
+               (stat.S_ISSOCK, "a socket"))
+
+
+def _file_kind(mode: int) -> str:
+    """What a non-regular file is, in words (``a FIFO``, ``a directory``, ...)."""
+    for test, name in _FILE_KINDS:
+        if test(mode):
+            return name
+    return "a special file"
+
+
+def _size_words(n_bytes: int) -> str:
+    """A size in words: ``5 MB``, ``20 kB``, ``312 bytes`` (decimal units)."""
+    if n_bytes >= 1_000_000:
+        return f"{n_bytes / 1e6:.3g} MB"
+    if n_bytes >= 1000:
+        return f"{n_bytes / 1e3:.3g} kB"
+    return f"{n_bytes} bytes"
+
+
+def _too_large(n_bytes: int | None) -> str:
+    lim = limits.AIRCRAFT_FILE_MAX_BYTES
+    size = (f"is {_size_words(n_bytes)} ({n_bytes} bytes)" if n_bytes is not None
+            else f"is more than {lim} bytes")
+    return f"{size}, larger than the {_size_words(lim)} limit ({lim} bytes)"
+
+
+def _read_text(path: Path) -> str:
+    """The text of an aircraft file, read safely.
+
+    Only a regular file is opened (checked with ``stat`` before opening, and
+    on the open descriptor, opened non-blocking so that a FIFO swapped in
+    between cannot block); at most ``limits.AIRCRAFT_FILE_MAX_BYTES`` + 1
+    bytes are read; the bytes must be UTF-8 text without NUL characters.
+
+    Raises
+    ------
+    AircraftError
+        One problem naming the file and the cause.
+    """
+    name = str(path)
+    lim = limits.AIRCRAFT_FILE_MAX_BYTES
+
+    def fail(cause: str) -> AircraftError:
+        return AircraftError([f"aircraft: {name!r} {cause}"], name)
+
+    try:
+        st = os.stat(path)
+    except (OSError, ValueError) as exc:      # ValueError: a NUL character in the path
+        raise fail(f"cannot be read ({getattr(exc, 'strerror', None) or exc})") from None
+    if not stat.S_ISREG(st.st_mode):
+        raise fail(f"is {_file_kind(st.st_mode)}, not a regular file")
+    if st.st_size > lim:
+        raise fail(_too_large(st.st_size))
+    flags = (os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_NOCTTY", 0)
+             | getattr(os, "O_CLOEXEC", 0) | getattr(os, "O_BINARY", 0))
+    try:
+        fd = os.open(path, flags)
+    except OSError as exc:
+        raise fail(f"cannot be read ({exc.strerror or exc})") from None
+    chunks = []
+    try:
+        st = os.fstat(fd)     # the file opened, which may not be the one checked above
+        if not stat.S_ISREG(st.st_mode):
+            raise fail(f"is {_file_kind(st.st_mode)}, not a regular file")
+        if st.st_size > lim:
+            raise fail(_too_large(st.st_size))
+        remaining = lim + 1
+        while remaining > 0:
+            chunk = os.read(fd, min(remaining, 1 << 16))
+            if not chunk:
+                break
+            chunks.append(chunk)
+            remaining -= len(chunk)
+    except OSError as exc:
+        raise fail(f"cannot be read ({exc.strerror or exc})") from None
+    finally:
+        os.close(fd)
+    raw = b"".join(chunks)
+    if len(raw) > lim:
+        raise fail(_too_large(None))
+    nul = raw.find(b"\0")
+    if nul >= 0:
+        raise fail(f"is not UTF-8 text (binary?): a NUL byte at offset {nul}")
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise fail(f"is not UTF-8 text (binary?): byte 0x{raw[exc.start]:02x} at offset "
+                   f"{exc.start} is not valid UTF-8") from None
+
+
+def _bracket_depth(text: str) -> int:
+    """Deepest nesting of ``[`` and ``{`` in TOML text, outside strings and
+    comments (used to put a number on a file too deep for the parser)."""
+    depth = deepest = 0
+    i, n = 0, len(text)
+    while i < n:
+        c = text[i]
+        if c == "#":
+            j = text.find("\n", i)
+            i = n if j < 0 else j
+        elif c in "\"'":
+            quote = c * 3 if text.startswith(c * 3, i) else c
+            i += len(quote)
+            while i < n and not text.startswith(quote, i):
+                if c == '"' and text[i] == "\\":
+                    i += 1              # an escape in a basic string
+                elif len(quote) == 1 and text[i] == "\n":
+                    break               # an unterminated one-line string
+                i += 1
+            i += len(quote) - 1
+        elif c in "[{":
+            depth += 1
+            deepest = max(deepest, depth)
+        elif c in "]}":
+            depth = max(depth - 1, 0)
+        i += 1
+    return deepest
+
+
+def _nesting_depth(data: Any) -> int:
+    """Deepest nesting of tables and arrays in parsed TOML (the document
+    itself is level 0, ``a = [[1]]`` is 2), with an explicit stack: any depth
+    is measured without recursion."""
+    deepest = 0
+    stack = [(data, 0)]
+    while stack:
+        v, d = stack.pop()
+        deepest = max(deepest, d)
+        for x in (v.values() if isinstance(v, dict) else v):
+            if isinstance(x, (dict, list)):
+                stack.append((x, d + 1))
+    return deepest
+
+
+def _parse_toml(text: str, name: str) -> dict:
+    """Parse TOML text, its nesting at most ``limits.TOML_MAX_DEPTH`` levels.
+
+    Raises
+    ------
+    AircraftError
+        One problem naming the file and the cause.
+    """
+    lim = limits.TOML_MAX_DEPTH
+
+    def fail(cause: str) -> AircraftError:
+        return AircraftError([f"aircraft: {name!r} {cause}"], name)
+
+    try:
+        data = tomllib.loads(text)
+    except RecursionError:
+        depth = _bracket_depth(text)
+        raise fail(f"nests {depth} levels deep (allowed: {lim})" if depth > lim else
+                   f"nests too deeply for the TOML reader (allowed: {lim} levels)") from None
+    except MemoryError:
+        raise fail("is too large or too deeply nested to read (out of memory)") from None
+    except ValueError as exc:     # TOMLDecodeError, or an integer of more than 4300 digits
+        bom = (": it starts with a byte-order mark (save it as UTF-8 without BOM)"
+               if text.startswith("\ufeff") else "")
+        raise fail(f"is not valid TOML ({exc}){bom}") from None
+    depth = _nesting_depth(data)
+    if depth > lim:
+        raise fail(f"nests {depth} levels deep (allowed: {lim})")
+    return data
 
 
 def load_aircraft(path: str | Path | None = None) -> Aircraft:
@@ -958,7 +1460,10 @@ def load_aircraft(path: str | Path | None = None) -> Aircraft:
     ----------
     path : str or Path, optional
         A TOML file; ``None`` or ``""`` for the built-in example
-        (An-124-class half aircraft).
+        (An-124-class half aircraft).  It must be a regular file (not a
+        directory, FIFO or device) of at most
+        ``limits.AIRCRAFT_FILE_MAX_BYTES`` bytes of UTF-8 text, nested at
+        most ``limits.TOML_MAX_DEPTH`` levels deep.
 
     Raises
     ------
@@ -968,13 +1473,7 @@ def load_aircraft(path: str | Path | None = None) -> Aircraft:
     if path is None or str(path) == "":
         return example_aircraft()
     p = Path(path)
-    try:
-        data = tomllib.loads(p.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise AircraftError([f"aircraft: {str(p)!r} cannot be read ({exc.strerror or exc})"],
-                            str(p)) from None
-    except tomllib.TOMLDecodeError as exc:
-        raise AircraftError([f"aircraft: {str(p)!r} is not valid TOML ({exc})"], str(p)) from None
+    data = _parse_toml(_read_text(p), str(p))
     return parse_aircraft(data, str(p))
 
 
@@ -1006,11 +1505,19 @@ def with_overrides(ac: Aircraft, *, fuel_fraction: float | None = None, n_modes:
         [m, m, N m s, kg].
     """
     changes = {}
+    problems = []
+
+    def number(name: str, v) -> float:
+        try:
+            return float(v)
+        except (TypeError, ValueError, OverflowError):
+            problems.append(f"{name}: {_show(v)} is not a number")
+            return float("nan")
+
     if fuel_fraction is not None:
-        changes["fuel_fraction"] = float(fuel_fraction)
+        changes["fuel_fraction"] = number("fuel_fraction", fuel_fraction)
     if n_modes is not None:
         changes["n_modes"] = n_modes
-    problems = []
     if engines:
         new = []
         names = {e.name for e in ac.engines}
@@ -1024,10 +1531,12 @@ def with_overrides(ac: Aircraft, *, fuel_fraction: float | None = None, n_modes:
                 problems.append(f"engines.{e.name}.{k}: cannot be overridden "
                                 "(allowed: l_x1, l_x2, H_p, mass)")
                 ch.pop(k)
-            new.append(dataclasses.replace(e, **{k: float(v) for k, v in ch.items()}))
+            new.append(dataclasses.replace(
+                e, **{k: number(f"engines.{e.name}.{k}", v) for k, v in ch.items()}))
         changes["engines"] = tuple(new)
     out = dataclasses.replace(ac, **changes)
-    problems += check(out)
+    named = [_problem_key(p) for p in problems]
+    problems += [p for p in check(out) if _problem_key(p) not in named]
     if problems:
         raise AircraftError(problems, "run-time settings")
     return out

@@ -45,7 +45,7 @@ from .coupled import Mode, label_modes, matrices, track
 from . import interface, limits
 from .engines import EngineInputs, preset_inputs
 from .limits import SPEED_OF_SOUND
-from .structural import StructuralModel, build_structural_model
+from .structural import StructuralModel, build_structural_model, model_errors
 from .structure.fe import NDOF, _shape
 
 __all__ = ["LinearSystem", "AeroelasticModel", "MountTerms", "build_model", "mount_inputs",
@@ -605,6 +605,7 @@ def _without_dead_gust_states(aero: StripAero) -> StripAero:
         x_g_names=tuple(n for n, k in zip(aero.x_g_names, keep) if k))
 
 
+@model_errors
 def build_model(aircraft: Aircraft, case: str = "flight", V: float = 100.0, rho: float = 1.225,
                 n_modes: int | None = None, aero_on_ground: bool = False,
                 structural: StructuralModel | None = None, gust_terms: int = 2) -> AeroelasticModel:
