@@ -17,7 +17,8 @@ from epw_mmae.aircraft import AircraftError
 from .cli import add_aircraft_argument
 
 # study modules with a register(subparsers) function, in the order of --help
-STUDY_MODULES = ("tune", "gust", "afc", "taxi", "turbulence", "fatigue_study", "report")
+STUDY_MODULES = ("tune", "gust", "afc", "taxi", "turbulence", "fatigue_study", "report",
+                 "campaign")
 
 
 def _cmd_modes(args) -> int:

@@ -1,0 +1,720 @@
+"""Load-case campaigns on Dask (``python -m harness campaign``): CS-25.341 gust
+and turbulence envelopes, taxi, correlated loads and potato plots, resumable.
+
+``python -m harness campaign [CAMPAIGN.toml] [--out DIR] [--quick] [--aircraft FILE]
+[--scheduler tcp://HOST:PORT] [--workers N] [--serial] [--tuned-dir DIR] [--no-fmu-check]
+[--check]``
+
+The parts:
+
+- :mod:`harness.campaign_spec`   the campaign file, validated, and its cases with stable ids;
+- :mod:`harness.campaign_cases`  one case (gust in the time domain, turbulence and taxi in
+  the frequency domain): what a worker runs;
+- :mod:`harness.campaign_post`   envelopes, correlated loads, critical cases, potato plots;
+- here: running the cases (Dask or serially), resuming, the FMU spot-check and the report.
+
+Execution
+---------
+Each case is one task.  By default an embedded ``distributed.LocalCluster``
+with one single-threaded worker process per core (BLAS and OpenMP pinned to
+one thread); ``scheduler="tcp://HOST:PORT"`` sends the same tasks to an
+existing Dask cluster whose workers can import ``harness`` and ``epw_mmae``
+(they need no shared file system: a task gets the case definition and the
+aircraft file's text, and returns its result).  At most a few tasks per
+worker thread are in flight (a sliding window), so a campaign of any size
+keeps the scheduler's memory small.  The driver writes each result to
+``DIR/cases/<id>.json`` the moment it arrives, atomically (a temporary name,
+then a rename), so a crash or Ctrl-C loses only the cases in flight and
+never leaves a half-written file that a rerun would take as done.  A rerun
+reads the finished files (a file counts when it parses and its definition
+hashes to its name) and submits only the missing cases; an edited campaign
+recomputes only the cases whose definitions changed.  A worker lost mid-run
+costs only its cases a retry: the scheduler reschedules them on the others
+(and the nanny restarts a local worker).  A case that raises is retried
+twice, then reported as failed while the others go on.
+
+``DIR/campaign_log.jsonl`` records every run and every result written.
+
+FMU spot-check
+--------------
+The gust cases run through the model package (the exact zero-order-hold
+stepper the FMU itself uses).  The ``fmu_check.n_cases`` gust cases that set
+the most envelope values are run again through the built FMU with fmpy (the
+same held gust samples) and compared output by output, for every load
+output that the FMU exports (the names are intersected, so the check covers
+all six components once the FMU exports them).
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as _dt
+import json
+import math
+import os
+import sys
+import time
+import uuid
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from .campaign_cases import gust_history, run_case
+from .campaign_post import postprocess, write_csv
+from .campaign_spec import (CASE_FORMAT, COMPONENT_UNITS, COMPONENTS, Campaign, CampaignError,
+                            Case, campaign_summary, case_id, expand_cases, load_campaign,
+                            mount_from_json)
+from .cli import add_study_arguments
+
+__all__ = ["run_campaign", "execute_cases", "finished_cases", "read_result", "fmu_spot_check",
+           "THREAD_ENV", "register"]
+
+#: environment of every worker process: one thread for BLAS and OpenMP
+THREAD_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
+              "NUMEXPR_NUM_THREADS": "1"}
+CASES_DIR = "cases"
+LOG_NAME = "campaign_log.jsonl"
+
+
+# --------------------------------------------------------------------------
+# result files
+# --------------------------------------------------------------------------
+
+def _atomic_write_text(path: Path, text: str) -> None:
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}-{uuid.uuid4().hex[:8]}")
+    with open(tmp, "w", encoding="utf-8") as fh:
+        fh.write(text)
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+
+
+def _result_path(out: Path, cid: str) -> Path:
+    return out / CASES_DIR / f"{cid}.json"
+
+
+def read_result(path: Path, cid: str | None = None) -> dict | None:
+    """A finished case's result, or None when the file is missing, not valid
+    JSON, of another format, or its definition does not hash to ``cid``."""
+    try:
+        res = json.loads(Path(path).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    if not isinstance(res, dict) or res.get("format") != CASE_FORMAT:
+        return None
+    defn = res.get("definition")
+    if not isinstance(defn, dict) or "peaks" not in res:
+        return None
+    h = case_id(defn)
+    if res.get("id") != h or (cid is not None and h != cid):
+        return None
+    return res
+
+
+def finished_cases(out: Path, cases: Sequence[Case]) -> dict[str, dict]:
+    """Case id -> result of the cases whose result files are valid."""
+    done = {}
+    for c in cases:
+        r = read_result(_result_path(out, c.id), c.id)
+        if r is not None:
+            done[c.id] = r
+    return done
+
+
+def _clean_temporaries(folder: Path) -> int:
+    n = 0
+    for p in folder.glob(".*.tmp-*"):
+        try:
+            p.unlink()
+            n += 1
+        except OSError:
+            pass
+    return n
+
+
+class _Log:
+    """Append-only JSON-lines log of a campaign folder."""
+
+    def __init__(self, path: Path, run: str):
+        self.path, self.run = path, run
+
+    def __call__(self, event: str, **kw) -> None:
+        rec = {"event": event, "run": self.run,
+               "time": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="milliseconds"), **kw}
+        with open(self.path, "a", encoding="utf-8") as fh:
+            fh.write(json.dumps(rec) + "\n")
+
+
+# --------------------------------------------------------------------------
+# running the cases
+# --------------------------------------------------------------------------
+
+def _start_client(scheduler: str | None, workers: int | None):
+    """(client, cluster or None): an existing cluster's client, or a new local one."""
+    import logging
+
+    from distributed import Client, LocalCluster
+
+    from .fmu_run import available_cpus
+
+    if scheduler:
+        return Client(scheduler, timeout="30s"), None
+    n = int(workers) if workers else available_cpus()
+    os.environ.update(THREAD_ENV)          # inherited by the spawned workers too
+    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                           dashboard_address=None, silence_logs=logging.ERROR, env=THREAD_ENV)
+    return Client(cluster), cluster
+
+
+def execute_cases(todo: Sequence[Case], out: Path, aircraft_text: str | None, *,
+                  serial: bool = False, client=None, scheduler: str | None = None,
+                  workers: int | None = None, progress: bool = True, log=None,
+                  window_per_thread: int = 4) -> dict:
+    """Run ``todo`` and write each result to ``out/cases/<id>.json`` as it arrives.
+
+    Parameters
+    ----------
+    todo : sequence of Case
+    out : Path
+        Campaign folder.
+    aircraft_text : str or None
+        The aircraft file's text (None: the built-in example).
+    serial : bool
+        Run in this process, one case after the other (no Dask).
+    client : distributed.Client, optional
+        Use this client (not closed here); else ``scheduler`` or a new local cluster.
+    scheduler : str, optional
+        Address of an existing Dask scheduler (``tcp://HOST:PORT``).
+    workers : int, optional
+        Worker processes of the local cluster (default: the cores available).
+    window_per_thread : int
+        Tasks in flight per worker thread.
+
+    Returns
+    -------
+    dict
+        ``written`` (ids in the order written), ``failed`` (id -> error
+        text), ``executor`` (description), ``n_workers``, ``elapsed_s``.
+    """
+    from tqdm import tqdm
+
+    t0 = time.perf_counter()
+    log = log or (lambda *a, **k: None)
+    written: list[str] = []
+    failed: dict[str, str] = {}
+    bar = tqdm(total=len(todo), desc="campaign cases", unit="case", file=sys.stderr,
+               disable=not progress or not todo, smoothing=0.05)
+
+    def write(res: dict) -> None:
+        _atomic_write_text(_result_path(out, res["id"]), json.dumps(res))
+        written.append(res["id"])
+        log("written", id=res["id"], pid=res.get("pid"), host=res.get("host"),
+            elapsed_s=round(float(res.get("elapsed_s", 0.0)), 4))
+        bar.update()
+
+    if serial:
+        from .fmu_run import single_blas_thread
+        try:
+            with single_blas_thread():
+                for c in todo:
+                    try:
+                        res = run_case(c.definition, aircraft_text)
+                    except Exception as exc:       # report, go on with the others
+                        failed[c.id] = f"{type(exc).__name__}: {exc}"
+                        log("failed", id=c.id, error=failed[c.id])
+                        continue
+                    write(res)
+        finally:
+            bar.close()
+        return {"written": written, "failed": failed, "executor": "serial (this process)",
+                "n_workers": 1, "elapsed_s": time.perf_counter() - t0}
+
+    from distributed import as_completed
+
+    own_client, cluster = None, None
+    if client is None:
+        client, cluster = _start_client(scheduler, workers)
+        own_client = client
+    run = uuid.uuid4().hex[:8]
+    futures = {}
+    try:
+        nthreads = max(1, sum(client.nthreads().values()))
+        desc = (f"Dask scheduler {scheduler}" if scheduler else
+                "Dask local cluster" if cluster is not None else "Dask client given")
+        desc += f", {len(client.nthreads())} workers, {nthreads} threads"
+        log("executor", what=desc)
+        text = aircraft_text or None
+        pending = list(reversed(todo))      # pop() takes them in campaign order
+
+        def submit_next(ac):
+            c = pending.pop()
+            f = client.submit(run_case, c.definition, text, key=f"epw-case-{c.id}-{run}",
+                              pure=False, retries=2)
+            futures[f.key] = (f, c)
+            ac.add(f)
+
+        ac = as_completed()
+        window = max(2, window_per_thread * nthreads)
+        while pending and len(futures) < window:
+            submit_next(ac)
+        for f in ac:
+            _, c = futures.pop(f.key)
+            try:
+                res = f.result()
+            except Exception as exc:            # the case failed after its retries
+                failed[c.id] = f"{type(exc).__name__}: {exc}"
+                log("failed", id=c.id, error=failed[c.id])
+            else:
+                write(res)
+            f.release()
+            window = max(2, window_per_thread * max(1, sum(client.nthreads().values())))
+            while pending and len(futures) < window:
+                submit_next(ac)
+        n_workers = len(client.nthreads())
+    finally:
+        bar.close()
+        if futures:
+            try:
+                client.cancel([fut for fut, _ in futures.values()])
+            except Exception:
+                pass
+        if own_client is not None:
+            try:
+                own_client.close()
+            finally:
+                if cluster is not None:
+                    cluster.close()
+    return {"written": written, "failed": failed, "executor": desc, "n_workers": n_workers,
+            "elapsed_s": time.perf_counter() - t0}
+
+
+# --------------------------------------------------------------------------
+# FMU spot-check
+# --------------------------------------------------------------------------
+
+def fmu_spot_check(camp: Campaign, cases: Sequence[Case], fmu=None) -> list[dict]:
+    """Re-run gust cases through the FMU (fmpy) and compare with the model.
+
+    For each case: the model's history (:func:`harness.campaign_cases.gust_history`)
+    and the FMU's, driven with the same held gust samples, for every load
+    output the FMU exports (``stations × components`` ∩ the FMU's outputs);
+    per output max|y_FMU − y_model| / max|y_model|.
+
+    Returns
+    -------
+    list of dict
+        Per case: ``case``, ``label``, ``outputs`` compared, ``max_rel_error``
+        per output, ``worst`` [1], ``passed`` (worst <= the campaign's
+        tolerance), ``fmu`` path, ``seconds``.
+    """
+    from fmpy import read_model_description
+
+    from epw_mmae.aircraft import example_aircraft, parse_aircraft, with_overrides
+
+    from . import fmu_run
+
+    import tomllib
+
+    fmu = Path(fmu) if fmu is not None else fmu_run.fmu_path()
+    md = read_model_description(str(fmu))
+    fmu_outputs = {v.name for v in md.modelVariables if v.causality == "output"}
+    ac0 = (parse_aircraft(tomllib.loads(camp.aircraft_text), camp.aircraft_path)
+           if camp.aircraft_path else example_aircraft())
+    rows = []
+    for c in cases:
+        t_start = time.perf_counter()
+        d = c.definition
+        t, w, Y, _ = gust_history(d, camp.aircraft_text if camp.aircraft_path else None)
+        names = [f"{s}.{k}" for s in d["stations"] for k in COMPONENTS]
+        common = [o for o in names if o in fmu_outputs]
+        ac = with_overrides(ac0, fuel_fraction=float(d["fuel_fraction"]))
+        params = {**fmu_run.fmu_parameters(ac, camp.aircraft_path or None),
+                  "V": float(d["V_TAS"]), "rho": float(d["rho"]), "on_ground": False}
+        h = float(d["step"])
+        r = fmu_run.simulate((t.size - 1) * h, h, common, inputs={"gust.w_y": (t, w)},
+                             parameters=params, mount=mount_from_json(d["mount_values"]),
+                             fmu=fmu)
+        errs = {}
+        for o in common:
+            y = Y[:, names.index(o)]
+            scale = float(np.max(np.abs(y)))
+            errs[o] = float(np.max(np.abs(np.asarray(r[o]) - y)) / scale) if scale > 0 else 0.0
+        worst = max(errs.values()) if errs else float("nan")
+        rows.append({"case": c.id, "label": c.label, "outputs": common, "max_rel_error": errs,
+                     "worst": worst, "passed": bool(errs) and worst <= camp.fmu_check.tolerance,
+                     "n_not_exported": len(names) - len(common), "fmu": str(fmu),
+                     "seconds": time.perf_counter() - t_start})
+    return rows
+
+
+# --------------------------------------------------------------------------
+# the report
+# --------------------------------------------------------------------------
+
+def _fmt(v, unit: str) -> str:
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return "–"
+    return f"{v / 1e3:.4g}"
+
+
+def _unit_k(unit: str) -> str:
+    return "kN" if unit == "N" else "kN m"
+
+
+def _report_md(out: Path, camp: Campaign, cases: Sequence[Case], post: dict, run: dict,
+               spot: list[dict] | None, spot_note: str) -> Path:
+    L = []
+    counts = {t: sum(1 for c in cases if c.type == t) for t in ("gust", "turbulence", "taxi")}
+    L.append(f"# Load-case campaign: {camp.name}\n")
+    L.append(f"Campaign: {camp.source}; aircraft: {camp.aircraft_path or 'built-in example'} "
+             f"(sha256 {camp.aircraft_sha256[:12]}).  "
+             f"{len(cases)} cases: {counts['gust']} gust, {counts['turbulence']} turbulence, "
+             f"{counts['taxi']} taxi; {run['n_computed']} computed in this run, "
+             f"{run['n_reused']} reused from earlier runs"
+             + (f", **{len(run['failed'])} failed**" if run["failed"] else "") + ".  "
+             f"Executor: {run['executor']}; cases {run['cases_s']:.1f} s, whole run "
+             f"{run['total_s']:.1f} s.\n")
+    L.append("All loads are increments from the 1 g state, in the section frames of the "
+             "model (`M_x` bending in the vertical plane, `M_y` in-plane bending, `M_z` "
+             "torsion, `F_y` vertical shear); tables in kN and kN m, the CSV files in N and "
+             "N m.\n")
+    if camp.notes:
+        L.append(camp.notes + "\n")
+    L.append("## Method\n")
+    L.append("- Gusts, CS-25.341(a): 1-cos gusts of gradient H, U_ds = U_ref F_g (H/107 m)^(1/6) "
+             "(EAS, fed to the model in TAS), up and down, through the model's exact "
+             "zero-order-hold stepper (the FMU's own discretisation; gust sampled at the step "
+             f"midpoints, h = {camp.gust.step:g} s), recorded until {camp.gust.record_after:g} s "
+             "after the gust has left the last strip.  Correlated loads: the station's other "
+             "components at the instant of each peak.")
+    L.append(f"- Continuous turbulence, CS-25.341(b): von Kármán, L = {camp.turbulence.scale:g} m, "
+             f"frequency domain to {camp.turbulence.f_max:g} Hz; Ā and ρ from the cross-spectra; "
+             "design loads ± U_σ Ā, correlated ± U_σ ρ_xy Ā_y; the AMC 25.341 design ellipses "
+             "(Ā_x U_σ, Ā_y U_σ, ρ_xy) on the potato plots.")
+    if camp.taxi.enabled:
+        L.append(f"- Taxi: Houbolt roughness over {camp.taxi.f_min:g}–{camp.taxi.f_max:g} Hz, "
+                 f"design value ± {camp.taxi.k_sigma:g} σ (a campaign choice; CS-25.491 gives "
+                 "no statistical factor).")
+    L.append("- Envelope per mount variant over its stable cases; critical cases ranked by the "
+             "number of envelope values they set, then by their largest peak/envelope ratio.\n")
+    L.append("## Flight points\n")
+    L.append("| name | altitude [m] | V_EAS [m/s] | V_TAS [m/s] | ρ [kg/m³] | F_g [1] | "
+             "U_ref [m/s EAS] | U_σ [m/s TAS] | V_D | fuel fractions |")
+    L.append("|---|---|---|---|---|---|---|---|---|---|")
+    from epw_mmae import inputs as epw_inputs
+    for f in camp.flight_points:
+        Fg = camp.masses.F_g(f.altitude)
+        Ur = float(epw_inputs.cs25_reference_gust_velocity(f.altitude, at_VD=f.at_VD))
+        Us = float(epw_inputs.cs25_turbulence_intensity(f.altitude, at_VD=f.at_VD)) * Fg
+        L.append(f"| {f.name} | {f.altitude:g} | {f.V_EAS:.1f} | {f.V_TAS:.1f} | {f.rho:.4f} | "
+                 f"{Fg:.3f} | {Ur:.2f} | {Us:.2f} | {'yes' if f.at_VD else 'no'} | "
+                 f"{', '.join(f'{x:g}' for x in f.fuel_fractions)} |")
+    m = camp.masses
+    L.append(f"\nF_g from MTOW {m.MTOW:g} kg, MLW {m.MLW:g} kg, MZFW {m.MZFW:g} kg, "
+             f"Z_mo {m.Z_mo:g} m.  Gust gradients [m]: "
+             f"{', '.join(f'{h:.3g}' for h in camp.gust.gradients)}.\n")
+    L.append("## Mount variants\n")
+    for mv in camp.mounts:
+        L.append(f"- **{mv.name}**: {mv.source}")
+    L.append("")
+    mounts = [mv.name for mv in camp.mounts]
+    L.append("## Envelopes\n")
+    L.append("Per station and component: the largest increment and the smallest, "
+             + ("with the ratio of the largest magnitudes " + f"{mounts[1]} / {mounts[0]}"
+                if len(mounts) > 1 else "") + ".  `envelope.csv` has the critical case and the "
+             "correlated loads of every value.\n")
+    env = post["envelope"]
+    hdr = "| station | comp. | unit |" + "".join(f" {mname} max | {mname} min |" for mname in mounts)
+    hdr += " ratio |" if len(mounts) > 1 else ""
+    L.append(hdr)
+    L.append("|---|---|---|" + "---|---|" * len(mounts) + ("---|" if len(mounts) > 1 else ""))
+    idx = {mname: {(e["station"], e["component"], e["bound"]): e for e in env[mname]}
+           for mname in mounts}
+    for s in camp.stations:
+        for comp in COMPONENTS:
+            u = COMPONENT_UNITS[comp]
+            row = f"| {s} | {comp} | {_unit_k(u)} |"
+            mags = []
+            for mname in mounts:
+                ma, mi = idx[mname][(s, comp, "max")], idx[mname][(s, comp, "min")]
+                row += f" {_fmt(ma['value'], u)} | {_fmt(mi['value'], u)} |"
+                if ma["value"] is not None:
+                    mags.append(max(abs(ma["value"]), abs(mi["value"])))
+            if len(mounts) > 1:
+                row += (f" {mags[1] / mags[0]:.3f} |" if len(mags) > 1 and mags[0] > 0
+                        else " – |")
+            L.append(row)
+    L.append("")
+    L.append("## Potato plots\n")
+    L.append("Convex hull of the correlated pairs of all gust cases (solid), the turbulence "
+             "design ellipses and their hull (dashed), taxi (dotted); every mount variant on "
+             "one figure; circles: the envelope values of the two components with their "
+             "correlated partner.\n")
+    for s, pair, png, pcsv in post["potatoes"]:
+        if png:
+            L.append(f"- {s}, {pair[0]}–{pair[1]}: [{png}]({png}) (hull vertices: [{pcsv}]({pcsv}))")
+        else:
+            L.append(f"- {s}, {pair[0]}–{pair[1]}: [{pcsv}]({pcsv})")
+    first = next((p for p in post["potatoes"] if p[2]), None)
+    if first:
+        L.append(f"\n![potato {first[0]} {first[1][0]}-{first[1][1]}]({first[2]})\n")
+    L.append("## Critical cases\n")
+    for mname in mounts:
+        lst = post["critical"][mname]
+        L.append(f"### {mname}\n")
+        L.append("| rank | case | id | envelope values set | criticality [1] | sets |")
+        L.append("|---|---|---|---|---|---|")
+        for d in lst:
+            sets = "; ".join(d["sets"][:4]) + (f"; … (+{len(d['sets']) - 4})"
+                                              if len(d["sets"]) > 4 else "")
+            L.append(f"| {d['rank']} | {d['label']} | `{d['case']}` | {d['n_set']} | "
+                     f"{d['criticality']:.3f} | {sets or '–'} |")
+        L.append("")
+    L.append("## FMU spot-check\n")
+    if spot:
+        L.append(spot_note + "\n")
+        L.append("| case | outputs compared | not exported by the FMU | max rel. error [1] | "
+                 "passed |")
+        L.append("|---|---|---|---|---|")
+        for r in spot:
+            L.append(f"| {r['label']} | {len(r['outputs'])} | {r['n_not_exported']} | "
+                     f"{r['worst']:.2e} | {'yes' if r['passed'] else '**no**'} |")
+    else:
+        L.append(spot_note)
+    L.append("")
+    if post["unstable"]:
+        L.append("## Unstable cases (left out of the envelopes)\n")
+        for lab in post["unstable"]:
+            L.append(f"- {lab}")
+        L.append("")
+    if run["failed"]:
+        L.append("## Failed cases (rerun to retry)\n")
+        for cid, err in run["failed"].items():
+            L.append(f"- `{cid}`: {err}")
+        L.append("")
+    L.append("## Files\n")
+    L.append("- `cases/<id>.json`: one result per case (definition, peaks and their times, "
+             "correlated loads, gust hulls, turbulence/taxi covariances); `cases.csv` lists "
+             "every case with its id")
+    L.append("- `envelope.csv`, `critical_cases.csv`, `fmu_check.csv`, `potato/*.png|csv`")
+    L.append("- `campaign.json`: the validated campaign and this run's summary; "
+             "`campaign_log.jsonl`: every run and every result written\n")
+    p = out / "campaign.md"
+    _atomic_write_text(p, "\n".join(L) + "\n")
+    return p
+
+
+# --------------------------------------------------------------------------
+# the campaign
+# --------------------------------------------------------------------------
+
+def _manifest(out: Path, cases: Sequence[Case]) -> Path:
+    keys = ("type", "flight_point", "altitude_m", "V_EAS", "V_TAS", "rho", "fuel_fraction",
+            "mount", "H", "direction", "U_ds_EAS", "U_ds_TAS", "U_sigma_TAS", "runway", "A", "V")
+    units = {"altitude_m": "m", "V_EAS": "m/s", "V_TAS": "m/s", "rho": "kg/m3",
+             "fuel_fraction": "1", "H": "m", "U_ds_EAS": "m/s", "U_ds_TAS": "m/s",
+             "U_sigma_TAS": "m/s", "A": "m", "V": "m/s"}
+    header = ["case_id", "label"] + [f"{k} [{units[k]}]" if k in units else k for k in keys]
+    rows = [[c.id, c.label] + [c.definition.get(k) for k in keys] for c in cases]
+    return write_csv(out / "cases.csv", header, rows)
+
+
+def run_campaign(campaign: Campaign | str | Path | None = None, out: str | Path = "results/campaign",
+                 *, quick: bool = False, aircraft: str | None = None,
+                 tuned_dir: str | Path | None = None, scheduler: str | None = None,
+                 workers: int | None = None, serial: bool = False, client=None,
+                 progress: bool = True, fmu_check: bool = True, plots: bool = True,
+                 fmu: str | Path | None = None) -> dict:
+    """Run a load-case campaign into ``out`` (see the module notes).
+
+    Parameters
+    ----------
+    campaign : Campaign, path or None
+        A validated campaign, a campaign file, or None for the built-in default.
+    out : path
+        Campaign folder (created); finished cases there are reused.
+    quick : bool
+        The file's ``[quick]`` reduction.
+    aircraft : str, optional
+        Aircraft file overriding the campaign's.
+    tuned_dir : path, optional
+        Folder of ``tuned_<scheme>.json`` for mounts with ``tuned = true``
+        (default ``out/../tune``, where the ``tune`` study writes).
+    scheduler : str, optional
+        Existing Dask scheduler, ``tcp://HOST:PORT``.
+    workers : int, optional
+        Local cluster size (default: the cores).
+    serial : bool
+        No Dask: every case in this process.
+    client : distributed.Client, optional
+        An existing client (tests).
+    progress : bool
+        tqdm progress bar on stderr.
+    fmu_check : bool
+        Run the FMU spot-check.
+    plots : bool
+        Write the potato PNGs.
+    fmu : path, optional
+        The FMU of the spot-check (default ``dist/EnginePylonWing.fmu``, built when stale).
+
+    Returns
+    -------
+    dict
+        ``n_cases``, ``n_computed``, ``n_reused``, ``failed``, ``written``,
+        ``executor``, ``envelope``/``critical`` per mount, ``fmu_check``,
+        ``files``, ``timing_s``.
+    """
+    t_start = time.perf_counter()
+    out = Path(out)
+    if isinstance(campaign, Campaign):
+        camp = campaign
+    else:
+        td = tuned_dir if tuned_dir is not None else out.parent / "tune"
+        camp = load_campaign(campaign, quick=quick, aircraft=aircraft, tuned_dir=td)
+    cases = expand_cases(camp)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / CASES_DIR).mkdir(exist_ok=True)
+    _clean_temporaries(out / CASES_DIR)
+    run_id = uuid.uuid4().hex[:8]
+    log = _Log(out / LOG_NAME, run_id)
+    done = finished_cases(out, cases)
+    todo = [c for c in cases if c.id not in done]
+    log("start", campaign=camp.source, n_cases=len(cases), n_finished=len(done), n_todo=len(todo))
+    _manifest(out, cases)
+    text = camp.aircraft_text if camp.aircraft_path else None
+    try:
+        ex = execute_cases(todo, out, text, serial=serial, client=client, scheduler=scheduler,
+                           workers=workers, progress=progress, log=log) if todo else \
+            {"written": [], "failed": {}, "executor": "none (every case was finished)",
+             "n_workers": 0, "elapsed_s": 0.0}
+    except KeyboardInterrupt:
+        n_now = len(finished_cases(out, cases))
+        log("interrupted", n_finished=n_now)
+        raise
+    t_cases = time.perf_counter()
+    results = finished_cases(out, cases)
+    post = postprocess(camp, cases, results, out, plots=plots)
+    t_post = time.perf_counter()
+
+    spot, spot_note = None, ""
+    n_spot = camp.fmu_check.n_cases if fmu_check else 0
+    if n_spot > 0:
+        by_id = {c.id: c for c in cases}
+        # the gust cases that set the most envelope values, alternating between the mounts
+        crit = post["critical"]
+        order: list[str] = []
+        lists = [[d["case"] for d in crit[m.name] if d["type"] == "gust"] for m in camp.mounts]
+        for k in range(max((len(x) for x in lists), default=0)):
+            for lst in lists:
+                if k < len(lst) and lst[k] not in order:
+                    order.append(lst[k])
+        chosen = [by_id[i] for i in order[:n_spot]]
+        try:
+            spot = fmu_spot_check(camp, chosen, fmu=fmu)
+            spot_note = (f"{len(spot)} gust cases (those that set the most envelope values, "
+                         "alternating between the mount variants) re-run through the FMU with "
+                         "fmpy and the same held gust samples; error = max|y_FMU − y_model| / "
+                         f"max|y_model| per output, tolerance {camp.fmu_check.tolerance:g}.")
+            write_csv(out / "fmu_check.csv",
+                      ["case_id", "case_label", "output", "max_rel_error [1]", "passed"],
+                      [[r["case"], r["label"], o, e, e <= camp.fmu_check.tolerance]
+                       for r in spot for o, e in r["max_rel_error"].items()])
+        except Exception as exc:      # no fmpy, no FMU: the campaign itself still stands
+            spot, spot_note = None, f"not run: {type(exc).__name__}: {exc}"
+    else:
+        spot_note = "not run (fmu_check.n_cases = 0 or --no-fmu-check)."
+    t_fmu = time.perf_counter()
+    run = {"n_cases": len(cases), "n_computed": len(ex["written"]), "n_reused": len(done),
+           "failed": ex["failed"], "executor": ex["executor"], "cases_s": ex["elapsed_s"],
+           "total_s": time.perf_counter() - t_start}
+    report = _report_md(out, camp, cases, post, run, spot, spot_note)
+    summary = {
+        "campaign": campaign_summary(camp), **run, "written": ex["written"],
+        "n_workers": ex["n_workers"],
+        "envelope": post["envelope"], "critical": post["critical"],
+        "unstable": post["unstable"], "fmu_check": spot, "fmu_check_note": spot_note,
+        "potatoes": [{"station": s, "pair": list(p), "png": png, "csv": pc}
+                     for s, p, png, pc in post["potatoes"]],
+        "files": {**post["files"], "report": report.name, "cases": "cases.csv",
+                  "log": LOG_NAME},
+        "timing_s": {"cases": ex["elapsed_s"], "postprocess": t_post - t_cases,
+                     "fmu_check": t_fmu - t_post, "total": time.perf_counter() - t_start},
+    }
+    _atomic_write_text(out / "campaign.json", json.dumps(summary, indent=1, default=_jsonable))
+    log("done", n_computed=run["n_computed"], n_reused=run["n_reused"],
+        n_failed=len(run["failed"]), total_s=round(summary["timing_s"]["total"], 3))
+    return summary
+
+
+def _jsonable(x):
+    if isinstance(x, (np.floating, np.integer)):
+        return x.item()
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    if isinstance(x, Path):
+        return str(x)
+    raise TypeError(f"{type(x).__name__} is not JSON serialisable")
+
+
+# --------------------------------------------------------------------------
+# command line
+# --------------------------------------------------------------------------
+
+def _cmd(args) -> int:
+    try:
+        if args.check:
+            td = args.tuned_dir or Path(args.out).parent / "tune"
+            camp = load_campaign(args.campaign or None, quick=args.quick,
+                                 aircraft=args.aircraft or None, tuned_dir=td)
+            cases = expand_cases(camp)
+            counts = {t: sum(1 for c in cases if c.type == t) for t in ("gust", "turbulence", "taxi")}
+            print(json.dumps({"campaign": camp.source, "n_cases": len(cases), **counts,
+                              "mounts": {m.name: m.source for m in camp.mounts}}, indent=1))
+            return 0
+        res = run_campaign(args.campaign or None, args.out, quick=args.quick,
+                           aircraft=args.aircraft or None, tuned_dir=args.tuned_dir or None,
+                           scheduler=args.scheduler or None, workers=args.workers,
+                           serial=args.serial, fmu_check=not args.no_fmu_check)
+    except CampaignError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("\ninterrupted: the finished cases are saved; run the same command again to "
+              "compute only the missing ones", file=sys.stderr)
+        return 130
+    spot = res["fmu_check"] or []
+    print(json.dumps({
+        "campaign": res["campaign"]["source"], "n_cases": res["n_cases"],
+        "n_computed": res["n_computed"], "n_reused": res["n_reused"],
+        "n_failed": len(res["failed"]), "executor": res["executor"],
+        "report": str(Path(args.out) / "campaign.md"),
+        "fmu_check_worst_rel_error": max((r["worst"] for r in spot), default=None),
+        "seconds": round(res["timing_s"]["total"], 1)}, indent=1))
+    return 1 if res["failed"] or any(not r["passed"] for r in spot) else 0
+
+
+def register(subparsers) -> argparse.ArgumentParser:
+    """Add the ``campaign`` sub-command."""
+    p = subparsers.add_parser(
+        "campaign", help="load-case campaign on Dask: CS-25 gust/turbulence/taxi envelopes, "
+                         "correlated loads, potato plots (resumable)",
+        description="Run a load-case campaign (a TOML file, default: the built-in one) on an "
+                    "embedded Dask cluster (or --scheduler), writing each case as it finishes; "
+                    "a rerun computes only the missing cases.")
+    p.add_argument("campaign", nargs="?", default="",
+                   help="campaign TOML file (default: the built-in campaign)")
+    add_study_arguments(p, "results/campaign", "the campaign's [quick] reduction")
+    p.add_argument("--scheduler", default="",
+                   help="address of an existing Dask scheduler, e.g. tcp://10.0.0.5:8786")
+    p.add_argument("--workers", type=int, default=None,
+                   help="worker processes of the local cluster (default: the cores)")
+    p.add_argument("--serial", action="store_true", help="no Dask: run the cases in this process")
+    p.add_argument("--tuned-dir", default="",
+                   help="folder with tuned_<scheme>.json for mounts with tuned = true "
+                        "(default: OUT/../tune)")
+    p.add_argument("--no-fmu-check", action="store_true", help="skip the FMU spot-check")
+    p.add_argument("--check", action="store_true",
+                   help="validate the campaign file and print its size; run nothing")
+    p.set_defaults(func=_cmd)
+    return p

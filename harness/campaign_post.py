@@ -1,0 +1,343 @@
+"""Load-case campaigns, part 3: envelopes, correlated loads, critical cases,
+potato plots and the report.
+
+Everything here works on the case results of :func:`harness.campaign_cases.run_case`
+(plain dicts, as read back from ``DIR/cases/<id>.json``), one mount variant
+at a time: a mount is a design alternative, so each has its own envelope.
+
+* Envelope: per station and component the largest maximum and the smallest
+  minimum over the stable cases, with the critical case and the station's
+  six components at that instant (gust: the time of the peak; turbulence and
+  taxi: the AMC 25.341 correlated values U_σ ρ_ij Ā_j, k_σ ρ_ij σ_j).
+* Critical cases: ranked by how many envelope values (station × component ×
+  max/min) they set, then by their criticality, the largest ratio of one of
+  their peaks to the envelope value of the same sign.
+* Potato plots: per station and component pair, the convex hull of the
+  correlated pairs of all gust cases (the hull of the per-case hulls), and
+  the turbulence (and taxi) design ellipses with the hull around them, every
+  mount variant on one figure.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+from pathlib import Path
+from typing import Any, Iterable, Mapping, Sequence
+
+import numpy as np
+
+from .campaign_cases import convex_hull, design_ellipse
+from .campaign_spec import COMPONENT_UNITS, COMPONENTS, Campaign, Case
+
+__all__ = ["envelope", "critical_cases", "potato_data", "plot_potato", "write_csv",
+           "write_envelope_csv", "write_critical_csv", "write_potato_csv", "postprocess"]
+
+_MOUNT_STYLE = ("C0", "C3", "C2", "C1", "C4", "C5", "C6")
+_SOURCE_LINE = {"gust": "-", "turbulence": "--", "taxi": ":"}
+
+
+def write_csv(path: Path, header: Sequence[str], rows: Iterable[Sequence[Any]]) -> Path:
+    """CSV written atomically (temporary name, then rename); floats to 10 digits."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    with open(tmp, "w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh)
+        w.writerow(header)
+        for r in rows:
+            w.writerow([f"{v:.10g}" if isinstance(v, (float, np.floating)) else
+                        ("" if v is None else v) for v in r])
+    os.replace(tmp, path)
+    return path
+
+
+def _stable(res: Mapping) -> bool:
+    return bool(res.get("stable", True))
+
+
+# --------------------------------------------------------------------------
+# envelope and critical cases
+# --------------------------------------------------------------------------
+
+def envelope(cases: Sequence[Case], results: Mapping[str, Mapping], stations: Sequence[str],
+             mount: str | None = None) -> list[dict]:
+    """Envelope of every station's six components over the stable cases of a mount.
+
+    Parameters
+    ----------
+    cases : sequence of Case
+    results : mapping
+        Case id -> result (cases without a result are skipped).
+    stations : sequence of str
+    mount : str, optional
+        Only the cases of this mount variant (default: all cases).
+
+    Returns
+    -------
+    list of dict
+        Per station, component and bound (``max``, ``min``): ``value``
+        [N or N m], ``unit``, ``case`` (id), ``label``, ``type``, ``time``
+        [s] (gust) or None, ``correlated`` (the station's six components at
+        that instant, order :data:`COMPONENTS`).  ``case`` is None when no
+        stable case of the mount has a result.
+    """
+    sel = [c for c in cases if (mount is None or c.mount == mount) and c.id in results
+           and _stable(results[c.id])]
+    rows = []
+    for s in stations:
+        for comp in COMPONENTS:
+            o = f"{s}.{comp}"
+            for bound in ("max", "min"):
+                best, bc = None, None
+                for c in sel:
+                    v = results[c.id]["peaks"][o][bound]
+                    if best is None or (v > best if bound == "max" else v < best):
+                        best, bc = v, c
+                row = {"station": s, "component": comp, "bound": bound,
+                       "unit": COMPONENT_UNITS[comp], "value": best, "case": None,
+                       "label": None, "type": None, "time": None, "correlated": None}
+                if bc is not None:
+                    r = results[bc.id]
+                    row.update(case=bc.id, label=bc.label, type=bc.type,
+                               time=r["peaks"][o][f"t_{bound}"],
+                               correlated=list(r["correlated"][o][bound]))
+                rows.append(row)
+    return rows
+
+
+def critical_cases(cases: Sequence[Case], results: Mapping[str, Mapping],
+                   env: Sequence[Mapping], n: int, mount: str | None = None) -> list[dict]:
+    """The ``n`` most critical cases of a mount.
+
+    Each stable case gets ``n_set``, the number of envelope values it sets,
+    and ``criticality`` [1], the largest ratio over the stations' components
+    of its maximum to the envelope maximum (where that is > 0) and of its
+    minimum to the envelope minimum (where < 0): 1 for a case that sets a
+    value.  Ranked by ``n_set``, then ``criticality`` (descending), then
+    campaign order.
+    """
+    env_v = {(e["station"], e["component"], e["bound"]): e for e in env}
+    sel = [c for c in cases if (mount is None or c.mount == mount) and c.id in results
+           and _stable(results[c.id])]
+    rows = []
+    for order, c in enumerate(sel):
+        r = results[c.id]
+        sets, crit, where = [], 0.0, ""
+        for (s, comp, bound), e in env_v.items():
+            if e["case"] is None:
+                continue
+            v = r["peaks"][f"{s}.{comp}"][bound]
+            ev = e["value"]
+            if e["case"] == c.id:
+                sets.append(f"{s} {comp} {bound}")
+            if (bound == "max" and ev > 0.0) or (bound == "min" and ev < 0.0):
+                ratio = v / ev
+                if ratio > crit:
+                    crit, where = ratio, f"{s} {comp} {bound}"
+        rows.append({"case": c.id, "label": c.label, "type": c.type, "mount": c.mount,
+                     "n_set": len(sets), "sets": sets, "criticality": crit,
+                     "most_critical_for": where, "_order": order})
+    rows.sort(key=lambda d: (-d["n_set"], -d["criticality"], d["_order"]))
+    out = rows[:n]
+    for i, d in enumerate(out, 1):
+        d["rank"] = i
+        d.pop("_order")
+    return out
+
+
+# --------------------------------------------------------------------------
+# potato plots
+# --------------------------------------------------------------------------
+
+def potato_data(cases: Sequence[Case], results: Mapping[str, Mapping], station: str,
+                pair: tuple[str, str], mount: str, n_ellipse: int = 181) -> dict:
+    """The correlated-load data of one potato plot for one mount.
+
+    Returns
+    -------
+    dict
+        ``gust``: hull (x, y) of all gust cases' trajectories (None without
+        gust cases); ``turbulence``, ``taxi``: the hull around the design
+        ellipses and the list of ellipses [(x, y, label), ...]; units of the
+        two components (N or N m).
+    """
+    a, b = pair
+    ia, ib = COMPONENTS.index(a), COMPONENTS.index(b)
+    key = f"{a}|{b}"
+    gx, gy = [], []
+    ell: dict[str, list] = {"turbulence": [], "taxi": []}
+    for c in cases:
+        if c.mount != mount or c.id not in results or not _stable(results[c.id]):
+            continue
+        r = results[c.id]
+        if c.type == "gust":
+            hx, hy = r["hulls"][station][key]
+            gx += hx
+            gy += hy
+        else:
+            C = np.asarray(r["cov"][station], float)
+            sa, sb = math.sqrt(max(C[ia, ia], 0.0)), math.sqrt(max(C[ib, ib], 0.0))
+            rho = C[ia, ib] / (sa * sb) if sa > 0.0 and sb > 0.0 else 0.0
+            ex, ey = design_ellipse(sa, sb, rho, r["design_scale"], n_ellipse)
+            ell[c.type].append((ex, ey, c.label))
+    out: dict[str, Any] = {"units": (COMPONENT_UNITS[a], COMPONENT_UNITS[b])}
+    out["gust"] = convex_hull(gx, gy) if gx else None
+    for t in ("turbulence", "taxi"):
+        if ell[t]:
+            X = np.concatenate([e[0] for e in ell[t]])
+            Y = np.concatenate([e[1] for e in ell[t]])
+            out[t] = {"hull": convex_hull(X, Y), "ellipses": ell[t]}
+        else:
+            out[t] = None
+    return out
+
+
+def _closed(x, y):
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    return np.r_[x, x[:1]], np.r_[y, y[:1]]
+
+
+def _scale(unit: str) -> tuple[float, str]:
+    return (1e-3, "kN") if unit == "N" else (1e-3, "kN m")
+
+
+def plot_potato(path: Path, station: str, pair: tuple[str, str],
+                data: Mapping[str, Mapping], env: Mapping[str, Sequence[Mapping]],
+                title: str = "") -> Path:
+    """One potato plot: every mount's gust hull (solid), turbulence design
+    ellipses and their hull (dashed), taxi (dotted), and the envelope points
+    of the two components (markers: the critical case's correlated pair)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    a, b = pair
+    ka, ua = _scale(COMPONENT_UNITS[a])
+    kb, ub = _scale(COMPONENT_UNITS[b])
+    fig, ax = plt.subplots(figsize=(7.6, 7.4))
+    fig.subplots_adjust(left=0.12, right=0.97, top=0.91, bottom=0.27)
+    ia, ib = COMPONENTS.index(a), COMPONENTS.index(b)
+    for m_i, (mount, d) in enumerate(data.items()):
+        col = _MOUNT_STYLE[m_i % len(_MOUNT_STYLE)]
+        if d.get("gust") is not None:
+            x, y = _closed(*d["gust"])
+            ax.plot(x * ka, y * kb, color=col, ls="-", lw=1.6, label=f"{mount}: gusts (hull)")
+        for t in ("turbulence", "taxi"):
+            dt = d.get(t)
+            if dt is None:
+                continue
+            for ex, ey, _ in dt["ellipses"]:
+                ax.plot(ex * ka, ey * kb, color=col, ls=_SOURCE_LINE[t], lw=0.5, alpha=0.35)
+            x, y = _closed(*dt["hull"])
+            what = "turbulence ellipses U_σ Ā, ρ" if t == "turbulence" else "taxi ellipses k_σ σ, ρ"
+            ax.plot(x * ka, y * kb, color=col, ls=_SOURCE_LINE[t], lw=1.4,
+                    label=f"{mount}: {what} (hull)")
+        pts = [e for e in env.get(mount, ()) if e["station"] == station
+               and e["component"] in (a, b) and e["case"] is not None]
+        if pts:
+            px = [e["correlated"][ia] * ka for e in pts]
+            py = [e["correlated"][ib] * kb for e in pts]
+            ax.plot(px, py, ls="none", marker="o", ms=5, mfc="none", color=col,
+                    label=f"{mount}: envelope points of {a}, {b}")
+    ax.axhline(0.0, color="0.7", lw=0.6)
+    ax.axvline(0.0, color="0.7", lw=0.6)
+    ax.set_xlabel(f"Δ{a} at {station} [{ua}]")
+    ax.set_ylabel(f"Δ{b} at {station} [{ub}]")
+    ax.set_title(title or f"Correlated loads at {station}: {a} vs {b}", fontsize=10)
+    ax.grid(True, alpha=0.3)
+    # a fixed place below the axes ("best" searches every line: slow on many points)
+    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=2,
+              frameon=False)
+    path = Path(path)
+    tmp = path.with_name(f".{path.stem}.tmp-{os.getpid()}.png")
+    fig.savefig(tmp, dpi=100)
+    plt.close(fig)
+    os.replace(tmp, path)
+    return path
+
+
+# --------------------------------------------------------------------------
+# tables
+# --------------------------------------------------------------------------
+
+def write_envelope_csv(path: Path, env_by_mount: Mapping[str, Sequence[Mapping]]) -> Path:
+    """``envelope.csv``: one row per mount, station, component and bound."""
+    header = (["mount", "station", "component", "bound", "value", "unit", "case_id", "case_type",
+               "case_label", "time [s]"]
+              + [f"correlated {c} [{COMPONENT_UNITS[c]}]" for c in COMPONENTS])
+    rows = []
+    for mount, env in env_by_mount.items():
+        for e in env:
+            corr = e["correlated"] or [None] * 6
+            rows.append([mount, e["station"], e["component"], e["bound"], e["value"], e["unit"],
+                         e["case"], e["type"], e["label"], e["time"], *corr])
+    return write_csv(path, header, rows)
+
+
+def write_critical_csv(path: Path, crit_by_mount: Mapping[str, Sequence[Mapping]]) -> Path:
+    """``critical_cases.csv``: the critical cases of every mount."""
+    header = ["mount", "rank", "case_id", "case_type", "case_label", "n_envelope_values_set",
+              "criticality [1]", "most_critical_for", "envelope values set"]
+    rows = [[m, d["rank"], d["case"], d["type"], d["label"], d["n_set"], d["criticality"],
+             d["most_critical_for"], "; ".join(d["sets"])]
+            for m, lst in crit_by_mount.items() for d in lst]
+    return write_csv(path, header, rows)
+
+
+def write_potato_csv(path: Path, station: str, pair: tuple[str, str],
+                     data: Mapping[str, Mapping]) -> Path:
+    """The hull vertices of one potato plot, every mount and source."""
+    a, b = pair
+    header = ["mount", "source", "vertex", f"{a} [{COMPONENT_UNITS[a]}]",
+              f"{b} [{COMPONENT_UNITS[b]}]"]
+    rows = []
+    for mount, d in data.items():
+        if d.get("gust") is not None:
+            for i, (x, y) in enumerate(zip(*d["gust"])):
+                rows.append([mount, "gust hull", i, x, y])
+        for t in ("turbulence", "taxi"):
+            if d.get(t) is not None:
+                for i, (x, y) in enumerate(zip(*d[t]["hull"])):
+                    rows.append([mount, f"{t} ellipse hull", i, x, y])
+    return write_csv(path, header, rows)
+
+
+# --------------------------------------------------------------------------
+# everything
+# --------------------------------------------------------------------------
+
+def postprocess(camp: Campaign, cases: Sequence[Case], results: Mapping[str, Mapping],
+                out: Path, plots: bool = True) -> dict:
+    """Envelopes, critical cases and potato plots of a campaign into ``out``.
+
+    Returns
+    -------
+    dict
+        ``envelope`` and ``critical`` per mount, ``unstable`` (labels of the
+        cases left out), ``files`` (name -> path relative to ``out``),
+        ``potatoes`` [(station, pair, png, csv)].
+    """
+    out = Path(out)
+    mounts = [m.name for m in camp.mounts]
+    env = {m: envelope(cases, results, camp.stations, m) for m in mounts}
+    crit = {m: critical_cases(cases, results, env[m], camp.n_critical, m) for m in mounts}
+    files = {"envelope": write_envelope_csv(out / "envelope.csv", env).name,
+             "critical_cases": write_critical_csv(out / "critical_cases.csv", crit).name}
+    potatoes = []
+    pdir = out / "potato"
+    pdir.mkdir(exist_ok=True)
+    for s in camp.stations:
+        for pair in camp.potato_pairs:
+            data = {m: potato_data(cases, results, s, pair, m) for m in mounts}
+            stem = f"potato_{s}_{pair[0]}-{pair[1]}"
+            pc = write_potato_csv(pdir / f"{stem}.csv", s, pair, data)
+            png = None
+            if plots:
+                png = plot_potato(pdir / f"{stem}.png", s, pair, data, env,
+                                  f"{camp.name}\ncorrelated {pair[0]}–{pair[1]} at {s}")
+            potatoes.append((s, pair, png.relative_to(out).as_posix() if png else None,
+                             pc.relative_to(out).as_posix()))
+    unstable = [c.label for c in cases if c.id in results and not _stable(results[c.id])]
+    return {"envelope": env, "critical": crit, "files": files, "potatoes": potatoes,
+            "unstable": unstable}
