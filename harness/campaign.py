@@ -66,6 +66,7 @@ from .campaign_spec import (CASE_FORMAT, COMPONENT_UNITS, COMPONENTS, Campaign, 
                             Case, campaign_summary, case_id, expand_cases, load_campaign,
                             mount_from_json)
 from .cli import add_study_arguments
+from .fmu_run import single_blas_thread
 
 __all__ = ["run_campaign", "execute_cases", "finished_cases", "read_result", "fmu_spot_check",
            "THREAD_ENV", "register"]
@@ -82,11 +83,14 @@ LOG_NAME = "campaign_log.jsonl"
 # --------------------------------------------------------------------------
 
 def _atomic_write_text(path: Path, text: str) -> None:
+    """Write to a temporary name in the same folder, then rename over ``path``
+    (atomic on POSIX and Windows): a reader sees the old file or the whole new
+    one.  No fsync: against a power loss, which could leave a renamed file
+    empty, :func:`read_result` checks every file (JSON, format, hash of its
+    definition) and a damaged one is simply computed again."""
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}-{uuid.uuid4().hex[:8]}")
     with open(tmp, "w", encoding="utf-8") as fh:
         fh.write(text)
-        fh.flush()
-        os.fsync(fh.fileno())
     os.replace(tmp, path)
 
 
@@ -214,7 +218,6 @@ def execute_cases(todo: Sequence[Case], out: Path, aircraft_text: str | None, *,
         bar.update()
 
     if serial:
-        from .fmu_run import single_blas_thread
         try:
             with single_blas_thread():
                 for c in todo:
@@ -256,6 +259,7 @@ def execute_cases(todo: Sequence[Case], out: Path, aircraft_text: str | None, *,
 
         ac = as_completed()
         window = max(2, window_per_thread * nthreads)
+        t_window = time.monotonic() + 2.0
         while pending and len(futures) < window:
             submit_next(ac)
         for f in ac:
@@ -268,7 +272,9 @@ def execute_cases(todo: Sequence[Case], out: Path, aircraft_text: str | None, *,
             else:
                 write(res)
             f.release()
-            window = max(2, window_per_thread * max(1, sum(client.nthreads().values())))
+            if time.monotonic() > t_window:         # workers may come and go
+                window = max(2, window_per_thread * max(1, sum(client.nthreads().values())))
+                t_window = time.monotonic() + 2.0
             while pending and len(futures) < window:
                 submit_next(ac)
         n_workers = len(client.nthreads())
@@ -594,7 +600,8 @@ def run_campaign(campaign: Campaign | str | Path | None = None, out: str | Path 
         raise
     t_cases = time.perf_counter()
     results = finished_cases(out, cases)
-    post = postprocess(camp, cases, results, out, plots=plots)
+    with single_blas_thread():
+        post = postprocess(camp, cases, results, out, plots=plots)
     t_post = time.perf_counter()
 
     spot, spot_note = None, ""
@@ -611,7 +618,10 @@ def run_campaign(campaign: Campaign | str | Path | None = None, out: str | Path 
                     order.append(lst[k])
         chosen = [by_id[i] for i in order[:n_spot]]
         try:
-            spot = fmu_spot_check(camp, chosen, fmu=fmu)
+            # one BLAS thread: the FMU steps small matrices in this process, where a
+            # multi-threaded OpenBLAS contends (20x slower on a loaded 2-core machine)
+            with single_blas_thread():
+                spot = fmu_spot_check(camp, chosen, fmu=fmu)
             spot_note = (f"{len(spot)} gust cases (those that set the most envelope values, "
                          "alternating between the mount variants) re-run through the FMU with "
                          "fmpy and the same held gust samples; error = max|y_FMU − y_model| / "

@@ -215,8 +215,8 @@ def plot_potato(path: Path, station: str, pair: tuple[str, str],
     a, b = pair
     ka, ua = _scale(COMPONENT_UNITS[a])
     kb, ub = _scale(COMPONENT_UNITS[b])
-    fig, ax = plt.subplots(figsize=(7.6, 7.4))
-    fig.subplots_adjust(left=0.12, right=0.97, top=0.91, bottom=0.27)
+    fig, ax = plt.subplots(figsize=(7.6, 7.0))
+    fig.subplots_adjust(left=0.12, right=0.97, top=0.91, bottom=0.22)
     ia, ib = COMPONENTS.index(a), COMPONENTS.index(b)
     for m_i, (mount, d) in enumerate(data.items()):
         col = _MOUNT_STYLE[m_i % len(_MOUNT_STYLE)]
@@ -247,7 +247,7 @@ def plot_potato(path: Path, station: str, pair: tuple[str, str],
     ax.set_title(title or f"Correlated loads at {station}: {a} vs {b}", fontsize=10)
     ax.grid(True, alpha=0.3)
     # a fixed place below the axes ("best" searches every line: slow on many points)
-    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=2,
+    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.09), ncol=2,
               frameon=False)
     path = Path(path)
     tmp = path.with_name(f".{path.stem}.tmp-{os.getpid()}.png")
