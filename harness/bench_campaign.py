@@ -12,19 +12,21 @@ from cold model caches:
 * serial: in this process, one case after the other;
 * cluster: a ``LocalCluster`` of ``--workers`` single-threaded processes
   (its start-up timed apart), the same cases;
-* Dask's own cost per task: trivial tasks through the same path, which
-  bounds the rate any cluster reaches with one scheduler.
+* Dask's own cost per task: trivial tasks through the same path.
 
-Projection for a campaign of ``--project`` cases with the default campaign's
-mix of gust and turbulence cases on N workers::
+Wall-clock rates depend on what else the machine runs (the load average is
+printed with them), so CPU time is measured too: of this process in the
+serial run; of the worker processes, and of this process (the driver, which
+also hosts the local scheduler and writes the results), in the cluster run.
+The projection for ``--project`` cases with the default campaign's mix of
+gust and turbulence cases on N dedicated worker cores uses the CPU times:
 
-    T(N) = t_start + max(n / (N η r_mix), n t_task)
+    T(N) = t_start + n · max(c_worker / N, c_driver)
 
-with r_mix the serial rate of the mix (per worker), η the parallel
-efficiency measured here (cluster rate / (workers × serial rate)) and t_task
-the scheduler's cost per task.  A projection: other machines, other
-networks, other clusters differ; η is that of this machine's workers, which
-share two cores with the driver and the scheduler.
+c_worker the worker CPU seconds per case of the mix (model work plus the
+worker's share of Dask), c_driver the driver's CPU seconds per case (one
+scheduler and one driver serve every worker: the ceiling of a single
+driver).  A projection: other machines and networks differ.
 """
 
 from __future__ import annotations
@@ -69,6 +71,11 @@ def _task_overhead(client, n: int = 400) -> float:
     return (time.perf_counter() - t0) / n
 
 
+def _cpu(client) -> float:
+    """Sum of the worker processes' CPU seconds."""
+    return float(sum(client.run(time.process_time).values()))
+
+
 def bench(n_gust: int = 80, n_turbulence: int = 12, workers: int = 2,
           n_project: int = 10_000, project_workers=(1, 2, 8, 32, 128)) -> dict:
     """Measure and project (see the module notes).
@@ -76,69 +83,73 @@ def bench(n_gust: int = 80, n_turbulence: int = 12, workers: int = 2,
     Returns
     -------
     dict
-        ``serial``/``cluster`` rates [cases/s] per type, ``cluster_start_s``,
-        ``task_overhead_s``, ``efficiency``, ``mix`` (gust share of the
-        default campaign), ``projection`` [(N, seconds)], ``load_average``.
+        ``serial``/``cluster`` wall rates [cases/s] per type, ``serial_cpu``
+        [CPU s per case], ``cluster_worker_cpu``, ``cluster_driver_cpu`` [CPU s
+        per case], ``cluster_start_s``, ``task_overhead_s``, ``projection``
+        [(N, seconds)], ``load_average``.
     """
-    import numpy as np
     from distributed import Client, LocalCluster
 
     camp = load_campaign()
     cases = expand_cases(camp)
-    gust = [c for c in cases if c.type == "gust"][:n_gust]
-    turb = [c for c in cases if c.type == "turbulence"][:n_turbulence]
+    sets = {"gust": [c for c in cases if c.type == "gust"][:n_gust],
+            "turbulence": [c for c in cases if c.type == "turbulence"][:n_turbulence]}
     mix = sum(c.type == "gust" for c in cases) / len(cases)
     tmp = Path(tempfile.mkdtemp(prefix="epw_bench_campaign_"))
     load0 = os.getloadavg()
-    res: dict = {"n_gust": len(gust), "n_turbulence": len(turb), "workers": workers,
-                 "gust_share_of_default_campaign": mix}
-    try:
-        def run(name, todo, **kw):
-            d = tmp / name
-            (d / "cases").mkdir(parents=True)
-            r = execute_cases(todo, d, None, progress=False, **kw)
-            assert len(r["written"]) == len(todo), r["failed"]
-            return len(todo) / r["elapsed_s"]
+    res: dict = {"n_gust": len(sets["gust"]), "n_turbulence": len(sets["turbulence"]),
+                 "workers": workers, "gust_share_of_default_campaign": mix,
+                 "serial": {}, "serial_cpu": {}, "cluster": {}, "cluster_worker_cpu": {},
+                 "cluster_driver_cpu": {}}
 
+    def run(name, todo, **kw):
+        d = tmp / name
+        (d / "cases").mkdir(parents=True)
+        r = execute_cases(todo, d, None, progress=False, **kw)
+        assert len(r["written"]) == len(todo), r["failed"]
+        return r["elapsed_s"]
+
+    try:
         os.environ.update(THREAD_ENV)
-        clear_caches()
-        res["serial"] = {"gust": run("s_gust", gust, serial=True)}
-        clear_caches()
-        res["serial"]["turbulence"] = run("s_turb", turb, serial=True)
+        for k, todo in sets.items():
+            clear_caches()
+            c0 = time.process_time()
+            wall = run(f"s_{k}", todo, serial=True)
+            res["serial"][k] = len(todo) / wall
+            res["serial_cpu"][k] = (time.process_time() - c0) / len(todo)
         t0 = time.perf_counter()
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                                dashboard_address=None, silence_logs=logging.ERROR,
                                env=THREAD_ENV)
         client = Client(cluster)
         client.wait_for_workers(workers)
-        client.run(lambda: __import__("harness.campaign_cases"))   # imports, as a campaign's first task
+        client.run(lambda: __import__("harness.campaign_cases"))   # imports, as a first task does
         res["cluster_start_s"] = time.perf_counter() - t0
         try:
-            res["cluster"] = {"gust": run("c_gust", gust, client=client)}
-            client.run(clear_caches)
-            res["cluster"]["turbulence"] = run("c_turb", turb, client=client)
+            for k, todo in sets.items():
+                client.run(clear_caches)
+                w0, d0 = _cpu(client), time.process_time()
+                wall = run(f"c_{k}", todo, client=client)
+                res["cluster"][k] = len(todo) / wall
+                res["cluster_worker_cpu"][k] = (_cpu(client) - w0) / len(todo)
+                res["cluster_driver_cpu"][k] = (time.process_time() - d0) / len(todo)
             res["task_overhead_s"] = _task_overhead(client)
         finally:
             client.close()
             cluster.close()
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
-    eff = {k: res["cluster"][k] / (workers * res["serial"][k]) for k in ("gust", "turbulence")}
-    res["efficiency"] = eff
-    # per-worker time of one case of the default mix, and the efficiency of that mix
-    t_mix = mix / res["serial"]["gust"] + (1.0 - mix) / res["serial"]["turbulence"]
-    t_mix_cl = mix / (eff["gust"] * res["serial"]["gust"]) + \
-        (1.0 - mix) / (eff["turbulence"] * res["serial"]["turbulence"])
-    res["serial_mix_s_per_case"] = t_mix
-    res["efficiency_mix"] = t_mix / t_mix_cl
-    proj = []
-    for N in project_workers:
-        compute = n_project * t_mix / (N * res["efficiency_mix"])
-        sched = n_project * res["task_overhead_s"]
-        proj.append((N, res["cluster_start_s"] + max(compute, sched)))
+    res["efficiency"] = {k: res["cluster"][k] / (workers * res["serial"][k]) for k in sets}
+
+    def of_mix(d):
+        return mix * d["gust"] + (1.0 - mix) * d["turbulence"]
+    c_w, c_d = of_mix(res["cluster_worker_cpu"]), of_mix(res["cluster_driver_cpu"])
+    res["mix_cpu_per_case"] = {"serial": of_mix(res["serial_cpu"]), "worker": c_w,
+                               "driver": c_d}
     res["n_project"] = n_project
-    res["projection"] = proj
-    res["serial_projection_s"] = n_project * t_mix
+    res["projection"] = [(N, res["cluster_start_s"] + n_project * max(c_w / N, c_d))
+                         for N in project_workers]
+    res["serial_projection_s"] = n_project * of_mix(res["serial_cpu"])
     res["load_average"] = [load0, os.getloadavg()]
     res["cpus"] = os.cpu_count()
     return res
@@ -147,23 +158,26 @@ def bench(n_gust: int = 80, n_turbulence: int = 12, workers: int = 2,
 def _print(res: dict) -> None:
     print(f"cases from the built-in default campaign: {res['n_gust']} gust, "
           f"{res['n_turbulence']} turbulence; local cluster of {res['workers']} workers "
-          f"(1 thread each) on {res['cpus']} cores")
-    print(f"load average before/after: {res['load_average'][0][0]:.2f} / "
-          f"{res['load_average'][1][0]:.2f}")
-    print(f"{'':14s}{'serial [cases/s]':>18s}{'cluster [cases/s]':>19s}{'efficiency':>12s}")
+          f"(1 thread each) on {res['cpus']} cores; load average before/after "
+          f"{res['load_average'][0][0]:.2f} / {res['load_average'][1][0]:.2f}")
+    print(f"{'':12s}{'serial':>10s}{'cluster':>10s}{'efficiency':>12s}{'serial':>10s}"
+          f"{'workers':>10s}{'driver':>10s}")
+    print(f"{'':12s}{'[case/s]':>10s}{'[case/s]':>10s}{'[1]':>12s}"
+          f"{'[CPU ms/case]':>30s}")
     for k in ("gust", "turbulence"):
-        print(f"{k:14s}{res['serial'][k]:18.1f}{res['cluster'][k]:19.1f}"
-              f"{res['efficiency'][k]:12.2f}")
-    print(f"cluster start-up {res['cluster_start_s']:.1f} s; Dask cost per task "
-          f"{1e3 * res['task_overhead_s']:.2f} ms (ceiling {1 / res['task_overhead_s']:.0f} "
-          "cases/s for one scheduler)")
-    print(f"projected wall time of {res['n_project']} cases (default mix: "
-          f"{100 * res['gust_share_of_default_campaign']:.0f} % gust, the rest turbulence; "
-          f"{res['serial_mix_s_per_case'] * 1e3:.1f} ms per case serial, mix efficiency "
-          f"{res['efficiency_mix']:.2f}):")
-    print(f"  serial (this process): {res['serial_projection_s']:.0f} s")
+        print(f"{k:12s}{res['serial'][k]:10.1f}{res['cluster'][k]:10.1f}"
+              f"{res['efficiency'][k]:12.2f}{1e3 * res['serial_cpu'][k]:10.1f}"
+              f"{1e3 * res['cluster_worker_cpu'][k]:10.1f}{1e3 * res['cluster_driver_cpu'][k]:10.1f}")
+    print(f"cluster start-up {res['cluster_start_s']:.1f} s; Dask round trip of a trivial "
+          f"task {1e3 * res['task_overhead_s']:.2f} ms (wall)")
+    m = res["mix_cpu_per_case"]
+    print(f"projected wall time of {res['n_project']} cases of the default mix "
+          f"({100 * res['gust_share_of_default_campaign']:.0f} % gust, the rest turbulence; CPU "
+          f"per case: serial {1e3 * m['serial']:.1f} ms, worker {1e3 * m['worker']:.1f} ms, "
+          f"driver {1e3 * m['driver']:.1f} ms) on dedicated cores:")
+    print(f"  serial (this process): {res['serial_projection_s']:8.0f} s")
     for N, T in res["projection"]:
-        print(f"  {N:4d} workers: {T:8.0f} s  ({T / 60:.1f} min)")
+        print(f"  {N:4d} workers:         {T:8.0f} s  ({T / 60:.1f} min)")
 
 
 def main(argv=None) -> int:

@@ -599,9 +599,9 @@ def run_campaign(campaign: Campaign | str | Path | None = None, out: str | Path 
         log("interrupted", n_finished=n_now)
         raise
     t_cases = time.perf_counter()
-    results = finished_cases(out, cases)
     with single_blas_thread():
-        post = postprocess(camp, cases, results, out, plots=plots)
+        post = postprocess(camp, cases, lambda c: read_result(_result_path(out, c.id), c.id),
+                           out, plots=plots)
     t_post = time.perf_counter()
 
     spot, spot_note = None, ""

@@ -24,14 +24,14 @@ import csv
 import math
 import os
 from pathlib import Path
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any, Callable, Iterable, Mapping, Sequence
 
 import numpy as np
 
 from .campaign_cases import convex_hull, design_ellipse
 from .campaign_spec import COMPONENT_UNITS, COMPONENTS, Campaign, Case
 
-__all__ = ["envelope", "critical_cases", "potato_data", "plot_potato", "write_csv",
+__all__ = ["Accumulator", "envelope", "critical_cases", "potato_data", "plot_potato", "write_csv",
            "write_envelope_csv", "write_critical_csv", "write_potato_csv", "postprocess"]
 
 _MOUNT_STYLE = ("C0", "C3", "C2", "C1", "C4", "C5", "C6")
@@ -57,8 +57,161 @@ def _stable(res: Mapping) -> bool:
 
 
 # --------------------------------------------------------------------------
+# one pass over the results
+# --------------------------------------------------------------------------
+
+class Accumulator:
+    """Envelopes, peaks, hulls and ellipses of a campaign, gathered in one pass
+    over the case results, so a campaign of any size is post-processed with
+    little memory: per case only its peaks (an array of n_out × 2) are kept;
+    the hull points of the gust cases are merged into their convex hull as
+    they come.
+
+    Parameters
+    ----------
+    stations : sequence of str
+    pairs : sequence of (str, str)
+        Potato pairs (none: no hulls or ellipses gathered).
+    mounts : sequence of str or None
+        Mount variants; None: one bucket for all cases.
+    """
+
+    _MERGE = 4000   # hull points gathered before they are merged into their hull
+
+    def __init__(self, stations: Sequence[str], pairs: Sequence[tuple[str, str]] = (),
+                 mounts: Sequence[str] | None = None):
+        self.stations = tuple(stations)
+        self.pairs = tuple(tuple(p) for p in pairs)
+        self.outputs = tuple(f"{s}.{c}" for s in self.stations for c in COMPONENTS)
+        keys = [None] if mounts is None else list(mounts)
+        self.by_mount = mounts is not None
+        self.env = {m: {} for m in keys}
+        self.peaks = {m: [] for m in keys}           # [(case, array (n_out, 2))]
+        self.hull = {}                                # (m, s, pair) -> [x list, y list, n]
+        self.ellipses = {}                            # (m, s, pair, type) -> [(sa, sb, rho, k, label)]
+        self.unstable: list[str] = []
+
+    def add(self, case: Case, res: Mapping) -> None:
+        """Take one case's result."""
+        if not _stable(res):
+            self.unstable.append(case.label)
+            return
+        m = case.mount if self.by_mount else None
+        if m not in self.env:
+            return
+        env = self.env[m]
+        pk = res["peaks"]
+        P = np.empty((len(self.outputs), 2))
+        for j, o in enumerate(self.outputs):
+            p = pk[o]
+            P[j] = (p["max"], p["min"])
+            s, comp = o.rsplit(".", 1)
+            for bound, v in (("max", p["max"]), ("min", p["min"])):
+                key = (s, comp, bound)
+                best = env.get(key)
+                if best is None or (v > best["value"] if bound == "max" else v < best["value"]):
+                    env[key] = {"station": s, "component": comp, "bound": bound,
+                                "unit": COMPONENT_UNITS[comp], "value": v, "case": case.id,
+                                "label": case.label, "type": case.type,
+                                "time": p[f"t_{bound}"],
+                                "correlated": list(res["correlated"][o][bound])}
+        self.peaks[m].append((case, P))
+        for s in self.stations:
+            for pair in self.pairs:
+                a, b = pair
+                if case.type == "gust":
+                    hx, hy = res["hulls"][s][f"{a}|{b}"]
+                    acc = self.hull.setdefault((m, s, pair), [[], [], 0])
+                    acc[0] += hx
+                    acc[1] += hy
+                    acc[2] += len(hx)
+                    if acc[2] > self._MERGE:
+                        x, y = convex_hull(acc[0], acc[1])
+                        acc[:] = [x.tolist(), y.tolist(), len(x)]
+                elif "cov" in res:
+                    C = np.asarray(res["cov"][s], float)
+                    ia, ib = COMPONENTS.index(a), COMPONENTS.index(b)
+                    sa, sb = math.sqrt(max(C[ia, ia], 0.0)), math.sqrt(max(C[ib, ib], 0.0))
+                    rho = C[ia, ib] / (sa * sb) if sa > 0.0 and sb > 0.0 else 0.0
+                    self.ellipses.setdefault((m, s, pair, case.type), []).append(
+                        (sa, sb, rho, float(res["design_scale"]), case.label))
+
+    def envelope(self, mount: str | None = None) -> list[dict]:
+        """Rows per station, component and bound (see :func:`envelope`)."""
+        env = self.env[mount if self.by_mount else None]
+        rows = []
+        for s in self.stations:
+            for comp in COMPONENTS:
+                for bound in ("max", "min"):
+                    e = env.get((s, comp, bound))
+                    rows.append(dict(e) if e is not None else {
+                        "station": s, "component": comp, "bound": bound,
+                        "unit": COMPONENT_UNITS[comp], "value": None, "case": None,
+                        "label": None, "type": None, "time": None, "correlated": None})
+        return rows
+
+    def critical(self, n: int, mount: str | None = None) -> list[dict]:
+        """The ``n`` most critical cases (see :func:`critical_cases`)."""
+        m = mount if self.by_mount else None
+        env = self.env[m]
+        E = np.array([[env[(s, c, "max")]["value"] if (s, c, "max") in env else np.nan,
+                       env[(s, c, "min")]["value"] if (s, c, "min") in env else np.nan]
+                      for s, c in (o.rsplit(".", 1) for o in self.outputs)])
+        setter = {k: e["case"] for k, e in env.items()}
+        names = [f"{s} {c}" for s, c in (o.rsplit(".", 1) for o in self.outputs)]
+        rows = []
+        with np.errstate(invalid="ignore", divide="ignore"):
+            for order, (case, P) in enumerate(self.peaks[m]):
+                R = np.where(np.column_stack([E[:, 0] > 0.0, E[:, 1] < 0.0]), P / E, 0.0)
+                R = np.nan_to_num(R, nan=0.0)
+                k = int(np.argmax(R))
+                crit = float(R.flat[k]) if R.size else 0.0
+                where = f"{names[k // 2]} {('max', 'min')[k % 2]}" if crit > 0.0 else ""
+                sets = [f"{nm} {b}" for nm, o in zip(names, self.outputs)
+                        for b in ("max", "min") if setter.get((*o.rsplit(".", 1), b)) == case.id]
+                rows.append({"case": case.id, "label": case.label, "type": case.type,
+                             "mount": case.mount, "n_set": len(sets), "sets": sets,
+                             "criticality": max(crit, 0.0), "most_critical_for": where,
+                             "_order": order})
+        rows.sort(key=lambda d: (-d["n_set"], -d["criticality"], d["_order"]))
+        out = rows[:n]
+        for i, d in enumerate(out, 1):
+            d["rank"] = i
+            d.pop("_order")
+        return out
+
+    def potato(self, station: str, pair: tuple[str, str], mount: str | None = None,
+               n_ellipse: int = 181) -> dict:
+        """The data of one potato plot for one mount (see :func:`potato_data`)."""
+        m = mount if self.by_mount else None
+        pair = tuple(pair)
+        out: dict[str, Any] = {"units": (COMPONENT_UNITS[pair[0]], COMPONENT_UNITS[pair[1]])}
+        acc = self.hull.get((m, station, pair))
+        out["gust"] = convex_hull(acc[0], acc[1]) if acc and acc[2] else None
+        for t in ("turbulence", "taxi"):
+            el = self.ellipses.get((m, station, pair, t))
+            if not el:
+                out[t] = None
+                continue
+            ells = [(*design_ellipse(sa, sb, rho, k, n_ellipse), lab)
+                    for sa, sb, rho, k, lab in el]
+            X = np.concatenate([e[0] for e in ells])
+            Y = np.concatenate([e[1] for e in ells])
+            out[t] = {"hull": convex_hull(X, Y), "ellipses": ells}
+        return out
+
+
+# --------------------------------------------------------------------------
 # envelope and critical cases
 # --------------------------------------------------------------------------
+
+def _accumulate(cases, results, stations, pairs=(), mount=None) -> Accumulator:
+    acc = Accumulator(stations, pairs, None)
+    for c in cases:
+        if (mount is None or c.mount == mount) and c.id in results:
+            acc.add(c, results[c.id])
+    return acc
+
 
 def envelope(cases: Sequence[Case], results: Mapping[str, Mapping], stations: Sequence[str],
              mount: str | None = None) -> list[dict]:
@@ -80,34 +233,15 @@ def envelope(cases: Sequence[Case], results: Mapping[str, Mapping], stations: Se
         [N or N m], ``unit``, ``case`` (id), ``label``, ``type``, ``time``
         [s] (gust) or None, ``correlated`` (the station's six components at
         that instant, order :data:`COMPONENTS`).  ``case`` is None when no
-        stable case of the mount has a result.
+        stable case of the mount has a result.  Ties go to the first case in
+        campaign order.
     """
-    sel = [c for c in cases if (mount is None or c.mount == mount) and c.id in results
-           and _stable(results[c.id])]
-    rows = []
-    for s in stations:
-        for comp in COMPONENTS:
-            o = f"{s}.{comp}"
-            for bound in ("max", "min"):
-                best, bc = None, None
-                for c in sel:
-                    v = results[c.id]["peaks"][o][bound]
-                    if best is None or (v > best if bound == "max" else v < best):
-                        best, bc = v, c
-                row = {"station": s, "component": comp, "bound": bound,
-                       "unit": COMPONENT_UNITS[comp], "value": best, "case": None,
-                       "label": None, "type": None, "time": None, "correlated": None}
-                if bc is not None:
-                    r = results[bc.id]
-                    row.update(case=bc.id, label=bc.label, type=bc.type,
-                               time=r["peaks"][o][f"t_{bound}"],
-                               correlated=list(r["correlated"][o][bound]))
-                rows.append(row)
-    return rows
+    return _accumulate(cases, results, stations, (), mount).envelope()
 
 
 def critical_cases(cases: Sequence[Case], results: Mapping[str, Mapping],
-                   env: Sequence[Mapping], n: int, mount: str | None = None) -> list[dict]:
+                   env: Sequence[Mapping] | None, n: int, mount: str | None = None,
+                   stations: Sequence[str] | None = None) -> list[dict]:
     """The ``n`` most critical cases of a mount.
 
     Each stable case gets ``n_set``, the number of envelope values it sets,
@@ -115,40 +249,14 @@ def critical_cases(cases: Sequence[Case], results: Mapping[str, Mapping],
     of its maximum to the envelope maximum (where that is > 0) and of its
     minimum to the envelope minimum (where < 0): 1 for a case that sets a
     value.  Ranked by ``n_set``, then ``criticality`` (descending), then
-    campaign order.
+    campaign order.  (``env`` is accepted for symmetry with :func:`envelope`;
+    the envelope is recomputed from the same results.)
     """
-    env_v = {(e["station"], e["component"], e["bound"]): e for e in env}
-    sel = [c for c in cases if (mount is None or c.mount == mount) and c.id in results
-           and _stable(results[c.id])]
-    rows = []
-    for order, c in enumerate(sel):
-        r = results[c.id]
-        sets, crit, where = [], 0.0, ""
-        for (s, comp, bound), e in env_v.items():
-            if e["case"] is None:
-                continue
-            v = r["peaks"][f"{s}.{comp}"][bound]
-            ev = e["value"]
-            if e["case"] == c.id:
-                sets.append(f"{s} {comp} {bound}")
-            if (bound == "max" and ev > 0.0) or (bound == "min" and ev < 0.0):
-                ratio = v / ev
-                if ratio > crit:
-                    crit, where = ratio, f"{s} {comp} {bound}"
-        rows.append({"case": c.id, "label": c.label, "type": c.type, "mount": c.mount,
-                     "n_set": len(sets), "sets": sets, "criticality": crit,
-                     "most_critical_for": where, "_order": order})
-    rows.sort(key=lambda d: (-d["n_set"], -d["criticality"], d["_order"]))
-    out = rows[:n]
-    for i, d in enumerate(out, 1):
-        d["rank"] = i
-        d.pop("_order")
-    return out
+    if stations is None:
+        first = next(results[c.id] for c in cases if c.id in results)
+        stations = list(dict.fromkeys(o.rsplit(".", 1)[0] for o in first["peaks"]))
+    return _accumulate(cases, results, stations, (), mount).critical(n)
 
-
-# --------------------------------------------------------------------------
-# potato plots
-# --------------------------------------------------------------------------
 
 def potato_data(cases: Sequence[Case], results: Mapping[str, Mapping], station: str,
                 pair: tuple[str, str], mount: str, n_ellipse: int = 181) -> dict:
@@ -162,35 +270,8 @@ def potato_data(cases: Sequence[Case], results: Mapping[str, Mapping], station: 
         ellipses and the list of ellipses [(x, y, label), ...]; units of the
         two components (N or N m).
     """
-    a, b = pair
-    ia, ib = COMPONENTS.index(a), COMPONENTS.index(b)
-    key = f"{a}|{b}"
-    gx, gy = [], []
-    ell: dict[str, list] = {"turbulence": [], "taxi": []}
-    for c in cases:
-        if c.mount != mount or c.id not in results or not _stable(results[c.id]):
-            continue
-        r = results[c.id]
-        if c.type == "gust":
-            hx, hy = r["hulls"][station][key]
-            gx += hx
-            gy += hy
-        else:
-            C = np.asarray(r["cov"][station], float)
-            sa, sb = math.sqrt(max(C[ia, ia], 0.0)), math.sqrt(max(C[ib, ib], 0.0))
-            rho = C[ia, ib] / (sa * sb) if sa > 0.0 and sb > 0.0 else 0.0
-            ex, ey = design_ellipse(sa, sb, rho, r["design_scale"], n_ellipse)
-            ell[c.type].append((ex, ey, c.label))
-    out: dict[str, Any] = {"units": (COMPONENT_UNITS[a], COMPONENT_UNITS[b])}
-    out["gust"] = convex_hull(gx, gy) if gx else None
-    for t in ("turbulence", "taxi"):
-        if ell[t]:
-            X = np.concatenate([e[0] for e in ell[t]])
-            Y = np.concatenate([e[1] for e in ell[t]])
-            out[t] = {"hull": convex_hull(X, Y), "ellipses": ell[t]}
-        else:
-            out[t] = None
-    return out
+    return _accumulate(cases, results, [station], [tuple(pair)], mount).potato(
+        station, pair, None, n_ellipse)
 
 
 def _closed(x, y):
@@ -307,21 +388,39 @@ def write_potato_csv(path: Path, station: str, pair: tuple[str, str],
 # everything
 # --------------------------------------------------------------------------
 
-def postprocess(camp: Campaign, cases: Sequence[Case], results: Mapping[str, Mapping],
+def postprocess(camp: Campaign, cases: Sequence[Case], load: Callable[[Case], Mapping | None],
                 out: Path, plots: bool = True) -> dict:
     """Envelopes, critical cases and potato plots of a campaign into ``out``.
+
+    Parameters
+    ----------
+    camp : Campaign
+    cases : sequence of Case
+    load : callable
+        Case -> its result, or None when it has none (read one at a time:
+        only an :class:`Accumulator` is kept in memory).
+    out : Path
+    plots : bool
+        Write the potato PNGs.
 
     Returns
     -------
     dict
         ``envelope`` and ``critical`` per mount, ``unstable`` (labels of the
-        cases left out), ``files`` (name -> path relative to ``out``),
-        ``potatoes`` [(station, pair, png, csv)].
+        cases left out), ``n_results``, ``files`` (name -> path relative to
+        ``out``), ``potatoes`` [(station, pair, png, csv)].
     """
     out = Path(out)
     mounts = [m.name for m in camp.mounts]
-    env = {m: envelope(cases, results, camp.stations, m) for m in mounts}
-    crit = {m: critical_cases(cases, results, env[m], camp.n_critical, m) for m in mounts}
+    acc = Accumulator(camp.stations, camp.potato_pairs, mounts)
+    n_results = 0
+    for c in cases:
+        r = load(c)
+        if r is not None:
+            acc.add(c, r)
+            n_results += 1
+    env = {m: acc.envelope(m) for m in mounts}
+    crit = {m: acc.critical(camp.n_critical, m) for m in mounts}
     files = {"envelope": write_envelope_csv(out / "envelope.csv", env).name,
              "critical_cases": write_critical_csv(out / "critical_cases.csv", crit).name}
     potatoes = []
@@ -329,7 +428,7 @@ def postprocess(camp: Campaign, cases: Sequence[Case], results: Mapping[str, Map
     pdir.mkdir(exist_ok=True)
     for s in camp.stations:
         for pair in camp.potato_pairs:
-            data = {m: potato_data(cases, results, s, pair, m) for m in mounts}
+            data = {m: acc.potato(s, pair, m) for m in mounts}
             stem = f"potato_{s}_{pair[0]}-{pair[1]}"
             pc = write_potato_csv(pdir / f"{stem}.csv", s, pair, data)
             png = None
@@ -338,6 +437,5 @@ def postprocess(camp: Campaign, cases: Sequence[Case], results: Mapping[str, Map
                                   f"{camp.name}\ncorrelated {pair[0]}–{pair[1]} at {s}")
             potatoes.append((s, pair, png.relative_to(out).as_posix() if png else None,
                              pc.relative_to(out).as_posix()))
-    unstable = [c.label for c in cases if c.id in results and not _stable(results[c.id])]
     return {"envelope": env, "critical": crit, "files": files, "potatoes": potatoes,
-            "unstable": unstable}
+            "unstable": acc.unstable, "n_results": n_results}

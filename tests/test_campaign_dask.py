@@ -81,7 +81,7 @@ def test_worker_killed_mid_campaign_loses_nothing(tmp_path):
     process."""
     from distributed import Client, LocalCluster
 
-    f = tiny_campaign(tmp_path, gradients=(20.0, 40.0, 80.0), record_after=25.0)
+    f = tiny_campaign(tmp_path, gradients=(20.0, 40.0, 80.0), record_after=15.0)
     n = n_tiny_cases(3)
     out = tmp_path / "out"
     cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
