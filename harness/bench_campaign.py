@@ -12,6 +12,7 @@ from cold model caches:
 * serial: in this process, one case after the other;
 * cluster: a ``LocalCluster`` of ``--workers`` single-threaded processes
   (its start-up timed apart), the same cases;
+* the gust cases once more on the cluster, ``--batch`` cases per task;
 * Dask's own cost per task: trivial tasks through the same path.
 
 Wall-clock rates depend on what else the machine runs (the load average is
@@ -23,10 +24,12 @@ gust and turbulence cases on N dedicated worker cores uses the CPU times:
 
     T(N) = t_start + n · max(c_worker / N, c_driver)
 
-c_worker the worker CPU seconds per case of the mix (model work plus the
-worker's share of Dask), c_driver the driver's CPU seconds per case (one
-scheduler and one driver serve every worker: the ceiling of a single
-driver).  A projection: other machines and networks differ.
+c_worker the worker CPU seconds per case of the mix (model work, model
+building included as it happened on these sets, plus the worker's share of
+Dask), c_driver the driver's CPU seconds per case (one scheduler and one
+driver serve every worker: the ceiling of a single driver), for one case
+per task and for the gust cases in batches.  A projection: other machines
+and networks differ.
 """
 
 from __future__ import annotations
@@ -77,7 +80,8 @@ def _cpu(client) -> float:
 
 
 def bench(n_gust: int = 80, n_turbulence: int = 12, workers: int = 2,
-          n_project: int = 10_000, project_workers=(1, 2, 8, 32, 128)) -> dict:
+          n_project: int = 10_000, project_workers=(1, 2, 8, 32, 128),
+          batch: int = 8) -> dict:
     """Measure and project (see the module notes).
 
     Returns
@@ -133,6 +137,15 @@ def bench(n_gust: int = 80, n_turbulence: int = 12, workers: int = 2,
                 res["cluster"][k] = len(todo) / wall
                 res["cluster_worker_cpu"][k] = (_cpu(client) - w0) / len(todo)
                 res["cluster_driver_cpu"][k] = (time.process_time() - d0) / len(todo)
+            # the gust cases again, ``batch`` cases per task
+            client.run(clear_caches)
+            w0, d0 = _cpu(client), time.process_time()
+            wall = run("c_gust_batch", sets["gust"], client=client, batch=batch)
+            res["batch"] = batch
+            res["cluster_batched_gust"] = len(sets["gust"]) / wall
+            res["cluster_batched_gust_cpu"] = {
+                "worker": (_cpu(client) - w0) / len(sets["gust"]),
+                "driver": (time.process_time() - d0) / len(sets["gust"])}
             res["task_overhead_s"] = _task_overhead(client)
         finally:
             client.close()
@@ -146,8 +159,13 @@ def bench(n_gust: int = 80, n_turbulence: int = 12, workers: int = 2,
     c_w, c_d = of_mix(res["cluster_worker_cpu"]), of_mix(res["cluster_driver_cpu"])
     res["mix_cpu_per_case"] = {"serial": of_mix(res["serial_cpu"]), "worker": c_w,
                                "driver": c_d}
+    bg = res["cluster_batched_gust_cpu"]
+    c_wb = mix * bg["worker"] + (1.0 - mix) * res["cluster_worker_cpu"]["turbulence"]
+    c_db = mix * bg["driver"] + (1.0 - mix) * res["cluster_driver_cpu"]["turbulence"]
+    res["mix_cpu_per_case_batched"] = {"worker": c_wb, "driver": c_db}
     res["n_project"] = n_project
-    res["projection"] = [(N, res["cluster_start_s"] + n_project * max(c_w / N, c_d))
+    res["projection"] = [(N, res["cluster_start_s"] + n_project * max(c_w / N, c_d),
+                          res["cluster_start_s"] + n_project * max(c_wb / N, c_db))
                          for N in project_workers]
     res["serial_projection_s"] = n_project * of_mix(res["serial_cpu"])
     res["load_average"] = [load0, os.getloadavg()]
@@ -168,6 +186,10 @@ def _print(res: dict) -> None:
         print(f"{k:12s}{res['serial'][k]:10.1f}{res['cluster'][k]:10.1f}"
               f"{res['efficiency'][k]:12.2f}{1e3 * res['serial_cpu'][k]:10.1f}"
               f"{1e3 * res['cluster_worker_cpu'][k]:10.1f}{1e3 * res['cluster_driver_cpu'][k]:10.1f}")
+    b = res["cluster_batched_gust_cpu"]
+    print(f"{'gust, ' + str(res['batch']) + '/task':12s}{'':10s}{res['cluster_batched_gust']:10.1f}"
+          f"{res['cluster_batched_gust'] / (res['workers'] * res['serial']['gust']):12.2f}"
+          f"{'':10s}{1e3 * b['worker']:10.1f}{1e3 * b['driver']:10.1f}")
     print(f"cluster start-up {res['cluster_start_s']:.1f} s; Dask round trip of a trivial "
           f"task {1e3 * res['task_overhead_s']:.2f} ms (wall)")
     m = res["mix_cpu_per_case"]
@@ -175,9 +197,14 @@ def _print(res: dict) -> None:
           f"({100 * res['gust_share_of_default_campaign']:.0f} % gust, the rest turbulence; CPU "
           f"per case: serial {1e3 * m['serial']:.1f} ms, worker {1e3 * m['worker']:.1f} ms, "
           f"driver {1e3 * m['driver']:.1f} ms) on dedicated cores:")
+    mb = res["mix_cpu_per_case_batched"]
+    print(f"  (gust cases {res['batch']} per task: worker {1e3 * mb['worker']:.1f} ms, driver "
+          f"{1e3 * mb['driver']:.1f} ms per case of the mix)")
     print(f"  serial (this process): {res['serial_projection_s']:8.0f} s")
-    for N, T in res["projection"]:
-        print(f"  {N:4d} workers:         {T:8.0f} s  ({T / 60:.1f} min)")
+    print(f"  {'':22s}{'1 case/task':>14s}{str(res['batch']) + ' gust cases/task':>22s}")
+    for N, T, Tb in res["projection"]:
+        print(f"  {N:4d} workers:         {T:8.0f} s ({T / 60:4.1f} min)"
+              f"{Tb:10.0f} s ({Tb / 60:4.1f} min)")
 
 
 def main(argv=None) -> int:
@@ -187,9 +214,10 @@ def main(argv=None) -> int:
     p.add_argument("--turbulence", type=int, default=12, help="turbulence cases measured")
     p.add_argument("--workers", type=int, default=2, help="local cluster workers")
     p.add_argument("--project", type=int, default=10_000, help="cases of the projection")
+    p.add_argument("--batch", type=int, default=8, help="cases per task of the batched run")
     p.add_argument("--json", default="", help="also write the numbers to this JSON file")
     a = p.parse_args(argv)
-    res = bench(a.gust, a.turbulence, a.workers, a.project)
+    res = bench(a.gust, a.turbulence, a.workers, a.project, batch=a.batch)
     _print(res)
     if a.json:
         Path(a.json).write_text(json.dumps(res, indent=1) + "\n", encoding="utf-8")

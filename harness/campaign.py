@@ -60,7 +60,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from .campaign_cases import gust_history, run_case
+from .campaign_cases import gust_history, run_case, run_cases
 from .campaign_post import postprocess, write_csv
 from .campaign_spec import (CASE_FORMAT, COMPONENT_UNITS, COMPONENTS, Campaign, CampaignError,
                             Case, campaign_summary, case_id, expand_cases, load_campaign,
@@ -174,7 +174,7 @@ def _start_client(scheduler: str | None, workers: int | None):
 def execute_cases(todo: Sequence[Case], out: Path, aircraft_text: str | None, *,
                   serial: bool = False, client=None, scheduler: str | None = None,
                   workers: int | None = None, progress: bool = True, log=None,
-                  window_per_thread: int = 4) -> dict:
+                  window_per_thread: int = 4, batch: int = 1) -> dict:
     """Run ``todo`` and write each result to ``out/cases/<id>.json`` as it arrives.
 
     Parameters
@@ -194,6 +194,12 @@ def execute_cases(todo: Sequence[Case], out: Path, aircraft_text: str | None, *,
         Worker processes of the local cluster (default: the cores available).
     window_per_thread : int
         Tasks in flight per worker thread.
+    batch : int
+        Cases per Dask task (consecutive in campaign order, so they mostly
+        share a model).  1 (the default): each case its own task.  Larger
+        batches spread Dask's cost per task (a few ms) over several cases, at
+        the price of losing a whole batch's work with a worker; a case that
+        raises inside a batch is reported failed without a retry.
 
     Returns
     -------
@@ -246,15 +252,24 @@ def execute_cases(todo: Sequence[Case], out: Path, aircraft_text: str | None, *,
         desc = (f"Dask scheduler {scheduler}" if scheduler else
                 "Dask local cluster" if cluster is not None else "Dask client given")
         desc += f", {len(client.nthreads())} workers, {nthreads} threads"
+        batch = max(1, int(batch))
+        if batch > 1:
+            desc += f", {batch} cases per task"
         log("executor", what=desc)
         text = aircraft_text or None
-        pending = list(reversed(todo))      # pop() takes them in campaign order
+        groups = [list(todo[i:i + batch]) for i in range(0, len(todo), batch)]
+        pending = list(reversed(groups))    # pop() takes them in campaign order
 
         def submit_next(ac):
-            c = pending.pop()
-            f = client.submit(run_case, c.definition, text, key=f"epw-case-{c.id}-{run}",
-                              pure=False, retries=2)
-            futures[f.key] = (f, c)
+            g = pending.pop()
+            if len(g) == 1 and batch == 1:
+                f = client.submit(run_case, g[0].definition, text,
+                                  key=f"epw-case-{g[0].id}-{run}", pure=False, retries=2)
+            else:
+                f = client.submit(run_cases, [c.definition for c in g], text,
+                                  key=f"epw-cases-{g[0].id}-{len(g)}-{run}", pure=False,
+                                  retries=2)
+            futures[f.key] = (f, g)
             ac.add(f)
 
         ac = as_completed()
@@ -263,14 +278,20 @@ def execute_cases(todo: Sequence[Case], out: Path, aircraft_text: str | None, *,
         while pending and len(futures) < window:
             submit_next(ac)
         for f in ac:
-            _, c = futures.pop(f.key)
+            _, g = futures.pop(f.key)
             try:
                 res = f.result()
-            except Exception as exc:            # the case failed after its retries
-                failed[c.id] = f"{type(exc).__name__}: {exc}"
-                log("failed", id=c.id, error=failed[c.id])
+            except Exception as exc:            # the task failed after its retries
+                for c in g:
+                    failed[c.id] = f"{type(exc).__name__}: {exc}"
+                    log("failed", id=c.id, error=failed[c.id])
             else:
-                write(res)
+                for r in (res if isinstance(res, list) else [res]):
+                    if "error" in r:
+                        failed[r["id"]] = r["error"]
+                        log("failed", id=r["id"], error=r["error"])
+                    else:
+                        write(r)
             f.release()
             if time.monotonic() > t_window:         # workers may come and go
                 window = max(2, window_per_thread * max(1, sum(client.nthreads().values())))
@@ -531,7 +552,7 @@ def run_campaign(campaign: Campaign | str | Path | None = None, out: str | Path 
                  tuned_dir: str | Path | None = None, scheduler: str | None = None,
                  workers: int | None = None, serial: bool = False, client=None,
                  progress: bool = True, fmu_check: bool = True, plots: bool = True,
-                 fmu: str | Path | None = None) -> dict:
+                 fmu: str | Path | None = None, batch: int = 1) -> dict:
     """Run a load-case campaign into ``out`` (see the module notes).
 
     Parameters
@@ -563,6 +584,8 @@ def run_campaign(campaign: Campaign | str | Path | None = None, out: str | Path 
         Write the potato PNGs.
     fmu : path, optional
         The FMU of the spot-check (default ``dist/EnginePylonWing.fmu``, built when stale).
+    batch : int
+        Cases per Dask task (default 1: each case a task; see :func:`execute_cases`).
 
     Returns
     -------
@@ -591,7 +614,8 @@ def run_campaign(campaign: Campaign | str | Path | None = None, out: str | Path 
     text = camp.aircraft_text if camp.aircraft_path else None
     try:
         ex = execute_cases(todo, out, text, serial=serial, client=client, scheduler=scheduler,
-                           workers=workers, progress=progress, log=log) if todo else \
+                           workers=workers, progress=progress, log=log,
+                           batch=batch) if todo else \
             {"written": [], "failed": {}, "executor": "none (every case was finished)",
              "n_workers": 0, "elapsed_s": 0.0}
     except KeyboardInterrupt:
@@ -685,7 +709,8 @@ def _cmd(args) -> int:
         res = run_campaign(args.campaign or None, args.out, quick=args.quick,
                            aircraft=args.aircraft or None, tuned_dir=args.tuned_dir or None,
                            scheduler=args.scheduler or None, workers=args.workers,
-                           serial=args.serial, fmu_check=not args.no_fmu_check)
+                           serial=args.serial, fmu_check=not args.no_fmu_check,
+                           batch=args.batch)
     except CampaignError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -720,6 +745,9 @@ def register(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--workers", type=int, default=None,
                    help="worker processes of the local cluster (default: the cores)")
     p.add_argument("--serial", action="store_true", help="no Dask: run the cases in this process")
+    p.add_argument("--batch", type=int, default=1,
+                   help="cases per Dask task (default 1: each case a task; larger batches "
+                        "cost less Dask overhead for short cases)")
     p.add_argument("--tuned-dir", default="",
                    help="folder with tuned_<scheme>.json for mounts with tuned = true "
                         "(default: OUT/../tune)")

@@ -58,7 +58,7 @@ from epw_mmae.stepping import DiscreteStepper
 
 from .campaign_spec import CASE_FORMAT, COMPONENTS, canonical_json, case_id, mount_from_json
 
-__all__ = ["run_case", "gust_history", "convex_hull", "design_ellipse", "clear_caches"]
+__all__ = ["run_case", "run_cases", "gust_history", "convex_hull", "design_ellipse", "clear_caches"]
 
 
 class _LRU:
@@ -400,3 +400,16 @@ def run_case(definition: Mapping[str, Any], aircraft_text: str | None = None) ->
                                        for o in outs],
             **res, "elapsed_s": time.perf_counter() - t_start,
             "host": socket.gethostname(), "pid": os.getpid()}
+
+
+def run_cases(definitions, aircraft_text: str | None = None) -> list[dict]:
+    """Run several cases in one task (``--batch``): the list of their results,
+    in order; a case that raises gives ``{"id", "error"}`` instead of a
+    result, so one bad case does not lose the others."""
+    out = []
+    for d in definitions:
+        try:
+            out.append(run_case(d, aircraft_text))
+        except Exception as exc:            # reported by the driver, the others go on
+            out.append({"id": case_id(d), "error": f"{type(exc).__name__}: {exc}"})
+    return out

@@ -78,7 +78,8 @@ def test_local_cluster_equals_serial_case_by_case(tmp_path):
 def test_worker_killed_mid_campaign_loses_nothing(tmp_path):
     """SIGKILL one worker process while it runs a case: the campaign still
     writes every case exactly once, the killed worker's cases by another
-    process."""
+    process.  Then the same campaign in batches of cases per task gives the
+    same results."""
     from distributed import Client, LocalCluster
 
     f = tiny_campaign(tmp_path, gradients=(20.0, 40.0, 80.0), record_after=15.0)
@@ -110,6 +111,9 @@ def test_worker_killed_mid_campaign_loses_nothing(tmp_path):
         res = cmp.run_campaign(f, out, client=client, progress=False, fmu_check=False,
                                plots=False)
         th.join(10.0)
+        # the same campaign in batches of 4 cases per task, on the repaired cluster
+        res_b = cmp.run_campaign(f, tmp_path / "batched", client=client, progress=False,
+                                 fmu_check=False, plots=False, batch=4)
     finally:
         client.close()
         cluster.close()
@@ -125,6 +129,12 @@ def test_worker_killed_mid_campaign_loses_nothing(tmp_path):
     assert lost
     for cid in lost:
         assert _result(out, cid)["pid"] != killed["pid"]
+    # batching changes nothing but the tasks
+    assert res_b["n_computed"] == n and "4 cases per task" in res_b["executor"]
+    for c in cases:
+        ra, rb = _result(out, c.id), _result(tmp_path / "batched", c.id)
+        for k in ("peaks", "correlated", "hulls", "cov"):
+            assert ra.get(k) == rb.get(k), c.label
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGKILL], ids=["ctrl-c", "crash"])
