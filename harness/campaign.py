@@ -2,8 +2,8 @@
 and turbulence envelopes, taxi, correlated loads and potato plots, resumable.
 
 ``python -m harness campaign [CAMPAIGN.toml] [--out DIR] [--quick] [--aircraft FILE]
-[--scheduler tcp://HOST:PORT] [--workers N] [--serial] [--tuned-dir DIR] [--no-fmu-check]
-[--check]``
+[--scheduler tcp://HOST:PORT] [--workers N] [--serial] [--batch N] [--tuned-dir DIR]
+[--no-fmu-check] [--check]``
 
 The parts:
 
@@ -31,7 +31,9 @@ hashes to its name) and submits only the missing cases; an edited campaign
 recomputes only the cases whose definitions changed.  A worker lost mid-run
 costs only its cases a retry: the scheduler reschedules them on the others
 (and the nanny restarts a local worker).  A case that raises is retried
-twice, then reported as failed while the others go on.
+twice, then reported as failed while the others go on.  ``--batch N`` puts
+N consecutive cases into one task (Dask's cost per task spread over them;
+each result still written on its own; a lost worker costs its batches).
 
 ``DIR/campaign_log.jsonl`` records every run and every result written.
 
@@ -348,6 +350,11 @@ def fmu_spot_check(camp: Campaign, cases: Sequence[Case], fmu=None) -> list[dict
     fmu_outputs = {v.name for v in md.modelVariables if v.causality == "output"}
     ac0 = (parse_aircraft(tomllib.loads(camp.aircraft_text), camp.aircraft_path)
            if camp.aircraft_path else example_aircraft())
+    fmu_engines = sorted(v.name[:-len(".l_x1")] for v in md.modelVariables
+                         if v.causality == "parameter" and v.name.endswith(".l_x1"))
+    if fmu_engines != sorted(ac0.engine_names):
+        raise RuntimeError(f"the FMU has the engines {fmu_engines}, the aircraft "
+                           f"{sorted(ac0.engine_names)}: it cannot run this aircraft")
     rows = []
     for c in cases:
         t_start = time.perf_counter()
@@ -362,6 +369,10 @@ def fmu_spot_check(camp: Campaign, cases: Sequence[Case], fmu=None) -> list[dict
         r = fmu_run.simulate((t.size - 1) * h, h, common, inputs={"gust.w_y": (t, w)},
                              parameters=params, mount=mount_from_json(d["mount_values"]),
                              fmu=fmu)
+        if len(r) != t.size:
+            raise RuntimeError(f"the FMU stopped at t = {float(r['time'][-1]):g} s of "
+                               f"{float(t[-1]):g} s (a step returned fmi2Discard; fmpy with "
+                               "debug_logging=True shows the FMU's message)")
         errs = {}
         for o in common:
             y = Y[:, names.index(o)]
