@@ -58,7 +58,7 @@ import sys
 import time
 import uuid
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Sequence
 
 import numpy as np
 
@@ -463,7 +463,8 @@ def _report_md(out: Path, camp: Campaign, cases: Sequence[Case], post: dict, run
                 if len(mounts) > 1 else "") + ".  `envelope.csv` has the critical case and the "
              "correlated loads of every value.\n")
     env = post["envelope"]
-    hdr = "| station | comp. | unit |" + "".join(f" {mname} max | {mname} min |" for mname in mounts)
+    hdr = "| station | comp. | unit |" + "".join(f" {mname} max | {mname} min |"
+                                               for mname in mounts)
     hdr += " ratio |" if len(mounts) > 1 else ""
     L.append(hdr)
     L.append("|---|---|---|" + "---|---|" * len(mounts) + ("---|" if len(mounts) > 1 else ""))
@@ -558,7 +559,8 @@ def _manifest(out: Path, cases: Sequence[Case]) -> Path:
     return write_csv(out / "cases.csv", header, rows)
 
 
-def run_campaign(campaign: Campaign | str | Path | None = None, out: str | Path = "results/campaign",
+def run_campaign(campaign: Campaign | str | Path | None = None,
+                 out: str | Path = "results/campaign",
                  *, quick: bool = False, aircraft: str | None = None,
                  tuned_dir: str | Path | None = None, scheduler: str | None = None,
                  workers: int | None = None, serial: bool = False, client=None,
@@ -713,7 +715,8 @@ def _cmd(args) -> int:
             camp = load_campaign(args.campaign or None, quick=args.quick,
                                  aircraft=args.aircraft or None, tuned_dir=td)
             cases = expand_cases(camp)
-            counts = {t: sum(1 for c in cases if c.type == t) for t in ("gust", "turbulence", "taxi")}
+            counts = {t: sum(1 for c in cases if c.type == t)
+                      for t in ("gust", "turbulence", "taxi")}
             print(json.dumps({"campaign": camp.source, "n_cases": len(cases), **counts,
                               "mounts": {m.name: m.source for m in camp.mounts}}, indent=1))
             return 0

@@ -88,7 +88,7 @@ class Accumulator:
         self.env = {m: {} for m in keys}
         self.peaks = {m: [] for m in keys}           # [(case, array (n_out, 2))]
         self.hull = {}                                # (m, s, pair) -> [x list, y list, n]
-        self.ellipses = {}                            # (m, s, pair, type) -> [(sa, sb, rho, k, label)]
+        self.ellipses = {}      # (m, s, pair, type) -> [(sa, sb, rho, k, label)]
         self.unstable: list[str] = []
 
     def add(self, case: Case, res: Mapping) -> None:

@@ -39,12 +39,10 @@ import hashlib
 import json
 import math
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 from typing import Any, Iterable, Mapping
-
-import numpy as np
 
 from epw_mmae import inputs as epw_inputs
 from epw_mmae import limits
