@@ -485,6 +485,23 @@ def _report_md(out: Path, camp: Campaign, cases: Sequence[Case], post: dict, run
                         else " – |")
             L.append(row)
     L.append("")
+    L.append("## Correlated loads at the peaks\n")
+    L.append("The station's six components at the instant of the largest M_x and of the "
+             "largest M_z (gust: the time of the peak; turbulence and taxi: the correlated "
+             "design values); every value of the envelope has its row in `envelope.csv`.\n")
+    L.append("| mount | station | peak of | critical case | time [s] | "
+             + " | ".join(f"{k} [{_unit_k(COMPONENT_UNITS[k])}]" for k in COMPONENTS) + " |")
+    L.append("|---|---|---|---|---|" + "---|" * len(COMPONENTS))
+    for mname in mounts:
+        for s in camp.stations:
+            for comp in ("M_x", "M_z"):
+                e = idx[mname][(s, comp, "max")]
+                if e["case"] is None:
+                    continue
+                tt = f"{e['time']:.2f}" if e["time"] is not None else "–"
+                L.append(f"| {mname} | {s} | {comp} max | {e['label']} | {tt} | "
+                         + " | ".join(f"{v / 1e3:.4g}" for v in e["correlated"]) + " |")
+    L.append("")
     L.append("## Potato plots\n")
     L.append("Convex hull of the correlated pairs of all gust cases (solid), the turbulence "
              "design ellipses and their hull (dashed), taxi (dotted); every mount variant on "
