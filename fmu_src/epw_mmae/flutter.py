@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .engines import EngineInputs
-from .statespace import NEUTRAL_ROOT_TOL, STRUCTURAL_SHARE, build_model
+from .statespace import NEUTRAL_ROOT_TOL, build_model
 from .structural import StructuralModel
 
 __all__ = ["FlutterResult", "flutter_sweep"]
@@ -75,8 +75,17 @@ def _nan_to_none(a):
 
 
 def _real_root_max(model, inputs) -> float:
-    lam, _, share = model.roots(inputs)
-    sel = (np.abs(lam.imag) < 1e-9) & (share > STRUCTURAL_SHARE) & (np.abs(lam) > NEUTRAL_ROOT_TOL)
+    """Largest real root [1/s] (−inf if none), the neutral rigid-body roots
+    left out.
+
+    A real root through zero is static divergence whatever its eigenvector:
+    A x = 0 means q̇ = 0, the lag states at their steady values
+    x_w = −A_w⁻¹ B_w q, and (K + K_a_steady) q = 0.  So no root is filtered
+    by its structural share here (the wing's divergence root has a large
+    lag-state part that grows with V)."""
+    lam = np.linalg.eigvals(model.system(inputs).A)
+    sel = (np.abs(lam.imag) < 1e-9 * np.maximum(1.0, np.abs(lam))) & \
+        (np.abs(lam) > NEUTRAL_ROOT_TOL)
     return float(lam.real[sel].max()) if sel.any() else -np.inf
 
 

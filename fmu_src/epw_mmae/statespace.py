@@ -46,9 +46,12 @@ from .engines import EngineInputs, preset_inputs
 from .structural import StructuralModel, build_structural_model
 from .structure.fe import NDOF, _shape
 
-__all__ = ["LinearSystem", "AeroelasticModel", "build_model", "SPEED_OF_SOUND"]
+__all__ = ["LinearSystem", "AeroelasticModel", "build_model", "root_participation",
+           "SPEED_OF_SOUND"]
 
-STRUCTURAL_SHARE = 0.05  # roots whose eigenvector has less q than this are aerodynamic
+# A root is structural (aeroelastic) when most of its participation lies in q and q̇
+# (see root_participation); the aerodynamic lag and gust roots have little.
+STRUCTURAL_SHARE = 0.5
 NEUTRAL_ROOT_TOL = 1e-2  # [1/s] roots smaller than this are the neutral rigid-body ones
 SPEED_OF_SOUND = 340.3  # [m/s] sea level ISA, for the Mach number of the lift slope
 
@@ -113,6 +116,44 @@ class _StripSet:
     engine: tuple           # (n_s,) engine name for nacelle strips, "" otherwise
 
 
+def half_chord_sweep(s: LiftingSurface) -> float:
+    """Sweep of the planform's half-chord line [rad], the straight line from
+    the root to the tip half-chord point (the equivalent trapezoid's), as the
+    DATCOM lift slope wants it.  The chord is streamwise and the elastic axis
+    lies ``ea_chord_fraction`` of it aft of the leading edge, so the half
+    chord is (1/2 − f_ea) c aft of the axis."""
+    def x_half(eta):
+        return float(s.axis_point(eta)[0] - (0.5 - float(s.ea_chord_fraction(eta))) * float(s.chord(eta)))
+    return math.atan2(x_half(0.0) - x_half(1.0), s.semi_span)
+
+
+def wing_lift_slope(s: LiftingSurface, mach: float) -> float:
+    """3-D lift-curve slope of the surface's planform [1/rad] per unit angle
+    of attack in the free stream: Helmbold/DATCOM
+    (:func:`~epw_mmae.aero.unsteady.helmbold_lift_slope`) with the aspect
+    ratio A = (2 s)² / (2 S_half) of the gross planform, the Mach number and
+    the half-chord sweep (:func:`half_chord_sweep`)."""
+    AR = 2 * s.semi_span ** 2 / s.chord.integral(0.0, 1.0, n=401) / s.semi_span  # (2b)^2 / (2 S_half)
+    return float(helmbold_lift_slope(AR, mach, half_chord_sweep(s)))
+
+
+def section_lift_slope(s: LiftingSurface, mach: float) -> float:
+    """Lift-curve slope c_lα [1/rad] of the strips of a lifting surface,
+    per unit incidence of the section normal to the elastic axis.
+
+    A strip sees the normal velocity V cos Λ and, on a rigid wing at angle
+    of attack α, the normal incidence α / cos Λ (NACA Report 1014), so its
+    lift per unit span is c_lα cos Λ · q c α: the strips integrate to the 3-D
+    slope c_lα cos Λ.  The Helmbold/DATCOM slope a_3D
+    (:func:`wing_lift_slope`) already contains the sweep, so the strips get
+    c_lα = a_3D / cos Λ and reproduce a_3D, instead of counting the sweep
+    twice (a_3D cos Λ).  An explicit ``lift_slope`` of the aircraft file is a
+    section slope and is used as given (2π: classical strip theory)."""
+    if s.lift_slope is not None:
+        return float(s.lift_slope)
+    return wing_lift_slope(s, mach) / math.cos(math.radians(s.sweep_deg))
+
+
 def _surface_strips(sm: StructuralModel, comp: str, s: LiftingSurface, mach: float, rows):
     """Strips of a lifting surface on a uniform spanwise grid from the side of
     body to the tip, their kinematics interpolated in the beam elements with
@@ -120,9 +161,8 @@ def _surface_strips(sm: StructuralModel, comp: str, s: LiftingSurface, mach: flo
     the structural one)."""
     st = sm.structure
     phi = sm.forms.phi_gh
-    AR = 2 * s.semi_span ** 2 / s.chord.integral(0.0, 1.0, n=401) / s.semi_span  # (2b)^2 / (2 S_half)
     sweep = math.radians(s.sweep_deg)
-    cla = helmbold_lift_slope(AR, mach, sweep) if s.lift_slope is None else s.lift_slope
+    cla = section_lift_slope(s, mach)
     els = [(k, el) for k, el in enumerate(st.elements) if el.component == comp]
     z_a = np.array([st.coords[el.a][2] for _, el in els])
     z_b = np.array([st.coords[el.b][2] for _, el in els])
@@ -448,16 +488,12 @@ class AeroelasticModel:
         return la.eigvals(self.system(inputs).A)
 
     def roots(self, inputs=None):
-        """Eigenvalues λ [1/s] and eigenvectors of A, and each root's
-        structural share: the weight of q in its eigenvector (q̇ = λq makes
-        the velocity part scale with |λ|).  Aerodynamic lag and gust roots
-        have a small share."""
-        A = self.system(inputs).A
-        lam, X = la.eig(A)
-        n = self.structural.coupled.n
-        share = np.linalg.norm(X[:n], axis=0) * np.maximum(1.0, np.abs(lam)) / \
-            np.linalg.norm(X, axis=0)
-        return lam, X, share
+        """Eigenvalues λ [1/s] and right eigenvectors of A, and each root's
+        structural share: its participation in the structural states q, q̇
+        (:func:`root_participation`), which does not depend on the units or
+        scaling of the lag states.  Aerodynamic lag and gust roots have a
+        small share."""
+        return root_participation(self.system(inputs).A, 2 * self.structural.coupled.n)
 
     def modes(self, inputs=None, f_max_hz: float | None = 15.0,
               reference: list[Mode] | None = None) -> list[Mode]:
@@ -483,15 +519,57 @@ class AeroelasticModel:
         return modes
 
     def max_growth_rate(self, inputs=None) -> float:
-        """Largest real part of the eigenvalues with a structural shape
-        [1/s]: > 0 means the configuration is unstable at V."""
-        lam, _, share = self.roots(inputs)
+        """Largest real part of the eigenvalues [1/s], the neutral rigid-body
+        roots left out: > 0 means the configuration is unstable at V (flutter
+        or divergence).
+
+        Every root counts, whatever its eigenvector: a pure lag or gust root
+        decays at its own rate (−b_j V/b), so a growing root is an aeroelastic
+        instability; filtering by structural share would only risk hiding one
+        (the divergence root of a wing, whose eigenvector grows in the lag
+        states with V, was hidden by an earlier share measure)."""
+        lam = la.eigvals(self.system(inputs).A)
         # Without gravity the free aircraft is neutral in altitude and in
         # flight-path angle (pitch and climb together at zero incidence): a
         # Jordan block at λ = 0 that round-off splits into roots of about
         # 1e-4 1/s.  They are not instabilities.
-        sel = (share > STRUCTURAL_SHARE) & (np.abs(lam) > NEUTRAL_ROOT_TOL)
+        sel = np.abs(lam) > NEUTRAL_ROOT_TOL
         return float(lam.real[sel].max()) if sel.any() else 0.0
+
+
+def root_participation(A: np.ndarray, n_struct: int):
+    """Eigen-decomposition of a state matrix with each root's participation
+    in its first ``n_struct`` states.
+
+    The participation factor of state k in root i is p_ki = |ψ_ki φ_ki| with
+    φ_i, ψ_i the right and left eigenvectors (A φ = λ φ, ψᴴ A = λ ψᴴ); the
+    structural share of root i is Σ_{k < n_struct} p_ki / Σ_k p_ki [1], in
+    [0, 1].  It does not depend on the normalisation of the eigenvectors,
+    and a diagonal scaling of the states x → T x (e.g. the lag states in
+    other units) changes φ to T φ and ψ to T⁻¹ψ, so the product is invariant
+    (Pérez-Arriaga, Verghese & Schweppe, IEEE Trans. PAS-101, 1982).
+
+    Parameters
+    ----------
+    A : ndarray (n_x, n_x)
+        State matrix [1/s].
+    n_struct : int
+        Number of leading structural states (q and q̇: 2 n).
+
+    Returns
+    -------
+    lam : ndarray (n_x,) complex
+        Eigenvalues [1/s].
+    X : ndarray (n_x, n_x) complex
+        Right eigenvectors (columns).
+    share : ndarray (n_x,)
+        Structural share of each root [1].
+    """
+    lam, W, X = la.eig(A, left=True, right=True)
+    P = np.abs(W.conj() * X)
+    tot = P.sum(axis=0)
+    share = P[:n_struct].sum(axis=0) / np.where(tot > 0.0, tot, 1.0)
+    return lam, X, share
 
 
 def _without_dead_gust_states(aero: StripAero) -> StripAero:

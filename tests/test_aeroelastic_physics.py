@@ -1,0 +1,132 @@
+"""Aeroelastic physics against closed forms: static divergence of the Goland
+wing, the classification of aeroelastic roots, and the lift slope of the
+swept example wing integrated from its strips."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from epw_mmae import build_structural_model, example_aircraft, load_aircraft
+from epw_mmae.aero.strips import Strips, build_strip_aero
+from epw_mmae.aero.unsteady import helmbold_lift_slope
+from epw_mmae.flutter import flutter_sweep
+from epw_mmae.statespace import (SPEED_OF_SOUND, STRUCTURAL_SHARE, build_model,
+                                 root_participation, section_lift_slope)
+
+DATA = __import__("pathlib").Path(__file__).parent / "data"
+
+
+@pytest.fixture(scope="module")
+def goland():
+    ac = load_aircraft(DATA / "goland.toml")
+    return ac, build_structural_model(ac)
+
+
+def goland_divergence_speed(rho: float) -> float:
+    """Uniform cantilever, strip theory, steady lift at the quarter chord:
+    GJ θ'' + q c e a θ = 0, θ(0) = θ'(L) = 0 diverges at λ L = π/2, i.e.
+    q_D = π² GJ / (4 L² c e a), V_D = √(2 q_D / ρ) (Bisplinghoff, Ashley &
+    Halfman, Aeroelasticity, sec. 8-2).  e = (0.33 − 0.25) c from the
+    quarter chord to the elastic axis, a = 2π."""
+    GJ, L, c = 0.987e6, 6.096, 1.8288
+    q_D = math.pi ** 2 * GJ / (4 * L ** 2 * c * 0.08 * c * 2 * math.pi)
+    return math.sqrt(2 * q_D / rho)
+
+
+@pytest.mark.parametrize("rho", [1.225, 0.7])
+def test_goland_divergence_speed_closed_form(goland, rho):
+    """The sweep finds divergence within 1 % of the closed form (252.3 m/s at
+    sea level, 333.7 m/s at 0.7 kg/m³), the real root there is classified as
+    aeroelastic (structural share above STRUCTURAL_SHARE), and
+    det(K + K_a_steady) changes sign across it (a zero root of A is static
+    divergence)."""
+    ac, sm = goland
+    V_D = goland_divergence_speed(rho)
+    r = flutter_sweep(sm, {}, V=np.arange(0.8 * V_D, 1.1 * V_D, 10.0), rho=rho, f_max_hz=60.0)
+    assert r.divergence_speed == pytest.approx(V_D, rel=0.01)
+    m = build_model(ac, "flight", V=r.divergence_speed, rho=rho, structural=sm)
+    lam, _, share = m.roots({})
+    real = np.abs(lam.imag) < 1e-9
+    i = np.argmin(np.where(real, np.abs(lam), np.inf))
+    assert abs(lam[i]) < 0.2                                # the root at zero ...
+    assert share[i] > STRUCTURAL_SHARE                       # ... is aeroelastic
+
+    def det_sign(V):
+        mm = build_model(ac, "flight", V=V, rho=rho, structural=sm)
+        return np.sign(np.linalg.det(sm.coupled.K0 + mm.aero.K_a_steady))
+
+    assert det_sign(0.98 * V_D) > 0 > det_sign(1.02 * V_D)
+
+
+def test_root_share_does_not_depend_on_lag_state_scaling(goland):
+    """Scaling the lag states (x_w in other units: x → T x, A → T A T⁻¹)
+    leaves every root's structural share unchanged; the lag and gust roots
+    keep a small share and the flutter and divergence roots a large one."""
+    ac, sm = goland
+    m = build_model(ac, "flight", V=260.0, rho=1.225, structural=sm)
+    A = m.system({}).A
+    n2 = 2 * sm.coupled.n
+    lam, _, share = root_participation(A, n2)
+    t = np.ones(A.shape[0])
+    t[n2:] = np.geomspace(1e-3, 1e3, A.shape[0] - n2)       # any diagonal scaling
+    lam2, _, share2 = root_participation(t[:, None] * A / t[None, :], n2)
+    # pair the roots of the two decompositions
+    j = [int(np.argmin(np.abs(lam2 - x))) for x in lam]
+    np.testing.assert_allclose(lam2[j], lam, rtol=1e-8, atol=1e-8)
+    np.testing.assert_allclose(share2[j], share, atol=1e-6)
+    growing = lam.real > 0.1
+    assert growing.sum() == 3                          # the flutter pair and divergence
+    assert np.all(share[growing] > STRUCTURAL_SHARE)
+    lag = np.abs(lam - (-0.0455 * 260.0 / (0.5 * 1.8288))) < 0.5   # near the slow Wagner pole
+    assert lag.any() and np.all(share[lag] < STRUCTURAL_SHARE)
+
+
+def test_swept_wing_lift_slope_from_strips_equals_3d_formula():
+    """The rigid example wing's C_Lα integrated from its strips (steady lift
+    of the wing strips for a unit rigid pitch, referred to the area the
+    strips cover) equals the Helmbold/DATCOM slope of its planform within
+    2 %, at two speeds; with the sweep counted twice it came out cos Λ
+    (13 %) low."""
+    ac = example_aircraft()
+    sm = build_structural_model(ac, "flight")
+    w = ac.wing
+    kinds = list(sm.forms.kind)
+    i_plunge, i_pitch = kinds.index("plunge"), kinds.index("pitch")
+    # the planform, from the aircraft file (not from the strips)
+    S_half = w.chord.integral(0.0, 1.0, n=2001) * w.semi_span
+    AR = (2 * w.semi_span) ** 2 / (2 * S_half)
+    eta0 = w.side_of_body / w.semi_span
+    S_strips = w.chord.integral(eta0, 1.0, n=2001) * w.semi_span
+    x_half = [w.axis_point(e)[0] - (0.5 - w.ea_chord_fraction(e)) * w.chord(e) for e in (0.0, 1.0)]
+    sweep_half = math.atan((x_half[0] - x_half[1]) / w.semi_span)
+    assert math.degrees(sweep_half) == pytest.approx(28.7, abs=0.1)
+    for V in (100.0, 200.0):
+        rho = 1.225
+        m = build_model(ac, "flight", V=V, rho=rho, structural=sm)
+        ss = m.strips
+        wing = np.array([n.startswith("wing.") for n in ss.names])
+        st = ss.strips
+        sub = Strips(**{f: getattr(st, f)[wing] for f in
+                        ("b", "a", "width", "cla", "cos_sweep", "x_gust", "gust_gain")})
+        aero = build_strip_aero(sub, ss.T_h[wing], ss.T_a[wing], V, rho)
+        # vertical force = generalised force on the plunge mode (1 m up everywhere)
+        lift = -aero.K_a_steady[i_plunge, i_pitch]
+        CLa = lift / (0.5 * rho * V ** 2 * S_strips)
+        expected = helmbold_lift_slope(AR, V / SPEED_OF_SOUND, sweep_half)
+        assert CLa == pytest.approx(expected, rel=0.02), (V, CLa, expected)
+        assert st.cla[wing][0] * math.cos(math.radians(w.sweep_deg)) == pytest.approx(
+            expected, rel=1e-12)
+
+
+def test_explicit_section_lift_slope_is_used_as_given(goland):
+    """A lift_slope in the aircraft file is the section slope (Goland: 2π,
+    unswept) and is not rescaled; a swept surface with one keeps it too."""
+    ac, sm = goland
+    m = build_model(ac, "flight", V=100.0, structural=sm)
+    assert np.all(m.strips.strips.cla == 2 * math.pi)
+    swept = dataclasses.replace(example_aircraft().wing, lift_slope=5.0)
+    assert section_lift_slope(swept, 0.3) == 5.0
