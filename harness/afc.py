@@ -37,7 +37,11 @@ Peak reduction
     (the skirt of the heavily damped SI1 tone below the band rises to its
     lower edge and is not counted); per-tone reductions: the same ratio in
     the band around each tone of the original mount in the analysis band,
-    bounded by the geometric means with its neighbouring tones.  The
+    bounded by the geometric means with its neighbouring tones;
+    ``afc_tone_reductions``: those of the outer engine's tones in the
+    torsion/engine band (named for it, or with at least
+    ``ENGINE_PARTICIPATION`` of their strain energy in its pylon and bonds:
+    in the example its vertical motion lives in SK1).  The
     pointwise ratio A_y original / A_y fig2 over the torsion/engine band is
     reported too (min, median, max, fraction of the band where it is >= 1.5).
 """
@@ -53,16 +57,20 @@ from pathlib import Path
 
 import numpy as np
 
+from epw_mmae.coupled import engine_participation
 from epw_mmae.frequency import transfer
 from epw_mmae.statespace import build_model
 
 from . import fmu_run
-from .tune import prepare_aircraft, resolve_mount
+from .tune import ENGINE_PARTICIPATION, prepare_aircraft, resolve_mount
 from .cli import add_study_arguments
 
 __all__ = ["afc", "multisine", "register", "OUTPUT"]
 
 OUTPUT = "outer.cm.a_y"
+ENGINE = "outer"
+_RELEASE_TEXT = {"fig1": "released about Ox1", "fig2": "released about a-a (parallel to Ox2)",
+                 "fig2t": "released about the transverse axis Ox3 through O_d"}
 
 
 def multisine(band=(1.0, 10.0), df: float = 0.02, rms: float = 1.0):
@@ -127,7 +135,7 @@ def _plot(path, f, A0, A1, An0, An1, tones0, tones1, band_te, norm, scheme):
     for ax, log in zip(axes, (True, False)):
         ax.plot(f, A0 / norm, "k-", lw=1.3, label="original mount (FMU)")
         ax.plot(f, A1 / norm, "k--", lw=1.3,
-                label=f"tuned {scheme} mount, released about a-a (FMU)")
+                label=f"tuned {scheme} mount, {_RELEASE_TEXT.get(scheme, 'released')} (FMU)")
         ax.plot(f, An0 / norm, color="tab:red", lw=0.6, alpha=0.8,
                 label="analytic H(jω), original")
         ax.plot(f, An1 / norm, color="tab:blue", lw=0.6, alpha=0.8, ls="--",
@@ -265,6 +273,20 @@ def afc(*, quick: bool = False, out="results/afc", aircraft=None, mount_file=Non
             a0, a1 = _band_max(f, A[0], lo, hi), _band_max(f, A[1], lo, hi)
             per_tone[lab] = {"f_hz": fk, "band_hz": [lo, hi], "peak_original": a0,
                              "peak_tuned": a1, "reduction": a0 / a1 if a1 > 0 else None}
+        # the outer engine's tones in the torsion/engine band: named for it,
+        # or carrying >= ENGINE_PARTICIPATION of their strain energy in its
+        # pylon and bonds (its vertical motion may live in a torsion tone)
+        engine_tones = {}
+        for m in modes0:
+            if not (band_te[0] <= m.f_hz <= band_te[1]) or m.label not in per_tone:
+                continue
+            share = engine_participation(m.energy, ENGINE)
+            if m.engine == ENGINE or share >= ENGINE_PARTICIPATION:
+                engine_tones[m.label] = {
+                    **per_tone[m.label], "participation": float(share),
+                    "participation_vertical": float(engine_participation(m.energy, ENGINE,
+                                                                         "vertical")),
+                    "named_engine_tone": m.engine == ENGINE}
         ratio = A[0] / A[1]
         sel = (f >= band_te[0]) & (f <= band_te[1])
 
@@ -292,8 +314,7 @@ def afc(*, quick: bool = False, out="results/afc", aircraft=None, mount_file=Non
         "aircraft": str(Path(aircraft).resolve()) if aircraft else "built-in example",
         "quantity": ("A_y = |a_y| / (2 pi f)^2 of outer.cm.a_y per unit gust velocity at the "
                      "nose [m per m/s]: vertical displacement amplitude of the outer engine CM"),
-        "scheme": scheme, "mount_file": str(mpath), "tuned_b": mmeta.get("b"),
-        "tuned_d": mmeta.get("d"),
+        "scheme": scheme, "mount_file": str(mpath), "tuned_engines": mmeta.get("engines"),
         "excitation": {"type": "Schroeder multisine", "band_hz": list(band), "df_hz": df,
                        "n_lines": int(f.size), "rms_m_per_s": 1.0, "step_s": h,
                        "settle_s": settle, "period_s": T_p, "duration_s": T},
@@ -303,7 +324,10 @@ def afc(*, quick: bool = False, out="results/afc", aircraft=None, mount_file=Non
         "f_peak_original_hz": float(f[np.argmax(A[0])]),
         "f_peak_tuned_hz": float(f[np.argmax(A[1])]),
         "torsion_engine_band_hz": list(band_te), "torsion_engine_band_rule": band_rule,
-        "afc_peak_reduction_fig2": p0 / p1,
+        "afc_peak_reduction": p0 / p1,
+        f"afc_peak_reduction_{scheme}": p0 / p1,
+        "afc_tone_reductions": {k: v["reduction"] for k, v in engine_tones.items()},
+        "outer_engine_tones": engine_tones,
         "afc_peak_reduction_whole_band": float(A[0].max() / A[1].max()),
         "reduction_by_tone": per_tone,
         "pointwise_ratio_in_band": {"min": float(ratio[sel].min()), "max": float(ratio[sel].max()),
@@ -320,7 +344,8 @@ def afc(*, quick: bool = False, out="results/afc", aircraft=None, mount_file=Non
 
 
 def _summary(r: dict) -> dict:
-    return {"afc_peak_reduction_fig2": r["afc_peak_reduction_fig2"],
+    return {"scheme": r["scheme"], "afc_peak_reduction": r["afc_peak_reduction"],
+            "afc_tone_reductions": r["afc_tone_reductions"],
             "torsion_engine_band_hz": r["torsion_engine_band_hz"],
             "reduction_by_tone": {k: v["reduction"] for k, v in r["reduction_by_tone"].items()},
             "fmu_vs_analytic_max_rel_diff": r["fmu_vs_analytic"]["max_rel_diff_significant"],
@@ -340,7 +365,7 @@ def register(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser(
         "afc", help="AFC of the outer engine's vertical oscillation through the FMU (fig 5)")
     add_study_arguments(p, "results/afc", "coarse lines, short record")
-    p.add_argument("--scheme", choices=("fig1", "fig2"), default="fig2",
+    p.add_argument("--scheme", choices=("fig1", "fig2", "fig2t"), default="fig2",
                    help="released scheme of the tuned mount (the paper's figure 5: fig2)")
     p.add_argument("--mount", default="", help="tuned mount file (default: results/tune/"
                    "tuned_<scheme>.json next to --out, tuned first if missing)")

@@ -327,28 +327,30 @@ def _history_ok(meta: Mapping, ac: Aircraft, aircraft, fuel_fraction) -> bool:
 
 def _lbar_point(case: Mapping) -> dict:
     """Tune both schemes at one l̄ and compute the damages there."""
-    from .tune import prepare_aircraft, tune
+    from .tune import prepare_aircraft, result_mount, tune
 
     t0 = time.perf_counter()
     tmp = Path(tempfile.mkdtemp(prefix="epw_fatigue_"))
-    tuned = {}
+    tuned, tuned_mounts = {}, {}
     try:
         with contextlib.redirect_stderr(io.StringIO()):     # the tuner's own progress bars
             for s in case["schemes"]:
                 r = tune(s, quick=case["tune_quick"], out=tmp, aircraft=case["aircraft"],
                          l_bar=case["l_bar"], l_bar_engines=case["l_bar_engines"],
                          fuel_fraction=case["fuel_fraction"], verify_fmu=False, processes=1,
-                         plot=False, save=False)
-                tuned[s] = {"b": r["optimum"]["b"], "d": r["optimum"]["d"],
+                         plot=False, save=False, robust=False)
+                # each engine has its own tuned bond
+                tuned[s] = {"engines": {e: {"b": v["b"], "d": v["d"]}
+                                        for e, v in r["optimum"]["engines"].items()},
                             "damping_gain": r["damping_gain"],
                             "flutter_ok": r["flutter"]["optimum_ok"]}
+                tuned_mounts[s] = result_mount(r)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     ac = prepare_aircraft(case["aircraft"], case["fuel_fraction"], case["l_bar"],
                           case["l_bar_engines"])
     mounts = {"original": preset_inputs(ac, "original")}
-    for s, t in tuned.items():
-        mounts[s] = preset_inputs(ac, s, t["b"], t["d"])
+    mounts.update(tuned_mounts)
     dm = _all_damage(ac, mounts)
     return {"l_bar": case["l_bar"], "tuned": tuned,
             "mounts": {s: {e: (m.b_d, m.d_d, m.H_p) for e, m in mm.items()}
@@ -364,6 +366,7 @@ def _lbar_point(case: Mapping) -> dict:
 def fatigue_study(aircraft: str | Path | None = None, *, out: str | Path = "results/fatigue",
                   quick: bool = False, fuel_fraction: float = 0.0,
                   l_bars: Sequence[float] | None = None, schemes: Sequence[str] = ("fig1", "fig2"),
+                  production_schemes: Sequence[str] = (),
                   tuned_dir: str | Path | None = None, histories_dir: str | Path | None = None,
                   tune_quick: bool | None = None, rainflow: bool = True,
                   check_duration: float | None = None, processes: int | None = None,
@@ -384,7 +387,11 @@ def fatigue_study(aircraft: str | Path | None = None, *, out: str | Path = "resu
         l̄ points of figure 7 (default 0.2 .. 1.4 by 0.2, quick 0.4, 0.8,
         1.2); the production l̄ of the file is always added.
     schemes : sequence of str
-        Released schemes.
+        Released schemes (the l̄ sweep and the production l̄).
+    production_schemes : sequence of str
+        Further released schemes evaluated at the production l̄ only, with
+        the tune study's mounts (e.g. ``fig2t``, the other reading of
+        figure 2), without a sweep.
     tuned_dir : path, optional
         The ``tune`` study's folder (default ``out/../tune``) for the headline
         at the production l̄; without its files the sweep's own tuning there
@@ -437,7 +444,8 @@ def fatigue_study(aircraft: str | Path | None = None, *, out: str | Path = "resu
     # ---- production l-bar, with the tune study's mounts (the headline)
     mounts = {"original": preset_inputs(ac, "original")}
     sources = {"original": "original mount of the aircraft file"}
-    for s in schemes:
+    extra = tuple(s for s in production_schemes if s not in schemes)
+    for s in tuple(schemes) + extra:
         m, src = resolve_mount(ac, s, tuned_dir, aircraft=aircraft, fuel_fraction=fuel_fraction)
         mounts[s], sources[s] = m, src
     prod = _all_damage(ac, mounts)
@@ -456,7 +464,7 @@ def fatigue_study(aircraft: str | Path | None = None, *, out: str | Path = "resu
                  for e, v in pt["mounts"][s].items()}
             p = save_mount(mount_dir / f"tuned_{s}_lbar{pt['l_bar']:.3f}.json", m,
                            {"scheme": s, "l_bar": pt["l_bar"], "l_bar_engines": list(engines),
-                            "b": pt["tuned"][s]["b"], "d": pt["tuned"][s]["d"],
+                            "engines": pt["tuned"][s]["engines"],
                             "quick": tune_quick, "study": "harness.fatigue_study",
                             "aircraft": str(Path(aircraft).resolve()) if aircraft else "",
                             "fuel_fraction": fuel_fraction})
@@ -464,11 +472,13 @@ def fatigue_study(aircraft: str | Path | None = None, *, out: str | Path = "resu
     prod_sweep = min(sweep, key=lambda p: abs(p["l_bar"] - l_prod))
     if not any(src.startswith("tuned mount file") for s, src in sources.items()
                if s != "original"):
-        headline_T = prod_sweep["T"]
+        headline_T = {**{s: prod["T"][s] for s in extra}, **prod_sweep["T"]}
         headline_src = "the sweep's tuning at the production l-bar (no tune-study files)"
+        if extra:
+            headline_src += "; " + "; ".join(f"{s}: {sources[s]}" for s in extra)
     else:
         headline_T = prod["T"]
-        headline_src = "; ".join(f"{s}: {sources[s]}" for s in schemes)
+        headline_src = "; ".join(f"{s}: {sources[s]}" for s in tuple(schemes) + extra)
 
     # ---- rainflow check on FMU histories
     checks: list[dict] = []
@@ -517,14 +527,18 @@ def fatigue_study(aircraft: str | Path | None = None, *, out: str | Path = "resu
         r = [pt["l_bar"]]
         for s in schemes:
             r += [pt["T"][s]["T_N"], pt["T"][s]["T_V"], pt["T_narrow_band"][s]["T_N"],
-                  pt["T_narrow_band"][s]["T_V"], pt["tuned"][s]["b"], pt["tuned"][s]["d"],
-                  pt["tuned"][s]["damping_gain"]]
+                  pt["T_narrow_band"][s]["T_V"]]
+            for e in ac.engine_names:
+                r += [pt["tuned"][s]["engines"][e]["b"], pt["tuned"][s]["engines"][e]["d"]]
+            r += [pt["tuned"][s]["damping_gain"]]
         rows.append(r)
     hdr = ["l_bar [1]"]
     for s in schemes:
         hdr += [f"T_N_{s} [1]", f"T_V_{s} [1]", f"T_N_{s}_narrow_band [1]",
-                f"T_V_{s}_narrow_band [1]", f"b_{s} [N.m/rad]", f"d_{s} [N.m.s/rad]",
-                f"damping_gain_{s} [1]"]
+                f"T_V_{s}_narrow_band [1]"]
+        for e in ac.engine_names:
+            hdr += [f"b_{s}_{e} [N.m/rad]", f"d_{s}_{e} [N.m.s/rad]"]
+        hdr += [f"damping_gain_{s} [1]"]
     files.append(_write_csv(out / "fatigue_lbar.csv", hdr, rows))
     drows = []
     for s in mounts:
@@ -583,7 +597,7 @@ def fatigue_study(aircraft: str | Path | None = None, *, out: str | Path = "resu
         "regime_ratio_check": ratio_check,
         "files": [str(Path(p).relative_to(out)) for p in files],
     }
-    for s in schemes:
+    for s in tuple(schemes) + extra:
         result[f"resource_gain_lower_{s}"] = headline_T[s]["T_N"]
         result[f"resource_gain_upper_{s}"] = headline_T[s]["T_V"]
     result["elapsed_s"] = time.perf_counter() - t_start
@@ -600,7 +614,7 @@ def plot_fig7(path: Path, sweep, schemes, l_prod: float, headline,
     import matplotlib.pyplot as plt
 
     lb = [p["l_bar"] for p in sweep]
-    styles = {"fig1": ("k", "-", "o"), "fig2": ("C3", "--", "s")}
+    styles = {"fig1": ("k", "-", "o"), "fig2": ("C3", "--", "s"), "fig2t": ("C1", ":", "^")}
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.5), sharex=True)
     for ax, key, name in ((axes[0], "T_N", "lower panel  T_N"), (axes[1], "T_V",
                                                                    "upper panel  T_V")):
@@ -610,6 +624,10 @@ def plot_fig7(path: Path, sweep, schemes, l_prod: float, headline,
                     label=f"{s} (tuned at each l-bar)")
             ax.plot([l_prod], [headline[s][key]], marker="*", color=c, ms=12, ls="none",
                     label=f"{s} at the production l-bar, {headline_label}")
+        for s in headline:
+            if s not in schemes:          # production-only schemes (no sweep)
+                ax.plot([l_prod], [headline[s][key]], marker="P", color="C1", ms=9, ls="none",
+                        label=f"{s} at the production l-bar (no sweep)")
         ax.axvline(l_prod, color="0.4", ls=":", lw=1.2)
         ax.text(l_prod, ax.get_ylim()[0], " production l-bar", fontsize=7, va="bottom",
                 color="0.3")

@@ -25,8 +25,9 @@ def flutter_study(aircraft: str | None = None, schemes=SCHEMES, v_max: float = 2
     aircraft : str, optional
         Aircraft file (default: the built-in example).
     schemes : sequence of str
-        Mount schemes (``original``, ``fig1``, ``fig2``; a clean wing has
-        only ``original``).
+        Mount schemes (``original``, ``fig1``, ``fig2``, ``fig2t``; those
+        the aircraft file does not define are skipped; a clean wing has only
+        ``original``).
     v_max, dv : float
         Highest speed and step of the sweep [m/s].
     rho : float
@@ -43,6 +44,8 @@ def flutter_study(aircraft: str | None = None, schemes=SCHEMES, v_max: float = 2
         from tqdm import tqdm
         it = tqdm(schemes, desc="flutter", unit="scheme")
     for s in it:
+        if ac.engines and s != "original" and s not in ac.schemes:
+            continue                 # a scheme the aircraft file does not define
         inp = sm.inputs(s) if ac.engines else {}
         out[s] = flutter_sweep(sm, inp, V=V, rho=rho, f_max_hz=f_max_hz)
     return out

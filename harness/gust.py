@@ -357,7 +357,7 @@ def gust(*, quick: bool = False, out="results/gust", aircraft=None, mount_file=N
         "aircraft": str(Path(aircraft).resolve()) if aircraft else "built-in example",
         "amplitude": amplitude, "U_ds_critical": U_of(H_c), "step": step, "t0": t0,
         "duration": T, "scheme": scheme, "mount_file": str(mpath),
-        "tuned_b": mmeta.get("b"), "tuned_d": mmeta.get("d"),
+        "tuned_engines": mmeta.get("engines"),
         "gradients": Hs, "critical_H": H_c, "critical_H_rule": crit_rule,
         "gust_end_s": t_after,
         "peaks": peaks, "peak_reduction_pylon_root": peaks["outer.pylon_root.M_x"]["reduction"],
@@ -397,7 +397,7 @@ def register(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser(
         "gust", help="1-cos gust through the FMU: oscillograms original vs tuned (figs 3, 4)")
     add_study_arguments(p, "results/gust", "3 gradients, short record")
-    p.add_argument("--scheme", choices=("fig1", "fig2"), default="fig1",
+    p.add_argument("--scheme", choices=("fig1", "fig2", "fig2t"), default="fig1",
                    help="released scheme of the tuned mount (the paper's figures: fig1)")
     p.add_argument("--mount", default="", help="tuned mount file (default: results/tune/"
                    "tuned_<scheme>.json next to --out, tuned first if missing)")

@@ -120,7 +120,7 @@ def resolve_mount(ac: Aircraft, scheme: str, tuned_dir: str | Path | None = None
     """The engine inputs of a mount scheme and a sentence saying where they
     come from.
 
-    ``original``: the aircraft file's mount.  ``fig1``/``fig2``: the file
+    ``original``: the aircraft file's mount.  ``fig1``/``fig2``/``fig2t``: the file
     ``mount_file`` when given, else ``<tuned_dir>/tuned_<scheme>.json`` (the
     ``tune`` study's optimum) when it exists and was tuned for this aircraft
     (``aircraft``), fuel fraction and the file's own l̄, else the scheme
@@ -143,8 +143,9 @@ def resolve_mount(ac: Aircraft, scheme: str, tuned_dir: str | Path | None = None
                 "fuel_fraction": fuel_fraction, "l_bar": None, "scheme": scheme}
         bad = [k for k, v in want.items() if k in meta and meta[k] != v]
         if mount_file or not bad:
-            keys = [k for k in ("b", "d") if k in meta]
-            extra = ", ".join(f"{k} = {meta[k]:.4g}" for k in keys)
+            eng = meta.get("engines") if isinstance(meta.get("engines"), dict) else {}
+            extra = "; ".join(f"{e}: b = {v['b']:.4g}, d = {v['d']:.4g}" for e, v in eng.items()
+                              if isinstance(v, dict) and {"b", "d"} <= set(v))
             extra += ", quick tuning" if meta.get("quick") else ""
             return mount, f"tuned mount file {path}" + (f" ({extra})" if extra else "")
         why = f"; {path} was tuned for other {', '.join(bad)}"
@@ -819,7 +820,8 @@ def plot_taxi(path: Path, f_fine, S_fine: Mapping[str, np.ndarray],
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    styles = {"original": ("C0", "-"), "fig1": ("C2", "-."), "fig2": ("C3", "--")}
+    styles = {"original": ("C0", "-"), "fig1": ("C2", "-."), "fig2": ("C3", "--"),
+              "fig2t": ("C1", ":")}
     fig, axes = plt.subplots(2, 1, figsize=(9, 8), sharex=True)
     for s, S in S_fine.items():
         c, ls = styles.get(s, ("k", ":"))

@@ -1,49 +1,77 @@
 """Study 1 (``python -m harness tune``): stage 1 of the paper, the tuning of a
-released engine mount.
+released engine mount, one engine at a time.
 
 For a released scheme — ``fig1``: bond 4 (rotation about Ox1) released and
 replaced by a spring ``b = b_d4`` [N m/rad] and a damper ``d = d_d4``
-[N m s/rad]; ``fig2``: bond 5 (rotation about the axis a-a) — the paper takes
-as tuned the parameters at which the damping coefficients (|Re λ| of the
-characteristic roots) of the engine tones are largest.  Here:
+[N m s/rad]; ``fig2``: bond 5 (rotation about the axis a-a, parallel to Ox2);
+``fig2t``: bond 6 (about the transverse horizontal axis Ox3 through O_d, the
+other reading of figure 2) — the paper takes as tuned "the parameters at
+which the damping coefficients (the real part of the characteristic
+equation roots) of the motor tones reached the maximum values on absolute
+size", the tones of the released engine.  Here:
 
-Engine tones
-    at a mount (b, d): the aeroelastic modes at V below ``f_max_hz``
-    (10 Hz) that are either the continuation, by MAC tracking from the
+Tones of an engine
+    at the original mount, the aeroelastic modes at V below ``f_max_hz``
+    (10 Hz) that are that engine's engine tones by name (SDV*, SB*, SPR*:
+    their largest share of strain energy in pylons and bonds, most of it in
+    that engine's, :attr:`epw_mmae.coupled.Mode.engine`), or that carry at
+    least ``ENGINE_PARTICIPATION`` (25 %) of their strain energy in that
+    engine's pylon and bonds (engine participation,
+    :func:`epw_mmae.coupled.engine_participation`: in the example the outer
+    engine's vertical motion lives in the wing-torsion tones SK1 and SK2).
+    At another mount the same tones are found by MAC tracking from the
     original mount (:func:`epw_mmae.coupled.track`, Hungarian assignment on
-    1 − MAC + 0.5 |ln f/f_ref|), of an engine tone of the original mount
-    (labels SDV*, SB*, SPR* below ``f_max_hz``), or are engine tones by
-    their own strain energy (pylon and bond energy dominant; a new tone of
-    the released engine).  Both engines carry the scheme.
-Objective
-    the damping of the least damped engine tone, ``min |Re λ|`` [1/s] over
-    those tones; the damping ratios ζ = −Re λ / |λ| are reported alongside.
-Gain
-    objective at the tuned mount / objective at the original mount (also per
-    tone family, SDV and SB, and in ζ).
+    1 − MAC + 0.5 |ln f/f_ref|).
+Objective of an engine
+    the paper's: the damping coefficients |Re λ| of the released engine's
+    tones as large as possible — as one number, the geometric mean over
+    its tones of the damping gain |Re λ| / |Re λ|_original (every tone's
+    relative gain weighs the same; a mount that loses one of them or leaves
+    one undamped does not count).  Unlike the damping of the least damped
+    tone, it does not single out the tone the released bond cannot reach,
+    and it has no knife edge where two tones coalesce (a symmetric function
+    of the pair).  Each engine's released bond is tuned for its own
+    objective, so the inner and outer engines may get different mounts.
+Tuning
+    pass 1: for each engine, its objective on a log grid of b × d with the
+    other engines on the original mount (grid points in parallel), and
+    Nelder–Mead on (log b, log d) from its best stable grid point; pass 2:
+    each engine refined again by Nelder–Mead with the others at their
+    tuned mounts (one Gauss–Seidel sweep: the engines couple through the
+    wing).  Only mounts stable at V count.  The flutter margin — no root
+    with Re λ > 0 at any speed up to ``margin × V_D`` (1.15 × 250 m/s),
+    scanned every ``dV`` m/s and refined by bisection — is checked on the
+    tuned mount of all engines together and, for the map, on each engine's
+    grid neighbours; if the tuned mount fails, each engine whose own tuned
+    mount fails is moved to the best grid point that passes and then
+    bisected back towards its tuned value (the constrained optimum lies on
+    the margin's boundary).
+Reported gains (tuned / original, at the tuned mount of all engines)
+    ``damping_gain``: of the least damped engine tone over all engines
+    (the objective of the earlier one-mount tuning, kept for comparison);
+    per tone: ``tone_table`` lists every tone of each engine (as defined
+    above) with f, ζ and |Re λ| original and tuned and the gain;
+    ``engine_objective`` each engine's objective at the tuned mount of all
+    engines; ``damping_gain_best_tone``
+    the largest of those gains; ``damping_gain_robust``: the smallest
+    ``damping_gain`` over the box b, d × (0.9, 1, 1.1) of every engine (3^(2
+    n_engines) mounts), with the worst gain of each tone over the same box.
 
-The map is evaluated on a log grid of b × d (grid points in parallel), at
-the paper's case (V = 100 m/s, ρ = 1.225 kg/m³, flight, no fuel); only
-points stable at V count.  The best grid point is refined by Nelder–Mead on
-(log b, log d).  The flutter margin — no root with Re λ > 0 at any speed up
-to ``margin × V_D`` (1.15 × 250 m/s), scanned every ``dV`` m/s and refined
-by bisection — is checked on the refined optimum and its grid neighbours
-(3 × 3 block around the best grid point); if the optimum fails, the best
-grid point that passes is taken.
-
-The tuning uses the model package directly (the package inside the FMU).
-The optimum is then checked through the FMU: its calculated parameters
-``modes[k].f`` / ``modes[k].zeta`` at the tuned mount inputs against the
-model's modes.  The tuned mount is written with
-:func:`harness.fmu_run.save_mount` as ``tuned_<scheme>.json``, the FMU's
-mount inputs for the other studies.
+The map is evaluated at the paper's case (V = 100 m/s, ρ = 1.225 kg/m³,
+flight, no fuel).  The tuning uses the model package directly (the package
+inside the FMU).  The optimum is then checked through the FMU: its
+calculated parameters ``modes[k].f`` / ``modes[k].zeta`` at the tuned mount
+inputs against the model's modes.  The tuned mount of all engines is written
+with :func:`harness.fmu_run.save_mount` as ``tuned_<scheme>.json``, the
+FMU's start values of its mount inputs for the other studies and for users'
+simulators.
 """
 
 from __future__ import annotations
 
-import dataclasses
-
 import argparse
+import dataclasses
+import itertools
 import json
 import math
 import re
@@ -53,19 +81,24 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import scipy.linalg as la
 
 from epw_mmae import build_structural_model, load_aircraft, with_overrides
-from epw_mmae.coupled import ENGINE_TONES
+from epw_mmae.coupled import ENGINE_TONES, engine_participation
+from epw_mmae.engines import EngineInputs, mount_preset
 from epw_mmae.statespace import NEUTRAL_ROOT_TOL, build_model
 
 from . import fmu_run
 from .cli import add_study_arguments
 
-__all__ = ["tune", "prepare_aircraft", "engine_tone_damping", "growth_rate", "first_unstable_speed",
-           "tuned_mount_file", "resolve_mount", "register", "TONE_F_MAX_HZ"]
+__all__ = ["tune", "prepare_aircraft", "engine_tone_damping", "tone_damping", "growth_rate",
+           "first_unstable_speed", "tuned_mount_file", "resolve_mount", "scheme_inputs",
+           "result_mount", "register", "TONE_F_MAX_HZ", "ENGINE_PARTICIPATION", "ROBUST_BOX",
+           "RELEASED_SCHEMES"]
 
 TONE_F_MAX_HZ = 10.0
+ENGINE_PARTICIPATION = 0.25   # [1] share of strain energy in an engine's pylon and bonds
+ROBUST_BOX = 0.10             # [1] relative half-width of the robustness box in b and d
+RELEASED_SCHEMES = ("fig1", "fig2", "fig2t")
 _TONE_RE = re.compile(r"^(%s)\d*'*$" % "|".join(ENGINE_TONES))
 
 
@@ -98,6 +131,25 @@ def prepare_aircraft(aircraft=None, fuel_fraction: float | None = 0.0, l_bar: fl
     return with_overrides(ac, fuel_fraction=fuel_fraction, engines=engines)
 
 
+def scheme_inputs(ac, scheme: str, released) -> dict[str, EngineInputs]:
+    """Engine inputs with the engines of ``released`` ({engine: (b, d)} or
+    pairs) on ``scheme`` with their own added spring ``b`` and damper ``d``;
+    the other engines on the original mount."""
+    rel = dict(released)
+    return {e.name: EngineInputs.from_engine(
+        e, mount_preset(ac, e.name, scheme, *rel[e.name]) if e.name in rel else e.mount)
+        for e in ac.engines}
+
+
+def result_mount(result: dict) -> dict[str, EngineInputs]:
+    """The tuned mount (all engines) of a :func:`tune` result."""
+    sv = result["mount_start_values"]
+    engines = sorted({k.rpartition(".")[0] for k in sv})
+    return {e: EngineInputs(tuple(sv[f"{e}.b_d{k}"] for k in range(1, 7)),
+                            tuple(sv[f"{e}.d_d{k}"] for k in range(1, 7)), sv[f"{e}.H_p"])
+            for e in engines}
+
+
 @dataclass(frozen=True)
 class _Key:
     aircraft: str
@@ -115,10 +167,19 @@ class _Context:
                                    key.l_bar_engines)
         self.sm = build_structural_model(self.ac, "flight")
         self.model = build_model(self.ac, "flight", V=key.V, rho=key.rho, structural=self.sm)
+        self.engines = self.ac.engine_names
         self.original = self.sm.inputs("original")
         self.ref = self.model.modes(self.original, f_max_hz=1.5 * TONE_F_MAX_HZ)
-        self.ref_engine = {m.label for m in self.ref
-                           if _TONE_RE.match(m.label) and m.f_hz <= TONE_F_MAX_HZ}
+        low = [m for m in self.ref if m.f_hz <= TONE_F_MAX_HZ]
+        # the engine tones of each engine at the original mount
+        self.named = {e: {m.label for m in low if _TONE_RE.match(m.label) and m.engine == e}
+                      for e in self.engines}
+        self.ref_engine = set().union(*self.named.values()) if self.named else set()
+        # every tone of each engine: named, or by participation
+        self.members = {e: [m.label for m in low if m.label in self.named[e] or
+                            engine_participation(m.energy, e) >= ENGINE_PARTICIPATION]
+                        for e in self.engines}
+        self.orig_abs_re = {m.label: -float(m.eigenvalue.real) for m in self.ref}
         self._speed_models = {}
 
     def model_at(self, V: float):
@@ -144,9 +205,17 @@ def _context(key: _Key) -> _Context:
 # the objective and the margin
 # --------------------------------------------------------------------------
 
+def _row(m, ctx=None) -> dict:
+    r = {"label": m.label, "f_hz": float(m.f_hz), "zeta": float(m.zeta),
+         "re_lambda": float(m.eigenvalue.real), "engine": m.engine}
+    if ctx is not None:
+        r["participation"] = {e: float(engine_participation(m.energy, e)) for e in ctx.engines}
+    return r
+
+
 def engine_tone_damping(model, inputs, reference, reference_engine_labels,
                         f_max_hz: float = TONE_F_MAX_HZ) -> dict:
-    """The engine tones of a mount and their damping (see the module notes).
+    """The engine tones of a mount (all engines together) and their damping.
 
     Returns
     -------
@@ -158,10 +227,12 @@ def engine_tone_damping(model, inputs, reference, reference_engine_labels,
         energy tracked under another name) -> min |Re λ|.
     """
     modes = model.modes(inputs, f_max_hz=1.5 * f_max_hz, reference=reference)
-    tones = [m for m in modes if m.f_hz <= f_max_hz
-             and (m.label in reference_engine_labels or m.engine is not None)]
-    rows = [{"label": m.label, "f_hz": float(m.f_hz), "zeta": float(m.zeta),
-             "re_lambda": float(m.eigenvalue.real), "engine": m.engine} for m in tones]
+    return _damping_of(modes, lambda m: m.label in reference_engine_labels or
+                       m.engine is not None, f_max_hz)
+
+
+def _damping_of(modes, select, f_max_hz) -> dict:
+    tones = [m for m in modes if m.f_hz <= f_max_hz and select(m)]
     if not tones:
         return {"tones": [], "min_re": float("nan"), "least": None, "min_zeta": float("nan"),
                 "by_family": {}}
@@ -171,20 +242,58 @@ def engine_tone_damping(model, inputs, reference, reference_engine_labels,
         mt = _TONE_RE.match(m.label)
         f = mt.group(1) if mt else "other"   # an engine tone by energy under another name
         fam[f] = min(fam.get(f, math.inf), -m.eigenvalue.real)
-    return {"tones": rows, "min_re": float(-tones[j].eigenvalue.real), "least": tones[j].label,
-            "min_zeta": float(min(m.zeta for m in tones)), "by_family": fam}
+    return {"tones": [_row(m) for m in tones], "min_re": float(-tones[j].eigenvalue.real),
+            "least": tones[j].label, "min_zeta": float(min(m.zeta for m in tones)),
+            "by_family": fam}
+
+
+def tone_damping(ctx: _Context, inputs) -> dict:
+    """Damping of the engine tones at a mount.
+
+    Returns
+    -------
+    dict
+        ``all``: the least damped engine tone over all engines (as
+        :func:`engine_tone_damping`); ``engines``: per engine its tuning
+        objective, the geometric mean over its tones (named, or by
+        participation, at the original mount, tracked) of |Re λ| / |Re λ|
+        at the original mount (NaN if a tone is lost or undamped), and its
+        least damped tone; ``labels``: label -> {f_hz, zeta, re_lambda,
+        participation} of every tracked mode below 1.5 f_max.
+    """
+    roots = ctx.model.roots(inputs)
+    modes = ctx.model.modes(inputs, f_max_hz=1.5 * TONE_F_MAX_HZ, reference=ctx.ref,
+                            roots=roots)
+    lam = roots[0]
+    lam = lam[np.abs(lam) > NEUTRAL_ROOT_TOL]
+    named_all = ctx.ref_engine
+    out = {"all": _damping_of(modes, lambda m: m.label in named_all or m.engine is not None,
+                              TONE_F_MAX_HZ),
+           "engines": {}, "labels": {m.label: _row(m, ctx) for m in modes},
+           # the largest Re λ of the roots (the gust-state roots, always
+           # decaying, and the neutral rigid-body ones left out): > 0 unstable
+           "growth": float(lam.real.max()) if lam.size else 0.0}
+    by = {m.label: m for m in modes}
+    for e in ctx.engines:
+        tones = [by.get(lab) for lab in ctx.members[e]]
+        if any(m is None or m.eigenvalue.real >= 0.0 for m in tones) or not tones:
+            out["engines"][e] = {"objective": float("nan"), "min_re": float("nan"),
+                                 "least": None, "min_zeta": float("nan"), "tones": []}
+            continue
+        logs = [math.log(-m.eigenvalue.real / ctx.orig_abs_re[m.label]) for m in tones]
+        j = min(range(len(tones)), key=lambda i: -tones[i].eigenvalue.real)
+        out["engines"][e] = {"objective": math.exp(sum(logs) / len(logs)),
+                             "min_re": float(-tones[j].eigenvalue.real), "least": tones[j].label,
+                             "min_zeta": float(min(m.zeta for m in tones)),
+                             "tones": [_row(m) for m in tones]}
+    return out
 
 
 def growth_rate(model, inputs) -> float:
     """Largest Re λ [1/s] of the state matrix, the neutral rigid-body roots
-    (|λ| < NEUTRAL_ROOT_TOL) left out: > 0 means unstable at the model's
-    speed.  Eigenvalues only (cheaper than
-    :meth:`AeroelasticModel.max_growth_rate`, which also drops the
-    aerodynamic lag roots by their eigenvectors; those are stable real roots,
-    so the sign is the same)."""
-    lam = la.eigvals(model.system(inputs).A)
-    lam = lam[np.abs(lam) > NEUTRAL_ROOT_TOL]
-    return float(lam.real.max()) if lam.size else 0.0
+    left out: > 0 means unstable at the model's speed
+    (:meth:`AeroelasticModel.max_growth_rate`)."""
+    return model.max_growth_rate(inputs)
 
 
 def first_unstable_speed(ctx: _Context, inputs, V_max: float, dV: float = 12.5,
@@ -209,23 +318,96 @@ def first_unstable_speed(ctx: _Context, inputs, V_max: float, dV: float = 12.5,
     return None
 
 
-def _point(ctx: _Context, scheme: str, b: float, d: float) -> tuple:
-    inp = ctx.sm.inputs(scheme, b=b, d=d)
-    growth = growth_rate(ctx.model, inp)
-    r = engine_tone_damping(ctx.model, inp, ctx.ref, ctx.ref_engine)
-    return r["min_re"], r["min_zeta"], r["least"], float(growth)
+def _point(ctx: _Context, scheme: str, engine: str, b: float, d: float, base=()) -> tuple:
+    """(objective of ``engine`` (geometric mean of its tones' damping
+    gains), its min ζ, its least damped tone, least damped engine tone over
+    all engines |Re λ| [1/s], growth rate [1/s]) with ``engine``
+    released (b, d) and the engines of ``base`` on their (b, d)."""
+    rel = dict(base)
+    rel[engine] = (b, d)
+    inp = scheme_inputs(ctx.ac, scheme, rel)
+    r = tone_damping(ctx, inp)
+    re_ = r["engines"][engine]
+    return re_["objective"], re_["min_zeta"], re_["least"], r["all"]["min_re"], r["growth"]
+
+
+def _keep_margin(ctx, key, scheme, opt, maps, B, Dd, V_req, dV, processes, checked):
+    """The tuned mount flutters below the margin: move the engines whose own
+    tuned mount fails (with the others original) to the best mount that
+    keeps it, one engine at a time with the engines fixed so far: the best
+    passing points of its stable grid ranking (checked in parallel batches),
+    then a bisection in (log b, log d) from that point towards its tuned
+    value (the optimum under the constraint lies on the margin's boundary)."""
+    engines = ctx.engines
+    alone = fmu_run.run_parallel(_margin_case, [(key, scheme, ((e, opt[e]),), V_req, dV)
+                                                for e in engines], processes,
+                                 desc=f"tune {scheme} flutter margin (engines alone)")
+    bad = [e for e, s in zip(engines, alone) if s is not None] or list(engines)
+    fixed = {o: opt[o] for o in engines if o not in bad}
+    notes = {}
+    batch = max(2, 2 * fmu_run.available_cpus())
+    for e in bad:
+        mk = maps[e]["masked"]
+        order = [np.unravel_index(f, mk.shape) for f in np.argsort(-mk, axis=None)]
+        order = [(ii, jj) for ii, jj in order if maps[e]["stable"][ii, jj]][:6 * batch]
+        x_pass = None
+        for k in range(0, len(order), batch):
+            cand = [(float(B[ii]), float(Dd[jj])) for ii, jj in order[k:k + batch]]
+            sp = fmu_run.run_parallel(
+                _margin_case, [(key, scheme, tuple({**fixed, e: c}.items()), V_req, dV)
+                               for c in cand], processes, desc=f"tune {scheme} margin ({e})")
+            for c, s_ in zip(cand, sp):
+                checked[e].append((c[0], c[1], s_ is None))
+            ok = [c for c, s_ in zip(cand, sp) if s_ is None]
+            if ok:
+                x_pass = ok[0]        # the best ranked that passes
+                break
+        if x_pass is None:
+            raise RuntimeError(f"{scheme}: no candidate mount of the {e} engine keeps the "
+                               f"flutter margin (no growing root below {V_req:g} m/s)")
+        lo, hi = np.log10(x_pass), np.log10(opt[e])      # lo passes, hi fails
+        for _ in range(6):
+            mid = 0.5 * (lo + hi)
+            c = (float(10 ** mid[0]), float(10 ** mid[1]))
+            s_ = _margin_case((key, scheme, tuple({**fixed, e: c}.items()), V_req, dV))
+            checked[e].append((c[0], c[1], s_ is None))
+            lo, hi = (mid, hi) if s_ is None else (lo, mid)
+        x_b = (float(10 ** lo[0]), float(10 ** lo[1]))
+        base = tuple(fixed.items())
+        j_pass = _point(ctx, scheme, e, *x_pass, base)[0]
+        j_b = _point(ctx, scheme, e, *x_b, base)[0]
+        fixed[e] = x_b if j_b >= j_pass else x_pass
+        notes[e] = {"tuned_unconstrained": {"b": opt[e][0], "d": opt[e][1]},
+                    "best_grid_point_passing": {"b": x_pass[0], "d": x_pass[1],
+                                                "min_re": j_pass},
+                    "on_the_margin": {"b": x_b[0], "d": x_b[1], "min_re": j_b}}
+    s_ = _margin_case((key, scheme, tuple(fixed.items()), V_req, dV))
+    if s_ is not None:
+        raise RuntimeError(f"{scheme}: the engines' mounts that keep the flutter margin alone "
+                           f"flutter together at {s_:.1f} m/s")
+    return fixed, notes
 
 
 def _grid_row(case) -> list:
-    key, scheme, b, ds = case
+    key, scheme, engine, b, ds = case
     ctx = _context(key)
-    return [_point(ctx, scheme, b, d) for d in ds]
+    return [_point(ctx, scheme, engine, b, d) for d in ds]
 
 
 def _margin_case(case):
-    key, scheme, b, d, V_max, dV = case
+    key, scheme, released, V_max, dV = case
     ctx = _context(key)
-    return first_unstable_speed(ctx, ctx.sm.inputs(scheme, b=b, d=d), V_max, dV)
+    return first_unstable_speed(ctx, scheme_inputs(ctx.ac, scheme, released), V_max, dV)
+
+
+def _box_case(case):
+    key, scheme, released = case
+    ctx = _context(key)
+    inp = scheme_inputs(ctx.ac, scheme, released)
+    r = tone_damping(ctx, inp)
+    return {"growth": r["growth"], "min_re": r["all"]["min_re"],
+            "engines": {e: v["objective"] for e, v in r["engines"].items()},
+            "labels": {k: v["re_lambda"] for k, v in r["labels"].items()}}
 
 
 # --------------------------------------------------------------------------
@@ -286,39 +468,42 @@ def _fmu_check(ctx: _Context, mount, fmu) -> dict:
             "match": bool(n == len(mm) and df < 1e-6 and dz < 1e-6), "modes": rows}
 
 
-def _plot_map(path, scheme, bond, B, Dd, obj, stable, orig_val, opt, default_pt, checked,
-              least, opt_val):
+def _plot_map(path, scheme, bond, B, Dd, maps, opt, default_pt, checked):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    engines = list(maps)
+    fig, axes = plt.subplots(1, len(engines), figsize=(7.0 * len(engines), 5.8), squeeze=False)
     X, Y = np.meshgrid(np.log10(Dd), np.log10(B))
-    Z = np.where(stable, obj, np.nan)
-    fig, ax = plt.subplots(figsize=(7.5, 5.8))
-    levels = np.linspace(np.nanmin(Z), np.nanmax(Z), 21) if np.isfinite(Z).any() else 10
-    cs = ax.contourf(X, Y, Z, levels=levels, cmap="viridis")
-    cb = fig.colorbar(cs, ax=ax)
-    cb.set_label("least-damped engine tone |Re λ| [1/s]")
-    gl = ax.contour(X, Y, Z / orig_val, levels=[1.0, 1.5, 2.0, 3.0, 5.0, 10.0], colors="w",
-                    linewidths=0.6)
-    ax.clabel(gl, fmt=lambda v: f"×{v:g}", fontsize=7)
-    if (~stable).any():
-        ax.contourf(X, Y, (~stable).astype(float), levels=[0.5, 1.5], colors="none",
-                    hatches=["//"])
-    for (b, d, ok) in checked:
-        ax.plot(np.log10(d), np.log10(b), "o", ms=4, mfc="none",
-                mec="w" if ok else "r")
-    ax.plot(np.log10(default_pt[1]), np.log10(default_pt[0]), "x", color="w", ms=9,
-            label="aircraft file default")
-    ax.plot(np.log10(opt[1]), np.log10(opt[0]), "*", color="r", ms=14,
-            label=f"tuned: b = {opt[0]:.3g}, d = {opt[1]:.3g}")
-    ax.set_xlabel(f"log10 d_d{bond} [N m s/rad]")
-    ax.set_ylabel(f"log10 b_d{bond} [N m/rad]")
-    ax.set_title(f"{scheme}: least-damped engine tone |Re λ| on the grid (white: gain over the "
-                 f"original {orig_val:.3g} 1/s; hatched: unstable)\nrefined optimum {opt_val:.3g} "
-                 f"1/s (×{opt_val / orig_val:.2f}), least-damped tone there: {least}; circles: "
-                 "flutter-margin checks", fontsize=8)
-    ax.legend(loc="lower left", fontsize=8)
+    for ax, e in zip(axes[0], engines):
+        mp = maps[e]
+        Z = np.where(mp["stable"], mp["obj"], np.nan)
+        levels = np.linspace(np.nanmin(Z), np.nanmax(Z), 21) if np.isfinite(Z).any() else 10
+        cs = ax.contourf(X, Y, Z, levels=levels, cmap="viridis")
+        cb = fig.colorbar(cs, ax=ax)
+        cb.set_label(f"{e} engine: geometric mean of its tones' damping gains [1]")
+        gl = ax.contour(X, Y, Z, levels=[1.0, 1.5, 2.0, 3.0, 5.0, 10.0, 20.0, 40.0],
+                        colors="w", linewidths=0.6)
+        ax.clabel(gl, fmt=lambda v: f"×{v:g}", fontsize=7)
+        if (~mp["stable"]).any():
+            ax.contourf(X, Y, (~mp["stable"]).astype(float), levels=[0.5, 1.5], colors="none",
+                        hatches=["//"])
+        for (b, d, ok) in checked.get(e, []):
+            ax.plot(np.log10(d), np.log10(b), "o", ms=4, mfc="none", mec="w" if ok else "r")
+        ax.plot(np.log10(default_pt[1]), np.log10(default_pt[0]), "x", color="w", ms=9,
+                label="aircraft file default")
+        b, d = opt[e]["b"], opt[e]["d"]
+        ax.plot(np.log10(d), np.log10(b), "*", color="r", ms=14,
+                label=f"tuned: b = {b:.3g}, d = {d:.3g}")
+        ax.set_xlabel(f"log10 d_d{bond} [N m s/rad]")
+        ax.set_ylabel(f"log10 b_d{bond} [N m/rad]")
+        ax.set_title(f"{scheme}, {e} engine released alone (others original): geometric mean "
+                     f"of the damping gains of its tones\n{', '.join(opt[e]['tones_of_engine'])} "
+                     "(hatched: unstable; circles: flutter-margin checks, red: fails)\n"
+                     f"tuned with the others tuned: ×{opt[e]['objective_gain']:.3g}, least-damped "
+                     f"of its tones {opt[e]['least']}", fontsize=8)
+        ax.legend(loc="lower left", fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -329,18 +514,19 @@ def tune(scheme: str = "fig1", *, quick: bool = False, out="results/tune", aircr
          V: float = 100.0, rho: float = 1.225, V_D: float = 250.0, margin: float = 1.15,
          n_grid: int | None = None, b_range=(1e5, 3e8), d_range=(1e3, 1e7),
          verify_fmu: bool = True, fmu=None, processes: int | None = None,
-         plot: bool = True, save: bool = True) -> dict:
-    """Tune the released bond of ``scheme`` (see the module notes).
+         plot: bool = True, save: bool = True, robust: bool = True) -> dict:
+    """Tune the released bond of ``scheme``, engine by engine (see the module
+    notes).
 
     Parameters
     ----------
-    scheme : {"fig1", "fig2"}
+    scheme : {"fig1", "fig2", "fig2t"}
     quick : bool
-        7 × 7 grid, short refinement and a coarse margin scan.
+        7 × 7 grids, short refinement and a coarse margin scan.
     out : path or None
-        Folder of the map (PNG, CSV), the tuned mount (JSON) and the results;
-        None writes nothing (the result dict still has the optimum and the
-        mount; e.g. one tuning per l̄ point of a sweep).
+        Folder of the maps (PNG, CSV), the tuned mount (JSON) and the
+        results; None writes nothing (the result dict still has the optimum
+        and the mount; e.g. one tuning per l̄ point of a sweep).
     aircraft : path, optional
         Aircraft file (default: the built-in example).
     l_bar, l_bar_engines : see :func:`prepare_aircraft`.
@@ -359,17 +545,22 @@ def tune(scheme: str = "fig1", *, quick: bool = False, out="results/tune", aircr
     fmu : path, optional
         FMU file (default: :func:`harness.fmu_run.fmu_path`).
     processes : int, optional
-        Worker processes of the map and margin checks (default: the cores;
-        1 runs inline, e.g. inside another pool's worker).
+        Worker processes of the maps, margin and robustness checks (default:
+        the cores; 1 runs inline, e.g. inside another pool's worker).
     plot, save : bool
-        Write the PNG map; write the mount file, CSV map and JSON results.
+        Write the PNG maps; write the mount file, CSV maps and JSON results.
+    robust : bool
+        Evaluate the ±10 % robustness box (3^(2 n_engines) mounts).
 
     Returns
     -------
     dict (JSON-serialisable)
-        ``damping_gain`` (tuned / original least-damped engine-tone |Re λ|),
-        ``optimum`` {b, d, min_re, ...}, ``original``, ``flutter``,
-        ``fmu_check``, ``files``, ``timing_s``.
+        ``optimum`` {engines: {e: {b, d, min_re, ...}}, min_re, least, ...},
+        ``damping_gain`` (least damped engine tone over all engines, tuned /
+        original), ``tone_table``, ``tone_damping_gains``,
+        ``damping_gain_best_tone``, ``damping_gain_robust``, ``original``,
+        ``flutter``, ``fmu_check``, ``mount_start_values``, ``files``,
+        ``timing_s``.
     """
     t_start = time.perf_counter()
     timing = {}
@@ -385,135 +576,241 @@ def tune(scheme: str = "fig1", *, quick: bool = False, out="results/tune", aircr
         ac = ctx.ac
         if scheme not in ac.schemes:
             raise ValueError(f"scheme: {scheme!r} (allowed: {', '.join(sorted(ac.schemes))})")
+        engines = ctx.engines
         bond = ac.schemes[scheme].bond
-        orig = engine_tone_damping(ctx.model, ctx.original, ctx.ref, ctx.ref_engine)
-        if not orig["tones"]:
+        orig = tone_damping(ctx, ctx.original)
+        if not orig["all"]["tones"]:
             raise ValueError(f"the original mount has no engine tone below {TONE_F_MAX_HZ} Hz")
+        no_tone = [e for e in engines if not ctx.members[e]]
+        if no_tone:
+            raise ValueError(f"engines {no_tone} have no tone below {TONE_F_MAX_HZ} Hz at the "
+                             "original mount")
         default_pt = (ac.schemes[scheme].b, ac.schemes[scheme].d)
-        default = engine_tone_damping(ctx.model, ctx.sm.inputs(scheme), ctx.ref, ctx.ref_engine)
+        default = tone_damping(ctx, ctx.sm.inputs(scheme))
         timing["model"] = time.perf_counter() - t_start
 
-        # ---- the map
+        # ---- pass 1: each engine's map, the others on the original mount
         n = int(n_grid or (7 if quick else 21))
         B = np.geomspace(*b_range, n)
         Dd = np.geomspace(*d_range, n)
         t0 = time.perf_counter()
-        rows = fmu_run.run_parallel(_grid_row, [(key, scheme, float(b), [float(d) for d in Dd])
-                                                for b in B], processes, desc=f"tune {scheme} map")
-        obj = np.array([[p[0] for p in r] for r in rows])
-        zet = np.array([[p[1] for p in r] for r in rows])
-        lab = [[p[2] for p in r] for r in rows]
-        growth = np.array([[p[3] for p in r] for r in rows])
-        stable = (growth < 0.0) & np.isfinite(obj)
+        cases = [(key, scheme, e, float(b), [float(d) for d in Dd]) for e in engines for b in B]
+        rows = fmu_run.run_parallel(_grid_row, cases, processes, desc=f"tune {scheme} maps")
+        maps = {}
+        for k, e in enumerate(engines):
+            rr = rows[k * n:(k + 1) * n]
+            obj = np.array([[p[0] for p in r] for r in rr])
+            growth = np.array([[p[4] for p in r] for r in rr])
+            stable = (growth < 0.0) & np.isfinite(obj)
+            if not stable.any():
+                raise RuntimeError(f"{scheme}: no grid point is stable at V = {V} m/s "
+                                   f"({e} engine released)")
+            masked = np.where(stable, obj, -np.inf)
+            i, j = np.unravel_index(np.argmax(masked), masked.shape)
+            maps[e] = {"obj": obj, "zeta": np.array([[p[1] for p in r] for r in rr]),
+                       "least": [[p[2] for p in r] for r in rr],
+                       "all": np.array([[p[3] for p in r] for r in rr]), "growth": growth,
+                       "stable": stable, "masked": masked, "best": (int(i), int(j))}
         timing["map"] = time.perf_counter() - t0
-        if not stable.any():
-            raise RuntimeError(f"{scheme}: no grid point is stable at V = {V} m/s")
-        masked = np.where(stable, obj, -np.inf)
-        i, j = np.unravel_index(np.argmax(masked), masked.shape)
 
-        # ---- refinement from the best grid point
+        # ---- refinement (Nelder-Mead on log b, log d)
         from scipy.optimize import minimize
 
         t0 = time.perf_counter()
         lb = np.log10([b_range[0], d_range[0]])
         ub = np.log10([b_range[1], d_range[1]])
 
-        def neg(x):
-            x = np.clip(x, lb, ub)
-            r = _point(ctx, scheme, 10 ** x[0], 10 ** x[1])
-            return -r[0] if (r[3] < 0.0 and np.isfinite(r[0])) else 1e3
+        def refine(e, x0, base, f0, maxfev):
+            def neg(x):
+                x = np.clip(x, lb, ub)
+                r = _point(ctx, scheme, e, 10 ** x[0], 10 ** x[1], base)
+                return -r[0] if (r[4] < 0.0 and np.isfinite(r[0])) else 1e3
 
-        x0 = np.log10([B[i], Dd[j]])
-        res = minimize(neg, x0, method="Nelder-Mead", bounds=list(zip(lb, ub)),
-                       options={"xatol": 0.02 if quick else 0.005, "fatol": 1e-5,
-                                "maxfev": 40 if quick else 120,
-                                "initial_simplex": np.array([x0, x0 + [0.15, 0.0],
-                                                             x0 + [0.0, 0.15]])})
-        x_opt = np.clip(res.x, lb, ub) if res.fun < -masked[i, j] else x0
-        b_opt, d_opt = float(10 ** x_opt[0]), float(10 ** x_opt[1])
+            res = minimize(neg, x0, method="Nelder-Mead", bounds=list(zip(lb, ub)),
+                           options={"xatol": 0.02 if quick else 0.005, "fatol": 1e-5,
+                                    "maxfev": maxfev,
+                                    "initial_simplex": np.array([x0, x0 + [0.15, 0.0],
+                                                                 x0 + [0.0, 0.15]])})
+            x = np.clip(res.x, lb, ub) if res.fun < -f0 else np.asarray(x0, float)
+            return (float(10 ** x[0]), float(10 ** x[1])), int(res.nfev), max(-res.fun, f0)
+
+        alone, nfev = {}, {}
+        for e in engines:
+            i, j = maps[e]["best"]
+            x0 = np.log10([B[i], Dd[j]])
+            alone[e], nfev[e], val = refine(e, x0, (), maps[e]["masked"][i, j],
+                                            40 if quick else 120)
+            maps[e]["alone_objective"] = val
+        # pass 2: each engine again with the others at their tuned mounts
+        opt = dict(alone)
+        for e in engines:
+            base = tuple((o, bd) for o, bd in opt.items() if o != e)
+            cur = _point(ctx, scheme, e, *opt[e], base)
+            f0 = cur[0] if cur[4] < 0.0 and np.isfinite(cur[0]) else -np.inf
+            opt[e], k2, _ = refine(e, np.log10(opt[e]), base, f0, 20 if quick else 60)
+            nfev[e] += k2
         timing["refine"] = time.perf_counter() - t0
 
-        # ---- flutter margin on the optimum and its grid neighbours
+        # ---- flutter margin of the tuned mount; each engine's grid neighbours
         t0 = time.perf_counter()
         V_req = margin * V_D
         dV = 25.0 if quick else 12.5
-        nb = [(float(B[ii]), float(Dd[jj])) for ii in range(max(i - 1, 0), min(i + 2, n))
-              for jj in range(max(j - 1, 0), min(j + 2, n)) if stable[ii, jj]]
-        pts = [(b_opt, d_opt)] + nb
-        speeds = fmu_run.run_parallel(_margin_case, [(key, scheme, b, d, V_req, dV)
-                                                     for b, d in pts], processes,
+        pts = [("tuned", None, tuple(opt.items()))]
+        for e in engines:
+            i, j = maps[e]["best"]
+            others = tuple((o, bd) for o, bd in opt.items() if o != e)
+            for ii in range(max(i - 1, 0), min(i + 2, n)):
+                for jj in range(max(j - 1, 0), min(j + 2, n)):
+                    if maps[e]["stable"][ii, jj]:
+                        pts.append((e, (float(B[ii]), float(Dd[jj])),
+                                    others + ((e, (float(B[ii]), float(Dd[jj]))),)))
+        speeds = fmu_run.run_parallel(_margin_case, [(key, scheme, rel, V_req, dV)
+                                                     for _, _, rel in pts], processes,
                                       desc=f"tune {scheme} flutter margin")
-        checked = [(b, d, s is None) for (b, d), s in zip(pts, speeds)]
+        checked = {e: [] for e in engines}
+        for (e, bd, _), s in zip(pts[1:], speeds[1:]):
+            checked[e].append((bd[0], bd[1], s is None))
         margin_limited = False
+        margin_fix = {}
         if speeds[0] is not None:
-            # the optimum flutters below the margin: best grid point that passes
             margin_limited = True
-            order = np.argsort(-masked, axis=None)
-            found = None
-            for flat in order[:40]:
-                ii, jj = np.unravel_index(flat, masked.shape)
-                if not stable[ii, jj]:
-                    break
-                s = _margin_case((key, scheme, float(B[ii]), float(Dd[jj]), V_req, dV))
-                checked.append((float(B[ii]), float(Dd[jj]), s is None))
-                if s is None:
-                    found = (float(B[ii]), float(Dd[jj]))
-                    break
-            if found is None:
-                raise RuntimeError(f"{scheme}: no candidate mount keeps the flutter margin "
-                                   f"(no growing root below {V_req:g} m/s)")
-            b_opt, d_opt = found
+            opt, margin_fix = _keep_margin(ctx, key, scheme, opt, maps, B, Dd, V_req, dV,
+                                           processes, checked)
         timing["margin"] = time.perf_counter() - t0
 
-        tuned = ctx.sm.inputs(scheme, b=b_opt, d=d_opt)
-        best = engine_tone_damping(ctx.model, tuned, ctx.ref, ctx.ref_engine)
-        # sensitivity: the objective with b or d off by 10 %
-        robust = {}
-        for name, (bb, dd) in (("b-10%", (0.9 * b_opt, d_opt)), ("b+10%", (1.1 * b_opt, d_opt)),
-                               ("d-10%", (b_opt, 0.9 * d_opt)), ("d+10%", (b_opt, 1.1 * d_opt))):
-            p = _point(ctx, scheme, bb, dd)
-            robust[name] = p[0] / orig["min_re"] if p[3] < 0.0 else None
+        tuned = scheme_inputs(ac, scheme, opt)
+        best = tone_damping(ctx, tuned)
         speed_opt = first_unstable_speed(ctx, tuned, V_req, dV)
-        gain = best["min_re"] / orig["min_re"]
+        gain = best["all"]["min_re"] / orig["all"]["min_re"]
+
+        # ---- every tone of each engine, original and tuned
+        table = []
+        for e in engines:
+            for lab in ctx.members[e]:
+                o = orig["labels"][lab]
+                t = best["labels"].get(lab)
+                table.append({
+                    "engine": e, "label": lab, "key": f"{lab} ({e})",
+                    "named_engine_tone": lab in ctx.named[e],
+                    "participation_original": o["participation"][e],
+                    "participation_vertical_original": float(engine_participation(
+                        next(m.energy for m in ctx.ref if m.label == lab), e, "vertical")),
+                    "f_hz_original": o["f_hz"], "zeta_original": o["zeta"],
+                    "abs_re_original": -o["re_lambda"],
+                    "f_hz_tuned": t["f_hz"] if t else None, "zeta_tuned": t["zeta"] if t else None,
+                    "abs_re_tuned": -t["re_lambda"] if t else None,
+                    "participation_tuned": t["participation"][e] if t else None,
+                    "gain": (t["re_lambda"] / o["re_lambda"]) if t else None})
+        new_tones = [r for lab, r in best["labels"].items()
+                     if lab not in orig["labels"] and r["f_hz"] <= TONE_F_MAX_HZ and
+                     (r["engine"] is not None or
+                      max(r["participation"].values()) >= ENGINE_PARTICIPATION)]
+        tone_gains = {r["key"]: r["gain"] for r in table}
+        finite = [g for g in tone_gains.values() if g is not None and math.isfinite(g)]
+        best_tone = max(finite) if finite else None
+        best_tone_key = next((k for k, g in tone_gains.items() if g == best_tone), None)
+
+        # ---- robustness: b, d of every engine x (0.9, 1, 1.1)
+        rob = None
+        if robust:
+            t0 = time.perf_counter()
+            facs = (1.0 - ROBUST_BOX, 1.0, 1.0 + ROBUST_BOX)
+            combos = list(itertools.product(facs, repeat=2 * len(engines)))
+            rel = [tuple((e, (opt[e][0] * c[2 * k], opt[e][1] * c[2 * k + 1]))
+                         for k, e in enumerate(engines)) for c in combos]
+            box = fmu_run.run_parallel(_box_case, [(key, scheme, r) for r in rel], processes,
+                                       desc=f"tune {scheme} robustness box")
+            gains_box = [b_["min_re"] / orig["all"]["min_re"] if b_["growth"] < 0.0 else 0.0
+                         for b_ in box]
+            k_worst = int(np.argmin(gains_box))
+            per_tone_worst = {}
+            for r in table:
+                o = -orig["labels"][r["label"]]["re_lambda"]
+                vals = [(-b_["labels"][r["label"]] / o) if (r["label"] in b_["labels"] and
+                                                            b_["growth"] < 0.0) else 0.0
+                        for b_ in box]
+                per_tone_worst[r["key"]] = float(min(vals))
+                r["gain_worst_in_box"] = per_tone_worst[r["key"]]
+            rob = {"box": f"b and d of every engine x (1 - {ROBUST_BOX:g}, 1, 1 + {ROBUST_BOX:g})"
+                          f", {len(combos)} mounts; unstable ones count as gain 0",
+                   "n_mounts": len(combos), "n_unstable": int(sum(b_["growth"] >= 0.0
+                                                               for b_ in box)),
+                   "damping_gain_worst": float(gains_box[k_worst]),
+                   "worst_at": {e: {"b_factor": combos[k_worst][2 * k],
+                                    "d_factor": combos[k_worst][2 * k + 1]}
+                                for k, e in enumerate(engines)},
+                   "engine_objective_worst": {
+                       e: float(min(b_["engines"][e] if b_["growth"] < 0.0 and
+                                    math.isfinite(b_["engines"][e]) else 0.0
+                                    for b_ in box)) for e in engines},
+                   "tone_gain_worst": per_tone_worst}
+            timing["robust"] = time.perf_counter() - t0
+
         # the rotors' share: the same tuned bonds with the rotors stopped
         # (H_p = 0) — fig1 is meant to work as a gyroscopic damper, fig2 as an
         # inertial one
-        no_rotor = engine_tone_damping(
-            ctx.model, {k: dataclasses.replace(v, H_p=0.0) for k, v in tuned.items()},
-            ctx.ref, ctx.ref_engine)
-        gain_no_rotor = no_rotor["min_re"] / orig["min_re"]
-        fam_gain = {f: best["by_family"][f] / orig["by_family"][f]
-                    for f in orig["by_family"] if f in best["by_family"]}
+        no_rotor = tone_damping(ctx, {k: dataclasses.replace(v, H_p=0.0)
+                                      for k, v in tuned.items()})
+        gain_no_rotor = no_rotor["all"]["min_re"] / orig["all"]["min_re"]
+        for r in table:
+            t = no_rotor["labels"].get(r["label"])
+            r["gain_without_rotors"] = (t["re_lambda"] / orig["labels"][r["label"]]["re_lambda"]
+                                        if t else None)
+        fam_gain = {f: best["all"]["by_family"][f] / orig["all"]["by_family"][f]
+                    for f in orig["all"]["by_family"] if f in best["all"]["by_family"]}
         tone_gain = {}
-        best_by = {t["label"]: t for t in best["tones"]}
-        for t in orig["tones"]:
+        best_by = {t["label"]: t for t in best["all"]["tones"]}
+        for t in orig["all"]["tones"]:
             if t["label"] in best_by:
                 tone_gain[t["label"]] = best_by[t["label"]]["re_lambda"] / t["re_lambda"]
+        per_engine = {}
+        for e in engines:
+            be = best["engines"][e]
+            per_engine[e] = {"b": opt[e][0], "d": opt[e][1],
+                             "b_alone": alone[e][0], "d_alone": alone[e][1],
+                             "objective_alone": maps[e]["alone_objective"],
+                             "objective_gain": be["objective"],
+                             "objective_without_rotors": no_rotor["engines"][e]["objective"],
+                             "tones_of_engine": list(ctx.members[e]),
+                             "min_re": be["min_re"], "min_zeta": be["min_zeta"],
+                             "least": be["least"], "tones": be["tones"],
+                             "grid_best": {"b": float(B[maps[e]["best"][0]]),
+                                           "d": float(Dd[maps[e]["best"][1]]),
+                                           "objective": float(maps[e]["masked"][maps[e]["best"]])},
+                             "n_stable": int(maps[e]["stable"].sum()),
+                             "refine_evaluations": nfev[e]}
 
         # ---- files
         files = {}
-        meta = {"scheme": scheme, "bond": bond, "b": b_opt, "d": d_opt,
+        meta = {"scheme": scheme, "bond": bond,
+                "engines": {e: {"b": opt[e][0], "d": opt[e][1]} for e in engines},
                 "b_unit": "N.m/rad", "d_unit": "N.m.s/rad",
                 "study": "harness.tune", "quick": quick, "V": V, "rho": rho, "case": "flight",
                 "fuel_fraction": fuel_fraction, "aircraft": key.aircraft,
                 "l_bar": l_bar, "l_bar_engines": list(l_bar_engines),
                 "fmu_parameters": fmu_run.fmu_parameters(ac, key.aircraft or None),
-                "engine_tone_damping_min_re": best["min_re"], "damping_gain": gain}
+                "objective": "each engine's bond tuned for the geometric mean of its tones' "
+                             "damping gains",
+                "engine_tone_damping_min_re": best["all"]["min_re"], "damping_gain": gain}
         if save:
             files["mount"] = str(fmu_run.save_mount(tuned_mount_file(out, scheme), tuned, meta))
             csv = out / f"tune_{scheme}_map.csv"
             with open(csv, "w", encoding="utf-8") as fh:
-                fh.write(f"b_d{bond} [N.m/rad],d_d{bond} [N.m.s/rad],min_re [1/s],min_zeta [1],"
-                         "least_damped_tone,max_growth_rate [1/s],stable\n")
-                for ii in range(n):
-                    for jj in range(n):
-                        fh.write(f"{B[ii]:.6g},{Dd[jj]:.6g},{obj[ii, jj]:.6g},{zet[ii, jj]:.6g},"
-                                 f"{lab[ii][jj]},{growth[ii, jj]:.6g},{int(stable[ii, jj])}\n")
+                fh.write(f"engine,b_d{bond} [N.m/rad],d_d{bond} [N.m.s/rad],objective [1],"
+                         "min_zeta [1],least_damped_tone,min_re_all_engines [1/s],"
+                         "max_growth_rate [1/s],stable\n")
+                for e in engines:
+                    mp = maps[e]
+                    for ii in range(n):
+                        for jj in range(n):
+                            fh.write(f"{e},{B[ii]:.6g},{Dd[jj]:.6g},{mp['obj'][ii, jj]:.6g},"
+                                     f"{mp['zeta'][ii, jj]:.6g},{mp['least'][ii][jj]},"
+                                     f"{mp['all'][ii, jj]:.6g},{mp['growth'][ii, jj]:.6g},"
+                                     f"{int(mp['stable'][ii, jj])}\n")
             files["map_csv"] = str(csv)
         if plot:
             png = out / f"tune_{scheme}_map.png"
-            _plot_map(png, scheme, bond, B, Dd, obj, stable, orig["min_re"], (b_opt, d_opt),
-                      default_pt, checked, best["least"], best["min_re"])
+            _plot_map(png, scheme, bond, B, Dd, maps, per_engine, default_pt, checked)
             files["map_png"] = str(png)
 
         # ---- the optimum through the FMU
@@ -530,32 +827,52 @@ def tune(scheme: str = "fig1", *, quick: bool = False, out="results/tune", aircr
         "study": "tune", "scheme": scheme, "bond": bond, "V": V, "rho": rho,
         "fuel_fraction": fuel_fraction, "aircraft": key.aircraft or "built-in example",
         "l_bar": l_bar, "l_bar_engines": list(l_bar_engines),
-        "engine_tones": (f"aeroelastic modes below {TONE_F_MAX_HZ:g} Hz that continue (MAC "
-                         "tracking) an engine tone SDV*/SB*/SPR* of the original mount, or "
-                         "are engine tones by their own energy; objective: min |Re lambda| "
-                         "over them (the least damped engine tone)"),
-        "gain_definition": "damping_gain = min |Re lambda| of the engine tones, tuned / original",
-        "original": {"min_re": orig["min_re"], "min_zeta": orig["min_zeta"],
-                     "least": orig["least"], "tones": orig["tones"]},
+        "engine_tones": (f"tones of an engine: the aeroelastic modes below {TONE_F_MAX_HZ:g} Hz "
+                         "at the original mount named SDV*/SB*/SPR* with that engine's pylon "
+                         "and bonds dominant, or with at least "
+                         f"{100 * ENGINE_PARTICIPATION:.0f} % of their strain energy in that "
+                         "engine's pylon and bonds (engine participation), tracked by MAC"),
+        "objective": ("each engine's released bond tuned separately (pass 1: others original; "
+                      "pass 2: others tuned) for the damping of its tones: the geometric mean "
+                      "over its tones of |Re lambda| tuned / original, stable at V and no "
+                      f"growing root below {margin:g} V_D"),
+        "gain_definition": ("damping_gain = min |Re lambda| of the engine tones of all engines, "
+                            "tuned / original; per tone: |Re lambda| tuned / original of each "
+                            "tone of each engine (named, or >= "
+                            f"{100 * ENGINE_PARTICIPATION:.0f} % of the strain energy in the "
+                            "engine's pylon and bonds); robust: worst damping_gain over the "
+                            f"box b, d x (1 +- {ROBUST_BOX:g}) of every engine"),
+        "original": {"min_re": orig["all"]["min_re"], "min_zeta": orig["all"]["min_zeta"],
+                     "least": orig["all"]["least"], "tones": orig["all"]["tones"],
+                     "engines": {e: {"min_re": orig["engines"][e]["min_re"],
+                                     "least": orig["engines"][e]["least"],
+                                     "tones": orig["engines"][e]["tones"]} for e in engines}},
         "aircraft_default": {"b": default_pt[0], "d": default_pt[1],
-                             "min_re": default["min_re"], "least": default["least"],
-                             "damping_gain": default["min_re"] / orig["min_re"]},
-        "grid": {"n": n, "b": B.tolist(), "d": Dd.tolist(), "n_stable": int(stable.sum()),
-                 "best": {"b": float(B[i]), "d": float(Dd[j]), "min_re": float(obj[i, j])}},
-        "optimum": {"b": b_opt, "d": d_opt, "min_re": best["min_re"],
-                    "min_zeta": best["min_zeta"], "least": best["least"],
-                    "tones": best["tones"], "refine_evaluations": int(res.nfev)},
+                             "min_re": default["all"]["min_re"], "least": default["all"]["least"],
+                             "damping_gain": default["all"]["min_re"] / orig["all"]["min_re"]},
+        "grid": {"n": n, "b": B.tolist(), "d": Dd.tolist()},
+        "optimum": {"engines": per_engine, "min_re": best["all"]["min_re"],
+                    "min_zeta": best["all"]["min_zeta"], "least": best["all"]["least"],
+                    "tones": best["all"]["tones"]},
         "damping_gain": gain,
-        "zeta_gain": best["min_zeta"] / orig["min_zeta"],
+        "zeta_gain": best["all"]["min_zeta"] / orig["all"]["min_zeta"],
         "damping_gain_by_family": fam_gain,
         "damping_gain_by_tone": tone_gain,
+        "tone_table": table,
+        "new_tones_tuned": new_tones,
+        "tone_damping_gains": tone_gains,
+        "damping_gain_best_tone": best_tone,
+        "best_tone": best_tone_key,
+        "damping_gain_robust": rob["damping_gain_worst"] if rob else None,
+        "robust": rob,
         "damping_gain_without_rotors": gain_no_rotor,
-        "least_damped_without_rotors": no_rotor["least"],
-        "damping_gain_sensitivity": robust,
+        "least_damped_without_rotors": no_rotor["all"]["least"],
         "flutter": {"V_D": V_D, "margin": margin, "V_required": V_req, "scan_step": dV,
                     "first_unstable_speed_optimum": speed_opt,
                     "optimum_ok": speed_opt is None, "margin_limited": margin_limited,
-                    "checked": [{"b": b, "d": d, "ok": ok} for b, d, ok in checked]},
+                    "margin_fix": margin_fix,
+                    "checked": {e: [{"b": b, "d": d, "ok": ok} for b, d, ok in v]
+                                for e, v in checked.items()}},
         "fmu_check": fmu_check,
         "mount_start_values": fmu_run.mount_start_values(tuned),
         "fmu_parameters": fmu_run.fmu_parameters(ac, key.aircraft or None),
@@ -574,12 +891,17 @@ def tune(scheme: str = "fig1", *, quick: bool = False, out="results/tune", aircr
 # --------------------------------------------------------------------------
 
 def _summary(r: dict) -> dict:
-    s = {"scheme": r["scheme"], "b": r["optimum"]["b"], "d": r["optimum"]["d"],
+    s = {"scheme": r["scheme"],
+         "engines": {e: {"b": v["b"], "d": v["d"], "objective_gain": v["objective_gain"],
+                         "least_damped": v["least"]}
+                     for e, v in r["optimum"]["engines"].items()},
          "original_min_re": r["original"]["min_re"], "tuned_min_re": r["optimum"]["min_re"],
          "least_damped_tuned": r["optimum"]["least"], "damping_gain": r["damping_gain"],
+         "damping_gain_robust": r["damping_gain_robust"],
+         "damping_gain_best_tone": r["damping_gain_best_tone"], "best_tone": r["best_tone"],
+         "tone_damping_gains": r["tone_damping_gains"],
          "damping_gain_without_rotors": r["damping_gain_without_rotors"],
-         "zeta_gain": r["zeta_gain"], "damping_gain_by_family": r["damping_gain_by_family"],
-         "flutter_margin_ok": r["flutter"]["optimum_ok"],
+         "zeta_gain": r["zeta_gain"], "flutter_margin_ok": r["flutter"]["optimum_ok"],
          "mount_file": r["files"].get("mount"), "seconds": round(r["timing_s"]["total"], 2)}
     if r["fmu_check"] is not None:
         s["fmu_modes_match"] = r["fmu_check"]["match"]
@@ -588,7 +910,7 @@ def _summary(r: dict) -> dict:
 
 
 def _cmd(args) -> int:
-    schemes = ("fig1", "fig2") if args.scheme == "both" else (args.scheme,)
+    schemes = {"both": ("fig1", "fig2"), "all": RELEASED_SCHEMES}.get(args.scheme, (args.scheme,))
     summary = {}
     for s in schemes:
         r = tune(s, quick=args.quick, out=args.out, aircraft=args.aircraft or None,
@@ -602,9 +924,11 @@ def _cmd(args) -> int:
 
 def register(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser(
-        "tune", help="stage 1: tune the released bond (damping map, optimum, gain, mount file)")
-    add_study_arguments(p, "results/tune", "coarse 7 x 7 map, short refinement")
-    p.add_argument("--scheme", choices=("fig1", "fig2", "both"), default="both")
+        "tune", help="stage 1: tune the released bond of each engine (damping maps, optimum, "
+                     "per-tone gains, mount file)")
+    add_study_arguments(p, "results/tune", "coarse 7 x 7 maps, short refinement")
+    p.add_argument("--scheme", choices=RELEASED_SCHEMES + ("both", "all"), default="both",
+                   help="released scheme; both: fig1 and fig2 (the paper's); all: with fig2t")
     p.add_argument("--l-bar", type=float, default=None,
                    help="l_x1/l_x2 of the outer engine (l_x2 kept)")
     p.add_argument("--V-D", type=float, default=250.0,

@@ -190,7 +190,7 @@ def test_modes_cli_json(capsys):
     assert main(["modes", "--json"]) == 0
     rows = json.loads(capsys.readouterr().out)
     schemes = {r["scheme"] for r in rows}
-    assert schemes == {"original", "fig1", "fig2"}
+    assert schemes == {"original", "fig1", "fig2", "fig2t"}
     for r in rows:
         assert {"label", "f_hz", "zeta"} <= set(r)
     orig = {r["label"]: r["f_hz"] for r in rows if r["scheme"] == "original"}

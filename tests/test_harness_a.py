@@ -37,7 +37,7 @@ from epw_mmae.stepping import DiscreteStepper  # noqa: E402
 from harness import fmu_run  # noqa: E402
 from harness.afc import afc  # noqa: E402
 from harness.gust import decay_metrics, gust  # noqa: E402
-from harness.tune import prepare_aircraft, tune  # noqa: E402
+from harness.tune import prepare_aircraft, result_mount, scheme_inputs, tune  # noqa: E402
 
 
 def _square(x):
@@ -53,7 +53,7 @@ def fmu(tmp_path_factory):
 @pytest.fixture(scope="session")
 def tuned(fmu, tmp_path_factory):
     out = tmp_path_factory.mktemp("tune")
-    return out, {s: tune(s, quick=True, out=out, fmu=fmu) for s in ("fig1", "fig2")}
+    return out, {s: tune(s, quick=True, out=out, fmu=fmu) for s in ("fig1", "fig2", "fig2t")}
 
 
 @pytest.fixture(scope="session")
@@ -145,23 +145,55 @@ def test_simulate_rejects_unknown_names(fmu):
 # study 1: tune
 # --------------------------------------------------------------------------
 
-@pytest.mark.parametrize("scheme", ["fig1", "fig2"])
+@pytest.mark.parametrize("scheme", ["fig1", "fig2", "fig2t"])
 def test_tune_quick(tuned, structural, scheme):
     out, res = tuned
     r = res[scheme]
-    _, sm = structural
-    # the tuned mount damps the least-damped engine tone better than the original
-    assert r["optimum"]["min_re"] > r["original"]["min_re"] > 0.0
+    ac, sm = structural
+    engines = ac.engine_names
+    opt = r["optimum"]["engines"]
+    # every engine's own objective, the geometric mean of its tones' damping
+    # gains, is better tuned than original (1 by definition)
+    rows = r["tone_table"]
+    for e in engines:
+        g = [row["gain"] for row in rows if row["engine"] == e]
+        assert [row["label"] for row in rows if row["engine"] == e] == opt[e]["tones_of_engine"]
+        assert opt[e]["objective_gain"] == pytest.approx(float(np.prod(g)) ** (1 / len(g)))
+        assert opt[e]["objective_gain"] > 1.2, e
+    # the least-damped engine tone of all engines: gain as defined
     assert r["damping_gain"] == pytest.approx(r["optimum"]["min_re"] / r["original"]["min_re"])
-    assert r["damping_gain"] > 1.2
+    assert r["damping_gain"] > 1.0
     assert r["optimum"]["min_zeta"] > r["original"]["min_zeta"]
-    # fig1 is a gyroscopic damper: stopping the rotors loses most of the gain
+    # the robust gain is the worst over a box that contains the tuned mount
+    assert 0.0 <= r["damping_gain_robust"] <= r["damping_gain"] + 1e-12
+    assert r["robust"]["n_mounts"] == 3 ** (2 * len(engines))
+    # per tone: gains as defined, every tone of an engine named for it or carrying
+    # its share of the strain energy
+    assert {row["engine"] for row in rows} == set(engines)
+    for row in rows:
+        assert row["named_engine_tone"] or row["participation_original"] >= 0.25, row
+        assert row["gain"] == pytest.approx(row["abs_re_tuned"] / row["abs_re_original"])
+        assert r["tone_damping_gains"][row["key"]] == row["gain"]
+        assert row["gain_worst_in_box"] <= row["gain"] + 1e-12
+    assert r["damping_gain_best_tone"] == max(row["gain"] for row in rows)
+    # fig1 releases the yaw about Ox1: it reaches the purely vertical tones (all of
+    # the engine's strain energy in pylon vertical bending and bonds 1, 6) only
+    # through the rotors' gyroscopic coupling, so stopping the rotors (H_p = 0)
+    # loses most of the damping it adds to them
     if scheme == "fig1":
-        assert r["damping_gain_without_rotors"] < 0.6 * r["damping_gain"]
-    # the refined optimum is at least as good as every stable grid point
-    rows = np.genfromtxt(r["files"]["map_csv"], delimiter=",", skip_header=1,
-                         usecols=(2, 6))
-    assert r["optimum"]["min_re"] >= rows[rows[:, 1] == 1, 0].max() - 1e-12
+        vertical = [row for row in rows if row["participation_vertical_original"]
+                    >= 0.95 * row["participation_original"]]
+        assert vertical
+        for row in vertical:
+            assert row["gain"] > 1.05, row
+            assert row["gain_without_rotors"] - 1.0 < 0.6 * (row["gain"] - 1.0), row
+    # each engine's refined optimum, released alone, is at least as good as every
+    # stable point of its map (also released alone)
+    data = np.genfromtxt(r["files"]["map_csv"], delimiter=",", skip_header=1, dtype=None,
+                         encoding="utf-8")
+    for e in engines:
+        obj = np.array([row[3] for row in data if row[0] == e and row[8] == 1])
+        assert obj.size > 0 and opt[e]["objective_alone"] >= obj.max() - 1e-12, e
     # flutter margin kept (no growing root below 1.15 V_D)
     assert r["flutter"]["optimum_ok"], r["flutter"]
     assert r["flutter"]["V_required"] == pytest.approx(287.5)
@@ -170,12 +202,19 @@ def test_tune_quick(tuned, structural, scheme):
     assert fc["match"], fc
     assert fc["tuned"]["n_compared"] >= 10
     assert fc["tuned"]["max_rel_diff_f"] < 1e-9 and fc["tuned"]["max_abs_diff_zeta"] < 1e-9
-    # the saved mount is the optimum, as the FMU's mount inputs
+    # the saved mount is the optimum of every engine, as the FMU's mount inputs
     m = fmu_run.load_mount(r["files"]["mount"])
-    assert m == sm.inputs(scheme, b=r["optimum"]["b"], d=r["optimum"]["d"])
+    assert m == scheme_inputs(ac, scheme, {e: (opt[e]["b"], opt[e]["d"]) for e in engines})
+    assert m == result_mount(r)
     bond = r["bond"]
-    assert m["outer"].b_d[bond - 1] == r["optimum"]["b"]
-    assert fmu_run.mount_header(r["files"]["mount"])["meta"]["scheme"] == scheme
+    assert bond == {"fig1": 4, "fig2": 5, "fig2t": 6}[scheme]
+    for e in engines:
+        assert m[e].b_d[bond - 1] == opt[e]["b"] and m[e].d_d[bond - 1] == opt[e]["d"]
+        others = [k for k in range(6) if k != bond - 1]
+        assert [m[e].b_d[k] for k in others] == [ac.engine(e).mount.b_d[k] for k in others]
+    meta = fmu_run.mount_header(r["files"]["mount"])["meta"]
+    assert meta["scheme"] == scheme
+    assert meta["engines"] == {e: {"b": opt[e]["b"], "d": opt[e]["d"]} for e in engines}
     for k in ("map_png", "map_csv", "results"):
         assert (out / r["files"][k].split("/")[-1]).is_file()
     json.dumps(r)
@@ -189,7 +228,8 @@ def test_tune_l_bar(fmu, tmp_path):
     assert ac.engine("outer").l_x1 == pytest.approx(0.4 * ac0.engine("outer").l_x2)
     assert ac.engine("outer").l_x2 == ac0.engine("outer").l_x2
     assert ac.engine("inner").l_x1 == ac0.engine("inner").l_x1
-    r = tune("fig1", quick=True, n_grid=3, l_bar=0.4, out=tmp_path, fmu=fmu, plot=False)
+    r = tune("fig1", quick=True, n_grid=3, l_bar=0.4, out=tmp_path, fmu=fmu, plot=False,
+             robust=False)
     assert r["damping_gain"] > 1.0
     assert r["fmu_check"]["match"], r["fmu_check"]
     meta = fmu_run.mount_header(r["files"]["mount"])["meta"]
@@ -250,6 +290,14 @@ def test_afc_quick(fmu, tuned, tmp_path):
     # |a_y|/ω² and the analytic displacement transfer agree (one quantity)
     assert chk["y_vs_a_y_analytic"] < 1e-6
     assert r["afc_peak_reduction_fig2"] > 0.0 and math.isfinite(r["afc_peak_reduction_fig2"])
+    assert r["afc_peak_reduction"] == r["afc_peak_reduction_fig2"]
+    # the outer engine's tones in the band, each with its own reduction
+    lo_, hi_ = r["torsion_engine_band_hz"]
+    assert r["afc_tone_reductions"]
+    for lab, t in r["outer_engine_tones"].items():
+        assert lo_ <= t["f_hz"] <= hi_
+        assert t["named_engine_tone"] or t["participation"] >= 0.25
+        assert r["afc_tone_reductions"][lab] == pytest.approx(t["peak_original"] / t["peak_tuned"])
     lo, hi = r["torsion_engine_band_hz"]
     assert 1.0 <= lo < hi <= 10.0
     labels = [t["label"] for t in r["tones_original"]]

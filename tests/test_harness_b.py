@@ -28,7 +28,7 @@ from epw_mmae import example_aircraft, with_overrides
 from epw_mmae import inputs as epw_inputs
 from epw_mmae.spectral import SpectralMoments
 from harness import fatigue_study as fs_mod
-from harness.report import REQUIRED_KEYS, run_report
+from harness.report import REQUIRED_KEYS, TONE_KEYS, run_report
 from harness.taxi import (WelchExpectation, load_profile, runway_spec, taxi_study, welch_dof)
 
 
@@ -207,10 +207,22 @@ def test_report_summary(report):
         assert isinstance(s[k], float) and math.isfinite(s[k]), k
         assert s[k] == pytest.approx(summary[k])
     assert s["damping_gain_fig1"] > 1.0 and s["damping_gain_fig2"] > 1.0
+    # per tone of each engine, the best tone and the robust (worst in the box) gain
+    for sch in ("fig1", "fig2", "fig2t"):
+        gains = s[f"tone_damping_gains_{sch}"]
+        assert gains and all(k.endswith(("(inner)", "(outer)")) for k in gains)
+        assert s[f"damping_gain_best_tone_{sch}"] == pytest.approx(max(gains.values()))
+        assert s[f"damping_gain_robust_{sch}"] <= s.get(f"damping_gain_{sch}", math.inf) + 1e-12
+    for k in TONE_KEYS:
+        assert k in s, k
+    assert s["afc_tone_reductions_fig2"] and s["afc_tone_reductions_fig2t"]
+    assert math.isfinite(s["afc_peak_reduction_fig2t"])
+    assert s["resource_gain_lower_fig2t"] > 0.0 and s["resource_gain_upper_fig2t"] > 0.0
     md = (out / "report.md").read_text(encoding="utf-8")
     assert "×10 or more" in md and "1.5 ... 5" in md and "+30 %" in md
-    assert "Where ours differ" in md
-    for sub in ("tune", "gust", "afc", "taxi", "turbulence", "fatigue"):
+    assert "Where ours differ" in md and "Two readings of figure 2" in md
+    assert "Which reading reproduces which claim" in md
+    for sub in ("tune", "gust", "afc", "afc_fig2t", "taxi", "turbulence", "fatigue"):
         assert any((out / sub).glob("*.png")), sub
         assert any((out / sub).glob("*.json")), sub
 

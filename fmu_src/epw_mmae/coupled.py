@@ -50,7 +50,7 @@ from .structure.model import engine_mass_at_cm
 from .structure.modes import BasicForms
 
 __all__ = ["CoupledModel", "Mode", "build_coupled", "matrices", "coupled_modes",
-           "label_modes", "track", "mac_matrix", "RIGID_TOL_HZ"]
+           "label_modes", "track", "mac_matrix", "engine_participation", "RIGID_TOL_HZ"]
 
 RIGID_TOL_HZ = 0.02  # modes below this in vacuo are rigid-body modes
 
@@ -302,6 +302,33 @@ def _dominant_engine(E: dict) -> str | None:
         if parts[0] in ("pylon", "bond"):
             per[parts[1]] = per.get(parts[1], 0.0) + v
     return max(per, key=per.get) if per else None
+
+
+def engine_participation(energy: dict, engine: str, part: str = "all") -> float:
+    """Share of a mode's strain energy in one engine's pylon and bonds [1].
+
+    Parameters
+    ----------
+    energy : dict
+        :attr:`Mode.energy` (strain-energy fractions by mechanism).
+    engine : str
+    part : {"all", "vertical", "lateral"}
+        ``vertical``: pylon vertical bending and bonds 1 and 6 (the SDV
+        family); ``lateral``: pylon lateral bending and torsion and bonds 3,
+        4, 5 (SB); ``all``: every pylon and bond term of the engine.
+
+    A tone whose name is not an engine tone can still carry an engine's
+    motion (in the example the outer engine pitches inside the wing-torsion
+    tone SK1): this share says how much.
+    """
+    fam = {"vertical": ("SDV",), "lateral": ("SB",), "all": ("SDV", "SB", "SPR")}[part]
+    tot = 0.0
+    for c, v in energy.items():
+        parts = c.split(".")
+        if parts[0] in ("pylon", "bond") and len(parts) > 2 and parts[1] == engine \
+                and _family(c) in fam:
+            tot += v
+    return tot
 
 
 def _group_energy(E: dict) -> dict:

@@ -57,7 +57,7 @@ __all__ = [
 BOND_NAMES = ("along Ox1", "along Ox2", "along Ox3", "about Ox1", "about a-a", "about Ox3")
 # paper: [G_d0] = [[0, 0, -1], [0, 0, 0], [1, 0, 0]]
 G_G_UNIT = np.array([[0.0, 0.0, -1.0], [0.0, 0.0, 0.0], [1.0, 0.0, 0.0]])
-SCHEMES = ("original", "fig1", "fig2")
+SCHEMES = ("original", "fig1", "fig2", "fig2t")
 
 
 @dataclass(frozen=True)
@@ -144,11 +144,15 @@ def mount_preset(ac: Aircraft, engine: str, scheme: str = "original", b: float |
 
     Parameters
     ----------
-    scheme : {"original", "fig1", "fig2"}
+    scheme : {"original", "fig1", "fig2", "fig2t"} or a scheme of the file
         ``original``: the production mount of the aircraft file; ``fig1``:
         released about Ox1 (bond 4) with an added spring ``b`` [N m/rad]
-        and damper ``d`` [N m s/rad]; ``fig2``: released about a-a (bond 5).
-        The other bonds keep their original values.
+        and damper ``d`` [N m s/rad]; ``fig2``: released about a-a (bond 5,
+        parallel to Ox2, the paper's coordinate q_d5); ``fig2t``: released
+        about the transverse horizontal axis Ox3 through O_d (bond 6, the
+        other reading of figure 2).  The schemes and their bonds are those
+        of the aircraft file's ``[schemes]`` table.  The other bonds keep
+        their original values.
     b, d : float, optional
         Added spring and damper; default: the scheme's values in the file.
     """

@@ -487,25 +487,56 @@ class AeroelasticModel:
         """All eigenvalues of A [1/s]."""
         return la.eigvals(self.system(inputs).A)
 
-    def roots(self, inputs=None):
+    def _n_coupled_states(self) -> int:
+        """Number of leading states that drive each other: q, q̇ and the
+        Wagner lag states.  The Küssner gust states come last and only the
+        gust input drives them, so A is block triangular: their roots are
+        those of A_g (−β_j V/b, always decaying) and the other roots, with
+        their eigenvectors (zero in x_g), are those of the leading block."""
+        n = self.structural.coupled.n
+        return 2 * n + (self.aero.n_w if self.aero is not None else 0)
+
+    def roots(self, inputs=None, A: np.ndarray | None = None):
         """Eigenvalues λ [1/s] and right eigenvectors of A, and each root's
         structural share: its participation in the structural states q, q̇
         (:func:`root_participation`), which does not depend on the units or
-        scaling of the lag states.  Aerodynamic lag and gust roots have a
-        small share."""
-        return root_participation(self.system(inputs).A, 2 * self.structural.coupled.n)
+        scaling of the lag states.  Aerodynamic lag roots have a small share.
+
+        The roots of the gust states (−β_j V/b: nothing but the gust input
+        drives them) are left out: the decomposition is that of the leading
+        block of A (:meth:`_n_coupled_states`), exact for every other root,
+        and the eigenvectors are padded with the zeros of the gust states.
+
+        Parameters
+        ----------
+        inputs : dict, optional
+            Mount parameters (default: original mount).
+        A : ndarray, optional
+            The state matrix of ``inputs`` if already assembled.
+        """
+        A = self.system(inputs).A if A is None else A
+        k = self._n_coupled_states()
+        n2 = 2 * self.structural.coupled.n
+        if k == A.shape[0] or np.any(A[k:, :k]):
+            return root_participation(A, n2)
+        lam, X1, share = root_participation(A[:k, :k], n2)
+        X = np.zeros((A.shape[0], k), dtype=complex)
+        X[:k] = X1
+        return lam, X, share
 
     def modes(self, inputs=None, f_max_hz: float | None = 15.0,
-              reference: list[Mode] | None = None) -> list[Mode]:
+              reference: list[Mode] | None = None, roots=None) -> list[Mode]:
         """Aeroelastic modes at V: the oscillatory eigenvalues whose shapes
-        live in the structural coordinates, named by energy (or after the
-        ``reference`` modes by MAC), sorted by frequency.
+        live in the structural coordinates (structural share above
+        ``STRUCTURAL_SHARE``), named by energy (or after the ``reference``
+        modes by MAC), sorted by frequency.
 
         The aerodynamic lag and gust states give real eigenvalues; they are
-        left out here (see :meth:`eigenvalues`)."""
+        left out here (see :meth:`eigenvalues`).  ``roots``: the result of
+        :meth:`roots` for the same ``inputs``, if already computed."""
         inputs = self.original_inputs() if inputs is None else inputs
         cm = self.structural.coupled
-        lam, X, share = self.roots(inputs)
+        lam, X, share = self.roots(inputs) if roots is None else roots
         Q = X[:cm.n]
         keep = (lam.imag > 2 * np.pi * 0.02) & (share > STRUCTURAL_SHARE)
         lam, Q = lam[keep], Q[:, keep]
@@ -528,7 +559,12 @@ class AeroelasticModel:
         instability; filtering by structural share would only risk hiding one
         (the divergence root of a wing, whose eigenvector grows in the lag
         states with V, was hidden by an earlier share measure)."""
-        lam = la.eigvals(self.system(inputs).A)
+        A = self.system(inputs).A
+        k = self._n_coupled_states()
+        if k < A.shape[0] and not np.any(A[k:, :k]):        # block triangular: see roots()
+            lam = np.concatenate([la.eigvals(A[:k, :k]), la.eigvals(A[k:, k:])])
+        else:
+            lam = la.eigvals(A)
         # Without gravity the free aircraft is neutral in altitude and in
         # flight-path angle (pitch and climb together at zero incidence): a
         # Jordan block at λ = 0 that round-off splits into roots of about
