@@ -40,8 +40,9 @@ Method (the aircraft file's ``[fatigue]`` table gives every number):
    λ(α₂, k) (J. Struct. Div. ASCE 106, 1980) for these broad-band spectra.
 6. Figure 7.  For each l̄ (l_x1 = l̄·l_x2 of the outer engine, l_x2 kept, as
    ``tune`` varies it) both schemes are tuned afresh with
-   :func:`harness.tune.tune` at that l̄ (its full settings, or its quick
-   7 × 7 map with ``--quick``; flutter margin checked) and T̄_N, T̄_V computed
+   :func:`harness.tune.tune` at that l̄, each engine's bond for its own tones
+   (an 11 × 11 map per engine and the full refinement, or the quick 7 × 7
+   maps with ``--quick``; flutter margin checked) and T̄_N, T̄_V computed
    against the original mount at the same l̄; the points run in parallel.
    The production l̄ of the aircraft file is marked, and the headline T̄
    there uses the ``tune`` study's own (full) tuned mounts when present
@@ -325,6 +326,9 @@ def _history_ok(meta: Mapping, ac: Aircraft, aircraft, fuel_fraction) -> bool:
 # the l-bar sweep (one worker per point)
 # --------------------------------------------------------------------------
 
+SWEEP_GRID = 11   # grid points per axis of each engine's map at an l-bar point (full tuning)
+
+
 def _lbar_point(case: Mapping) -> dict:
     """Tune both schemes at one l̄ and compute the damages there."""
     from .tune import prepare_aircraft, result_mount, tune
@@ -335,10 +339,13 @@ def _lbar_point(case: Mapping) -> dict:
     try:
         with contextlib.redirect_stderr(io.StringIO()):     # the tuner's own progress bars
             for s in case["schemes"]:
+                # each engine gets its own map: 11 x 11 (21 x 21 in the tune
+                # study) with the full refinement keeps a point near 30 s
                 r = tune(s, quick=case["tune_quick"], out=tmp, aircraft=case["aircraft"],
                          l_bar=case["l_bar"], l_bar_engines=case["l_bar_engines"],
                          fuel_fraction=case["fuel_fraction"], verify_fmu=False, processes=1,
-                         plot=False, save=False, robust=False)
+                         plot=False, save=False, robust=False,
+                         n_grid=None if case["tune_quick"] else SWEEP_GRID)
                 # each engine has its own tuned bond
                 tuned[s] = {"engines": {e: {"b": v["b"], "d": v["d"]}
                                         for e, v in r["optimum"]["engines"].items()},

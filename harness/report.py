@@ -58,7 +58,7 @@ from .fmu_run import available_cpus, fmu_path
 from .taxi import write_json
 from .cli import add_study_arguments
 
-__all__ = ["run_report", "REQUIRED_KEYS", "TONE_KEYS", "register"]
+__all__ = ["run_report", "results_table", "REQUIRED_KEYS", "TONE_KEYS", "register"]
 
 REQUIRED_KEYS = ("damping_gain_fig1", "damping_gain_fig2", "afc_peak_reduction_fig2",
                  "resource_gain_lower_fig1", "resource_gain_upper_fig1",
@@ -229,10 +229,10 @@ def _summary(res, timing, quick, aircraft, processes) -> dict:
     }
     s.update(extra)
     s["definitions"] = {
-        "damping_gain": "least-damped engine tone of all engines, |Re lambda| at V = 100 m/s, "
-                        "tuned / original; each engine's released bond tuned separately for "
-                        "the least damped of its own engine tones (named SDV/SB/SPR with its "
-                        "pylon and bonds dominant), with a flutter margin to 1.15 V_D",
+        "damping_gain": "least-damped engine tone (SDV/SB/SPR families) of all engines, "
+                        "|Re lambda| at V = 100 m/s, tuned / original; each engine's released "
+                        "bond is tuned separately for the geometric mean of the damping gains "
+                        "of its own tones, with a flutter margin to 1.15 V_D",
         "tone_damping_gains": "per tone of each engine, '<tone> (<engine>)': |Re lambda| tuned "
                               "/ original; the tones of an engine are its named engine tones "
                               "and every tone below 10 Hz with >= 25 % of its strain energy in "
@@ -241,6 +241,8 @@ def _summary(res, timing, quick, aircraft, processes) -> dict:
         "damping_gain_robust": "the smallest damping_gain over the box b, d x (0.9, 1, 1.1) of "
                                "every engine around the tuned mount (81 mounts; an unstable one "
                                "counts as 0)",
+        "engine_objective": "per engine, the geometric mean over its tones of abs(Re lambda) "
+                            "tuned / original (the tuning objective)",
         "afc_peak_reduction": "peak A_y of the outer engine CM in the torsion/engine band, "
                               "original / tuned",
         "afc_tone_reductions": "the same ratio at each of the outer engine's tones in that band "
@@ -291,31 +293,84 @@ def _checks(res) -> dict:
 
 def _readings_verdict(tunes, a, a2t, s) -> str:
     """Which reading of figure 2 reproduces which claim, from the numbers."""
-    def afc_ok(aa):
+    def damp(sch):
+        t = tunes[sch]
+        b = t["damping_gain_best_tone"] or 0.0
+        return (f"reproduced for {t['best_tone']} (×{_f(b)})" if b >= 10.0 else
+                f"not reproduced (best tone ×{_f(b)})")
+
+    def afc_(aa):
         r = aa["afc_peak_reduction"]
-        return 1.5 <= r <= 5.0 or (r > 1.0 and any(v is not None and 1.5 <= v <= 5.0
-                                                     for v in aa["afc_tone_reductions"].values()))
+        tones = {k: v for k, v in aa["afc_tone_reductions"].items() if v is not None}
+        hit = [k for k, v in tones.items() if v >= 1.5]
+        worse = [k for k, v in tones.items() if v < 1.0]
+        if r >= 1.5:
+            return f"reproduced (band peak ×{_f(r)})"
+        if hit:
+            return (f"at {', '.join(hit)} only (×" + ", ×".join(_f(tones[k]) for k in hit) +
+                    f"); the band peak ×{_f(r)}" +
+                    (f", and the peaks at {', '.join(worse)} rise" if worse else ""))
+        return f"not reproduced (band peak ×{_f(r)})"
 
-    def damp_ok(t):
-        return (t["damping_gain_best_tone"] or 0.0) >= 10.0
-
-    def res_ok(sch):
+    def res(sch):
         tn, tv = s.get(f"resource_gain_lower_{sch}"), s.get(f"resource_gain_upper_{sch}")
-        return tn is not None and max(tn, tv) >= 1.15
+        if tn is None:
+            return "not computed"
+        best = max(tn, tv) - 1.0
+        word = ("comparable" if 0.15 <= best <= 0.45 else "smaller" if best < 0.15 else
+                "larger")
+        return f"{word} ({_pct(tn)} / {_pct(tv)})"
 
-    parts = []
-    for claim, f2, f2t in (("engine-tone damping ×10 (best tone)", damp_ok(tunes["fig2"]),
-                            damp_ok(tunes["fig2t"])),
-                           ("the outer engine's vertical AFC reduced 1.5–5×", afc_ok(a),
-                            afc_ok(a2t)),
-                           ("resource +15 % or more", res_ok("fig2"), res_ok("fig2t"))):
-        who = ("both readings" if f2 and f2t else "fig2 (the paper's coordinates)" if f2 else
-               "fig2t (the transverse axis)" if f2t else "neither reading")
-        parts.append(f"{claim}: {who}")
-    return ("Which reading reproduces which claim: " + "; ".join(parts) + ". The released "
-            "bond of fig2 (about Ox2) acts on the engine's lateral motion, so it can damp its "
-            "lateral tone but hardly its vertical oscillation, which figure 5 plots; fig2t acts "
-            "on the engine's pitch, i.e. on its vertical motion.")
+    return ("Which reading reproduces which claim — engine-tone damping ×10: fig2 "
+            f"{damp('fig2')}, fig2t {damp('fig2t')}; the outer engine's vertical AFC cut "
+            f"1.5–5× (figure 5): fig2 {afc_(a)}, fig2t {afc_(a2t)}; resource up to +30 % "
+            f"(figure 7): fig2 {res('fig2')}, fig2t {res('fig2t')}. The released bond of fig2 "
+            "(about Ox2) acts on the engine's lateral motion: it damps the lateral tones but "
+            "hardly the vertical oscillation figure 5 plots; fig2t acts on the engine's pitch, "
+            "i.e. on its vertical motion, which in the example lives in the torsion tones SK1 "
+            "and SK2.")
+
+
+def results_table(s: Mapping) -> str:
+    """The README's table of results, from a ``summary.json`` (every number
+    read from it, each row with its definition)."""
+    def g(x):
+        return "n/a" if x is None else f"×{x:.3g}"
+
+    def tones(d):
+        return ", ".join(f"{k} {g(v)}" for k, v in (d or {}).items())
+
+    rows = [
+        "| quantity (definition) | paper | ours: fig1 / fig2 / fig2t |",
+        "|---|---|---|",
+        "| engine-tone damping, least-damped engine tone of all engines (abs Re λ at "
+        "100 m/s, tuned / original; `damping_gain_*`) | ×10 or more | "
+        + " / ".join(g(s.get(f"damping_gain_{k}")) for k in SCHEMES) + " |",
+        "| the same, worst over b, d × (0.9, 1, 1.1) of every engine (`damping_gain_robust_*`) "
+        "| — | " + " / ".join(g(s.get(f"damping_gain_robust_{k}")) for k in SCHEMES) + " |",
+        "| best tone of any engine (`damping_gain_best_tone_*`) | ×10 or more | "
+        + " / ".join(f"{g(s.get(f'damping_gain_best_tone_{k}'))} "
+                     f"{(s.get('best_tone') or {}).get(k)}" for k in SCHEMES) + " |",
+    ]
+    for k in SCHEMES:
+        rows.append(f"| per tone, {k} (`tone_damping_gains_{k}`: tone (engine), its named "
+                    "engine tones and the tones with ≥ 25 % of their strain energy in its "
+                    f"pylon and bonds) | — | {tones(s.get(f'tone_damping_gains_{k}'))} |")
+    rows.append("| outer engine's vertical AFC, peak in the torsion/engine band, original / "
+                "tuned (`afc_peak_reduction_*`; fig1 not run) | 1.5 ... 5 × (fig2) | — / "
+                f"{g(s.get('afc_peak_reduction_fig2'))} / {g(s.get('afc_peak_reduction_fig2t'))} |")
+    for k in ("fig2", "fig2t"):
+        rows.append(f"| the same at the outer engine's tones, {k} (`afc_tone_reductions_{k}`) | "
+                    f"— | {tones(s.get(f'afc_tone_reductions_{k}'))} |")
+
+    def res(k):
+        tn, tv = s.get(f"resource_gain_lower_{k}"), s.get(f"resource_gain_upper_{k}")
+        return "n/a" if tn is None else f"{_pct(tn)} / {_pct(tv)}"
+
+    rows.append("| panel resource T̄_N lower / T̄_V upper at the outer engine station, "
+                "production l̄ (`resource_gain_*`: D_original / D_modified, Dirlik, service "
+                "profile) | up to +30 % | " + "; ".join(f"{k} {res(k)}" for k in SCHEMES) + " |")
+    return "\n".join(rows) + "\n"
 
 
 def _rel(out: Path, p) -> str:
@@ -385,10 +440,11 @@ def _markdown(res, s, out: Path) -> str:
       f"{t1['engine_tones']}. Gains: {t1['gain_definition']}.\n")
     for sch, t in tunes.items():
         o, op = t["original"], t["optimum"]
-        eng = "; ".join(f"{e}: b = {_f(v['b'])} N m/rad, d = {_f(v['d'])} N m s/rad, its "
-                        f"least-damped tone {o['engines'][e]['least']} → {v['least']} "
-                        f"×{_f(v['objective_gain'])} (released alone, the others original: "
-                        f"×{_f(v['min_re_alone'] / o['engines'][e]['min_re'])})"
+        eng = "; ".join(f"{e}: b = {_f(v['b'])} N m/rad, d = {_f(v['d'])} N m s/rad, "
+                        f"objective (geometric mean of the gains of {', '.join(v['tones_of_engine'])}) "
+                        f"×{_f(v['objective_gain'])} (released alone, the others original, "
+                        f"before the flutter margin: ×{_f(v['objective_alone'])}), its least "
+                        f"damped tone {v['least']}"
                         for e, v in op["engines"].items())
         fl = t["flutter"]
         w(f"- **{sch}** (bond {t['bond']}): {eng}. Least-damped engine tone of all engines "
@@ -572,13 +628,33 @@ def _markdown(res, s, out: Path) -> str:
         f"{_f(t['damping_gain_robust'])}, best tone ×{_f(t['damping_gain_best_tone'])} "
         f"({t['best_tone']})" for sch, t in tunes.items()) + " against the paper's ×10 or "
       "more). The paper's objective is the damping of the released engine's tones; each "
-      "engine's bond is tuned for the least damped of its own engine tones, with a flutter "
-      "margin to 1.15 V_D (the paper states no margin). The tone the released bond acts on "
-      "gains by an order of magnitude; the tones the bond does not act on (and the wing tones "
-      "the engine moves in) gain little, so a gain over *all* engine tones stays small: the "
-      "paper does not say which tones its ×10 refers to. How much damping the released engine "
+      "engine's bond is tuned for the geometric mean of the damping gains of its own tones "
+      "(named, or by participation), with a flutter margin to 1.15 V_D (the paper states no "
+      "margin; it limits fig1 and fig2t here). The tone the released bond acts on gains by an "
+      "order of magnitude or more, as the paper says; the tones it does not act on (the inner "
+      "engine's vertical SDV for the lateral releases fig1 and fig2, and the wing tones the "
+      "outer engine moves in) gain little, so the least damped tone of all engines stays "
+      "within a few times: the paper does not say which tones its ×10 refers to. How much "
+      "damping the released engine "
       "can draw depends on how close its tones sit to well-damped modes, and the example's "
       "stiffnesses are estimates (marked [E]/[E*] in the aircraft file).")
+    own = {}
+    for r in tunes["fig1"]["tone_table"]:
+        if r["engine"] == "outer" and not r["named_engine_tone"]:
+            own[r["label"]] = (r["participation_original"], r["participation_vertical_original"])
+    if own:
+        w("- **The outer engine has no vertical tone of its own** in the example: its vertical "
+          "motion lives in " + ", ".join(f"{k} ({100 * v[0]:.0f} % of the strain energy in its "
+                                          f"pylon and bonds, {100 * v[1]:.0f} % vertical)"
+                                          for k, v in own.items()) +
+          " at 100 m/s, and the tone named SDV is the inner engine's. No plausible re-estimate "
+          "of the stiffnesses gives it one (≥ 50 %) with the order of figure 5: a grid of wing "
+          "GJ × 0.5–3 and outer pylon stiffness × 0.3–20 finds one only below SK1 (e.g. GJ × 2: "
+          "2.0 Hz with 56 %, SK1 at 8.0 Hz), and a search over 12 stiffness factors with the "
+          "order imposed reaches 34 % with an implausible GJ distribution. The engine's pitch "
+          "inertia about the elastic axis (2.1·10⁵ kg m²) dominates the torsion tone (note in "
+          "`an124.toml`). So fig2t, whose bond acts on the engine's vertical motion, is tuned "
+          "through SK1 and SK2, and the paper's SDV has no counterpart for the outer engine.")
     w("- **Half aircraft, symmetric case.** Both engines of a real wing pair spin the same "
       "way, so their gyroscopic moments are antisymmetric about the plane of symmetry; the "
       "half model mirrors them and cannot couple the symmetric and antisymmetric tones, part "
@@ -634,6 +710,10 @@ def _markdown(res, s, out: Path) -> str:
 # --------------------------------------------------------------------------
 
 def _cmd(args) -> int:
+    if args.table_from:
+        sys.stdout.write(results_table(json.loads(Path(args.table_from).read_text(
+            encoding="utf-8"))))
+        return 0
     s = run_report(args.aircraft or None, out=args.out, quick=args.quick,
                    processes=args.processes)
     print(json.dumps({k: s[k] for k in REQUIRED_KEYS + TONE_KEYS}, indent=1))
@@ -649,5 +729,7 @@ def register(subparsers) -> argparse.ArgumentParser:
                     "FMU and write a report comparing the headline numbers with the paper's.")
     add_study_arguments(p, "results", "the quick version of every study")
     p.add_argument("--processes", type=int, default=None, help="worker processes")
+    p.add_argument("--table-from", default="", metavar="SUMMARY_JSON",
+                   help="print the README's results table from a summary.json and exit")
     p.set_defaults(func=_cmd)
     return p

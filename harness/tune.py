@@ -331,13 +331,16 @@ def _point(ctx: _Context, scheme: str, engine: str, b: float, d: float, base=())
     return re_["objective"], re_["min_zeta"], re_["least"], r["all"]["min_re"], r["growth"]
 
 
-def _keep_margin(ctx, key, scheme, opt, maps, B, Dd, V_req, dV, processes, checked):
+def _keep_margin(ctx, key, scheme, opt, maps, B, Dd, V_req, dV, processes, checked,
+                 nm_evals: int = 40):
     """The tuned mount flutters below the margin: move the engines whose own
     tuned mount fails (with the others original) to the best mount that
     keeps it, one engine at a time with the engines fixed so far: the best
-    passing points of its stable grid ranking (checked in parallel batches),
-    then a bisection in (log b, log d) from that point towards its tuned
-    value (the optimum under the constraint lies on the margin's boundary)."""
+    passing points of its stable grid ranking (checked in parallel batches;
+    failing those, the stiffest spring of the grid), a bisection in (log b,
+    log d) from that point towards its tuned value (the optimum under the
+    constraint lies on the margin's boundary), then Nelder-Mead from the
+    best of them, feasible points only."""
     engines = ctx.engines
     alone = fmu_run.run_parallel(_margin_case, [(key, scheme, ((e, opt[e]),), V_req, dV)
                                                 for e in engines], processes,
@@ -349,7 +352,7 @@ def _keep_margin(ctx, key, scheme, opt, maps, B, Dd, V_req, dV, processes, check
     for e in bad:
         mk = maps[e]["masked"]
         order = [np.unravel_index(f, mk.shape) for f in np.argsort(-mk, axis=None)]
-        order = [(ii, jj) for ii, jj in order if maps[e]["stable"][ii, jj]][:6 * batch]
+        order = [(ii, jj) for ii, jj in order if maps[e]["stable"][ii, jj]][:2 * batch]
         x_pass = None
         for k in range(0, len(order), batch):
             cand = [(float(B[ii]), float(Dd[jj])) for ii, jj in order[k:k + batch]]
@@ -363,10 +366,21 @@ def _keep_margin(ctx, key, scheme, opt, maps, B, Dd, V_req, dV, processes, check
                 x_pass = ok[0]        # the best ranked that passes
                 break
         if x_pass is None:
+            # none of the best ranked: the stiffest spring of the grid with the
+            # tuned damper, or with any damper of the grid (close to the
+            # original, stiff mount)
+            for dd in [opt[e][1]] + [float(v) for v in Dd]:
+                c = (float(B[-1]), dd)
+                s_ = _margin_case((key, scheme, tuple({**fixed, e: c}.items()), V_req, dV))
+                checked[e].append((c[0], c[1], s_ is None))
+                if s_ is None:
+                    x_pass = c
+                    break
+        if x_pass is None:
             raise RuntimeError(f"{scheme}: no candidate mount of the {e} engine keeps the "
                                f"flutter margin (no growing root below {V_req:g} m/s)")
         lo, hi = np.log10(x_pass), np.log10(opt[e])      # lo passes, hi fails
-        for _ in range(6):
+        for _ in range(8):
             mid = 0.5 * (lo + hi)
             c = (float(10 ** mid[0]), float(10 ** mid[1]))
             s_ = _margin_case((key, scheme, tuple({**fixed, e: c}.items()), V_req, dV))
@@ -374,13 +388,44 @@ def _keep_margin(ctx, key, scheme, opt, maps, B, Dd, V_req, dV, processes, check
             lo, hi = (mid, hi) if s_ is None else (lo, mid)
         x_b = (float(10 ** lo[0]), float(10 ** lo[1]))
         base = tuple(fixed.items())
-        j_pass = _point(ctx, scheme, e, *x_pass, base)[0]
-        j_b = _point(ctx, scheme, e, *x_b, base)[0]
-        fixed[e] = x_b if j_b >= j_pass else x_pass
+
+        def value(c):
+            p = _point(ctx, scheme, e, *c, base)
+            return p[0] if p[4] < 0.0 and np.isfinite(p[0]) else -np.inf
+
+        j_pass, j_b = value(x_pass), value(x_b)
+        best = [x_b, j_b] if j_b >= j_pass else [x_pass, j_pass]
+        # Nelder-Mead along the boundary: a point is scanned for the margin
+        # only when it would improve on the best feasible one
+        from scipy.optimize import minimize
+
+        lb_ = np.log10([B[0], Dd[0]])
+        ub_ = np.log10([B[-1], Dd[-1]])
+
+        def neg(x):
+            c = tuple(float(v) for v in 10 ** np.clip(x, lb_, ub_))
+            j = value(c)
+            if not np.isfinite(j):
+                return 1e3
+            if j > best[1]:
+                s_ = _margin_case((key, scheme, tuple({**fixed, e: c}.items()), V_req, dV))
+                checked[e].append((c[0], c[1], s_ is None))
+                if s_ is not None:
+                    return 1e3
+                best[0], best[1] = c, j
+            return -j
+
+        x0 = np.log10(best[0])
+        minimize(neg, x0, method="Nelder-Mead",
+                 options={"maxfev": nm_evals, "xatol": 0.01, "fatol": 1e-4,
+                          "initial_simplex": np.array([x0, x0 + [-0.1, 0.0], x0 + [0.0, 0.1]])})
+        fixed[e] = best[0]
         notes[e] = {"tuned_unconstrained": {"b": opt[e][0], "d": opt[e][1]},
                     "best_grid_point_passing": {"b": x_pass[0], "d": x_pass[1],
-                                                "min_re": j_pass},
-                    "on_the_margin": {"b": x_b[0], "d": x_b[1], "min_re": j_b}}
+                                                "objective": j_pass},
+                    "note": "objectives with the engines fixed so far (others original)",
+                    "on_the_margin_line": {"b": x_b[0], "d": x_b[1], "objective": j_b},
+                    "kept": {"b": best[0][0], "d": best[0][1], "objective": best[1]}}
     s_ = _margin_case((key, scheme, tuple(fixed.items()), V_req, dV))
     if s_ is not None:
         raise RuntimeError(f"{scheme}: the engines' mounts that keep the flutter margin alone "
@@ -656,7 +701,7 @@ def tune(scheme: str = "fig1", *, quick: bool = False, out="results/tune", aircr
         V_req = margin * V_D
         dV = 25.0 if quick else 12.5
         pts = [("tuned", None, tuple(opt.items()))]
-        for e in engines:
+        for e in (engines if plot else ()):      # the neighbours are for the map's circles
             i, j = maps[e]["best"]
             others = tuple((o, bd) for o, bd in opt.items() if o != e)
             for ii in range(max(i - 1, 0), min(i + 2, n)):
@@ -675,7 +720,7 @@ def tune(scheme: str = "fig1", *, quick: bool = False, out="results/tune", aircr
         if speeds[0] is not None:
             margin_limited = True
             opt, margin_fix = _keep_margin(ctx, key, scheme, opt, maps, B, Dd, V_req, dV,
-                                           processes, checked)
+                                           processes, checked, 15 if quick else 40)
         timing["margin"] = time.perf_counter() - t0
 
         tuned = scheme_inputs(ac, scheme, opt)
@@ -723,16 +768,22 @@ def tune(scheme: str = "fig1", *, quick: bool = False, out="results/tune", aircr
             gains_box = [b_["min_re"] / orig["all"]["min_re"] if b_["growth"] < 0.0 else 0.0
                          for b_ in box]
             k_worst = int(np.argmin(gains_box))
-            per_tone_worst = {}
+            per_tone_worst, lost = {}, {}
             for r in table:
                 o = -orig["labels"][r["label"]]["re_lambda"]
-                vals = [(-b_["labels"][r["label"]] / o) if (r["label"] in b_["labels"] and
-                                                            b_["growth"] < 0.0) else 0.0
-                        for b_ in box]
-                per_tone_worst[r["key"]] = float(min(vals))
+                # a tone missing at a mount has left the oscillatory roots
+                # (overdamped: a real pair) or the tracking; it is counted,
+                # not taken as a loss of damping
+                vals = [(-b_["labels"][r["label"]] / o) if b_["growth"] < 0.0 else 0.0
+                        for b_ in box if r["label"] in b_["labels"]]
+                lost[r["key"]] = len(box) - len(vals)
+                per_tone_worst[r["key"]] = float(min(vals)) if vals else None
                 r["gain_worst_in_box"] = per_tone_worst[r["key"]]
+                r["n_lost_in_box"] = lost[r["key"]]
             rob = {"box": f"b and d of every engine x (1 - {ROBUST_BOX:g}, 1, 1 + {ROBUST_BOX:g})"
-                          f", {len(combos)} mounts; unstable ones count as gain 0",
+                          f", {len(combos)} mounts; unstable ones count as gain 0; a tone "
+                          "missing at a mount (overdamped, or lost by the tracking) is left out "
+                          "of its worst gain and counted",
                    "n_mounts": len(combos), "n_unstable": int(sum(b_["growth"] >= 0.0
                                                                for b_ in box)),
                    "damping_gain_worst": float(gains_box[k_worst]),
@@ -740,10 +791,11 @@ def tune(scheme: str = "fig1", *, quick: bool = False, out="results/tune", aircr
                                     "d_factor": combos[k_worst][2 * k + 1]}
                                 for k, e in enumerate(engines)},
                    "engine_objective_worst": {
-                       e: float(min(b_["engines"][e] if b_["growth"] < 0.0 and
-                                    math.isfinite(b_["engines"][e]) else 0.0
-                                    for b_ in box)) for e in engines},
-                   "tone_gain_worst": per_tone_worst}
+                       e: float(min((b_["engines"][e] if b_["growth"] < 0.0 else 0.0
+                                     for b_ in box if math.isfinite(b_["engines"][e])),
+                                    default=float("nan"))) for e in engines},
+                   "tone_gain_worst": per_tone_worst,
+                   "tone_lost_in_box": lost}
             timing["robust"] = time.perf_counter() - t0
 
         # the rotors' share: the same tuned bonds with the rotors stopped

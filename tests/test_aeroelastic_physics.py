@@ -130,3 +130,49 @@ def test_explicit_section_lift_slope_is_used_as_given(goland):
     assert np.all(m.strips.strips.cla == 2 * math.pi)
     swept = dataclasses.replace(example_aircraft().wing, lift_slope=5.0)
     assert section_lift_slope(swept, 0.3) == 5.0
+
+
+def _scaled_example(gj: float, outer_pylon_ei: float):
+    import copy
+    import tomllib
+
+    from epw_mmae.aircraft import example_path, parse_aircraft
+
+    d = copy.deepcopy(tomllib.loads(example_path().read_text(encoding="utf-8")))
+    d["wing"]["GJ"] = [gj * v for v in d["wing"]["GJ"]]
+    for e in d["engines"]:
+        if e["name"] == "outer":
+            e["pylon"]["EI_vertical"] *= outer_pylon_ei
+    return parse_aircraft(d)
+
+
+def test_outer_engine_vertical_tone_lives_in_the_torsion_tones():
+    """The example's outer engine has no vertical tone of its own: with the
+    file's data its pylon and bonds hold ≥ 25 % of the strain energy of the
+    wing-torsion tone SK1 (all of it vertical) and no tone below 10 Hz has
+    half.  Scaling the wing GJ (×1..3) and the outer pylon's vertical
+    stiffness (×0.5..3) does not separate it above SK1: wherever a tone has
+    ≥ 50 % of its strain energy in the outer pylon's vertical bending and
+    bonds 1, 6, it lies below SK1 (the order of figure 5, SK1 < SDV, fails).
+    The engine's pitch inertia about the wing's elastic axis dominates the
+    torsion tone (see the aircraft file's note)."""
+    from epw_mmae.coupled import engine_participation
+
+    sm = build_structural_model(example_aircraft(), "flight")
+    modes = [m for m in sm.modes(f_max_hz=10.0) if m.f_hz > 0.0]
+    sk1 = next(m for m in modes if m.label == "SK1")
+    assert engine_participation(sk1.energy, "outer", "vertical") >= 0.25
+    assert engine_participation(sk1.energy, "outer", "vertical") == pytest.approx(
+        engine_participation(sk1.energy, "outer"), abs=0.02)
+    assert max(engine_participation(m.energy, "outer", "vertical") for m in modes) < 0.5
+    separated = 0
+    for gj in (1.0, 2.0, 3.0):
+        for ei in (0.5, 1.0, 3.0):
+            sm = build_structural_model(_scaled_example(gj, ei), "flight")
+            modes = [m for m in sm.modes(f_max_hz=10.0) if m.f_hz > 0.0]
+            f_sk1 = next((m.f_hz for m in modes if m.label == "SK1"), math.inf)
+            for m in modes:
+                if engine_participation(m.energy, "outer", "vertical") >= 0.5:
+                    separated += 1
+                    assert m.f_hz < f_sk1, (gj, ei, m.label, m.f_hz, f_sk1)
+    assert separated >= 3          # it does separate, below SK1, for soft pylons or stiff wings

@@ -174,7 +174,8 @@ def test_tune_quick(tuned, structural, scheme):
         assert row["named_engine_tone"] or row["participation_original"] >= 0.25, row
         assert row["gain"] == pytest.approx(row["abs_re_tuned"] / row["abs_re_original"])
         assert r["tone_damping_gains"][row["key"]] == row["gain"]
-        assert row["gain_worst_in_box"] <= row["gain"] + 1e-12
+        assert row["gain_worst_in_box"] is None or row["gain_worst_in_box"] <= row["gain"] + 1e-12
+        assert 0 <= row["n_lost_in_box"] < r["robust"]["n_mounts"]    # present at the tuned mount
     assert r["damping_gain_best_tone"] == max(row["gain"] for row in rows)
     # fig1 releases the yaw about Ox1: it reaches the purely vertical tones (all of
     # the engine's strain energy in pylon vertical bending and bonds 1, 6) only
