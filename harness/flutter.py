@@ -35,6 +35,8 @@ def flutter_study(aircraft: str | None = None, schemes=SCHEMES, v_max: float = 2
     f_max_hz : float
         Tones tracked: those up to this frequency at the first speed [Hz].
     """
+    from .fmu_run import single_blas_thread
+
     ac = load_aircraft(aircraft)
     sm = build_structural_model(ac, "flight")
     V = np.arange(dv, v_max + 1e-9, dv)
@@ -43,11 +45,14 @@ def flutter_study(aircraft: str | None = None, schemes=SCHEMES, v_max: float = 2
     if progress:
         from tqdm import tqdm
         it = tqdm(schemes, desc="flutter", unit="scheme")
-    for s in it:
-        if ac.engines and s != "original" and s not in ac.schemes:
-            continue                 # a scheme the aircraft file does not define
-        inp = sm.inputs(s) if ac.engines else {}
-        out[s] = flutter_sweep(sm, inp, V=V, rho=rho, f_max_hz=f_max_hz)
+    # the matrices are small: one BLAS thread is much faster than several
+    # fighting over two cores
+    with single_blas_thread():
+        for s in it:
+            if ac.engines and s != "original" and s not in ac.schemes:
+                continue                 # a scheme the aircraft file does not define
+            inp = sm.inputs(s) if ac.engines else {}
+            out[s] = flutter_sweep(sm, inp, V=V, rho=rho, f_max_hz=f_max_hz)
     return out
 
 

@@ -414,8 +414,10 @@ def _markdown(res, s, out: Path) -> str:
     for sch, aa in (("fig2", a), ("fig2t", a2t)):
         r = aa["afc_peak_reduction"]
         pr = aa["pointwise_ratio_in_band"]
+        hit = [k for k, v in aa["afc_tone_reductions"].items() if v is not None and v >= 1.5]
         verdict = ("within the paper's range" if 1.5 <= r <= 5.0 else
                    "larger than the paper's" if r > 5.0 else
+                   f"at {', '.join(hit)} only" if hit else
                    "smaller than the paper's" if r >= 1.0 else "not reproduced: the peak rises")
         tones = ", ".join(f"{k} ×{_f(v)}" for k, v in aa["afc_tone_reductions"].items())
         w(f"| outer engine amplitude reduction, {sch} (AFC peak in the torsion/engine band; "

@@ -332,7 +332,7 @@ def _point(ctx: _Context, scheme: str, engine: str, b: float, d: float, base=())
 
 
 def _keep_margin(ctx, key, scheme, opt, maps, B, Dd, V_req, dV, processes, checked,
-                 nm_evals: int = 40):
+                 nm_evals: int = 40, bisections: int = 8):
     """The tuned mount flutters below the margin: move the engines whose own
     tuned mount fails (with the others original) to the best mount that
     keeps it, one engine at a time with the engines fixed so far: the best
@@ -380,7 +380,7 @@ def _keep_margin(ctx, key, scheme, opt, maps, B, Dd, V_req, dV, processes, check
             raise RuntimeError(f"{scheme}: no candidate mount of the {e} engine keeps the "
                                f"flutter margin (no growing root below {V_req:g} m/s)")
         lo, hi = np.log10(x_pass), np.log10(opt[e])      # lo passes, hi fails
-        for _ in range(8):
+        for _ in range(bisections):
             mid = 0.5 * (lo + hi)
             c = (float(10 ** mid[0]), float(10 ** mid[1]))
             s_ = _margin_case((key, scheme, tuple({**fixed, e: c}.items()), V_req, dV))
@@ -676,8 +676,10 @@ def tune(scheme: str = "fig1", *, quick: bool = False, out="results/tune", aircr
                                     "maxfev": maxfev,
                                     "initial_simplex": np.array([x0, x0 + [0.15, 0.0],
                                                                  x0 + [0.0, 0.15]])})
-            x = np.clip(res.x, lb, ub) if res.fun < -f0 else np.asarray(x0, float)
-            return (float(10 ** x[0]), float(10 ** x[1])), int(res.nfev), max(-res.fun, f0)
+            better = res.fun < -f0 and res.fun < 1e3           # 1e3: no valid point found
+            x = np.clip(res.x, lb, ub) if better else np.asarray(x0, float)
+            return (float(10 ** x[0]), float(10 ** x[1])), int(res.nfev), \
+                (-res.fun if better else f0)
 
         alone, nfev = {}, {}
         for e in engines:
@@ -701,7 +703,8 @@ def tune(scheme: str = "fig1", *, quick: bool = False, out="results/tune", aircr
         V_req = margin * V_D
         dV = 25.0 if quick else 12.5
         pts = [("tuned", None, tuple(opt.items()))]
-        for e in (engines if plot else ()):      # the neighbours are for the map's circles
+        # the neighbours are for the map's circles (not in quick mode)
+        for e in (engines if plot and not quick else ()):
             i, j = maps[e]["best"]
             others = tuple((o, bd) for o, bd in opt.items() if o != e)
             for ii in range(max(i - 1, 0), min(i + 2, n)):
@@ -720,7 +723,8 @@ def tune(scheme: str = "fig1", *, quick: bool = False, out="results/tune", aircr
         if speeds[0] is not None:
             margin_limited = True
             opt, margin_fix = _keep_margin(ctx, key, scheme, opt, maps, B, Dd, V_req, dV,
-                                           processes, checked, 15 if quick else 40)
+                                           processes, checked, 8 if quick else 40,
+                                           4 if quick else 8)
         timing["margin"] = time.perf_counter() - t0
 
         tuned = scheme_inputs(ac, scheme, opt)

@@ -176,3 +176,17 @@ def test_outer_engine_vertical_tone_lives_in_the_torsion_tones():
                     separated += 1
                     assert m.f_hz < f_sk1, (gj, ei, m.label, m.f_hz, f_sk1)
     assert separated >= 3          # it does separate, below SK1, for soft pylons or stiff wings
+
+
+def test_fig2t_scheme_releases_bond_6_only():
+    """fig2t, the transverse reading of figure 2: the aircraft file's scheme
+    releases bond 6 (rotation about Ox3 through O_d) and keeps the others;
+    fig2 stays the paper's coordinate q_d5 (bond 5)."""
+    from epw_mmae.engines import SCHEMES, preset_inputs
+
+    ac = example_aircraft()
+    assert "fig2t" in SCHEMES and ac.schemes["fig2t"].bond == 6 and ac.schemes["fig2"].bond == 5
+    for e, inp in preset_inputs(ac, "fig2t", b=3e6, d=4e4).items():
+        orig = ac.engine(e).mount
+        assert inp.b_d[5] == 3e6 and inp.d_d[5] == 4e4
+        assert inp.b_d[:5] == tuple(orig.b_d[:5]) and inp.d_d[:5] == tuple(orig.d_d[:5])

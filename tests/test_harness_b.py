@@ -28,7 +28,7 @@ from epw_mmae import example_aircraft, with_overrides
 from epw_mmae import inputs as epw_inputs
 from epw_mmae.spectral import SpectralMoments
 from harness import fatigue_study as fs_mod
-from harness.report import REQUIRED_KEYS, TONE_KEYS, run_report
+from harness.report import REQUIRED_KEYS, TONE_KEYS, results_table, run_report
 from harness.taxi import (WelchExpectation, load_profile, runway_spec, taxi_study, welch_dof)
 
 
@@ -218,6 +218,12 @@ def test_report_summary(report):
     assert s["afc_tone_reductions_fig2"] and s["afc_tone_reductions_fig2t"]
     assert math.isfinite(s["afc_peak_reduction_fig2t"])
     assert s["resource_gain_lower_fig2t"] > 0.0 and s["resource_gain_upper_fig2t"] > 0.0
+    # the README's table is made of summary.json's numbers
+    table = results_table(s)
+    for sch in ("fig1", "fig2", "fig2t"):
+        assert f"×{s[f'damping_gain_{sch}']:.3g}" in table
+        assert f"×{s[f'damping_gain_robust_{sch}']:.3g}" in table
+    assert f"×{s['afc_peak_reduction_fig2']:.3g}" in table
     md = (out / "report.md").read_text(encoding="utf-8")
     assert "×10 or more" in md and "1.5 ... 5" in md and "+30 %" in md
     assert "Where ours differ" in md and "Two readings of figure 2" in md
