@@ -33,6 +33,13 @@ _free = _libc.free
 _free.argtypes = [ctypes.c_void_p]
 
 
+_LOGGER6 = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p,
+                            ctypes.c_char_p, ctypes.c_char_p)
+# fmpy's FMU2Slave methods that return the FMI status of the call
+_STATUS_RETURNING = {"enterInitializationMode", "exitInitializationMode", "fmi2DoStep",
+                     "terminate", "reset"}
+
+
 class Instance:
     """One FMU instance through fmpy's FMU2Slave; every call returns its FMI
     status instead of raising, messages are kept."""
@@ -45,26 +52,33 @@ class Instance:
         self.vars = {v.name: v for v in md.modelVariables}
         self.messages = []
         self._cb = fmi2CallbackFunctions()
-        self._cb.logger = fmi2CallbackLoggerTYPE(self._log)
+        # a logger of this instance's own (fmpy's proxy keeps one global Python
+        # logger for all instances): the FMU's guard calls it as
+        # logger(env, name, status, category, "%s", text), and on x86-64 the
+        # sixth argument of a variadic call is read like a fixed one
+        self._logger = _LOGGER6(self._log)
+        self._cb.logger = ctypes.cast(self._logger, fmi2CallbackLoggerTYPE)
         self._cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(_calloc)
         self._cb.freeMemory = fmi2CallbackFreeMemoryTYPE(_free)
-        from fmpy.logging import addLoggerProxy
-        addLoggerProxy(ctypes.byref(self._cb))
         self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipdir,
                              modelIdentifier=md.coSimulation.modelIdentifier,
                              instanceName=f"epw{Instance.count}")
         self.fmu.instantiate(loggingOn=logging, callbacks=self._cb)
         self.t = 0.0
 
-    def _log(self, env, name, status, category, message):
-        self.messages.append((int(status), message.decode("utf-8", "replace")))
+    def _log(self, env, name, status, category, message, arg):
+        text = arg if message == b"%s" and arg is not None else message
+        self.messages.append((int(status), (text or b"").decode("utf-8", "replace")))
 
     def call(self, name, *args, **kw):
-        """(status, result) of an fmpy FMU2Slave method."""
+        """(status, result) of an fmpy FMU2Slave method; where the method
+        returns the FMI status itself (warnings), that is the status."""
         try:
-            return OK, getattr(self.fmu, name)(*args, **kw)
+            res = getattr(self.fmu, name)(*args, **kw)
         except FMICallException as exc:
             return int(getattr(exc, "status", ERROR)), None
+        status = int(res) if isinstance(res, int) and name in _STATUS_RETURNING else OK
+        return status, res
 
     def vr(self, name):
         return self.vars[name].valueReference
@@ -94,7 +108,7 @@ class Instance:
         return max(s1, s2)
 
     def step(self, h):
-        st, _ = self.call("doStep", self.t, h)
+        st, _ = self.call("fmi2DoStep", self.fmu.component, self.t, h, 1)
         if st <= WARNING:
             self.t += h
         return st

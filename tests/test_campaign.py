@@ -160,7 +160,7 @@ b = 1e7
                 "gust.directions[1]: 'sideways' is not allowed",
                 "gust.step: 'fast' is not a finite number",
                 "taxi.runways[0]: 'Z' is not allowed",
-                "mounts[0].scheme: 'fig9' is not allowed (allowed: original, fig1, fig2)",
+                "mounts[0].scheme: 'fig9' is not allowed (allowed: original, fig1, fig2, fig2t)",
                 "mounts[1].b/d: given for scheme 'original'",
                 "mounts[1].name: 'm' is used by another mount"]
     for s in expected:

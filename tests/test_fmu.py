@@ -40,6 +40,11 @@ from fmu_host import run_scenario  # noqa: E402
 
 OK, WARNING, DISCARD, ERROR, FATAL = 0, 1, 2, 3, 4
 PHYS = interface.PHYSICAL_INPUTS
+# numbers compared with the reference come from a host with the reference's BLAS
+# threading: the model build (modes, inverse mass matrix) is sensitive to the
+# order of floating-point sums at ~5e-6 of the peak of the smallest load
+# components, so one thread on both sides
+SAME_BLAS = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
 OUTPUTS = tuple(c.name for c in interface.fmu_outputs())
 
 
@@ -154,6 +159,15 @@ def test_variables_markdown_lists_every_variable(fmu_path, md):
         assert f"| `{v.name}` |" in text
 
 
+def test_readme_variable_table_is_the_built_fmus(fmu_path):
+    """The README's variable table, line by line, is the one generated from
+    the built FMU (regenerate with ``python build_fmu.py --variables-md``)."""
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    section = readme.split("### Variables", 1)[1].split("\n## ", 1)[0]
+    table = [ln for ln in section.splitlines() if ln.startswith("|")]
+    assert table == build_fmu.variables_markdown(fmu_path).splitlines()
+
+
 # --------------------------------------------------------------------------
 # loading: repeated simulate_fmu, the shipped package, many instances
 # --------------------------------------------------------------------------
@@ -199,7 +213,8 @@ def test_flight_gust_equals_exact_response(fmu_path, flight_model):
     h, n = 0.01, 150
     t = np.arange(n + 1) * h
     g = one_minus_cosine(t)
-    r = run_scenario(fmu_path, "run_inputs", inputs={"gust.w_y": g.tolist()}, h=h, n=n)
+    r = run_scenario(fmu_path, "run_inputs", inputs={"gust.w_y": g.tolist()}, h=h, n=n,
+                     env=SAME_BLAS)
     assert r["init"] == OK and set(r["steps"]) == {OK}
     held = np.zeros((n + 1, 3))
     held[:, 0] = g
@@ -214,7 +229,8 @@ def test_taxi_equals_exact_response(fmu_path):
     t = np.arange(n + 1) * h
     hn, hm = one_minus_cosine(t, 0.05, 0.3, 0.03), one_minus_cosine(t, 0.4, 0.3, 0.03)
     r = run_scenario(fmu_path, "run_inputs", h=h, n=n, params={"on_ground": True, "V": 10.0},
-                     inputs={"runway.h_nose": hn.tolist(), "runway.h_main": hm.tolist()})
+                     inputs={"runway.h_nose": hn.tolist(), "runway.h_main": hm.tolist()},
+                     env=SAME_BLAS)
     assert r["init"] == OK and set(r["steps"]) == {OK}
     held = np.zeros((n + 1, 3))
     held[:, 1], held[:, 2] = hn, hm
@@ -235,7 +251,7 @@ def test_mount_change_mid_run_follows_the_exact_system(fmu_path, flight_model):
     P = np.tile(p0, (n + 1, 1))
     P[30:, i5] = 1.0e7
     P[60:, i4d] = 5 * p0[i4d]
-    r = run_scenario(fmu_path, "run_inputs", h=h, n=n, inputs={
+    r = run_scenario(fmu_path, "run_inputs", h=h, n=n, env=SAME_BLAS, inputs={
         "gust.w_y": g.tolist(), "outer.b_d5": P[:, i5].tolist(), "outer.d_d4": P[:, i4d].tolist()})
     assert set(r["steps"]) == {OK}
     held = np.zeros((n + 1, 3))

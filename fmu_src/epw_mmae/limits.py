@@ -46,7 +46,7 @@ TOML_MAX_DEPTH = 8
 
 
 def check_flight_condition(case: str, V: float, rho: float,
-                           v_min_flight: float = 0.0) -> list[str]:
+                           v_min_flight: float = 0.0, subsonic: bool = True) -> list[str]:
     """Problems with a flight or taxi condition, one line each (empty: sound).
 
     Parameters
@@ -60,6 +60,9 @@ def check_flight_condition(case: str, V: float, rho: float,
         Lowest airspeed allowed in flight [m/s]; V = 0 (in vacuo, no
         aerodynamic forces) is always allowed.  The model accepts any speed,
         the FMU asks for :data:`V_MIN_FLIGHT`.
+    subsonic : bool
+        V < :data:`V_MAX` (where the Mach number enters the lift slopes);
+        otherwise any finite V >= 0.
     """
     import math
 
@@ -68,12 +71,14 @@ def check_flight_condition(case: str, V: float, rho: float,
         problems.append(f"case: {case!r} is not allowed (allowed: 'flight', 'ground')")
         return problems
     lo = v_min_flight if case == "flight" else 0.0
+    hi = V_MAX if subsonic else math.inf
     number = isinstance(V, (int, float)) and not isinstance(V, bool) and math.isfinite(V)
-    if not (number and (V == 0.0 or lo <= V) and 0.0 <= V < V_MAX):
+    if not (number and (V == 0.0 or lo <= V) and 0.0 <= V < hi):
         where = "in flight" if case == "flight" else "on the ground"
-        allowed = (f"V = 0 (in vacuo) or {lo:g} <= V < {V_MAX:g} m/s" if lo > 0.0
-                   else f"0 <= V < {V_MAX:g} m/s")
-        problems.append(f"V: {V!r} is out of range (allowed: {allowed} {where}, subsonic)")
+        top = f" < {V_MAX:g} m/s" if subsonic else " m/s"
+        allowed = (f"V = 0 (in vacuo) or {lo:g} <= V{top}" if lo > 0.0 else f"0 <= V{top}")
+        problems.append(f"V: {V!r} is out of range (allowed: {allowed} {where}"
+                        f"{', subsonic' if subsonic else ''})")
     if not (isinstance(rho, (int, float)) and not isinstance(rho, bool) and math.isfinite(rho) and 0.0 <= rho <= RHO_MAX):
         problems.append(f"rho: {rho!r} is out of range (allowed: 0 <= rho <= {RHO_MAX:g} kg/m3)")
     return problems

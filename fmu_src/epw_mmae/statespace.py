@@ -750,7 +750,11 @@ def build_model(aircraft: Aircraft, case: str = "flight", V: float = 100.0, rho:
     AircraftError
         A flight condition out of range (every problem in one error).
     """
-    problems = limits.check_flight_condition(case, V, rho)
+    # the Mach number enters the Helmbold lift slopes (nacelles, and surfaces
+    # without an explicit lift_slope): only then must the flight be subsonic
+    subsonic = bool(aircraft.engines) or any(
+        s is not None and s.lift_slope is None for s in (aircraft.wing, aircraft.tail))
+    problems = limits.check_flight_condition(case, V, rho, subsonic=subsonic)
     if problems:
         raise AircraftError(problems, "flight condition")
     V, rho = float(V), float(rho)
