@@ -63,7 +63,6 @@ import math  # noqa: E402
 import os  # noqa: E402
 import pkgutil  # noqa: E402
 import struct  # noqa: E402
-import weakref  # noqa: E402
 import zlib  # noqa: E402
 
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real, String
@@ -258,11 +257,8 @@ class EnginePylonWing(Fmi2Slave):
                    "increments from the 1 g state, SI units.")
     version = FMU_VERSION
 
-    _live = None        # the instance of this class (one per fresh import; see _fmu_state_from_bytes)
-
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        type(self)._live = weakref.ref(self)
         # the folder pythonfmu unpacked the FMU's resources to (at build time: fmu_src/)
         resources = self.resources or os.path.dirname(os.path.abspath(__file__))
         self._pkg = pkg = _model_package(resources)
@@ -291,7 +287,14 @@ class EnginePylonWing(Fmi2Slave):
         self._stepper = None
         self._fingerprint = None
         self._time_warned = False
-        self._mount_dirty = True
+        # the mount inputs as the stepper's parameter vector, with their ranges
+        self._pm = np.array([self._values[vr] for vr in self._mount_vr], float)
+        self._pm_lo = [self._vars[vr].min for vr in self._mount_vr]
+        self._pm_hi = [self._vars[vr].max for vr in self._mount_vr]
+        self._pm_dirty = set()
+        # value reference of an input -> k >= 0: physical input k; -1 - j: mount input j
+        self._input_slot = {vr: k for k, vr in enumerate(self._phys_vr)}
+        self._input_slot.update({vr: -1 - j for j, vr in enumerate(self._mount_vr)})
         self._ybuf = np.zeros(self._n_out)
         self._ydirty = True
         self._get_plans = {}
@@ -424,14 +427,20 @@ class EnginePylonWing(Fmi2Slave):
             self._log(_ERROR, f"set{want} failed: {type(exc).__name__}: {exc}")
 
     def set_real(self, vrs, values):
+        """Inputs (the fast path, value references seen before): stored, the
+        step checks the values; anything else through the checked path."""
         try:
             plan = self._set_plans.get(tuple(vrs))
             if plan is not None and len(values) == len(plan):
-                # inputs only (checked before): store; the step checks the values
-                vals = self._values
-                for i, v in zip(plan, values):
-                    vals[i] = v
-                self._inputs_changed(plan)
+                vals, u, pm, dirty = self._values, self._u, self._pm, self._pm_dirty
+                for (vr, k), v in zip(plan, values):
+                    vals[vr] = v
+                    if k >= 0:
+                        u[k] = v
+                    else:
+                        pm[-1 - k] = v
+                        dirty.add(-1 - k)
+                self._ydirty = True
                 return
         except Exception:
             pass
@@ -442,7 +451,7 @@ class EnginePylonWing(Fmi2Slave):
                    and self._vars[v].causality == "input" for v in key):
                 if len(self._set_plans) > 64:
                     self._set_plans.clear()
-                self._set_plans[key] = key
+                self._set_plans[key] = tuple((vr, self._input_slot[vr]) for vr in key)
         except Exception:
             pass
 
@@ -489,14 +498,13 @@ class EnginePylonWing(Fmi2Slave):
         self._inputs_changed(changed)
 
     def _inputs_changed(self, vrs):
-        phys = self._phys_vr
-        for k, vr in enumerate(phys):
+        for k, vr in enumerate(self._phys_vr):
             self._u[k] = self._values[vr]
-        m0 = self._mount_vr[0]
         for vr in vrs:
-            if vr >= m0 and vr <= self._mount_vr[-1]:
-                self._mount_dirty = True
-                break
+            k = self._input_slot.get(vr, 0)
+            if k < 0:
+                self._pm[-1 - k] = self._values[vr]
+                self._pm_dirty.add(-1 - k)
         self._ydirty = True
 
     # ------------------------------------------------------------------ FMI hooks
@@ -563,7 +571,7 @@ class EnginePylonWing(Fmi2Slave):
             for k in range(3):
                 if not (lo[k] <= u[k] <= hi[k]):
                     return self._discard_input(current_time)
-            if self._mount_dirty:
+            if self._pm_dirty:
                 problem = self._apply_mount()
                 if problem:
                     self._log(_DISCARD, f"step discarded at t = {current_time!r} s: {problem}")
@@ -619,12 +627,14 @@ class EnginePylonWing(Fmi2Slave):
         return problems
 
     def _apply_mount(self) -> str | None:
-        p = self._mount_vector()
-        problems = self._check_mount(p)
-        if problems:
-            return "mount input " + "; ".join(problems)
-        self._stepper.set_parameters(p)
-        self._mount_dirty = False
+        """The changed mount inputs, checked, to the stepper."""
+        pm, lo, hi = self._pm, self._pm_lo, self._pm_hi
+        for j in self._pm_dirty:
+            v = pm[j]
+            if not (lo[j] <= v <= hi[j]):
+                return "mount input " + "; ".join(self._check_mount(pm.tolist()))
+        self._stepper.set_parameters(pm)
+        self._pm_dirty.clear()
         self._ydirty = True
         return None
 
@@ -721,7 +731,7 @@ class EnginePylonWing(Fmi2Slave):
         bounds = iface.physical_input_bounds()
         self._phys_lo = [bounds[n][0] for n in iface.PHYSICAL_INPUTS]
         self._phys_hi = [bounds[n][1] for n in iface.PHYSICAL_INPUTS]
-        self._mount_dirty = False
+        self._pm_dirty.clear()
         inputs = self._ss.mount_inputs(self._mount_vector(), iface.ENGINES)
         modes = model.modes(inputs, f_max_hz=None)
         for k in range(iface.N_MODES_OUT):
@@ -869,35 +879,33 @@ class EnginePylonWing(Fmi2Slave):
             self._log(_ERROR, f"setFMUstate: the state is refused ({exc}); the instance is "
                       "unchanged")
 
-    @classmethod
-    def _fmu_state_to_bytes(cls, state) -> bytes:
+    # The two hooks below run on the class (pythonfmu calls them on it, not on
+    # the instance) and must not log: a message queued from them corrupts
+    # pythonfmu 0.7.0's heap (seen as "corrupted double-linked list" at exit in
+    # 7 of 8 runs of tests/fmu_driver.py state_refusals, 0 of 8 without).  An
+    # invalid state serialises to no bytes; the guard sees the size 0 and
+    # refuses it with a message of its own; setting it logs the reason.
+
+    @staticmethod
+    def _fmu_state_to_bytes(state) -> bytes:
         import numpy as np
         try:
             if not isinstance(state, _Snapshot) or state.invalid is not None:
-                raise ValueError("not a valid state of this FMU")
+                return b""
             return encode_state(state.tree, np)
-        except Exception as exc:
-            # an empty blob (deserialising it is refused with a message)
-            live = cls._live() if cls._live is not None else None
-            if live is not None:
-                live._log(_ERROR, f"serializeFMUstate failed: {type(exc).__name__}: {exc}")
+        except Exception:
             return b""
 
-    @classmethod
-    def _fmu_state_from_bytes(cls, data):
-        """Decode the bytes (layout, lengths, checksum, JSON, arrays); a problem
-        is logged through this class's instance (one per fresh import) and
-        gives an invalid state.  What the state holds is checked against the
-        instance when it is set (``_set_fmu_state``)."""
+    @staticmethod
+    def _fmu_state_from_bytes(data):
+        """Decode the bytes (layout, lengths, checksum, JSON, arrays); a
+        problem gives an invalid state that carries the reason.  What the
+        state holds is checked against the instance when it is set."""
         import numpy as np
         try:
             return _Snapshot(tree=decode_state(bytes(data), np))
         except Exception as exc:
-            live = cls._live() if cls._live is not None else None
-            msg = f"deSerializeFMUstate: the bytes are refused ({exc})"
-            if live is not None:
-                live._log(_ERROR, msg)
-            return _Snapshot(invalid=msg)
+            return _Snapshot(invalid=f"the bytes are refused ({exc})")
 
 
 class _Selected:
@@ -929,7 +937,10 @@ def _select_terms(t, order, fmu_engines, model_engines, ss):
 def _forget_this_module():
     """pythonfmu's second execution: drop the module from sys.modules, so that
     the next instantiation imports a fresh copy from its own folder, and give
-    back the reference to the globals that pythonfmu releases."""
+    back the reference to the globals that pythonfmu releases.  Also leave
+    the host's imports as they were: the FMU's folder off ``sys.path``
+    (pythonfmu puts it first) and the copy of pythonfmu it ships out of
+    ``sys.modules`` (this instance keeps what it uses)."""
     g = globals()
     name = g.get("__name__")
     mod = _sys.modules.get(name)
@@ -937,6 +948,16 @@ def _forget_this_module():
         del _sys.modules[name]
     try:
         ctypes.pythonapi.Py_IncRef(ctypes.py_object(g))
+    except Exception:
+        pass
+    try:
+        here = os.path.realpath(os.path.dirname(g["__file__"]))
+        _sys.path[:] = [p for p in _sys.path
+                        if not (p and os.path.realpath(p) == here)]
+        for key in [k for k in _sys.modules if k == "pythonfmu" or k.startswith("pythonfmu.")]:
+            f = getattr(_sys.modules[key], "__file__", None) or ""
+            if os.path.realpath(f).startswith(here + os.sep):
+                del _sys.modules[key]
     except Exception:
         pass
 

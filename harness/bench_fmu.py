@@ -1,65 +1,55 @@
 """Benchmark of the EnginePylonWing FMU (prints figures; not a test).
 
-    python -m harness.bench_fmu [--steps N] [--rounds R] [--fmu PATH]
+    python -m harness.bench_fmu [--steps N] [--rounds R] [--fmu PATH] [--long N]
 
-Measured in one run, on this machine:
+Measured in one run, on this machine, rounds interleaved so that every loop
+sees the same machine load (the figures are medians over the rounds):
 
-* per-step cost of the FMU in an fmpy ``FMU2Slave`` loop (set the gust, doStep,
-  get all 35 outputs) against a trivial pythonfmu slave built the same way
-  (FmuBuilder, same options) with the same interface load (1 input, 35
-  outputs), rounds interleaved so that both see the same machine load;
-* the same discrete system stepped by ``scipy.signal.dlsim`` and by
-  ``epw_mmae.stepping.DiscreteStepper`` directly (no FMI);
-* a step when a mount input changes every step (new value each step:
-  ``system(...)`` + a new matrix exponential; alternating between two
-  values: cache hits);
-* instantiate + initialise: cold (fresh process, imports and model build
-  included), model not cached (imports done), warm (model cached);
-* where the initialisation time goes (stages and a cProfile summary).
+* a plain step in an fmpy ``FMU2Slave`` loop (set ``gust.w_y``, doStep, get
+  4 outputs) against a trivial pythonfmu slave built the same way with the
+  same 1 input and 4 outputs; the same with 35 outputs read;
+* a step with a mount input new every step (``outer.d_d4`` following a
+  semi-active schedule within ±5 %: the live-mount correction), against the
+  plain step;
+* the model alone: ``epw_mmae.stepping.DiscreteStepper`` step + 4 outputs,
+  and ``scipy.signal.dlsim`` on the same discrete system;
+* memory over ``--long`` steps (default 10⁶): resident set size after 10 %
+  and at the end;
+* instantiate + initialise.
 
-Targets (issue 4): FMU step <= 1.5 x the trivial slave's; initialisation < 1 s.
+Targets (issue 10): plain step <= 1.5 x the trivial slave's; mount input new
+every step <= 3 x the plain step; memory flat.
 """
 
 from __future__ import annotations
 
+import argparse
 import os
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
 
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")   # small matrices: one BLAS thread
-os.environ.setdefault("OMP_NUM_THREADS", "1")
-
-import argparse  # noqa: E402
-import cProfile  # noqa: E402
-import importlib.util  # noqa: E402
-import io  # noqa: E402
-import pstats  # noqa: E402
-import shutil  # noqa: E402
-import statistics  # noqa: E402
-import subprocess  # noqa: E402
-import sys  # noqa: E402
-import tempfile  # noqa: E402
-import textwrap  # noqa: E402
-import time  # noqa: E402
-from pathlib import Path  # noqa: E402
-
-import numpy as np  # noqa: E402
+import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 
 TRIVIAL_SOURCE = '''\
-"""Trivial pythonfmu slave for the benchmark: 1 input, 35 outputs, no work."""
+"""Trivial pythonfmu slave for the benchmark: 1 input, {n} outputs, no work."""
 from pythonfmu import Fmi2Causality, Fmi2Slave, Real
 
 
-class EpwBenchTrivialSlave(Fmi2Slave):
+class {name}(Fmi2Slave):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self.u = 0.0
-        self._y = [0.0] * 35
+        self._y = [0.0] * {n}
         self.register_variable(Real("u", causality=Fmi2Causality.input,
                                     getter=lambda: self.u,
                                     setter=lambda v: setattr(self, "u", v)))
-        for i in range(35):
-            self.register_variable(Real(f"y{i}", causality=Fmi2Causality.output,
+        for i in range({n}):
+            self.register_variable(Real(f"y{{i}}", causality=Fmi2Causality.output,
                                         getter=lambda i=i: self._y[i]))
 
     def do_step(self, current_time, step_size):
@@ -67,33 +57,30 @@ class EpwBenchTrivialSlave(Fmi2Slave):
         return True
 '''
 
-
-def _load_build_fmu():
-    spec = importlib.util.spec_from_file_location("build_fmu", ROOT / "build_fmu.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+OUTPUTS_4 = ("outer.pylon_root.M_x", "outer.wing_section.M_x", "wing_root.M_x", "outer.cm.a_y")
 
 
-def build_trivial(tmp: Path) -> Path:
+def build_trivial(tmp: Path, n_out: int) -> Path:
+    """A trivial slave FMU with 1 input and ``n_out`` outputs."""
     from pythonfmu import FmuBuilder
-    src = tmp / "trivial_src"
+    name = f"EpwBenchTrivial{n_out}"
+    src = tmp / f"trivial_src_{n_out}"
     src.mkdir()
-    script = src / "EpwBenchTrivialSlave.py"
-    script.write_text(TRIVIAL_SOURCE)
-    return FmuBuilder.build_FMU(script, dest=tmp, canGetAndSetFMUstate=True,
-                                canSerializeFMUstate=True, needsExecutionTool=False)
+    script = src / f"{name}.py"
+    script.write_text(TRIVIAL_SOURCE.format(n=n_out, name=name))
+    return Path(FmuBuilder.build_FMU(script, dest=tmp, canGetAndSetFMUstate=True,
+                                     canSerializeFMUstate=True, needsExecutionTool=False))
 
 
 class Loop:
-    """An initialised FMU2Slave with the value references of one loop."""
+    """An initialised FMU2Slave and the value references of one loop."""
 
-    def __init__(self, path, unzipdir, input_name, output_names, name):
-        from fmpy import read_model_description
+    def __init__(self, path, input_name, output_names, name, mount=None):
+        from fmpy import extract, read_model_description
         from fmpy.fmi2 import FMU2Slave
         md = read_model_description(str(path))
         self.vr = {v.name: v.valueReference for v in md.modelVariables}
-        self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipdir,
+        self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(path)),
                              modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
         self.fmu.instantiate()
         self.fmu.setupExperiment(startTime=0.0)
@@ -101,20 +88,37 @@ class Loop:
         self.fmu.exitInitializationMode()
         self.vin = [self.vr[input_name]]
         self.vout = [self.vr[n] for n in output_names]
+        self.mount = None
+        if mount is not None:
+            name_m, base = mount
+            self.mount = ([self.vr[input_name], self.vr[name_m]], base)
         self.t = 0.0
         self.k = 0
 
     def run(self, n, h=0.01):
-        """Per-step cost [µs] of set input + doStep + get outputs."""
+        """Per-step cost [µs] of set input(s) + doStep + get outputs."""
         f, vin, vout = self.fmu, self.vin, self.vout
         t, k = self.t, self.k
-        t0 = time.perf_counter()
-        for _ in range(n):
-            f.setReal(vin, [np.sin(0.05 * k)])
-            f.doStep(t, h)
-            t += h
-            k += 1
-            f.getReal(vout)
+        setReal, doStep, getReal = f.setReal, f.doStep, f.getReal
+        sin = np.sin
+        if self.mount is None:
+            t0 = time.perf_counter()
+            for _ in range(n):
+                setReal(vin, [float(sin(0.05 * k))])
+                doStep(t, h)
+                t += h
+                k += 1
+                getReal(vout)
+        else:
+            vrs, base = self.mount
+            t0 = time.perf_counter()
+            for _ in range(n):
+                # a semi-active schedule: the damper within +-5 % at 1.3 Hz
+                setReal(vrs, [float(sin(0.05 * k)), base * (1.0 + 0.05 * float(sin(0.08 * k)))])
+                doStep(t, h)
+                t += h
+                k += 1
+                getReal(vout)
         dt = time.perf_counter() - t0
         self.t, self.k = t, k
         return dt / n * 1e6
@@ -125,9 +129,9 @@ class Loop:
 
 
 def per_step(loops: dict, n: int, rounds: int) -> dict:
-    """Interleaved rounds; median per-step cost [µs] of each loop."""
+    """Interleaved rounds: per-step cost [µs] of each loop, median and min."""
     for lp in loops.values():
-        lp.run(50)                           # warm-up (first discretisation, caches)
+        lp.run(200)                          # warm-up: first discretisation, caches
     samples = {k: [] for k in loops}
     for _ in range(rounds):
         for k, lp in loops.items():
@@ -135,239 +139,153 @@ def per_step(loops: dict, n: int, rounds: int) -> dict:
     return {k: (statistics.median(v), min(v)) for k, v in samples.items()}
 
 
-def mount_change_cost(path, unzipdir, outputs, n=40):
-    """Per-step cost when outer.b_d5 changes every step: new values (cache
-    misses), and alternating between two values (cache hits)."""
-    lp = Loop(path, unzipdir, "gust.w_y", outputs, "bench_mount")
-    vr = [lp.vr["outer.b_d5"]]
-    b0 = lp.fmu.getReal(vr)[0]
-    lp.run(5)
-    f, t = lp.fmu, lp.t
-    t0 = time.perf_counter()
-    for k in range(n):
-        f.setReal(vr, [b0 * (1.0 + 1e-3 * (k + 1))])
-        f.doStep(t, 0.01)
-        t += 0.01
-        f.getReal(lp.vout)
-    new_each = (time.perf_counter() - t0) / n * 1e6
-    for k in range(4):                        # both mounts discretised once (cache warm)
-        f.setReal(vr, [b0 if k % 2 else 0.5 * b0])
-        f.doStep(t, 0.01)
-        t += 0.01
-    t0 = time.perf_counter()
-    for k in range(4 * n):
-        f.setReal(vr, [b0 if k % 2 else 0.5 * b0])
-        f.doStep(t, 0.01)
-        t += 0.01
-        f.getReal(lp.vout)
-    alternating = (time.perf_counter() - t0) / (4 * n) * 1e6
-    lp.close()
-    return new_each, alternating
-
-
-COLD_SCRIPT = textwrap.dedent('''
-    import os, sys, time
-    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-    t_start = time.perf_counter()
-    from fmpy import read_model_description
-    from fmpy.fmi2 import FMU2Slave
-    md = read_model_description(sys.argv[1])
-    t0 = time.perf_counter()
-    f = FMU2Slave(guid=md.guid, unzipDirectory=sys.argv[2],
-                  modelIdentifier=md.coSimulation.modelIdentifier, instanceName="cold")
-    f.instantiate()
-    t1 = time.perf_counter()
-    f.setupExperiment(startTime=0.0)
-    f.enterInitializationMode()
-    f.exitInitializationMode()
-    t2 = time.perf_counter()
-    f.doStep(0.0, 0.01)
-    t3 = time.perf_counter()
-    print(t1 - t0, t2 - t1, t3 - t2)
-    f.terminate(); f.freeInstance()
-''')
-
-
-def init_times(path, unzipdir):
-    """Instantiate + initialise [s]: cold (fresh process), uncached model,
-    cached model; and the first doStep (first discretisation)."""
-    out = subprocess.run([sys.executable, "-c", COLD_SCRIPT, str(path), unzipdir],
-                         capture_output=True, text=True, check=True)
-    inst, init, first = (float(x) for x in out.stdout.split()[-3:])
-    cold = (inst, init, first)
-    from fmpy import read_model_description
-    from fmpy.fmi2 import FMU2Slave
-    md = read_model_description(str(path))
-    vr_V = next(v.valueReference for v in md.modelVariables if v.name == "V")
-    res = {}
-    for label, V in (("model not cached", 101.0), ("model cached", 101.0)):
-        t0 = time.perf_counter()
-        f = FMU2Slave(guid=md.guid, unzipDirectory=unzipdir,
-                      modelIdentifier=md.coSimulation.modelIdentifier, instanceName=label)
-        f.instantiate()
-        t1 = time.perf_counter()
-        f.setupExperiment(startTime=0.0)
-        f.enterInitializationMode()
-        f.setReal([vr_V], [V])
-        f.exitInitializationMode()
-        t2 = time.perf_counter()
-        f.doStep(0.0, 0.01)
-        t3 = time.perf_counter()
-        res[label] = (t1 - t0, t2 - t1, t3 - t2)
-        f.terminate()
-        f.freeInstance()
-    return cold, res
-
-
-def init_profile():
-    """Stages of the initialisation, and a cProfile summary of one uncached
-    initialisation of the slave (directly, no FMI)."""
-    from epw_mmae.aircraft import load_aircraft, with_overrides
-    from epw_mmae.statespace import build_model
-    from epw_mmae.stepping import DiscreteStepper
-    stages = []
-
-    def timed(label, f):
-        t0 = time.perf_counter()
-        r = f()
-        stages.append((label, time.perf_counter() - t0))
-        return r
-
-    ac = timed("load_aircraft (parse + validate the TOML)", lambda: load_aircraft(None))
-    ac = timed("with_overrides", lambda: with_overrides(ac, fuel_fraction=0.0, n_modes=30))
-    model = timed("build_model (FE, basic forms, strips, M^-1)",
-                  lambda: build_model(ac, case="flight", V=102.0))
-    ins = model.original_inputs()
-    sys_ = timed("model.system(mount)", lambda: model.system(ins))
-    timed("model.modes (eig)", lambda: model.modes(ins, f_max_hz=None))
-    timed("model.max_growth_rate (eig)", lambda: model.max_growth_rate(ins))
-    st = DiscreteStepper(sys_, ("gust.w_y", "runway.h_nose", "runway.h_main"))
-    timed("first step: expm of the augmented matrix", lambda: st.step([0.0, 0.0, 0.0], 0.01))
-
-    if str(ROOT / "fmu_src") not in sys.path:
-        sys.path.insert(0, str(ROOT / "fmu_src"))
-    import EnginePylonWing as slave_mod
-    s = slave_mod.EnginePylonWing(instance_name="profile")
-    s.V = 103.0                              # not in the model cache
-    prof = cProfile.Profile()
-    prof.enable()
-    s.exit_initialization_mode()
-    prof.disable()
-    buf = io.StringIO()
-    pstats.Stats(prof, stream=buf).sort_stats("cumulative").print_stats(14)
-    return stages, buf.getvalue()
-
-
-def dlsim_and_direct(n):
-    """Per-step cost [µs] of scipy.signal.dlsim and of DiscreteStepper on the
-    same discrete system (flight, h = 0.01 s), and their agreement."""
+def model_alone(n: int = 3000) -> dict:
+    """Per-step cost [µs] of the stepper alone and of dlsim, and their agreement."""
     from scipy import signal
 
-    from epw_mmae.aircraft import load_aircraft
+    from epw_mmae import interface
+    from epw_mmae.aircraft import example_aircraft
     from epw_mmae.statespace import build_model
-    from epw_mmae.stepping import DiscreteStepper
-    model = build_model(load_aircraft(None), case="flight", V=100.0)
-    sys_ = model.system()
+    from epw_mmae.stepping import DiscreteStepper, discretise_zoh
+    import dataclasses
+
+    m = build_model(example_aircraft(), "flight", V=100.0)
+    s = m.system()
+    s0 = dataclasses.replace(s, input_delays=np.zeros_like(s.input_delays))   # dlsim: no delays
     h = 0.01
-    st = DiscreteStepper(sys_, ("gust.w_y", "runway.h_nose", "runway.h_main"))
-    d = st.discretisation(h)
-    w = np.sin(0.05 * np.arange(n))
-    # channel sequences of the time-averaged delayed hold (what the stepper feeds)
-    wp = np.concatenate([np.zeros(d.K + 1), w])
-    k = np.arange(n)[:, None] + d.K + 1
-    u = (1.0 - d.r) * wp[k - d.m] + d.r * wp[k - d.m - 1]
+    rows = tuple(m.output_names.index(o) for o in OUTPUTS_4)
+    st = DiscreteStepper(s0, interface.PHYSICAL_INPUTS)
+    u = np.sin(0.05 * np.arange(n))
+    ys = np.empty((n, len(rows)))
+    st.step([0.0, 0, 0], h)
+    st.reset()
     t0 = time.perf_counter()
-    _, y_dl, _ = signal.dlsim((d.Phi, d.Gamma, sys_.C, sys_.D, h), u)
-    t_dl = (time.perf_counter() - t0) / n * 1e6
-    y_st = np.empty_like(y_dl)
-    y = np.empty(sys_.C.shape[0])
-    uu = np.zeros(3)
-    t0 = time.perf_counter()
-    for i in range(n):
-        y_st[i] = st.outputs(uu, out=y)
-        uu[0] = w[i]
-        st.step(uu, h)
+    for k in range(n):
+        ys[k] = st.outputs([u[k], 0, 0], rows=rows)
+        st.step([u[k], 0, 0], h)
     t_st = (time.perf_counter() - t0) / n * 1e6
-    agree = float(np.abs(y_st - y_dl).max() / np.abs(y_dl).max())
-    return t_dl, t_st, agree, sys_.A.shape[0], sys_.B.shape[1], d.M.shape
+    Phi, Gam = discretise_zoh(s0.A, s0.B, h)
+    E = s0.physical_input_matrix(interface.PHYSICAL_INPUTS)
+    U = np.zeros((n, 3))
+    U[:, 0] = u
+    t0 = time.perf_counter()
+    _, yd, _ = signal.dlsim((Phi, Gam @ E, s0.C[list(rows)], s0.D[list(rows)] @ E, h), U)
+    t_dl = (time.perf_counter() - t0) / n * 1e6
+    err = float(np.abs(ys - yd).max() / max(np.abs(yd).max(), 1e-300))
+    return {"stepper_us": t_st, "dlsim_us": t_dl, "agreement": err, "n_states": s.A.shape[0],
+            "kind": st.kind}
+
+
+def rss_kb() -> int:
+    """Current resident set size [kB] (Linux)."""
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("VmRSS:"):
+                    return int(line.split()[1])
+    except OSError:
+        pass
+    return -1
+
+
+def long_run(path, n: int) -> dict:
+    lp = Loop(path, "gust.w_y", OUTPUTS_4, "long")
+    lp.run(1000)
+    marks = {}
+    done = 0
+    t0 = time.perf_counter()
+    for frac in (0.1, 1.0):
+        target = int(n * frac)
+        while done < target:
+            k = min(100_000, target - done)
+            lp.run(k)
+            done += k
+        marks[frac] = rss_kb()
+    dt = time.perf_counter() - t0
+    lp.close()
+    return {"steps": n, "rss_10pct_kb": marks[0.1], "rss_end_kb": marks[1.0],
+            "us_per_step": dt / n * 1e6}
+
+
+def init_times(path) -> dict:
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+    md = read_model_description(str(path))
+    d = extract(str(path))
+    out = []
+    for k in range(3):
+        t0 = time.perf_counter()
+        f = FMU2Slave(guid=md.guid, unzipDirectory=d,
+                      modelIdentifier=md.coSimulation.modelIdentifier, instanceName=f"i{k}")
+        f.instantiate()
+        f.setupExperiment(startTime=0.0)
+        f.enterInitializationMode()
+        f.exitInitializationMode()
+        out.append(time.perf_counter() - t0)
+        f.terminate()
+        f.freeInstance()
+    return {"first_s": out[0], "again_s": min(out[1:])}
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description="Benchmark of the EnginePylonWing FMU")
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--steps", type=int, default=2000, help="steps per round")
-    ap.add_argument("--rounds", type=int, default=7, help="interleaved rounds")
-    ap.add_argument("--fmu", help="an EnginePylonWing.fmu to use (default: build one)")
+    ap.add_argument("--rounds", type=int, default=9, help="interleaved rounds")
+    ap.add_argument("--long", type=int, default=1_000_000, help="steps of the memory run")
+    ap.add_argument("--fmu", default=None, help="FMU to measure (default: build dist/ if stale)")
     args = ap.parse_args(argv)
-    from fmpy import extract
-
     import numpy
     import scipy
-    print(f"python {sys.version.split()[0]}, numpy {numpy.__version__}, scipy "
+    from harness.fmu_run import fmu_path
+    path = Path(args.fmu) if args.fmu else fmu_path()
+    print(f"EnginePylonWing FMU benchmark: {path}")
+    print(f"  python {sys.version.split()[0]}, numpy {numpy.__version__}, scipy "
           f"{scipy.__version__}, OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS')}, "
-          f"{os.cpu_count()} CPUs")
-    tmp = Path(tempfile.mkdtemp(prefix="epw_bench_"))
-    try:
-        t0 = time.perf_counter()
-        fmu = Path(args.fmu) if args.fmu else _load_build_fmu().build(tmp / "dist",
-                                                                       check_model=False)
-        trivial = build_trivial(tmp)
-        print(f"built {fmu.name} and {trivial.name} in {time.perf_counter() - t0:.1f} s")
-        ud_fmu = extract(str(fmu), unzipdir=str(tmp / "x_fmu"))
-        ud_triv = extract(str(trivial), unzipdir=str(tmp / "x_triv"))
-        from fmpy import read_model_description
-        outs = [v.name for v in read_model_description(str(fmu)).modelVariables
-                if v.causality == "output"]
-
-        print("\n== per step: set input + doStep + get 35 outputs, fmpy FMU2Slave "
-              f"({args.rounds} interleaved rounds x {args.steps} steps, h = 0.01 s)")
-        loops = {"EnginePylonWing": Loop(fmu, ud_fmu, "gust.w_y", outs, "bench"),
-                 "trivial slave": Loop(trivial, ud_triv, "u", [f"y{i}" for i in range(35)],
-                                       "bench_trivial")}
+          f"{os.cpu_count()} cores; medians of {args.rounds} interleaved rounds of "
+          f"{args.steps} steps (h = 0.01 s)")
+    t = init_times(path)
+    print(f"  instantiate + initialise: first {t['first_s']:.2f} s, again {t['again_s']:.2f} s")
+    with tempfile.TemporaryDirectory(prefix="epw_bench_") as tmp:
+        tmp = Path(tmp)
+        triv4, triv35 = build_trivial(tmp, 4), build_trivial(tmp, 35)
+        outs35 = _outputs35(path)
+        from epw_mmae.aircraft import example_aircraft
+        d4 = float(example_aircraft().engine("outer").mount.d_d[3])
+        loops = {
+            "FMU, 4 outputs": Loop(path, "gust.w_y", OUTPUTS_4, "b4"),
+            "trivial, 4 outputs": Loop(triv4, "u", [f"y{i}" for i in range(4)], "t4"),
+            "FMU, 35 outputs": Loop(path, "gust.w_y", outs35, "b35"),
+            "trivial, 35 outputs": Loop(triv35, "u", [f"y{i}" for i in range(35)], "t35"),
+            "FMU, mount input every step": Loop(path, "gust.w_y", OUTPUTS_4, "bm",
+                                                mount=("outer.d_d4", d4)),
+        }
         res = per_step(loops, args.steps, args.rounds)
         for lp in loops.values():
             lp.close()
-        for k, (med, mn) in res.items():
-            print(f"  {k:18s} median {med:7.2f} µs   min {mn:7.2f} µs")
-        ratio = res["EnginePylonWing"][0] / res["trivial slave"][0]
-        ratio_min = res["EnginePylonWing"][1] / res["trivial slave"][1]
-        print(f"  ratio FMU / trivial: {ratio:.2f} (medians), {ratio_min:.2f} (minima)   "
-              f"target <= 1.5: {'met' if ratio <= 1.5 else 'NOT met'}")
-
-        t_dl, t_st, agree, n, nu, Mshape = dlsim_and_direct(args.steps)
-        print(f"\n== the same discrete system without FMI ({n} states, {nu} delayed gust "
-              f"channels; fused matrix {Mshape[0]} x {Mshape[1]})")
-        print(f"  scipy.signal.dlsim          {t_dl:7.2f} µs/step")
-        print(f"  DiscreteStepper.step+outputs{t_st:7.2f} µs/step   (agrees with dlsim to "
-              f"{agree:.1e} relative)")
-        print(f"  ratio FMU / dlsim: {res['EnginePylonWing'][0] / t_dl:.2f}; "
-              f"FMI + pythonfmu overhead of the trivial slave: {res['trivial slave'][0]:.2f} µs")
-
-        new_each, alternating = mount_change_cost(fmu, ud_fmu, outs)
-        print("\n== a mount input (outer.b_d5) changing every step")
-        print(f"  new value every step (system() + expm): {new_each / 1000:8.2f} ms/step  "
-              f"({new_each / res['EnginePylonWing'][0]:.0f} x a plain step)")
-        print(f"  alternating two values (cache hits):    {alternating:8.1f} µs/step  "
-              f"({alternating / res['EnginePylonWing'][0]:.1f} x a plain step)")
-
-        cold, warm = init_times(fmu, ud_fmu)
-        print("\n== instantiate + initialise (s)       instantiate  initialise   total   "
-              "first doStep")
-        for label, (a, b, c) in [("cold: fresh process", cold)] + list(warm.items()):
-            print(f"  {label:34s} {a:9.3f} {b:11.3f} {a + b:9.3f} {c:10.3f}")
-        total_uncached = sum(warm["model not cached"][:2])
-        print(f"  target < 1 s: cold {'met' if sum(cold[:2]) < 1.0 else 'NOT met'}, "
-              f"imports done {'met' if total_uncached < 1.0 else 'NOT met'}")
-
-        stages, prof = init_profile()
-        print("\n== where the initialisation time goes (imports done)")
-        for label, dt in stages:
-            print(f"  {label:44s} {dt * 1000:8.1f} ms")
-        print("\n  cProfile of EnginePylonWing.exit_initialization_mode (cumulative, top 14):")
-        print(textwrap.indent("\n".join(ln for ln in prof.splitlines() if ln.strip())[:4000],
-                              "  "))
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
+    print("\n  per step (set inputs + doStep + getReal), µs: median (min)")
+    for k, (med, mn) in res.items():
+        print(f"    {k:34s} {med:8.2f} ({mn:6.2f})")
+    p4 = res["FMU, 4 outputs"][0] / res["trivial, 4 outputs"][0]
+    p35 = res["FMU, 35 outputs"][0] / res["trivial, 35 outputs"][0]
+    pm = res["FMU, mount input every step"][0] / res["FMU, 4 outputs"][0]
+    print(f"  plain step / trivial slave: {p4:.2f} x with 4 outputs (target <= 1.5), "
+          f"{p35:.2f} x with 35")
+    print(f"  mount input new every step / plain step: {pm:.2f} x (target <= 3)")
+    m = model_alone()
+    print(f"\n  the model alone ({m['n_states']} states, {m['kind']} coordinates): stepper "
+          f"{m['stepper_us']:.2f} µs/step with 4 outputs, dlsim {m['dlsim_us']:.2f} µs/step; "
+          f"agree to {m['agreement']:.1e} of the peak")
+    if args.long:
+        r = long_run(path, args.long)
+        print(f"\n  {r['steps']:,} steps: RSS {r['rss_10pct_kb'] / 1024:.1f} MB after 10 %, "
+              f"{r['rss_end_kb'] / 1024:.1f} MB at the end ({r['us_per_step']:.1f} µs/step)")
     return 0
+
+
+def _outputs35(path):
+    from fmpy import read_model_description
+    md = read_model_description(str(path))
+    return [v.name for v in md.modelVariables if v.causality == "output"][:35]
 
 
 if __name__ == "__main__":

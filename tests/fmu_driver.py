@@ -34,7 +34,7 @@ _free.argtypes = [ctypes.c_void_p]
 
 
 _LOGGER6 = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p,
-                            ctypes.c_char_p, ctypes.c_char_p)
+                            ctypes.c_char_p, ctypes.c_void_p)
 # fmpy's FMU2Slave methods that return the FMI status of the call
 _STATUS_RETURNING = {"enterInitializationMode", "exitInitializationMode", "fmi2DoStep",
                      "terminate", "reset"}
@@ -67,7 +67,8 @@ class Instance:
         self.t = 0.0
 
     def _log(self, env, name, status, category, message, arg):
-        text = arg if message == b"%s" and arg is not None else message
+        # the sixth argument is read only when the format says there is one
+        text = ctypes.string_at(arg) if message == b"%s" and arg else message
         self.messages.append((int(status), (text or b"").decode("utf-8", "replace")))
 
     def call(self, name, *args, **kw):
@@ -150,7 +151,9 @@ def simulate_repeatedly(fmu, n=5, outputs=("wing_root.M_x", "outer.pylon_root.M_
                if k.startswith("_epw_mmae_fmu_") and "." not in k}
     return {"runs": res, "private": private,
             "epw_mmae_imported": "epw_mmae" in sys.modules,
-            "slave_module_cached": "EnginePylonWing" in sys.modules}
+            "slave_module_cached": "EnginePylonWing" in sys.modules,
+            "pythonfmu_cached": "pythonfmu" in sys.modules,
+            "sys_path_has_resources": any(p.rstrip("/").endswith("resources") for p in sys.path)}
 
 
 def where_the_package_is(fmu):

@@ -184,7 +184,10 @@ def test_five_simulate_fmu_calls_in_a_fresh_process(fmu_path):
     for other in runs[1:]:
         assert other == runs[0]
     assert not r["epw_mmae_imported"]          # the FMU used its private copy only
-    assert not r["slave_module_cached"]
+    # and left the host's imports alone: no module of a deleted folder is
+    # cached, and no FMU folder stays on sys.path
+    assert not r["slave_module_cached"] and not r["pythonfmu_cached"]
+    assert not r["sys_path_has_resources"]
 
 
 def test_the_shipped_package_is_what_runs(fmu_path):

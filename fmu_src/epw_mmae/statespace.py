@@ -104,6 +104,11 @@ class LinearSystem:
         return E
 
 
+#: [N/m or N m/rad, N s/m or N m s/rad, N m s] scales of the mount parameters
+#: under which changes count absolutely (a stiffness of 1e5 is a hundredth of a
+#: soft spring; a damping of 1e3 and a kinetic moment of 1e4 are negligible)
+MOUNT_FLOORS = {"b_d": 1.0e5, "d_d": 1.0e3, "H_p": 1.0e4}
+
 MOUNT_KEYS = tuple([f"b_d{k}" for k in range(1, 7)] + [f"d_d{k}" for k in range(1, 7)] + ["H_p"])
 
 
@@ -153,6 +158,9 @@ class MountTerms:
     E : ndarray (n_x, R)
     F : ndarray (n_x, R)
     Ec : ndarray (n_y, R)
+    floor : ndarray (P,)
+        Scale below which a parameter's change is measured absolutely
+        (:data:`MOUNT_FLOORS`: a released bond's stiffness may be 0).
     """
 
     names: tuple[str, ...]
@@ -162,6 +170,7 @@ class MountTerms:
     E: np.ndarray
     F: np.ndarray
     Ec: np.ndarray
+    floor: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -574,9 +583,12 @@ class AeroelasticModel:
         for c, row in enumerate(direct):
             if row is not None:                     # F_dk = b_k q_dk + d_k dq_dk/dt
                 Ec[row, c] += 1.0
+        floor = np.array([MOUNT_FLOORS[k[:3] if k != "H_p" else "H_p"]
+                          for _ in engines for k in MOUNT_KEYS])
         return MountTerms(names=names, p_ref=mount_vector(inputs, engines),
                           column_param=np.array(col_param, np.intp),
-                          order=np.array(order, np.intp), E=E, F=np.array(F_cols).T, Ec=Ec)
+                          order=np.array(order, np.intp), E=E, F=np.array(F_cols).T, Ec=Ec,
+                          floor=floor)
 
     # ------------------------------------------------------------------
     def eigenvalues(self, inputs=None) -> np.ndarray:

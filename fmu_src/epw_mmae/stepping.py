@@ -38,10 +38,13 @@ rest by a Sylvester equation.  Then
 so a new step size costs O(n n_u), and a step costs O(n) for the
 propagation plus the input products.  The form is used only where it is
 exact to round-off: when P is not well conditioned (:data:`COND_MAX`), or
-when what the blocks leave out of P⁻¹ A P (the round-off of the
-eigenvectors, large for a badly scaled A) would couple the modes by more
-than :data:`MODAL_STEP_TOL` over a step, the dense Φ and Γ of the system's
-own coordinates are used instead (``kind == "dense"``).
+when, at the first step of a new size, 256 steps of a random input through
+the modal form differ from the dense Φ and Γ by more than
+:data:`MODAL_STEP_TOL` of an output's peak (the eigenvectors of a badly
+scaled A carry round-off that couples the modes a little every step), the
+dense Φ and Γ of the system's own coordinates are used instead
+(``kind == "dense"``; the example in flight, with its stiff bonds, is dense;
+on the ground it is modal).
 
 Delayed channels and the input history
 --------------------------------------
@@ -81,15 +84,22 @@ integrator: the reference part stays exact):
     Ψ0 = ∫_0^h e^{A(h−s)} ds = h φ1(A h),   Ψ1 = ∫_0^h e^{A(h−s)} s/h ds = h φ2(A h),
 
 with φ2(z) = (e^z − 1 − z)/z²; ``f_{k+1}`` comes from a system of the size of
-the *changed* parameters.  Its local error is of order
-``h³ ‖E ΔP Fᵀ‖ ‖A‖² ‖x‖ / 12``.  The size of the change over one step is
-measured by ``κ = Σ_k |Δp_k| ‖E_k‖ ‖F_k‖ h^{order_k}`` (order 2 for a
-stiffness, 1 for a damping or the rotors); when κ exceeds
-:data:`KAPPA_MAX`, or a change has been held for :data:`SETTLE_STEPS`
-steps, the system is discretised exactly at the new ``p``, which becomes
-the reference (``n_rediscretisations`` counts them).  So a large jump of a
-parameter is stepped exactly from the step it happens in, and a small one is
-exact again after a few steps.
+the *changed* parameters.  The scheme is exact when f is linear in time over
+the step; its local error is the curvature term ``≈ (h²/12) Ψ0 E f''``, i.e.
+about ``(ω h)²/12`` of the correction's own effect for a bond whose motion
+has frequency ω, and the correction's effect is itself about ``|Δp|/p`` of
+the parameter's.  So the change is bounded in relative terms: when a
+parameter has moved more than :data:`REL_CHANGE_MAX` from its reference
+value (``|Δp| / max(|p_ref|, floor)``, ``floor`` per parameter in
+:class:`~epw_mmae.statespace.MountTerms`), or a change has been held for
+:data:`SETTLE_STEPS` steps, the system is discretised exactly at the new
+``p``, which becomes the reference (``n_rediscretisations`` counts them).
+So a large jump is stepped exactly from the step it happens in, a held
+change is exact again after a few steps, and a small change every step
+(a controller) costs a correction, not a matrix exponential.  Measured
+against the exact response (``tests/test_stepping_mount.py``): every
+output within 1e-4 of its peak for a damping swept ×10, a stiffness cut
+/10 and the rotors spun up, at 1 and 5 ms steps.
 
 Step sizes and the cache
 ------------------------
@@ -109,17 +119,16 @@ import numpy as np
 import scipy.linalg as la
 
 __all__ = ["discretise_zoh", "step_size_key", "delay_split", "DiscreteStepper", "InputHistory",
-           "StepDiverged", "SNAP_TOL", "KEY_REL", "HISTORY_ROWS", "KAPPA_MAX", "SETTLE_STEPS",
+           "StepDiverged", "SNAP_TOL", "KEY_REL", "HISTORY_ROWS", "REL_CHANGE_MAX", "SETTLE_STEPS",
            "COND_MAX"]
 
 KEY_REL = 1e-9      # step sizes that agree to this relative precision share a cache entry
 SNAP_TOL = 1e-9     # time alignments within this fraction of a step are snapped to it
 HISTORY_ROWS = 1 << 14   # held input rows kept at most (memory: 5 floats per row and input)
-KAPPA_MAX = 10.0    # largest parameter change (κ, see above) stepped by the low-rank correction
-KAPPA_SUM_MAX = 1.0   # largest sum of κ over the steps since the last exact discretisation
+REL_CHANGE_MAX = 0.25  # largest relative parameter change stepped by the low-rank correction
 SETTLE_STEPS = 32   # a parameter change held this many steps is discretised exactly
 COND_MAX = 1e7      # largest condition number of the modal transformation P
-MODAL_STEP_TOL = 1e-12  # largest mode coupling per step the modal form may leave out
+MODAL_STEP_TOL = 1e-10  # the modal form must match the dense one to this of each output's peak
 STATE_VERSION = 2
 
 
@@ -299,7 +308,7 @@ class _Base:
         self.terms = terms
         n = sysd.n
         self.n = n
-        self.R_off = 0.0
+        self.verified = set()        # step-size keys at which the modal form was checked
         self.kind = "dense"
         self.n_pairs = self.n_real = self.n_block = 0
         P = Pinv = None
@@ -313,17 +322,6 @@ class _Base:
                 self.lam_c, self.lam_r, self.T11 = parts
                 self.n_pairs, self.n_real, self.n_block = (len(self.lam_c), len(self.lam_r),
                                                            self.T11.shape[0])
-                # what the block-diagonal form leaves out: P⁻¹ A P minus its blocks.
-                # Over a step it couples the modes by about h·R_off (the round-off of
-                # the eigenvectors, large when A is badly scaled)
-                R = Pinv @ sysd.A @ P
-                npair, nr = self.n_pairs, self.n_real
-                for k in range(npair):
-                    R[2 * k:2 * k + 2, 2 * k:2 * k + 2] = 0.0
-                i = np.arange(2 * npair, 2 * npair + nr)
-                R[i, i] = 0.0
-                R[2 * npair + nr:, 2 * npair + nr:] = 0.0
-                self.R_off = float(np.abs(R).max()) if R.size else 0.0
         self._set_basis(P, Pinv)
 
     def dense_fallback(self) -> None:
@@ -344,8 +342,6 @@ class _Base:
             self.E = np.ascontiguousarray(Pinv @ terms.E)
             self.F = np.ascontiguousarray(terms.F.T @ P)          # (R, n)
             self.Ec = np.ascontiguousarray(terms.Ec)
-            w = np.linalg.norm(terms.E, axis=0) * np.linalg.norm(terms.F, axis=0)
-            self.col_weight = w
 
     def to_xi(self, x: np.ndarray) -> np.ndarray:
         return self.Pinv @ x
@@ -444,6 +440,32 @@ def _modal_basis(A: np.ndarray):
     return P, Pinv, (lam_c, lam_r, T11)
 
 
+def _modal_holds(base: _Base, h: float, n_steps: int = 256) -> bool:
+    """Whether the modal discretisation at step ``h`` reproduces the dense
+    one (``discretise_zoh``, exact to round-off) to :data:`MODAL_STEP_TOL` of
+    each output's peak over ``n_steps`` steps of a random input.  The
+    eigenvectors of a badly scaled A carry round-off that couples the modes
+    a little every step; this measures what it does to the outputs."""
+    sysd = base.sysd
+    d = _Discrete(base, h)
+    Phi, Gam = discretise_zoh(sysd.A, sysd.B, h)
+    U = np.random.default_rng(12345).normal(size=(n_steps, sysd.nu))
+    x = np.zeros(sysd.n)
+    xi = np.zeros(sysd.n)
+    xn = np.empty(sysd.n)
+    Ym, Yd = [], []
+    for k in range(n_steps):
+        x = Phi @ x + Gam @ U[k]
+        d.propagate(xi, xn)
+        xn += d.Gamma @ U[k]
+        xi, xn = xn, xi
+        Yd.append(sysd.C @ x)
+        Ym.append(base.C @ xi)
+    Yd, Ym = np.array(Yd), np.array(Ym)
+    peak = np.maximum(np.abs(Yd).max(axis=0), 1e-300)
+    return bool(np.isfinite(Ym).all() and (np.abs(Ym - Yd) / peak).max() <= MODAL_STEP_TOL)
+
+
 class _Discrete:
     """Everything cached for one (base, step size)."""
 
@@ -498,6 +520,10 @@ class _Discrete:
                 S[jr, self.K - 2 - m[jr]] += r[jr]
                 self.windows.append((s, np.ascontiguousarray(self.Gamma @ S[:, :self.Kw])))
         self.uniform_ok = bool(self.windows) or nu == 0
+        # dense coordinates: [Φ | G_1 | G_2 ...] @ [x; window_1; window_2 ...] in one product
+        self.M = None
+        if self.Phi is not None and self.windows:
+            self.M = np.ascontiguousarray(np.hstack([self.Phi] + [G for _, G in self.windows]))
 
     def propagate(self, xi: np.ndarray, out: np.ndarray) -> None:
         """out = Φ_ξ ξ."""
@@ -827,10 +853,11 @@ class DiscreteStepper:
         self._base = None
         self._xi = None
         self.hist = InputHistory(self.n_phys)
-        self._kappa_sum = 0.0
         if terms is not None:
             self._p = np.array(terms.p_ref, float)
             self._p_ref = self._p.copy()
+            self._floor = np.asarray(terms.floor, float)
+            self._p_scale = np.maximum(np.abs(self._p_ref), self._floor)
             if token is None:
                 token = ("p", tuple(self._p_ref.tolist()))
         self.set_system(system, token)
@@ -886,10 +913,15 @@ class DiscreteStepper:
         if self._terms is not None:
             self._dp_changed()
 
-    def _alloc_work(self, xi: np.ndarray) -> None:
+    def _alloc_work(self, xi: np.ndarray, extra: int = 0) -> None:
+        """Buffers: the state ξ is the head of z = [ξ; input windows] (the fused
+        product of dense coordinates), and the next state the head of zn."""
         n = self._base.n
-        self._xi = np.ascontiguousarray(xi, float).copy()
-        self._xn = np.empty(n)
+        self._z = np.zeros(n + extra)
+        self._zn = np.zeros(n + extra)
+        self._z[:n] = xi
+        self._xi = self._z[:n]
+        self._xn = self._zn[:n]
         self._tmp = np.empty(n)
         self._ubuf = np.empty(self._base.sysd.nu)
         self._out_cache = None
@@ -903,8 +935,9 @@ class DiscreteStepper:
             self._last_h, self._last_d = h, d
             return d
         base = self._base
-        if base.kind == "modal" and base.R_off * h > MODAL_STEP_TOL:
-            # the modal form would not be exact to round-off at this step size
+        hk = step_size_key(h)
+        if base.kind == "modal" and hk not in base.verified and not _modal_holds(base, h):
+            # the modal form is not exact to round-off at this step size
             x = base.to_x(self._xi)
             base.dense_fallback()
             self._alloc_work(base.to_xi(x))
@@ -913,7 +946,9 @@ class DiscreteStepper:
             self._exact = {}
             if self._terms is not None:
                 self._dp_changed()
-        key = (self._base.sysd.token, step_size_key(h))
+        if self._base.kind == "modal":
+            self._base.verified.add(hk)
+        key = (self._base.sysd.token, hk)
         d = self._cache.get(key)
         if d is None or d.base is not self._base:
             d = _Discrete(self._base, float(h))
@@ -937,63 +972,82 @@ class DiscreteStepper:
 
     def set_parameters(self, p) -> None:
         """Parameters for the next steps (held over each step, like the inputs)."""
-        p = np.asarray(p, float)
         if self._terms is None:
             raise ValueError("set_parameters: this stepper has no parameter terms")
-        if p.shape != self._p.shape or not np.isfinite(p).all():
+        p = np.asarray(p, float)
+        if p.shape != self._p.shape or not math.isfinite(float(p.sum())):
             raise ValueError(f"set_parameters: expected {self._p.shape[0]} finite values")
-        if not np.array_equal(p, self._p):
+        if (p != self._p).any():
             self._p[:] = p
             self._dp_changed()
 
     def _dp_changed(self) -> None:
-        """Prepare the correction for p − p_ref."""
+        """Prepare the correction for p − p_ref (the per-column matrices are
+        kept while the set of changed columns stays the same)."""
         t = self._terms
         dp = (self._p - self._p_ref)[t.column_param]
         act = np.nonzero(dp)[0]
+        key = tuple(act.tolist())
+        if key != getattr(self, "_act_key", None):
+            self._act_key = key
+            self._corr = None
+            self._out_cache = None
         self._act = act
         self._dp_col = dp
+        self._dp_a = np.ascontiguousarray(dp[act])
         self._settle = 0
-        self._corr = None            # per (discretisation): the step matrices
-        self._out_cache = None
+        self._minv = None                # (I − diag(dp) N0)⁻¹ diag(dp) for the current step
+        self._rel = (float(np.max(np.abs(self._p - self._p_ref) / self._p_scale))
+                     if act.size else 0.0)
 
-    def _kappa(self, h: float) -> float:
-        act = self._act
-        if not act.size:
-            return 0.0
-        w = self._base.col_weight[act] * np.abs(self._dp_col[act])
-        return float(np.sum(w * h ** self._terms.order[act]))
+    def _rel_change(self) -> float:
+        """Largest |p − p_ref| / max(|p_ref|, floor) over the parameters."""
+        return self._rel
 
     def _correction(self, d: _Discrete):
-        """Matrices of the implicit correction for the current Δp and step."""
+        """Matrices of the implicit correction for the changed columns and
+        the step of ``d``: F_a (a, n), (Ψ0 − Ψ1) E_a, Ψ1 E_a (n, a) and
+        N0 = F_a Ψ1 E_a (a, a); kept while the columns and the step stay."""
         c = self._corr
-        if c is not None and c[0] is d:
-            return c
-        act = self._act
-        P0a, P1 = d.psi()
-        Fd = self._dp_col[act][:, None] * self._base.F[act]            # (a, n)
-        Psa = np.ascontiguousarray(P0a[:, act])
-        Psb = np.ascontiguousarray(P1[:, act])
-        N = Fd @ Psb
-        Mi = np.eye(act.size) - N
-        try:
-            Q = np.ascontiguousarray(la.solve(Mi, Fd))
-        except la.LinAlgError:
-            Q = None
-        if Q is None or not np.isfinite(Q).all():
-            c = (d, None, None, None, None)
-        else:
-            c = (d, np.ascontiguousarray(Fd), Psa, Q, Psb)
-        self._corr = c
-        self._fbuf = np.empty(act.size)
+        if c is None or c[0] is not d:
+            act = self._act
+            P0a, P1 = d.psi()
+            Fa = np.ascontiguousarray(self._base.F[act])
+            Psa = np.ascontiguousarray(P0a[:, act])
+            Psb = np.ascontiguousarray(P1[:, act])
+            c = (d, Fa, Psa, Psb, Fa @ Psb)
+            self._corr = c
+            self._minv = None
+            self._gbuf = np.empty(act.size)
+            self._fbuf = np.empty(act.size)
+        if self._minv is None:
+            # f_{k+1} = diag(dp) F_a x_{k+1},  x_{k+1} = r + Ψ1 E_a f_{k+1}
+            #   =>  f_{k+1} = (I − diag(dp) N0)⁻¹ diag(dp) F_a r
+            dp_a = self._dp_a
+            if dp_a.size == 1:       # one parameter changed: a scalar
+                m = 1.0 - dp_a[0] * c[4][0, 0]
+                ok = abs(m) > 1e-12 * (1.0 + abs(dp_a[0] * c[4][0, 0]))
+                self._minv = np.array([[dp_a[0] / m]]) if ok else False
+            else:
+                Mi = np.eye(dp_a.size) - dp_a[:, None] * c[4]
+                try:
+                    minv = np.linalg.inv(Mi)
+                except np.linalg.LinAlgError:
+                    minv = None
+                # a cheap condition estimate (1-norms) instead of an SVD per change
+                if (minv is None or not np.isfinite(minv).all()
+                        or np.abs(Mi).sum(0).max() * np.abs(minv).sum(0).max() > 1e12):
+                    self._minv = False
+                else:
+                    self._minv = np.ascontiguousarray(minv * dp_a[None, :])
         return c
 
     def _rediscretise(self) -> None:
         """Make the current parameters the exact reference."""
-        self._kappa_sum = 0.0
         p = self._p.copy()
         system = self._rebuild(p)
         self._p_ref = p
+        self._p_scale = np.maximum(np.abs(p), self._floor)
         self.n_rediscretisations += 1
         # the same model: where the modal form did not hold it will not now
         self.set_system(system, token=("p", tuple(p.tolist())),
@@ -1037,7 +1091,6 @@ class DiscreteStepper:
             st["p"] = self._p.copy()
             st["p_ref"] = self._p_ref.copy()
             st["settle"] = int(self._settle)
-            st["kappa_sum"] = float(self._kappa_sum)
         return st
 
     def check_state(self, state: Mapping) -> list[str]:
@@ -1078,9 +1131,7 @@ class DiscreteStepper:
             s = state.get("settle")
             if not isinstance(s, int) or isinstance(s, bool) or s < 0:
                 problems.append(f"stepper state: settle = {s!r}")
-            ks = state.get("kappa_sum")
-            if not isinstance(ks, float) or not math.isfinite(ks) or ks < 0.0:
-                problems.append(f"stepper state: kappa_sum = {ks!r}")
+
         elif "p" in state:
             problems.append("stepper state: has parameters, this stepper has none")
         h = state.get("history")
@@ -1105,11 +1156,11 @@ class DiscreteStepper:
             p_ref = np.array(state["p_ref"], float)
             if not np.array_equal(p_ref, self._p_ref):
                 self._p_ref = p_ref
+                self._p_scale = np.maximum(np.abs(p_ref), self._floor)
                 self.set_system(self._rebuild(p_ref), token=("p", tuple(p_ref.tolist())))
             self._p[:] = state["p"]
             self._dp_changed()
             self._settle = int(state["settle"])
-            self._kappa_sum = float(state["kappa_sum"])
         if state["kind"] == self._base.kind:
             xi = np.array(state["xi"], float)
         else:
@@ -1149,10 +1200,7 @@ class DiscreteStepper:
                                  "not allowed (allowed: finite)")
         if self._terms is not None and self._act.size:
             self._settle += 1
-            kappa = self._kappa(h)
-            self._kappa_sum += kappa
-            if (self._settle > SETTLE_STEPS or kappa > KAPPA_MAX
-                    or self._kappa_sum > KAPPA_SUM_MAX):
+            if self._settle > SETTLE_STEPS or self._rel_change() > REL_CHANGE_MAX:
                 self._rediscretise()
         d = self._last_d if h == self._last_h else self.discretisation(h)
         base = self._base
@@ -1165,55 +1213,74 @@ class DiscreteStepper:
         N = hist.push(u_phys, self._t, h, d.h, keep_time, max(d.K, d.K_out) + 1)
 
         xi, xn, tmp = self._xi, self._xn, self._tmp
-        d.propagate(xi, xn)
-        if sysd.nu:
-            lo = N - d.K + 1
-            if d.windows and self.uniform_path and lo >= hist.uni_from and lo >= 0:
+        n = base.n
+        lo = N - d.K + 1
+        uniform = sysd.nu and d.windows and self.uniform_path and lo >= hist.uni_from and lo >= 0
+        if uniform and d.M is not None:
+            # dense: one product [Φ | G] @ [x; windows]
+            z = self._z
+            need = d.M.shape[1]
+            if z.shape[0] < need:
+                self._alloc_work(xi.copy(), need - n)
+                xi, xn, tmp, z = self._xi, self._xn, self._tmp, self._z
+            W, Kw, c = hist.W, d.Kw, n
+            for s_ in d.srcs:
+                z[c:c + Kw] = W[s_, lo:lo + Kw]
+                c += Kw
+            np.dot(d.M, z[:need], out=xn)
+        else:
+            d.propagate(xi, xn)
+            if uniform:
                 W, Kw = hist.W, d.Kw
-                for s, G in d.windows:
-                    np.dot(G, W[s, lo:lo + Kw], out=tmp)
+                for s_, G in d.windows:
+                    np.dot(G, W[s_, lo:lo + Kw], out=tmp)
                     np.add(xn, tmp, out=xn)
-            else:
+            elif sysd.nu:
                 self._ubuf[:] = hist.averages(self._t - sysd.delays, h, sysd.src)
                 np.dot(d.Gamma, self._ubuf, out=tmp)
                 np.add(xn, tmp, out=xn)
         if self._terms is not None and self._act.size:
-            _, Fd, Psa, Q, Psb = self._correction(d)
-            if Fd is None:           # the implicit system is singular: be exact instead
+            _, Fa, Psa, Psb, _ = self._correction(d)
+            minv = self._minv
+            if minv is False:        # the implicit system is singular: be exact instead
                 hist.pop()
                 self._rediscretise()
                 return self.step(u_phys, h)
-            f = self._fbuf
-            np.dot(Fd, xi, out=f)
+            g, f = self._gbuf, self._fbuf
+            np.dot(Fa, xi, out=g)                       # f_k = dp F_a x_k
+            np.multiply(self._dp_a, g, out=f)
             np.dot(Psa, f, out=tmp)
-            np.add(xn, tmp, out=xn)
-            np.dot(Q, xn, out=f)
+            np.add(xn, tmp, out=xn)                     # r = Φ x_k + Γ ū + (Ψ0 − Ψ1) E_a f_k
+            np.dot(Fa, xn, out=g)
+            np.dot(minv, g, out=f)                      # f_{k+1}
             np.dot(Psb, f, out=tmp)
             np.add(xn, tmp, out=xn)
         if not math.isfinite(float(np.dot(xn, xn))):
             hist.pop()
             raise StepDiverged(f"the step at t = {self._t!r} s would make the state "
                                "non-finite (the response grows without bound)")
+        # swap the buffers: the new state is the head of the other z
+        self._z, self._zn = self._zn, self._z
         self._xi, self._xn = xn, xi
         self._t += h
         self._n_steps += 1
 
     # ------------------------------------------------------------------ outputs
     def _output_maps(self, rows):
-        """C and D of the selected output rows in ξ, with the parameter
-        correction folded in (cached per selection)."""
+        """C, D and the parameter part (Ec of the changed columns) of the
+        selected output rows in ξ (cached per selection)."""
         c = self._out_cache
         if c is not None and c[0] is rows:
             return c
         base = self._base
         sel = slice(None) if rows is None else np.asarray(rows, np.intp)
-        Cs = base.C[sel]
+        Cs = np.ascontiguousarray(base.C[sel])
+        Ds = np.ascontiguousarray(base.sysd.D[sel])
+        Ec_a = None
         if self._terms is not None and self._act.size:
-            act = self._act
-            Cs = Cs + (base.Ec[sel][:, act] * self._dp_col[act]) @ base.F[act]
-        Ds = base.sysd.D[sel]
-        c = (rows, np.ascontiguousarray(Cs), np.ascontiguousarray(Ds),
-             bool(np.any(Ds)), np.empty(Cs.shape[0]), np.empty(Cs.shape[0]))
+            Ec_a = np.ascontiguousarray(base.Ec[sel][:, self._act])
+        k = Cs.shape[0]
+        c = (rows, Cs, Ds, bool(np.any(Ds)), np.empty(k), np.empty(k), Ec_a)
         self._out_cache = c
         return c
 
@@ -1229,9 +1296,14 @@ class DiscreteStepper:
             Only these output rows (pass the same tuple object every time:
             its maps are cached by identity).
         """
-        _, Cs, Ds, d_nonzero, ybuf, ytmp = self._output_maps(rows)
+        _, Cs, Ds, d_nonzero, ybuf, ytmp, Ec_a = self._output_maps(rows)
         y = ybuf if out is None else out
-        np.dot(Cs, self._xi, out=y)
+        xi = self._xi
+        np.dot(Cs, xi, out=y)
+        if Ec_a is not None and self._act.size:
+            # C(p) = C(p_ref) + Ec diag(dp) Fᵀ
+            g = self._base.F[self._act] @ xi
+            y += Ec_a @ (self._dp_a * g)
         if d_nonzero:
             u = self._channels_at_t(u_phys)
             np.dot(Ds, u, out=ytmp)

@@ -112,6 +112,18 @@ static void unlock(void) { pthread_mutex_unlock(&guard_lock); }
 static void *inner_symbol(const char *name) { return dlsym(inner_handle, name); }
 #endif
 
+#ifndef _WIN32
+static void (*inner_finalize)(void) = NULL;
+static int exit_hook_registered = 0;
+
+/* At exit (or when this library is unloaded): end pythonfmu's Python state
+ * while its static objects are alive (see load_inner). */
+static void guard_finalize_inner(void)
+{
+    if (inner_finalize) inner_finalize();
+}
+#endif
+
 /* Load the library behind from the folder of this one (called locked). */
 static int load_inner(void)
 {
@@ -203,6 +215,22 @@ static int load_inner(void)
     SYM(getBooleanStatus, "fmi2GetBooleanStatus");
 #undef SYM
     inner_loaded = 1;
+#ifndef _WIN32
+    /* pythonfmu's library cannot be unloaded (it has unique C++ symbols, so
+     * dlclose keeps it), and its unload hook (finalizePythonInterpreter,
+     * an ELF destructor run by _dl_fini) assigns to its static
+     * std::shared_ptr<PyState> after that object's own destructor has run
+     * from the exit handlers: a write into freed memory at every process
+     * exit, seen as "corrupted double-linked list" or a segfault.  Calling the
+     * hook from an exit handler registered now, after the library's static
+     * constructors, runs it first, while the object is alive; the later call
+     * then finds it empty. */
+    *(void **)(&inner_finalize) = inner_symbol("finalizePythonInterpreter");
+    if (inner_finalize && !exit_hook_registered) {
+        atexit(guard_finalize_inner);
+        exit_hook_registered = 1;
+    }
+#endif
     return 1;
 }
 
@@ -670,6 +698,20 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedSta
         if (s && !g->dead) inner.freeFMUstate(g->c, &s);
         *FMUstate = NULL;
         return st > fmi2Warning ? st : fmi2Error;
+    }
+    /* the slave cannot log from its decoder (see fmu_src/EnginePylonWing.py):
+     * bytes it refused give a state that serialises to nothing */
+    {
+        size_t n = 0;
+        fmi2Status st2 = finish(g, inner.serializedFMUstateSize(g->c, s, &n));
+        if (st2 > fmi2Warning || n == 0) {
+            if (!g->dead) inner.freeFMUstate(g->c, &s);
+            *FMUstate = NULL;
+            glog(g, fmi2Error, "fmi2DeSerializeFMUstate: the %lu bytes are refused: not a "
+                 "state of this FMU (wrong magic bytes, version, length or checksum, or "
+                 "unreadable contents)", (unsigned long)size);
+            return fmi2Error;
+        }
     }
     if (!add_state(g, s)) {
         inner.freeFMUstate(g->c, &s);
