@@ -13,6 +13,10 @@ layers, each a module:
 - :mod:`epw_mmae.inputs`            gusts, turbulence, runway roughness
 - :mod:`epw_mmae.spectral`          transfer functions and response spectra
 - :mod:`epw_mmae.fatigue`           spectral fatigue damage
+- :mod:`epw_mmae.statespace`        the aeroelastic state space and its mount terms
+- :mod:`epw_mmae.stepping`          exact discrete stepping with delayed inputs and live parameters
+- :mod:`epw_mmae.interface`         the FMU variables (names, units, ranges)
+- :mod:`epw_mmae.component`         the FMU behaviour without FMI; :mod:`epw_mmae.fmu_state` its state bytes
 """
 
 from .aircraft import Aircraft, AircraftError, example_aircraft, load_aircraft, with_overrides

@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import scipy.linalg as la
@@ -95,6 +95,22 @@ class LinearSystem:
             return names.index(name)
         except ValueError:
             raise KeyError(f"no {kind} named {name!r}") from None
+
+    def select_outputs(self, names) -> "LinearSystem":
+        """The same system with only the outputs ``names``, in that order.
+
+        Raises
+        ------
+        KeyError
+            A name that is not an output (all missing names in one error).
+        """
+        pos = {n: i for i, n in enumerate(self.output_names)}
+        missing = [n for n in names if n not in pos]
+        if missing:
+            raise KeyError(f"no outputs named {missing!r}")
+        rows = np.array([pos[n] for n in names], dtype=np.intp)
+        return replace(self, C=self.C[rows], D=self.D[rows], output_names=tuple(names),
+                       output_units=tuple(self.output_units[i] for i in rows))
 
     def physical_input_matrix(self, physical: tuple[str, ...]) -> np.ndarray:
         """E (n_u x n_phys) with u = E p when all delays are ignored."""
@@ -171,6 +187,18 @@ class MountTerms:
     F: np.ndarray
     Ec: np.ndarray
     floor: np.ndarray
+
+    def select(self, output_rows, names) -> "MountTerms":
+        """The terms for a system whose outputs are ``output_rows`` of this
+        one's (see :meth:`LinearSystem.select_outputs`) and whose parameter
+        vector is ordered as ``names`` (a permutation of :attr:`names`)."""
+        pos = {n: i for i, n in enumerate(self.names)}
+        perm = np.array([pos[n] for n in names], dtype=np.intp)   # new k = old perm[k]
+        inv = np.empty_like(perm)
+        inv[perm] = np.arange(perm.size)
+        return replace(self, names=tuple(names), p_ref=self.p_ref[perm],
+                       column_param=inv[self.column_param], Ec=self.Ec[np.asarray(output_rows)],
+                       floor=self.floor[perm])
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,163 @@
+"""The FMU's behaviour without FMI (epw_mmae.component), and the output and
+parameter selection the FMU builds on (LinearSystem.select_outputs,
+MountTerms.select).  The FMU as shipped is tested in test_fmu.py."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from epw_mmae import component, interface
+from epw_mmae import statespace as ss
+from epw_mmae.aircraft import example_aircraft
+from epw_mmae.fmu_state import decode_state, encode_state
+
+
+class Log(list):
+    def __call__(self, level, msg):
+        self.append((level, msg))
+
+    def levels(self):
+        return [lv for lv, _ in self]
+
+
+@pytest.fixture(scope="module")
+def running():
+    """A component initialised at the example's defaults (flight, 100 m/s)."""
+    log = Log()
+    c = component.Component(log)
+    c.enter_initialization()
+    c.exit_initialization()
+    assert c.phase == "run", log
+    return c, log
+
+
+def vr(c, name):
+    return c.index[name]
+
+
+def test_select_outputs_reorders_rows_and_names():
+    model = ss.build_model(example_aircraft(), case="ground", V=10.0, rho=1.225, n_modes=4)
+    full = model.system()
+    names = [full.output_names[5], full.output_names[0], full.output_names[17]]
+    sel = full.select_outputs(names)
+    assert sel.output_names == tuple(names)
+    np.testing.assert_array_equal(sel.C, full.C[[5, 0, 17]])
+    np.testing.assert_array_equal(sel.D, full.D[[5, 0, 17]])
+    assert sel.output_units == tuple(full.output_units[i] for i in (5, 0, 17))
+    assert sel.A is full.A
+    with pytest.raises(KeyError, match="nope"):
+        full.select_outputs(["nope", names[0]])
+
+
+def test_mount_terms_select_permutes_parameters_consistently():
+    """A(p) from the selected terms in the new parameter order equals A(p)
+    from the original terms: the permutation of p, p_ref, floor and the
+    column map agree."""
+    model = ss.build_model(example_aircraft(), case="ground", V=10.0, rho=1.225, n_modes=4)
+    t = model.mount_terms()
+    order = tuple(reversed(t.names))
+    rows = [3, 1]
+    s = t.select(rows, order)
+    rng = np.random.default_rng(1)
+    dp = rng.normal(size=len(t.names)) * t.floor
+    dp_new = dp[[t.names.index(n) for n in order]]
+    A_old = t.E @ np.diag(dp[t.column_param]) @ t.F.T
+    A_new = s.E @ np.diag(dp_new[s.column_param]) @ s.F.T
+    np.testing.assert_allclose(A_new, A_old, rtol=0, atol=1e-12 * np.abs(A_old).max())
+    np.testing.assert_array_equal(s.Ec, t.Ec[rows])
+    np.testing.assert_array_equal(s.floor, t.floor[[t.names.index(n) for n in order]])
+
+
+def test_outputs_are_zero_at_rest_and_follow_a_gust(running):
+    c, log = running
+    out = list(range(c.out_vr0, c.out_vr0 + c.n_out))
+    assert c.get(out, "Real") == [0.0] * c.n_out
+    c.set([vr(c, "gust.w_y")], [5.0], "Real")
+    for k in range(60):       # the gust reaches the wing about 0.3 s after the nose
+        assert c.do_step(0.01 * k, 0.01)
+    y = np.array(c.get(out, "Real"))
+    assert np.isfinite(y).all() and np.abs(y).max() > 0.0
+    assert c.stepper.t == pytest.approx(0.6)
+
+
+def test_a_parameter_after_initialisation_is_refused(running):
+    c, log = running
+    n = len(log)
+    c.set([vr(c, "V")], [150.0], "Real")
+    assert c.values[vr(c, "V")] == 100.0
+    assert log[n][0] == component.ERROR and "fixed parameter" in log[n][1]
+
+
+def test_wrong_value_references_and_types(running):
+    c, log = running
+    n = len(log)
+    assert all(math.isnan(v) for v in c.get([10 ** 6], "Real"))
+    assert c.get([vr(c, "n_modes")], "Real") != c.get([vr(c, "n_modes")], "Integer")
+    assert "is Integer, not Real" in log[-1][1]
+    assert "not a variable of this FMU" in log[n][1]
+
+
+def test_out_of_range_mount_input_discards_the_step_naming_it(running):
+    c, log = running
+    t = c.stepper.t
+    k = vr(c, "outer.d_d4")
+    old = c.values[k]
+    c.set([k], [-1.0], "Real")
+    assert not c.do_step(t, 0.01)
+    assert log[-1][0] == component.DISCARD and "outer.d_d4 = -1.0" in log[-1][1]
+    assert c.stepper.t == t
+    c.set([k], [old], "Real")
+    assert c.do_step(t, 0.01)
+
+
+def test_state_round_trip_through_bytes_is_exact(running):
+    c, log = running
+    out = list(range(c.out_vr0, c.out_vr0 + c.n_out))
+    saved = decode_state(encode_state(c.state()))
+    c.set([vr(c, "gust.w_y")], [3.0], "Real")
+    c.do_step(c.stepper.t, 0.01)
+    y_a = c.get(out, "Real")
+    c.restore(saved)
+    c.set([vr(c, "gust.w_y")], [3.0], "Real")
+    c.do_step(c.stepper.t, 0.01)
+    assert c.get(out, "Real") == y_a
+
+
+def test_a_broken_state_is_refused_and_nothing_changes(running):
+    c, log = running
+    tree = c.state()
+    t = c.stepper.t
+    bad = dict(tree, values=tree["values"][:-1])
+    c.restore(bad)
+    assert log[-1][0] == component.ERROR and "variable values" in log[-1][1]
+    bad = dict(tree, fingerprint="0" * 64)
+    c.restore(bad)
+    assert "another model" in log[-1][1]
+    assert c.stepper.t == t and c.phase == "run"
+
+
+def test_configure_collects_every_parameter_problem():
+    params = {v.name: v.start for v in interface.fmu_variables(example_aircraft())
+              if v.causality == "parameter"}
+    params.update(V=1e-3, rho=-1.0, n_modes=0)
+    mount = [1.0] * 26
+    mount[3] = math.nan
+    with pytest.raises(component.ConfigurationError) as e:
+        component.configure(params, mount)
+    text = "; ".join(e.value.problems)
+    for what in ("V", "rho", "n_modes", "outer.b_d4"):
+        assert what in text, text
+
+
+def test_failed_initialisation_is_an_error_phase():
+    log = Log()
+    c = component.Component(log)
+    c.set([c.index["aircraft"]], ["/nonexistent/file.toml"], "String")
+    c.enter_initialization()
+    c.exit_initialization()
+    assert c.phase == "error" and component.ERROR in log.levels()
+    assert not c.do_step(0.0, 0.01)
+    assert "cannot step" in log[-1][1] and "/nonexistent/file.toml" in log[-1][1]
