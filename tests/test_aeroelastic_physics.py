@@ -14,8 +14,8 @@ from epw_mmae import build_structural_model, example_aircraft, load_aircraft
 from epw_mmae.aero.strips import Strips, build_strip_aero
 from epw_mmae.aero.unsteady import helmbold_lift_slope
 from epw_mmae.flutter import flutter_sweep
-from epw_mmae.statespace import (SPEED_OF_SOUND, STRUCTURAL_SHARE, build_model,
-                                 root_participation, section_lift_slope)
+from epw_mmae.aero.layout import section_lift_slope
+from epw_mmae.statespace import SPEED_OF_SOUND, STRUCTURAL_SHARE, build_model, root_participation
 
 DATA = __import__("pathlib").Path(__file__).parent / "data"
 

@@ -32,7 +32,7 @@ from .coupled import CoupledModel
 from .structure.fe import NDOF, Triplets, rigid_transport
 from .structure.model import Section, Structure, engine_mass_at_cm
 
-__all__ = ["COMPONENTS", "SectionLoads", "section_loads", "static_1g"]
+__all__ = ["COMPONENTS", "SectionLoads", "section_loads", "static_1g", "strip_section_operator"]
 
 COMPONENTS = ("F_x", "F_y", "F_z", "M_x", "M_y", "M_z")
 UNITS = {"F_x": "N", "F_y": "N", "F_z": "N", "M_x": "N.m", "M_y": "N.m", "M_z": "N.m"}
@@ -146,3 +146,48 @@ def static_1g(cm: CoupledModel, loads: SectionLoads | None = None) -> dict[str, 
             L = L + loads.L_cm[name][e] @ w
         out[name] = L
     return out
+
+
+def strip_section_operator(st: Structure, sec: Section, points: np.ndarray, lift_dir: np.ndarray,
+                           pitch_axis: np.ndarray, element: np.ndarray,
+                           engine) -> tuple[np.ndarray, np.ndarray]:
+    """The section load of the aerodynamic strip forces on the free body.
+
+    The same force summation as :func:`section_loads`, for forces that act
+    at the strips: a strip in the free body (on an outboard element, or on
+    the nacelle of an engine in it) with lift L [N] along ``lift_dir`` at
+    ``points`` and pitching moment M [N m] about ``pitch_axis`` gives
+
+        F_s = -R6 Σ T(r_strip) [n L; a M],
+
+    ``R6`` the section frame, ``T`` the move of the force to the section point.
+
+    Parameters
+    ----------
+    st : Structure
+    sec : Section
+    points, lift_dir, pitch_axis : ndarray (n_s, 3)
+        Where each strip's force acts [m], its lift direction and pitch axis [1].
+    element : ndarray (n_s,) of int
+        Each strip's beam element, -1 for nacelle strips.
+    engine : sequence of str
+        The engine of each nacelle strip, "" otherwise.
+
+    Returns
+    -------
+    L_lift, L_moment : ndarray (6, n_s)
+        Section load components (``COMPONENTS`` order) per unit strip lift
+        [N/N, N m/N] and per unit strip moment [N m/(N m)].
+    """
+    R6 = np.kron(np.eye(2), sec.frame)
+    r_s = st.coords[sec.node]
+    inside = np.array([(el >= 0 and el in sec.outboard_elements) or (eng != "" and eng in sec.engines)
+                       for el, eng in zip(element, engine)], dtype=bool)
+    Ll = np.zeros((6, len(inside)))
+    Lm = np.zeros((6, len(inside)))
+    for i in np.where(inside)[0]:
+        nvec = lift_dir[i]
+        Ll[:3, i] = nvec
+        Ll[3:, i] = np.cross(points[i] - r_s, nvec)
+        Lm[3:, i] = pitch_axis[i]
+    return -R6 @ Ll, -R6 @ Lm

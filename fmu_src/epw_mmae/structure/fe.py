@@ -39,6 +39,7 @@ import scipy.sparse as sp
 
 __all__ = [
     "BeamSection",
+    "shape_functions",
     "element_frame",
     "beam_element",
     "rigid_transport",
@@ -117,10 +118,13 @@ def element_frame(pa: np.ndarray, pb: np.ndarray, up: np.ndarray) -> tuple[np.nd
     return np.vstack([e1, e2, e3]), L
 
 
-def _shape(xi: float, L: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def shape_functions(xi: float, L: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Displacement N_u (3x12), rotation N_t (3x12) and strain B (4x12)
-    matrices at xi in [0, 1], element frame, DOF order per node
-    (u1, u2, u3, t1, t2, t3)."""
+    matrices at xi in [0, 1] along an element of length ``L`` [m], element
+    frame, DOF order per node (u1, u2, u3, t1, t2, t3): linear axial and
+    torsion, cubic Hermite bending (Przemieniecki, *Theory of Matrix
+    Structural Analysis*, 1968, ch. 5).  Used by the element matrices and to
+    interpolate the modes anywhere in an element (the aerodynamic strips)."""
     h1 = 1 - 3 * xi**2 + 2 * xi**3
     h2 = L * (xi - 2 * xi**2 + xi**3)
     h3 = 3 * xi**2 - 2 * xi**3
@@ -186,7 +190,7 @@ def beam_element(pa, pb, up, sec_a: BeamSection, sec_b: BeamSection):
     Ml = np.zeros((12, 12))
     for xi, w in zip(_GP, _GW):
         s = sec_a.lerp(sec_b, xi)
-        Nu, Nt, B = _shape(xi, L)
+        Nu, Nt, B = shape_functions(xi, L)
         wl = w * L
         for i, (k, stiff) in enumerate(zip(STIFFNESS_TERMS, (s.EA, s.EI_2, s.EI_3, s.GJ))):
             Kl[k] += wl * stiff * np.outer(B[i], B[i])
