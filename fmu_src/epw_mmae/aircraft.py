@@ -826,21 +826,8 @@ _FUSELAGE_KEYS = ("x_nose", "x_tail", "y", "n_elements", "x", "EI_vertical", "EA
                   "mass_per_length", "pitch_inertia_per_length", "point_masses", "note")
 
 
-def _parse(data: Mapping[str, Any]) -> tuple[Aircraft, list[str], bool]:
-    """(aircraft, problems, incomplete): the aircraft as read, with NaN or
-    other placeholders where a value is missing or of the wrong type
-    (``incomplete``)."""
-    r = _Reader()
-    r.unknown(data, _TOP_KEYS, "")
-
-    st = r.table(data, "settings", "")
-    r.unknown(st, _SETTINGS_KEYS, "settings.")
-    fuel_fraction = r.number(st, "fuel_fraction", "settings.", default=0.0, lo=0.0, hi=1.0)
-    n_modes = r.integer(st, "n_modes", "settings.", default=30, lo=1, hi=500)
-    modal_damping = r.number(st, "modal_damping", "settings.", default=0.02, lo=0.0, hi=0.5)
-    gravity = r.number(st, "gravity", "settings.", default=9.80665, lo=0.0, hi=GRAVITY_MAX)
-
-    fu = r.table(data, "fuselage", "")
+def _read_fuselage(r: _Reader, fu: Mapping) -> Fuselage:
+    """The ``[fuselage]`` table: stations, stiffness and mass tables, point masses."""
     r.unknown(fu, _FUSELAGE_KEYS, "fuselage.")
     x_nose = r.number(fu, "x_nose", "fuselage.", lo=-LENGTH_MAX, hi=LENGTH_MAX)
     x_tail = r.number(fu, "x_tail", "fuselage.", lo=-LENGTH_MAX, hi=LENGTH_MAX)
@@ -862,7 +849,7 @@ def _parse(data: Mapping[str, Any]) -> tuple[Aircraft, list[str], bool]:
         pms.append(PointMass(name=r.string(pm, "name", p, default=f"mass{i}"), x=x,
                              mass=r.number(pm, "mass", p, lo=0.0, hi=MASS_MAX),
                              I_z=r.number(pm, "I_z", p, default=0.0, lo=0.0, hi=INERTIA_MAX)))
-    fuselage = Fuselage(
+    return Fuselage(
         x_nose=x_nose, x_tail=x_tail,
         y=r.number(fu, "y", "fuselage.", default=0.0, lo=-LENGTH_MAX, hi=LENGTH_MAX),
         n_elements=r.integer(fu, "n_elements", "fuselage.", lo=2, hi=400),
@@ -874,78 +861,77 @@ def _parse(data: Mapping[str, Any]) -> tuple[Aircraft, list[str], bool]:
         point_masses=tuple(pms),
     )
 
-    wing = _read_surface(r, r.table(data, "wing", ""), "wing.", fuel=True)
-    tail = _read_surface(r, r.table(data, "tail", ""), "tail.", fuel=False) if "tail" in data \
-        else None
-    support = r.string(st, "support", "settings.", default="free")
-    if support not in ("free", "clamped"):
-        r.problem(f"settings.support: {_show(support)} is not allowed (allowed: free, clamped)")
 
-    engines = []
-    for i, e in enumerate(r.array_of_tables(data, "engines", "", ENGINES_MAX)):
-        p = f"engines[{i}]."
-        if not isinstance(e, dict):
-            r.problem(f"{p[:-1]}: not a table")
-            continue
-        r.unknown(e, _ENGINE_KEYS, p)
-        name = r.string(e, "name", p)
-        if name and not _is_name(name):
-            r.problem(f"{p}name: {_show(name)} is not allowed (allowed: an identifier of at most "
-                      f"{_NAME_MAX} letters, digits and underscores, not starting with a digit)")
-            name = ""
-            r.incomplete = True
-        if name:
-            p = f"engines.{name}."
-        m = r.table(e, "mount", p)
-        r.unknown(m, _MOUNT_KEYS, p + "mount.")
-        py = r.table(e, "pylon", p)
-        r.unknown(py, _PYLON_KEYS, p + "pylon.")
-        engines.append(Engine(
-            name=name,
-            attach=r.vector(e, "attach", p, 3, lo=-LENGTH_MAX, hi=LENGTH_MAX),
-            l_x1=r.number(e, "l_x1", p, lo=0.0),
-            l_x2=r.number(e, "l_x2", p, lo=0.0),
-            mass=r.number(e, "mass", p, lo=0.0, lo_open=True, hi=MASS_MAX),
-            inertia=r.vector(e, "inertia", p, 3, lo=0.0, lo_open=True),
-            H_p=r.number(e, "H_p", p, default=0.0, lo=-limits.H_P_MAX, hi=limits.H_P_MAX),
-            mount=Mount(b_d=r.vector(m, "b_d", p + "mount.", 6, lo=B_D_MIN, hi=limits.B_D_MAX),
-                        d_d=r.vector(m, "d_d", p + "mount.", 6, lo=0.0, hi=limits.D_D_MAX)),
-            nacelle_length=r.number(e, "nacelle_length", p, lo=0.0, lo_open=True,
-                                    hi=LENGTH_MAX),
-            nacelle_diameter=r.number(e, "nacelle_diameter", p, lo=0.0, lo_open=True,
-                                      hi=LENGTH_MAX),
-            pylon=Pylon(
-                root=r.vector(py, "root", p + "pylon.", 3, lo=-LENGTH_MAX, hi=LENGTH_MAX),
-                n_elements=r.integer(py, "n_elements", p + "pylon.", default=4, lo=1, hi=100),
-                EI_vertical=r.number(py, "EI_vertical", p + "pylon.", **_STIFF),
-                EI_lateral=r.number(py, "EI_lateral", p + "pylon.", **_STIFF),
-                GJ=r.number(py, "GJ", p + "pylon.", **_STIFF),
-                EA=r.number(py, "EA", p + "pylon.", **_STIFF),
-                mass_per_length=r.number(py, "mass_per_length", p + "pylon.", **_MPL),
-                polar_inertia_per_length=r.number(py, "polar_inertia_per_length", p + "pylon.",
-                                                  lo=0.0, lo_open=True,
-                                                  hi=INERTIA_PER_LENGTH_MAX),
-            ),
-        ))
 
-    gear = []
-    for i, g in enumerate(r.array_of_tables(data, "gear", "", 2)):
-        p = f"gear[{i}]."
-        if not isinstance(g, dict):
-            r.problem(f"{p[:-1]}: not a table")
-            continue
-        r.unknown(g, _GEAR_KEYS, p)
-        gear.append(GearLeg(
-            name=r.string(g, "name", p),
-            x=r.number(g, "x", p, lo=-LENGTH_MAX, hi=LENGTH_MAX),
-            oleo_stiffness=r.number(g, "oleo_stiffness", p, lo=0.0, lo_open=True,
-                                    hi=limits.B_D_MAX),
-            oleo_damping=r.number(g, "oleo_damping", p, lo=0.0, hi=limits.D_D_MAX),
-            tyre_stiffness=r.number(g, "tyre_stiffness", p, lo=0.0, lo_open=True,
-                                    hi=limits.B_D_MAX),
-            unsprung_mass=r.number(g, "unsprung_mass", p, lo=0.0, lo_open=True, hi=MASS_MAX),
-        ))
+def _read_engine(r: _Reader, e, i: int) -> Engine | None:
+    """One ``[[engines]]`` table (None if it is not a table)."""
+    p = f"engines[{i}]."
+    if not isinstance(e, dict):
+        r.problem(f"{p[:-1]}: not a table")
+        return None
+    r.unknown(e, _ENGINE_KEYS, p)
+    name = r.string(e, "name", p)
+    if name and not _is_name(name):
+        r.problem(f"{p}name: {_show(name)} is not allowed (allowed: an identifier of at most "
+                  f"{_NAME_MAX} letters, digits and underscores, not starting with a digit)")
+        name = ""
+        r.incomplete = True
+    if name:
+        p = f"engines.{name}."
+    m = r.table(e, "mount", p)
+    r.unknown(m, _MOUNT_KEYS, p + "mount.")
+    py = r.table(e, "pylon", p)
+    r.unknown(py, _PYLON_KEYS, p + "pylon.")
+    return Engine(
+        name=name,
+        attach=r.vector(e, "attach", p, 3, lo=-LENGTH_MAX, hi=LENGTH_MAX),
+        l_x1=r.number(e, "l_x1", p, lo=0.0),
+        l_x2=r.number(e, "l_x2", p, lo=0.0),
+        mass=r.number(e, "mass", p, lo=0.0, lo_open=True, hi=MASS_MAX),
+        inertia=r.vector(e, "inertia", p, 3, lo=0.0, lo_open=True),
+        H_p=r.number(e, "H_p", p, default=0.0, lo=-limits.H_P_MAX, hi=limits.H_P_MAX),
+        mount=Mount(b_d=r.vector(m, "b_d", p + "mount.", 6, lo=B_D_MIN, hi=limits.B_D_MAX),
+                    d_d=r.vector(m, "d_d", p + "mount.", 6, lo=0.0, hi=limits.D_D_MAX)),
+        nacelle_length=r.number(e, "nacelle_length", p, lo=0.0, lo_open=True,
+                                hi=LENGTH_MAX),
+        nacelle_diameter=r.number(e, "nacelle_diameter", p, lo=0.0, lo_open=True,
+                                  hi=LENGTH_MAX),
+        pylon=Pylon(
+            root=r.vector(py, "root", p + "pylon.", 3, lo=-LENGTH_MAX, hi=LENGTH_MAX),
+            n_elements=r.integer(py, "n_elements", p + "pylon.", default=4, lo=1, hi=100),
+            EI_vertical=r.number(py, "EI_vertical", p + "pylon.", **_STIFF),
+            EI_lateral=r.number(py, "EI_lateral", p + "pylon.", **_STIFF),
+            GJ=r.number(py, "GJ", p + "pylon.", **_STIFF),
+            EA=r.number(py, "EA", p + "pylon.", **_STIFF),
+            mass_per_length=r.number(py, "mass_per_length", p + "pylon.", **_MPL),
+            polar_inertia_per_length=r.number(py, "polar_inertia_per_length", p + "pylon.",
+                                              lo=0.0, lo_open=True,
+                                              hi=INERTIA_PER_LENGTH_MAX),
+        ),
+    )
 
+
+def _read_gear_leg(r: _Reader, g, i: int) -> GearLeg | None:
+    """One ``[[gear]]`` table (None if it is not a table)."""
+    p = f"gear[{i}]."
+    if not isinstance(g, dict):
+        r.problem(f"{p[:-1]}: not a table")
+        return None
+    r.unknown(g, _GEAR_KEYS, p)
+    return GearLeg(
+        name=r.string(g, "name", p),
+        x=r.number(g, "x", p, lo=-LENGTH_MAX, hi=LENGTH_MAX),
+        oleo_stiffness=r.number(g, "oleo_stiffness", p, lo=0.0, lo_open=True,
+                                hi=limits.B_D_MAX),
+        oleo_damping=r.number(g, "oleo_damping", p, lo=0.0, hi=limits.D_D_MAX),
+        tyre_stiffness=r.number(g, "tyre_stiffness", p, lo=0.0, lo_open=True,
+                                hi=limits.B_D_MAX),
+        unsprung_mass=r.number(g, "unsprung_mass", p, lo=0.0, lo_open=True, hi=MASS_MAX),
+    )
+
+
+def _read_schemes(r: _Reader, data: Mapping) -> dict[str, ReleasedScheme]:
+    """The ``[schemes.<name>]`` tables: the released-bond mount variants."""
     schemes = {}
     sc = data.get("schemes", {})
     if not isinstance(sc, dict):
@@ -964,6 +950,11 @@ def _parse(data: Mapping[str, Any]) -> tuple[Aircraft, list[str], bool]:
                                       b=r.number(s, "b", p, lo=B_D_MIN, hi=limits.B_D_MAX),
                                       d=r.number(s, "d", p, lo=0.0, hi=limits.D_D_MAX))
 
+    return schemes
+
+
+def _read_fatigue(r: _Reader, data: Mapping) -> FatigueSection | None:
+    """The optional ``[fatigue]`` table."""
     fatigue = None
     if "fatigue" in data:
         fd = r.table(data, "fatigue", "")
@@ -983,11 +974,45 @@ def _parse(data: Mapping[str, Any]) -> tuple[Aircraft, list[str], bool]:
             turbulence_sigma=r.number(fd, "turbulence_sigma", "fatigue.", **pos),
             runway_roughness=r.number(fd, "runway_roughness", "fatigue.", **pos),
         )
+    return fatigue
+
+
+def _parse(data: Mapping[str, Any]) -> tuple[Aircraft, list[str], bool]:
+    """(aircraft, problems, incomplete): the aircraft as read, with NaN or
+    other placeholders where a value is missing or of the wrong type
+    (``incomplete``)."""
+    r = _Reader()
+    r.unknown(data, _TOP_KEYS, "")
+
+    st = r.table(data, "settings", "")
+    r.unknown(st, _SETTINGS_KEYS, "settings.")
+    fuel_fraction = r.number(st, "fuel_fraction", "settings.", default=0.0, lo=0.0, hi=1.0)
+    n_modes = r.integer(st, "n_modes", "settings.", default=30, lo=1, hi=500)
+    modal_damping = r.number(st, "modal_damping", "settings.", default=0.02, lo=0.0, hi=0.5)
+    gravity = r.number(st, "gravity", "settings.", default=9.80665, lo=0.0, hi=GRAVITY_MAX)
+
+    fuselage = _read_fuselage(r, r.table(data, "fuselage", ""))
+    wing = _read_surface(r, r.table(data, "wing", ""), "wing.", fuel=True)
+    tail = _read_surface(r, r.table(data, "tail", ""), "tail.", fuel=False) if "tail" in data \
+        else None
+    support = r.string(st, "support", "settings.", default="free")
+    if support not in ("free", "clamped"):
+        r.problem(f"settings.support: {_show(support)} is not allowed (allowed: free, clamped)")
+
+    engines = [e for i, d in enumerate(r.array_of_tables(data, "engines", "", ENGINES_MAX))
+               if (e := _read_engine(r, d, i)) is not None]
+
+    gear = [g for i, d in enumerate(r.array_of_tables(data, "gear", "", 2))
+            if (g := _read_gear_leg(r, d, i)) is not None]
+
+    schemes = _read_schemes(r, data)
+    fatigue = _read_fatigue(r, data)
     ac = Aircraft(
         name=r.string(data, "name", "", default="aircraft"),
         fuselage=fuselage, wing=wing, tail=tail, engines=tuple(engines), gear=tuple(gear),
         fuel_fraction=fuel_fraction, n_modes=n_modes, modal_damping=modal_damping,
-        gravity=gravity, support=support, schemes=schemes, fatigue=fatigue, sources=r.string(data, "sources", "", default=""),
+        gravity=gravity, support=support, schemes=schemes, fatigue=fatigue,
+        sources=r.string(data, "sources", "", default=""),
     )
     return ac, r.problems, r.incomplete
 

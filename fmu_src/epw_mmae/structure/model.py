@@ -168,21 +168,6 @@ def engine_axes() -> np.ndarray:
     return np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
 
 
-class _Builder:
-    def __init__(self):
-        self.coords: list[np.ndarray] = []
-        self.component: list[str] = []
-        self.elements: list[tuple[int, int, str, str, np.ndarray, BeamSection, BeamSection]] = []
-        self.lumped: list[tuple[int, np.ndarray]] = []
-        self.springs: list[tuple[int, int | None, int, float, str]] = []  # (a, b|None, dof, k, cat)
-        self.dampers: list[tuple[int, int | None, int, float]] = []
-
-    def node(self, p, comp: str) -> int:
-        self.coords.append(np.asarray(p, float))
-        self.component.append(comp)
-        return len(self.coords) - 1
-
-
 def _surface_stations(s: LiftingSurface, extra_eta=()) -> np.ndarray:
     """Node stations (span fractions): uniform, plus the table breakpoints
     (so piecewise-linear tables are integrated exactly) and extra stations."""
@@ -214,6 +199,109 @@ def _surface_section(s: LiftingSurface, eta: float, fuel_fraction: float) -> Bea
     )
 
 
+class _Builder:
+    """The base structure while it is put together, part by part: nodes,
+    elements, lumped masses, gear springs, rigid links and the section cuts."""
+
+    def __init__(self):
+        self.coords: list[np.ndarray] = []
+        self.component: list[str] = []
+        self.elements: list[tuple[int, int, str, str, np.ndarray, BeamSection, BeamSection]] = []
+        self.lumped: list[tuple[int, np.ndarray]] = []
+        self.springs: list[tuple[int, int | None, int, float, str]] = []  # (a, b|None, dof, k, cat)
+        self.dampers: list[tuple[int, int | None, int, float]] = []
+        self.links: list[tuple[int, int]] = []     # (slave, master) rigid links
+        self.spans: dict[str, np.ndarray] = {}
+        self.sections_spec: list[tuple[str, int, tuple[int, int]]] = []  # (name, node, cut edge)
+        self.fus: list[int] = []
+        self.xs = np.zeros(0)
+        self.attach_node: dict[str, int] = {}
+        self.engine_lumps: list[tuple[int, np.ndarray]] = []
+        self.gear_nodes: dict[str, tuple[int, int]] = {}
+
+    def node(self, p, comp: str) -> int:
+        self.coords.append(np.asarray(p, float))
+        self.component.append(comp)
+        return len(self.coords) - 1
+
+    def fus_node(self, x: float) -> int:
+        """The fuselage node nearest to station x [m]."""
+        return self.fus[int(np.argmin(np.abs(self.xs - x)))]
+
+    def add_fuselage(self, f, attach_x) -> None:
+        """Nodes at uniform stations plus every attachment station ``attach_x`` [m]."""
+        xs = np.unique(np.concatenate([np.linspace(f.x_tail, f.x_nose, f.n_elements + 1),
+                                       f.EI_vertical.s, f.mass_per_length.s, attach_x]))
+        self.xs = xs = xs[::-1]  # nose to tail
+        self.fus = fus = [self.node([x, f.y, 0.0], "fuselage") for x in xs]
+        for a, b in zip(fus, fus[1:]):
+            secs = []
+            for n in (a, b):
+                x = self.coords[n][0]
+                # the fuselage axis runs aft; e2 = up.  Half aircraft: the plane of
+                # symmetry cuts the fuselage, so EI and mass are half-fuselage values.
+                secs.append(BeamSection(EA=float(f.EA(x)), EI_2=float(f.EI_vertical(x)),
+                                        EI_3=float(f.EI_vertical(x)), GJ=float(f.EI_vertical(x)),
+                                        m=float(f.mass_per_length(x)),
+                                        J3=float(f.pitch_inertia_per_length(x))))
+            self.elements.append((a, b, "fuselage", "fuselage", UP, secs[0], secs[1]))
+        for pm in f.point_masses:
+            Mn = np.zeros((6, 6))
+            Mn[0:3, 0:3] = pm.mass * np.eye(3)
+            Mn[5, 5] = pm.I_z
+            self.lumped.append((self.fus_node(pm.x), Mn))
+
+    def add_surface(self, s: LiftingSurface, name: str, extra_eta, fuel_fraction: float):
+        """A lifting surface (wing or tail): root on the plane of symmetry,
+        rigidly linked to the fuselage node at the same station.  Returns
+        its nodes and their span fractions."""
+        eta = _surface_stations(s, extra_eta)
+        nodes = [self.node(p, name) for p in s.axis_point(eta)]
+        for (a, ea), (b, eb) in zip(zip(nodes, eta), zip(nodes[1:], eta[1:])):
+            self.elements.append((a, b, name, "", UP, _surface_section(s, ea, fuel_fraction),
+                                  _surface_section(s, eb, fuel_fraction)))
+        self.links.append((nodes[0], self.fus_node(s.root[0])))
+        self.spans[name] = np.array(nodes)
+        return nodes, eta
+
+    def add_pylon(self, e, wing_nodes, wn: int) -> None:
+        """Engine ``e``'s pylon from wing node ``wn`` to the attachment point,
+        the engine rigidly attached (its mass moved from the CM to the
+        attachment node as a rigid body, S^T M_cm S), and the two cuts."""
+        py = e.pylon
+        root, tip = np.asarray(py.root), np.asarray(e.attach)
+        pts = [root + (tip - root) * k / py.n_elements for k in range(py.n_elements + 1)]
+        comp = f"pylon.{e.name}"
+        nodes = [self.node(p, comp) for p in pts]
+        sec = BeamSection(EA=py.EA, EI_2=py.EI_vertical, EI_3=py.EI_lateral, GJ=py.GJ,
+                          m=py.mass_per_length, J1=py.polar_inertia_per_length)
+        # e2 = up normal to the pylon axis: EI_vertical resists bending in the
+        # vertical plane through the axis.
+        for a, b in zip(nodes, nodes[1:]):
+            self.elements.append((a, b, comp, "", UP, sec, sec))
+        self.links.append((nodes[0], wn))
+        self.attach_node[e.name] = nodes[-1]
+        S = rigid_transport(e.attach, e.cm)
+        self.engine_lumps.append((nodes[-1], S.T @ engine_mass_at_cm(e) @ S))
+        iw = int(np.where(np.asarray(wing_nodes) == wn)[0][0])
+        self.sections_spec.append((f"{e.name}.wing_section", wn, (wing_nodes[iw - 1], wn)))
+        self.sections_spec.append((f"{e.name}.pylon_root", nodes[0], (nodes[0], wn)))
+
+    def add_gear(self, g) -> None:
+        """A landing-gear leg (ground case): the oleo between the fuselage and
+        the unsprung mass, the tyre between the unsprung mass and the runway;
+        vertical only."""
+        fn = self.fus_node(g.x)
+        gn = self.node(self.coords[fn].copy(), f"gear.{g.name}")
+        Mn = np.zeros((6, 6))
+        Mn[1, 1] = g.unsprung_mass
+        self.lumped.append((gn, Mn))
+        self.springs.append((fn, gn, 1, g.oleo_stiffness, "gear"))
+        self.springs.append((gn, None, 1, g.tyre_stiffness, "gear"))
+        self.dampers.append((fn, gn, 1, g.oleo_damping))
+        self.gear_nodes[g.name] = (fn, gn)
+
+
 def build_structure(ac: Aircraft, case: str = "flight") -> Structure:
     """Assemble the base structure of a validated aircraft.
 
@@ -230,148 +318,85 @@ def build_structure(ac: Aircraft, case: str = "flight") -> Structure:
                          "(allowed: 'flight')")
     bld = _Builder()
     f, w, t = ac.fuselage, ac.wing, ac.tail
-
-    # ---- fuselage: nodes at uniform stations plus every attachment station
-    attach_x = [w.root[0], *([t.root[0]] if t is not None else []), *(g.x for g in ac.gear),
-                *(p.x for p in f.point_masses)]
-    xs = np.unique(np.concatenate([np.linspace(f.x_tail, f.x_nose, f.n_elements + 1),
-                                   f.EI_vertical.s, f.mass_per_length.s, attach_x]))
-    xs = xs[::-1]  # nose to tail
-    fus = [bld.node([x, f.y, 0.0], "fuselage") for x in xs]
-    for a, b in zip(fus, fus[1:]):
-        secs = []
-        for n in (a, b):
-            x = bld.coords[n][0]
-            # the fuselage axis runs aft; e2 = up.  Half aircraft: the plane of
-            # symmetry cuts the fuselage, so EI and mass are half-fuselage values.
-            secs.append(BeamSection(EA=float(f.EA(x)), EI_2=float(f.EI_vertical(x)),
-                                    EI_3=float(f.EI_vertical(x)), GJ=float(f.EI_vertical(x)),
-                                    m=float(f.mass_per_length(x)),
-                                    J3=float(f.pitch_inertia_per_length(x))))
-        bld.elements.append((a, b, "fuselage", "fuselage", UP, secs[0], secs[1]))
-    for pm in f.point_masses:
-        n = fus[int(np.argmin(np.abs(xs - pm.x)))]
-        Mn = np.zeros((6, 6))
-        Mn[0:3, 0:3] = pm.mass * np.eye(3)
-        Mn[5, 5] = pm.I_z
-        bld.lumped.append((n, Mn))
-
-    def fus_node(x):
-        return fus[int(np.argmin(np.abs(xs - x)))]
-
-    # ---- lifting surfaces (wing and tail): root on the plane of symmetry,
-    # rigidly linked to the fuselage node at the same station.
-    links: list[tuple[int, int]] = []
-    spans = {}
-    sections_spec = []  # (name, node, excluded edge (a, b))
-
-    def build_surface(s: LiftingSurface, name: str, extra_eta, fuel_fraction):
-        eta = _surface_stations(s, extra_eta)
-        pts = s.axis_point(eta)
-        nodes = [bld.node(p, name) for p in pts]
-        for (a, ea), (b, eb) in zip(zip(nodes, eta), zip(nodes[1:], eta[1:])):
-            bld.elements.append((a, b, name, "", UP, _surface_section(s, ea, fuel_fraction),
-                                 _surface_section(s, eb, fuel_fraction)))
-        links.append((nodes[0], fus_node(s.root[0])))
-        spans[name] = np.array(nodes)
-        return nodes, eta
-
+    bld.add_fuselage(f, [w.root[0], *([t.root[0]] if t is not None else []),
+                         *(g.x for g in ac.gear), *(p.x for p in f.point_masses)])
     pylon_eta = {}
     for e in ac.engines:
         d = w.axis_direction()
         Ls = w.semi_span * np.linalg.norm(d / d[2])
         pylon_eta[e.name] = float(np.dot(np.asarray(e.pylon.root) - np.asarray(w.root), d)) / Ls
-    wing_nodes, wing_eta = build_surface(w, "wing", list(pylon_eta.values()), ac.fuel_fraction)
+    wing_nodes, wing_eta = bld.add_surface(w, "wing", list(pylon_eta.values()), ac.fuel_fraction)
     if t is not None:
-        build_surface(t, "tail", [], 0.0)
-
-    def wing_node_at(eta):
-        return wing_nodes[int(np.argmin(np.abs(wing_eta - eta)))]
-
+        bld.add_surface(t, "tail", [], 0.0)
     i_side = int(np.argmin(np.abs(wing_eta - w.side_of_body / w.semi_span)))
     # the wing-root cut: the element just inboard of the side of body, or the
     # rigid link to the fuselage when the wing starts there
-    sections_spec.append(("wing_root", wing_nodes[i_side],
-                          (wing_nodes[i_side - 1], wing_nodes[i_side]) if i_side > 0
-                          else (wing_nodes[0], fus_node(w.root[0]))))
-
-    # ---- pylons and engines
-    attach_node = {}
-    engine_lumps = []
+    bld.sections_spec.append(("wing_root", wing_nodes[i_side],
+                              (wing_nodes[i_side - 1], wing_nodes[i_side]) if i_side > 0
+                              else (wing_nodes[0], bld.fus_node(w.root[0]))))
     for e in ac.engines:
-        py = e.pylon
-        root = np.asarray(py.root)
-        tip = np.asarray(e.attach)
-        pts = [root + (tip - root) * k / py.n_elements for k in range(py.n_elements + 1)]
-        comp = f"pylon.{e.name}"
-        nodes = [bld.node(p, comp) for p in pts]
-        sec = BeamSection(EA=py.EA, EI_2=py.EI_vertical, EI_3=py.EI_lateral, GJ=py.GJ,
-                          m=py.mass_per_length, J1=py.polar_inertia_per_length)
-        # e2 = up normal to the pylon axis: EI_vertical resists bending in the
-        # vertical plane through the axis.
-        for a, b in zip(nodes, nodes[1:]):
-            bld.elements.append((a, b, comp, "", UP, sec, sec))
-        wn = wing_node_at(pylon_eta[e.name])
-        links.append((nodes[0], wn))
-        attach_node[e.name] = nodes[-1]
-        # engine rigidly attached in the base structure: its mass moved from
-        # the CM to the attachment node as a rigid body, S^T M_cm S.
-        S = rigid_transport(e.attach, e.cm)
-        engine_lumps.append((nodes[-1], S.T @ engine_mass_at_cm(e) @ S))
-        iw = int(np.where(np.asarray(wing_nodes) == wn)[0][0])
-        sections_spec.append((f"{e.name}.wing_section", wn, (wing_nodes[iw - 1], wn)))
-        sections_spec.append((f"{e.name}.pylon_root", nodes[0], (nodes[0], wn)))
-
-    # ---- landing gear (ground case): oleo between fuselage and the unsprung
-    # mass, tyre between the unsprung mass and the runway; vertical only.
-    gear_nodes = {}
+        wn = wing_nodes[int(np.argmin(np.abs(wing_eta - pylon_eta[e.name])))]
+        bld.add_pylon(e, wing_nodes, wn)
     if case == "ground":
         for g in ac.gear:
-            fn = fus_node(g.x)
-            p = bld.coords[fn].copy()
-            gn = bld.node(p, f"gear.{g.name}")
-            Mn = np.zeros((6, 6))
-            Mn[1, 1] = g.unsprung_mass
-            bld.lumped.append((gn, Mn))
-            bld.springs.append((fn, gn, 1, g.oleo_stiffness, "gear"))
-            bld.springs.append((gn, None, 1, g.tyre_stiffness, "gear"))
-            bld.dampers.append((fn, gn, 1, g.oleo_damping))
-            gear_nodes[g.name] = (fn, gn)
+            bld.add_gear(g)
 
     coords = np.array(bld.coords)
+    T, full_index = _constraints(bld, coords, ac.support)
+    asm = _assemble(bld, coords, T)
+    sections = _sections(bld, ac, coords, asm["elements"], wing_nodes)
+    return Structure(
+        aircraft=ac, case=case, coords=coords, component=tuple(bld.component),
+        elements=asm["elements"], T=T, full_index=full_index, K=asm["K"], M=asm["M"],
+        C=asm["C"], K_cat=asm["K_cat"], M_airframe_full=asm["M_air"],
+        element_mass=asm["element_mass"], node_mass=asm["node_mass"],
+        attach_node=bld.attach_node, sections=sections, spans=bld.spans,
+        fuselage_nodes=np.array(bld.fus), gear_nodes=bld.gear_nodes,
+    )
+
+
+def _constraints(bld: _Builder, coords: np.ndarray, support: str):
+    """The reduction T (full DOFs -> independent DOFs) from the rigid links,
+    the plane of symmetry, a clamped fuselage and the gear's unsprung masses
+    (vertical motion only)."""
     n = len(coords)
     cons = ConstraintSet(n)
-    for s_, m_ in links:
+    for s_, m_ in bld.links:
         cons.link(s_, m_)
     for i in range(n):
         if abs(coords[i, 2]) < 1e-9 and i not in cons.master:
             cons.fix(i, SYMMETRY_FIXED)
-    if ac.support == "clamped":
+    if support == "clamped":
         # the fuselage held fixed: the wing (and tail) are cantilevers
-        for i in fus:
+        for i in bld.fus:
             cons.fix(i, range(NDOF))
-    for gn in (v[1] for v in gear_nodes.values()):
+    for gn in (v[1] for v in bld.gear_nodes.values()):
         cons.fix(gn, [0, 2, 3, 4, 5])
-    T, full_index = cons.transform(coords)
+    return cons.transform(coords)
 
-    # ---- assembly (full DOFs, sparse), then reduction
-    N = NDOF * n
+
+def _category(comp: str, term: str) -> str:
+    """The stiffness category of an element term (the mode labels use them)."""
+    if comp == "wing":
+        return {"bend2": "wing.bending", "torsion": "wing.torsion"}.get(term, "wing.inplane")
+    if comp.startswith("pylon."):
+        return comp + (".vertical" if term in ("bend2", "axial") else ".lateral")
+    return comp
+
+
+def _assemble(bld: _Builder, coords: np.ndarray, T) -> dict:
+    """Element and lumped matrices assembled in full DOFs (sparse), then
+    reduced with T: K (and per category), M, C; the elements with their
+    frames and mass matrices."""
+    N = NDOF * len(coords)
     cats: dict[str, Triplets] = {}
     M_air = Triplets(N)
     elements, element_mass = [], []
-
-    def category(comp: str, term: str) -> str:
-        if comp == "wing":
-            return {"bend2": "wing.bending", "torsion": "wing.torsion"}.get(term, "wing.inplane")
-        if comp.startswith("pylon."):
-            return comp + (".vertical" if term in ("bend2", "axial") else ".lateral")
-        return comp
-
     for a, b, comp, _, up, sa, sb in bld.elements:
         Ke, Me, R = beam_element(coords[a], coords[b], up, sa, sb)
         idx = np.r_[NDOF * a:NDOF * a + 6, NDOF * b:NDOF * b + 6]
         for term, k in Ke.items():
-            cats.setdefault(category(comp, term), Triplets(N)).add_block(idx, k)
+            cats.setdefault(_category(comp, term), Triplets(N)).add_block(idx, k)
         M_air.add_block(idx, Me)
         elements.append(Element(a, b, comp, R))
         element_mass.append(Me)
@@ -380,7 +405,7 @@ def build_structure(ac: Aircraft, case: str = "flight") -> Structure:
         M_air.add_block(np.r_[NDOF * nd:NDOF * nd + 6], Mn)
         node_mass[nd] = node_mass.get(nd, 0) + Mn
     M_eng = Triplets(N)
-    for nd, Mn in engine_lumps:
+    for nd, Mn in bld.engine_lumps:
         M_eng.add_block(np.r_[NDOF * nd:NDOF * nd + 6], Mn)
     M_air = M_air.csr()
     M_full = M_air + M_eng.csr()
@@ -403,12 +428,19 @@ def build_structure(ac: Aircraft, case: str = "flight") -> Structure:
     for A in (K, M, C, *K_cat.values()):
         A += A.T
         A *= 0.5  # remove round-off asymmetry
+    return dict(K=K, M=M, C=C, K_cat=K_cat, M_air=M_air, elements=tuple(elements),
+                element_mass=tuple(element_mass), node_mass=node_mass)
 
-    # ---- sections: free bodies by graph connectivity
-    edges = [(el.a, el.b) for el in elements] + links + \
+
+def _sections(bld: _Builder, ac: Aircraft, coords: np.ndarray, elements, wing_nodes) -> dict:
+    """The section cuts: each free body by graph connectivity with its cut
+    edge removed, and the section frame from the beam at the cut."""
+    n = len(coords)
+    edges = [(el.a, el.b) for el in elements] + bld.links + \
         [(a, b) for a, b, *_ in bld.springs if b is not None]
+    attach_node = bld.attach_node
     sections = {}
-    for name, node, cut in sections_spec:
+    for name, node, cut in bld.sections_spec:
         adj: dict[int, set] = {i: set() for i in range(n)}
         for a, b in edges:
             if cut is not None and {a, b} == set(cut):
@@ -421,7 +453,7 @@ def build_structure(ac: Aircraft, case: str = "flight") -> Structure:
                 if j not in comp_nodes:
                     comp_nodes.add(j)
                     stack.append(j)
-        if fus[0] in comp_nodes:
+        if bld.fus[0] in comp_nodes:
             raise ValueError(f"section {name}: the cut does not separate the structure")
         outb = np.array(sorted(comp_nodes))
         els = tuple(k for k, el in enumerate(elements) if el.a in comp_nodes and el.b in comp_nodes)
@@ -439,11 +471,4 @@ def build_structure(ac: Aircraft, case: str = "flight") -> Structure:
         ys /= np.linalg.norm(ys)
         xs_ = np.cross(ys, zs)
         sections[name] = Section(name, node, np.vstack([xs_, ys, zs]), outb, els, engines)
-
-    return Structure(
-        aircraft=ac, case=case, coords=coords, component=tuple(bld.component),
-        elements=tuple(elements), T=T, full_index=full_index, K=K, M=M, C=C, K_cat=K_cat,
-        M_airframe_full=M_air, element_mass=tuple(element_mass),
-        node_mass=node_mass, attach_node=attach_node, sections=sections, spans=spans,
-        fuselage_nodes=np.array(fus), gear_nodes=gear_nodes,
-    )
+    return sections
