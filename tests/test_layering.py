@@ -1,0 +1,94 @@
+"""The model package's layers run one way: no module imports from a layer
+above its own (read from the import statements, so it cannot drift from the
+code), and the model package imports nothing outside numpy, scipy and the
+standard library (it ships inside the FMU)."""
+
+from __future__ import annotations
+
+import ast
+import sys
+from pathlib import Path
+
+PKG = Path(__file__).resolve().parents[1] / "fmu_src" / "epw_mmae"
+
+#: the layers, bottom first; a module may import only from its own layer or below
+LAYERS = [
+    {"limits", "inputs", "spectral", "stepping", "fmu_state", "structure.fe",
+     "aero.unsteady", "aero.strips", "aero.typical_section"},
+    {"interface", "aircraft", "fatigue"},
+    {"structure.model", "structure.modes"},
+    {"engines"},
+    {"coupled"},
+    {"loads"},
+    {"structural"},
+    {"aero.layout"},
+    {"statespace"},
+    {"flutter", "frequency"},
+    {"component", "native_blob"},
+]
+ALLOWED_OUTSIDE = {"numpy", "scipy", "tomllib", "tomli"}
+
+
+def _modules():
+    for f in sorted(PKG.rglob("*.py")):
+        rel = f.relative_to(PKG).with_suffix("")
+        parts = rel.parts[:-1] if rel.name == "__init__" else rel.parts
+        yield ".".join(parts), f, f.name == "__init__.py"
+
+
+def _imports(name: str, f: Path, is_pkg: bool):
+    """(model modules imported, top-level outside modules imported)."""
+    pkg = name.split(".") if is_pkg else name.split(".")[:-1]
+    inside, outside = set(), set()
+    for node in ast.walk(ast.parse(f.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.ImportFrom) and node.level:
+            base = pkg[:len(pkg) - (node.level - 1)] if node.level > 1 else pkg
+            target = ".".join(base + ([node.module] if node.module else []))
+            if node.module is None:
+                inside |= {f"{target}.{a.name}".strip(".") for a in node.names}
+            else:
+                inside.add(target)
+        elif isinstance(node, ast.ImportFrom):
+            outside.add(node.module.split(".")[0])
+        elif isinstance(node, ast.Import):
+            outside |= {a.name.split(".")[0] for a in node.names}
+    return inside, outside
+
+
+def _layer(mod: str) -> int | None:
+    for k, layer in enumerate(LAYERS):
+        if mod in layer:
+            return k
+    return None
+
+
+def test_every_module_has_a_layer():
+    missing = [m for m, _, is_pkg in _modules() if not is_pkg and _layer(m) is None]
+    assert not missing, f"modules without a layer in tests/test_layering.py: {missing}"
+
+
+def test_no_module_imports_from_a_layer_above():
+    bad = []
+    for mod, f, is_pkg in _modules():
+        if is_pkg:
+            continue
+        inside, _ = _imports(mod, f, is_pkg)
+        for dep in inside:
+            k_dep = _layer(dep)
+            if k_dep is None:          # a package (its __init__ re-exports only)
+                continue
+            if k_dep > _layer(mod):
+                bad.append(f"{mod} (layer {_layer(mod)}) imports {dep} (layer {k_dep})")
+    assert not bad, "\n".join(bad)
+
+
+def test_the_model_package_needs_only_numpy_and_scipy():
+    stdlib = set(sys.stdlib_module_names)
+    bad = {}
+    for mod, f, is_pkg in _modules():
+        _, outside = _imports(mod, f, is_pkg)
+        extra = {m for m in outside if m not in stdlib and m not in ALLOWED_OUTSIDE
+                 and m != "__future__"}
+        if extra:
+            bad[mod] = sorted(extra)
+    assert not bad, bad
