@@ -182,57 +182,42 @@ class EnginePylonWing(Fmi2Slave):
     # Every hook catches everything: an exception leaving a hook is fmi2Fatal
     # in pythonfmu, after which the host can crash (see the docstring).
 
-    def get_real(self, vrs):
+    def _get(self, call, vrs, want, fill):
         try:
-            return self._c.get(vrs, "Real")
+            return self._c.get(vrs, want)
         except Exception as exc:
-            self._failed("getReal", exc)
-            return [float("nan")] * len(vrs)
+            self._failed(call, exc)
+            return [fill] * len(vrs)
+
+    def _set(self, call, vrs, values, want):
+        try:
+            self._c.set(vrs, values, want)
+        except Exception as exc:
+            self._failed(call, exc)
+
+    def get_real(self, vrs):
+        return self._get("getReal", vrs, "Real", float("nan"))
 
     def get_integer(self, vrs):
-        try:
-            return self._c.get(vrs, "Integer")
-        except Exception as exc:
-            self._failed("getInteger", exc)
-            return [0] * len(vrs)
+        return self._get("getInteger", vrs, "Integer", 0)
 
     def get_boolean(self, vrs):
-        try:
-            return self._c.get(vrs, "Boolean")
-        except Exception as exc:
-            self._failed("getBoolean", exc)
-            return [False] * len(vrs)
+        return self._get("getBoolean", vrs, "Boolean", False)
 
     def get_string(self, vrs):
-        try:
-            return self._c.get(vrs, "String")
-        except Exception as exc:
-            self._failed("getString", exc)
-            return [""] * len(vrs)
+        return self._get("getString", vrs, "String", "")
 
     def set_real(self, vrs, values):
-        try:
-            self._c.set(vrs, values, "Real")
-        except Exception as exc:
-            self._failed("setReal", exc)
+        self._set("setReal", vrs, values, "Real")
 
     def set_integer(self, vrs, values):
-        try:
-            self._c.set(vrs, values, "Integer")
-        except Exception as exc:
-            self._failed("setInteger", exc)
+        self._set("setInteger", vrs, values, "Integer")
 
     def set_boolean(self, vrs, values):
-        try:
-            self._c.set(vrs, values, "Boolean")
-        except Exception as exc:
-            self._failed("setBoolean", exc)
+        self._set("setBoolean", vrs, values, "Boolean")
 
     def set_string(self, vrs, values):
-        try:
-            self._c.set(vrs, values, "String")
-        except Exception as exc:
-            self._failed("setString", exc)
+        self._set("setString", vrs, values, "String")
 
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
         try:
