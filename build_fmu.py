@@ -3,6 +3,14 @@
     python build_fmu.py                  # build and validate dist/EnginePylonWing.fmu
     python build_fmu.py --dest DIR       # build into DIR instead
     python build_fmu.py --variables-md   # print the README variable table (Markdown)
+    python -m build_fmu                  # the same from an installed wheel: into ./dist
+
+Where the sources are (:data:`SRC`): ``fmu_src/`` beside this file in a
+checkout; in an installed wheel this file is the top-level module
+``build_fmu`` and the sources are the package ``epw_fmu_src`` beside it (the
+slave, ``guard/``, ``native/``), the model package the installed ``epw_mmae``.
+The FMU records the model package's version (``epw_mmae.__version__``): its
+modelDescription's ``version`` and the slave's ``FMU_VERSION``.
 
 Steps: pythonfmu's FmuBuilder packs the slave script ``fmu_src/EnginePylonWing.py``
 and the model package ``fmu_src/epw_mmae`` (with its data, without
@@ -33,7 +41,9 @@ against the model's own (``epw_mmae.statespace``).
 from __future__ import annotations
 
 import argparse
+import ast
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -44,11 +54,18 @@ from xml.dom.minidom import parseString
 from xml.etree import ElementTree as ET
 
 ROOT = Path(__file__).resolve().parent
-SRC = ROOT / "fmu_src"
+# a checkout: fmu_src/ beside this file; an installed wheel: this file is the
+# top-level module build_fmu, the sources the package epw_fmu_src beside it
+IN_CHECKOUT = (ROOT / "fmu_src" / "EnginePylonWing.py").is_file()
+SRC = ROOT / "fmu_src" if IN_CHECKOUT else ROOT / "epw_fmu_src"
 SCRIPT = SRC / "EnginePylonWing.py"
-PACKAGE = SRC / "epw_mmae"
+PACKAGE = SRC / "epw_mmae" if IN_CHECKOUT else ROOT / "epw_mmae"
 GUARD_SOURCE = SRC / "guard" / "epw_guard.c"
-DIST = ROOT / "dist"
+NATIVE_SOURCES = SRC / "native"
+# the root modules of the build (a checkout's root, an install's site-packages)
+BUILD_MODULES = ("build_fmu.py", "native_fmu.py")
+# installed, the default destination is ./dist of the working directory
+DIST = ROOT / "dist" if IN_CHECKOUT else Path("dist")
 FMU_NAME = "EnginePylonWing.fmu"
 MODEL_IDENTIFIER = "EnginePylonWing"
 INNER_NAME = "EnginePylonWing_pythonfmu"   # pythonfmu's library behind the guard
@@ -87,10 +104,65 @@ class BuildError(RuntimeError):
         super().__init__("FMU build failed:\n  - " + "\n  - ".join(self.problems))
 
 
+def source_files() -> list[Path]:
+    """Every file the FMU is built from: the sources (no caches), the model
+    package and the build's own modules.  An FMU older than one of them is
+    stale (``harness.fmu_run.fmu_path`` rebuilds it)."""
+    def tree(d: Path):
+        return [p for p in d.rglob("*") if p.is_file() and "__pycache__" not in p.parts
+                and p.suffix not in (".pyc", ".pyo")]
+    files = tree(SRC) + ([] if PACKAGE.is_relative_to(SRC) else tree(PACKAGE))
+    files += [ROOT / m for m in BUILD_MODULES if (ROOT / m).is_file()]
+    return sorted(set(files))
+
+
+def check_sources() -> list[str]:
+    """Problems with the sources: each missing file, named with where it was
+    looked for."""
+    where = ("fmu_src/ of the checkout" if IN_CHECKOUT else
+             "the installed packages epw_fmu_src and epw_mmae (reinstall the wheel)")
+    return [f"{p} is missing (looked in {where})"
+            for p in (SCRIPT, PACKAGE / "__init__.py", PACKAGE / "data" / "an124.toml",
+                      GUARD_SOURCE) if not p.is_file()]
+
+
+def package_version(package: Path = PACKAGE) -> str:
+    """``__version__`` of the model package in ``package`` (its
+    ``__init__.py`` read, not imported: the version of the files that ship)."""
+    init = Path(package) / "__init__.py"
+    try:
+        tree = ast.parse(init.read_text(encoding="utf-8"), str(init))
+    except (OSError, SyntaxError, UnicodeDecodeError) as exc:
+        raise BuildError([f"{init}: cannot be read ({exc})"]) from None
+    for node in tree.body:
+        if (isinstance(node, ast.Assign) and len(node.targets) == 1
+                and isinstance(node.targets[0], ast.Name) and node.targets[0].id == "__version__"
+                and isinstance(node.value, ast.Constant) and isinstance(node.value.value, str)):
+            return node.value.value
+    raise BuildError([f"{init}: no __version__ = \"...\" (a string literal) at the top level"])
+
+
+_SLAVE_VERSION_LINE = re.compile(r"^FMU_VERSION = .*$", re.MULTILINE)
+
+
+def _stage_slave(tmp: Path, version: str) -> Path:
+    """A copy of the slave with the model package's version written into its
+    ``FMU_VERSION = ...`` line (exactly one)."""
+    text = SCRIPT.read_text(encoding="utf-8")
+    text, n = _SLAVE_VERSION_LINE.subn(f"FMU_VERSION = {version!r}", text)
+    if n != 1:
+        raise BuildError([f"{SCRIPT}: {n} lines 'FMU_VERSION = ...' at the start of a line "
+                          "(allowed: exactly 1, where the build writes the version)"])
+    dest = tmp / "slave" / SCRIPT.name
+    dest.parent.mkdir()
+    dest.write_text(text, encoding="utf-8")
+    return dest
+
+
 def _model_modules():
-    """The model package's interface and aircraft modules (from fmu_src/)."""
-    if str(SRC) not in sys.path:
-        sys.path.insert(0, str(SRC))
+    """The model package's interface and aircraft modules (from PACKAGE)."""
+    if str(PACKAGE.parent) not in sys.path:
+        sys.path.insert(0, str(PACKAGE.parent))
     from epw_mmae import aircraft, interface  # noqa: E402
     return interface, aircraft
 
@@ -114,13 +186,16 @@ def _fmi_number(v) -> str:
     return repr(float(v)) if not isinstance(v, int) or isinstance(v, bool) else str(v)
 
 
-def postprocess_model_description(xml_bytes: bytes, variables) -> bytes:
-    """Units, ranges, UnitDefinitions, InitialUnknowns and DefaultExperiment.
+def postprocess_model_description(xml_bytes: bytes, variables, version: str | None = None) -> bytes:
+    """Units, ranges, UnitDefinitions, InitialUnknowns and DefaultExperiment
+    (and the ``version`` attribute, when given).
 
     ``variables``: the interface's table, in value-reference order; the
     modelDescription must list exactly these.
     """
     root = ET.fromstring(xml_bytes)
+    if version is not None:
+        root.set("version", version)
     for el in root.iter():      # drop pythonfmu's pretty-print whitespace before re-indenting
         if el.text is not None and not el.text.strip():
             el.text = None
@@ -267,6 +342,12 @@ def compile_guard(platform: str, out: Path, guid: str) -> bool:
     return True
 
 
+def z_text(fmu, name: str) -> str:
+    """The text of member ``name`` of the zip file ``fmu``."""
+    with zipfile.ZipFile(fmu) as z:
+        return z.read(name).decode("utf-8")
+
+
 def _guid(md: bytes) -> str:
     return ET.fromstring(md).get("guid")
 
@@ -277,6 +358,10 @@ def build(dest_dir: str | Path = DIST, *, check_model: bool = True, quiet: bool 
     from pythonfmu import FmuBuilder
 
     dest_dir = Path(dest_dir)
+    problems = check_sources()
+    if problems:
+        raise BuildError(problems)
+    version = package_version()
     dest_dir.mkdir(parents=True, exist_ok=True)
     variables = fmu_variables()
     if check_model:
@@ -287,7 +372,7 @@ def build(dest_dir: str | Path = DIST, *, check_model: bool = True, quiet: bool 
         tmp = Path(tmp)
         pkg = _stage_package(tmp)
         raw = FmuBuilder.build_FMU(
-            SCRIPT, dest=tmp / "raw", project_files=[pkg],
+            _stage_slave(tmp, version), dest=tmp / "raw", project_files=[pkg],
             canGetAndSetFMUstate=True, canSerializeFMUstate=True, needsExecutionTool=False,
             canHandleVariableCommunicationStepSize=True)
         with zipfile.ZipFile(raw) as z:
@@ -299,6 +384,10 @@ def build(dest_dir: str | Path = DIST, *, check_model: bool = True, quiet: bool 
                          "binaries/linux64/EnginePylonWing.so"):
             if required not in names:
                 raise BuildError([f"{required} is missing from the FMU"])
+        slave = z_text(raw, f"resources/{SCRIPT.name}")
+        if f"\nFMU_VERSION = {version!r}" not in slave:
+            raise BuildError([f"resources/{SCRIPT.name} in the FMU does not record the version "
+                              f"{version!r} (FMU_VERSION)"])
         guid = _guid(md)
         binaries = {}          # zip name -> file to put there (replacing pythonfmu's)
         renames = {}           # pythonfmu's binary -> its new name behind the guard
@@ -313,7 +402,7 @@ def build(dest_dir: str | Path = DIST, *, check_model: bool = True, quiet: bool 
             elif not quiet:
                 print(f"note: {MINGW_CC} not found: the win64 binary is pythonfmu's own, without "
                       "the guard (apt-get install gcc-mingw-w64-x86-64)", file=sys.stderr)
-        md = postprocess_model_description(md, variables)
+        md = postprocess_model_description(md, variables, version)
         out = dest_dir / FMU_NAME
         _rewrite_zip(Path(raw), out, md, binaries, renames)
     problems = validate_fmu(str(out))

@@ -70,7 +70,7 @@ from pythonfmu.enums import Fmi2Initial, Fmi2Status
 
 __all__ = ["EnginePylonWing"]
 
-FMU_VERSION = "0.2.0"
+FMU_VERSION = None  # the model package's __version__, written here by build_fmu.py
 PACKAGE = "epw_mmae"
 _PRIVATE_PREFIX = "_epw_mmae_fmu_"
 
@@ -120,6 +120,17 @@ def _model_package(resources: str):
             del _sys.modules[key]
         raise
     return mod
+
+
+def _version_mismatch(pkg) -> str | None:
+    """The warning when the model package found in ``resources/`` is not the
+    version this FMU was built with (None when it is, or unbuilt)."""
+    found = getattr(pkg, "__version__", None)
+    if FMU_VERSION is None or found == FMU_VERSION:
+        return None
+    return (f"the model package in resources/{PACKAGE} is version {found!r}, but this FMU was "
+            f"built with version {FMU_VERSION!r} (its modelDescription's version): the "
+            "resources were changed after the build; rebuild the FMU (build_fmu.py)")
 
 
 def _api(pkg):
@@ -720,6 +731,9 @@ class EnginePylonWing(Fmi2Slave):
         return model, stepper, notes, h.hexdigest()
 
     def _initialise(self) -> list[str]:
+        mismatch = _version_mismatch(self._pkg)
+        if mismatch:
+            self._log(_WARNING, mismatch)
         built = self._build(self._params())
         if isinstance(built, list):
             return built

@@ -10,7 +10,9 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
+import os
 import sys
+from pathlib import Path
 
 from epw_mmae.aircraft import AircraftError
 
@@ -77,12 +79,36 @@ def build_parser() -> argparse.ArgumentParser:
             if exc.name == f"harness.{name}":
                 continue  # not written yet
             raise
+        before = set(sub.choices)
         mod.register(sub)
+        for cmd in set(sub.choices) - before:
+            _add_fmu_argument(sub.choices[cmd])
     return p
 
 
+def _add_fmu_argument(p: argparse.ArgumentParser) -> None:
+    """``--fmu PATH`` on a command that runs the FMU (unless it has its own)."""
+    try:
+        p.add_argument("--fmu", default=None, metavar="PATH",
+                       help="the FMU to run (default: dist/EnginePylonWing.fmu, built when "
+                            "missing or stale: dist/ of the checkout, ./dist when installed)")
+    except argparse.ArgumentError:
+        pass
+
+
 def main(argv=None) -> int:
+    from .fmu_run import FMU_ENV
+
     args = build_parser().parse_args(argv)
+    before = os.environ.get(FMU_ENV)
+    if getattr(args, "fmu", None):
+        # the FMU of every run of this command, inherited by worker processes
+        fmu = Path(args.fmu).expanduser().resolve()
+        if not fmu.is_file():
+            print(f"error: --fmu {args.fmu}: no such file (allowed: an FMU file built by "
+                  "build_fmu.py; without --fmu the FMU is built into dist/)", file=sys.stderr)
+            return 2
+        os.environ[FMU_ENV] = str(fmu)
     try:
         return args.func(args)
     except AircraftError as exc:
@@ -90,6 +116,11 @@ def main(argv=None) -> int:
         return 2
     except BrokenPipeError:
         return 0
+    finally:
+        if before is None:
+            os.environ.pop(FMU_ENV, None)
+        else:
+            os.environ[FMU_ENV] = before
 
 
 if __name__ == "__main__":

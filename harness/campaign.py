@@ -342,8 +342,7 @@ def fmu_spot_check(camp: Campaign, cases: Sequence[Case], fmu=None) -> list[dict
     from epw_mmae.aircraft import example_aircraft, parse_aircraft, with_overrides
 
     from . import fmu_run
-
-    import tomllib
+    from .campaign_spec import tomllib   # tomllib, or tomli on Python 3.10
 
     fmu = Path(fmu) if fmu is not None else fmu_run.fmu_path()
     md = read_model_description(str(fmu))

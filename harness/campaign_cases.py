@@ -45,7 +45,6 @@ import math
 import os
 import socket
 import time
-import tomllib
 from collections import OrderedDict
 from typing import Any, Mapping
 
@@ -57,6 +56,11 @@ from epw_mmae.frequency import runway_psd_freq, runway_transfer, transfer
 from epw_mmae.stepping import DiscreteStepper
 
 from .campaign_spec import CASE_FORMAT, COMPONENTS, canonical_json, case_id, mount_from_json
+
+try:
+    import tomllib
+except ModuleNotFoundError:     # Python 3.10: the backport
+    import tomli as tomllib
 
 __all__ = ["run_case", "run_cases", "gust_history", "convex_hull", "design_ellipse", "clear_caches"]
 

@@ -38,7 +38,6 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import tomllib
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -48,6 +47,11 @@ from epw_mmae import inputs as epw_inputs
 from epw_mmae import limits
 from epw_mmae.aircraft import AircraftError, example_path, parse_aircraft
 from epw_mmae.engines import EngineInputs, preset_inputs
+
+try:
+    import tomllib
+except ModuleNotFoundError:     # Python 3.10: the backport
+    import tomli as tomllib
 
 __all__ = [
     "CASE_FORMAT", "COMPONENTS", "COMPONENT_UNITS", "CampaignError", "AircraftMasses",

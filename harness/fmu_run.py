@@ -2,7 +2,9 @@
 
 Every study that runs ``dist/EnginePylonWing.fmu`` goes through here:
 
-- :func:`fmu_path`      the FMU, (re)built from ``fmu_src/`` when missing or stale;
+- :func:`fmu_path`      the FMU: ``--fmu PATH`` (``EPW_FMU``), else ``dist/EnginePylonWing.fmu``
+  (re)built by ``build_fmu`` when missing or stale (``dist/`` of the checkout, or
+  ``./dist`` of the working directory when the harness is installed from a wheel);
 - :func:`simulate`      one co-simulation run with fmpy, outputs as a structured array;
 - :func:`run_parallel`  independent cases on the machine's cores, results in order;
 - :func:`save_mount` / :func:`load_mount`  the JSON parameter file of the FMU's mount
@@ -43,22 +45,27 @@ import os
 import shutil
 import sys
 import tempfile
+import warnings
+import zipfile
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from multiprocessing import util as _mp_util
 from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping, Sequence
+from xml.etree import ElementTree as ET
 
 import numpy as np
 
+from epw_mmae import __version__ as PACKAGE_VERSION
 from epw_mmae.engines import EngineInputs
 
-__all__ = ["ROOT", "FMU_NAME", "fmu_path", "simulate", "run_parallel", "save_mount",
-           "load_mount", "mount_header", "mount_start_values", "mount_units", "fmu_parameters",
+__all__ = ["ROOT", "FMU_NAME", "FMU_ENV", "FmuVersionWarning", "fmu_path", "fmu_version",
+           "simulate", "run_parallel", "save_mount", "load_mount", "mount_header", "mount_start_values", "mount_units", "fmu_parameters",
            "read_modes", "available_cpus", "single_blas_thread", "limit_blas_threads",
            "MOUNT_FORMAT"]
 
 ROOT = Path(__file__).resolve().parent.parent
 FMU_NAME = "EnginePylonWing.fmu"
+FMU_ENV = "EPW_FMU"    # the FMU to run instead of building one (``--fmu PATH`` sets it)
 MOUNT_FORMAT = "EnginePylonWing FMU mount inputs"
 _MOUNT_VERSION = 1
 N_MODES_FMU = 20   # calculated parameters modes[1..20].f / .zeta of the FMU
@@ -68,22 +75,38 @@ N_MODES_FMU = 20   # calculated parameters modes[1..20].f / .zeta of the FMU
 # the FMU file: build when missing or stale
 # --------------------------------------------------------------------------
 
-def _sources() -> list[Path]:
-    """Files the FMU is built from: everything under fmu_src/ (no caches)
-    and the build script."""
-    files = [p for p in (ROOT / "fmu_src").rglob("*")
-             if p.is_file() and "__pycache__" not in p.parts and p.suffix not in (".pyc", ".pyo")]
-    build = ROOT / "build_fmu.py"
-    if build.is_file():
-        files.append(build)
-    return files
+class FmuVersionWarning(UserWarning):
+    """The FMU run was built by another version of the model package than
+    the one installed."""
+
+
+def fmu_version(fmu: str | os.PathLike) -> str | None:
+    """The ``version`` attribute of the FMU's modelDescription (the model
+    package's version it was built with); None when it has none or is not an FMU."""
+    try:
+        with zipfile.ZipFile(fmu) as z:
+            return ET.fromstring(z.read("modelDescription.xml")).get("version")
+    except (OSError, KeyError, zipfile.BadZipFile, SyntaxError):
+        return None
+
+
+def _in_checkout() -> bool:
+    return (ROOT / "fmu_src" / "EnginePylonWing.py").is_file()
+
+
+def _dist_dir() -> Path:
+    """Where the FMU is built: ``dist/`` of the checkout, else (installed
+    from a wheel) ``./dist`` of the working directory."""
+    return ROOT / "dist" if _in_checkout() else Path.cwd() / "dist"
 
 
 def _is_stale(fmu: Path) -> bool:
     if not fmu.is_file():
         return True
+    if fmu_version(fmu) != PACKAGE_VERSION:
+        return True
     t = fmu.stat().st_mtime_ns
-    return any(p.stat().st_mtime_ns > t for p in _sources())
+    return any(p.stat().st_mtime_ns > t for p in _build_module().source_files())
 
 
 @contextlib.contextmanager
@@ -116,25 +139,42 @@ def _file_lock(path: Path):
 
 
 def _build_module():
-    """``build_fmu.py`` of the repository root, loaded as a module."""
-    spec = importlib.util.spec_from_file_location("_epw_build_fmu", ROOT / "build_fmu.py")
-    if spec is None or spec.loader is None:
-        raise FileNotFoundError(f"{ROOT / 'build_fmu.py'} is missing: cannot build the FMU")
+    """``build_fmu`` beside the ``harness`` package (the checkout's root, or
+    site-packages of an installed wheel), loaded as a module."""
+    path = ROOT / "build_fmu.py"
+    if not path.is_file():
+        raise FileNotFoundError(f"{path} is missing: cannot build the FMU (reinstall the "
+                                "enginepylonwing wheel, or give an FMU with --fmu PATH)")
+    spec = importlib.util.spec_from_file_location("_epw_build_fmu", path)
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     return mod
 
 
 def fmu_path(build: bool = True) -> Path:
-    """``dist/EnginePylonWing.fmu`` under the repository root.
+    """The FMU the studies run.
 
-    With ``build`` (the default) the FMU is built first when it is missing
-    or older than any file under ``fmu_src/`` (or ``build_fmu.py``), by
-    ``build_fmu.build``.  A lock file in ``dist/`` serialises builders, and
-    the new FMU is built in a temporary folder and moved into place by an
-    atomic rename, so a concurrent reader never sees a half-written file.
+    The file named by the environment variable ``EPW_FMU`` (what ``python -m
+    harness ... --fmu PATH`` sets) when given: used as it is, never rebuilt;
+    a missing file is an error.  Otherwise ``dist/EnginePylonWing.fmu``: in
+    a checkout under its root, installed from a wheel under the working
+    directory (``./dist``).  With ``build`` (the default) that FMU is built
+    first when it is missing, was built by another version of the model
+    package, or is older than any file it is built from
+    (``build_fmu.source_files``), by ``build_fmu.build``.  A lock file in
+    ``dist/`` serialises builders, and the new FMU is built in a temporary
+    folder and moved into place by an atomic rename, so a concurrent reader
+    never sees a half-written file.
     """
-    dist = ROOT / "dist"
+    given = os.environ.get(FMU_ENV)
+    if given:
+        fmu = Path(given)
+        if not fmu.is_file():
+            raise FileNotFoundError(f"{FMU_ENV}={given!r}: no such FMU file (give the path of "
+                                    f"an FMU built by build_fmu.py, or leave {FMU_ENV} and "
+                                    f"--fmu unset to build one into {_dist_dir()})")
+        return fmu
+    dist = _dist_dir()
     fmu = dist / FMU_NAME
     if not build or not _is_stale(fmu):
         return fmu
@@ -147,6 +187,15 @@ def fmu_path(build: bool = True) -> Path:
             finally:
                 shutil.rmtree(tmp, ignore_errors=True)
     return fmu
+
+
+def _warn_version(path: Path, built: str | None) -> None:
+    if built != PACKAGE_VERSION:
+        warnings.warn(FmuVersionWarning(
+            f"{path} was built by version {built!r} of the model package epw_mmae, the "
+            f"installed one is {PACKAGE_VERSION!r}: the FMU runs its own copy, so its results "
+            "may differ from this harness's model (rebuild it: python build_fmu.py, or delete "
+            "it to have the harness build it)"), stacklevel=3)
 
 
 # --------------------------------------------------------------------------
@@ -172,6 +221,7 @@ def _extracted(path: Path):
     hit = _EXTRACTED.get(key)
     if hit is None:
         md = read_model_description(str(path), validate=True)
+        _warn_version(path, md.version)
         d = tempfile.mkdtemp(prefix="epw_fmu_")
         extract(str(path), unzipdir=d)
         # removed at exit: atexit in the main process, a multiprocessing

@@ -134,9 +134,9 @@ def test_explicit_section_lift_slope_is_used_as_given(goland):
 
 def _scaled_example(gj: float, outer_pylon_ei: float):
     import copy
-    import tomllib
 
     from epw_mmae.aircraft import example_path, parse_aircraft
+    from epw_mmae.aircraft import tomllib   # tomllib, or tomli on Python 3.10
 
     d = copy.deepcopy(tomllib.loads(example_path().read_text(encoding="utf-8")))
     d["wing"]["GJ"] = [gj * v for v in d["wing"]["GJ"]]

@@ -24,7 +24,6 @@ import subprocess
 import sys
 import textwrap
 import time
-import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -37,6 +36,11 @@ from epw_mmae.aircraft import B_D_MIN, AircraftModelError, example_path, with_ov
 from epw_mmae.statespace import build_model
 from epw_mmae.structure.modes import ModeCountError, RigidModeCountError
 from test_aircraft_fuzz import to_toml
+
+try:
+    import tomllib
+except ModuleNotFoundError:     # Python 3.10: the backport
+    import tomli as tomllib
 
 ROOT = Path(__file__).resolve().parents[1]
 LOAD_TIMEOUT_S = 5.0     # for the load itself, after the child's imports

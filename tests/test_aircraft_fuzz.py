@@ -35,10 +35,14 @@ import re
 import subprocess
 import sys
 import tempfile
-import tomllib
 import traceback
 import warnings
 from pathlib import Path
+
+try:
+    import tomllib
+except ModuleNotFoundError:     # Python 3.10: the backport
+    import tomli as tomllib
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "fmu_src" / "epw_mmae" / "data" / "an124.toml"

@@ -15,6 +15,10 @@ layers, each a module:
 - :mod:`epw_mmae.fatigue`           spectral fatigue damage
 """
 
+# the one place the version is written: the distribution's (pyproject.toml,
+# dynamic), the FMU's modelDescription and its slave take it from here
+__version__ = "0.2.0"
+
 from .aircraft import Aircraft, AircraftError, example_aircraft, load_aircraft, with_overrides
 from .structural import StructuralModel, build_structural_model
 

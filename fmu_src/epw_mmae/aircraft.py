@@ -24,7 +24,7 @@ import dataclasses
 import math
 import os
 import stat
-import tomllib
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable, Mapping
@@ -32,6 +32,17 @@ from typing import Any, Iterable, Mapping
 import numpy as np
 
 from . import limits
+
+try:
+    import tomllib
+except ModuleNotFoundError:     # Python 3.10: the backport (a dependency there)
+    try:
+        import tomli as tomllib
+    except ModuleNotFoundError:
+        raise ModuleNotFoundError(
+            f"epw_mmae reads TOML with tomllib (Python 3.11+) or, on Python "
+            f"{sys.version_info[0]}.{sys.version_info[1]}, its backport tomli, which is not "
+            "installed: pip install tomli", name="tomli") from None
 
 __all__ = [
     "AircraftError",
