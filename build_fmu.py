@@ -186,7 +186,8 @@ def _fmi_number(v) -> str:
     return repr(float(v)) if not isinstance(v, int) or isinstance(v, bool) else str(v)
 
 
-def postprocess_model_description(xml_bytes: bytes, variables, version: str | None = None) -> bytes:
+def postprocess_model_description(xml_bytes: bytes, variables,
+                                  version: str | None = None) -> bytes:
     """Units, ranges, UnitDefinitions, InitialUnknowns and DefaultExperiment
     (and the ``version`` attribute, when given).
 
@@ -342,7 +343,7 @@ def compile_guard(platform: str, out: Path, guid: str) -> bool:
     return True
 
 
-def z_text(fmu, name: str) -> str:
+def _zip_text(fmu, name: str) -> str:
     """The text of member ``name`` of the zip file ``fmu``."""
     with zipfile.ZipFile(fmu) as z:
         return z.read(name).decode("utf-8")
@@ -384,7 +385,7 @@ def build(dest_dir: str | Path = DIST, *, check_model: bool = True, quiet: bool 
                          "binaries/linux64/EnginePylonWing.so"):
             if required not in names:
                 raise BuildError([f"{required} is missing from the FMU"])
-        slave = z_text(raw, f"resources/{SCRIPT.name}")
+        slave = _zip_text(raw, f"resources/{SCRIPT.name}")
         if f"\nFMU_VERSION = {version!r}" not in slave:
             raise BuildError([f"resources/{SCRIPT.name} in the FMU does not record the version "
                               f"{version!r} (FMU_VERSION)"])

@@ -59,7 +59,8 @@ from epw_mmae import __version__ as PACKAGE_VERSION
 from epw_mmae.engines import EngineInputs
 
 __all__ = ["ROOT", "FMU_NAME", "FMU_ENV", "FmuVersionWarning", "fmu_path", "fmu_version",
-           "simulate", "run_parallel", "save_mount", "load_mount", "mount_header", "mount_start_values", "mount_units", "fmu_parameters",
+           "simulate", "run_parallel", "save_mount",
+           "load_mount", "mount_header", "mount_start_values", "mount_units", "fmu_parameters",
            "read_modes", "available_cpus", "single_blas_thread", "limit_blas_threads",
            "MOUNT_FORMAT"]
 
