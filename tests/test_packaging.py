@@ -63,8 +63,9 @@ def wheel(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("wheel")
     src = tmp / "src"
     shutil.copytree(ROOT, src, ignore=shutil.ignore_patterns(*_NOT_SOURCES))
-    r = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", str(src), "-w",
-                        str(tmp / "out")], capture_output=True, text=True, timeout=600)
+    r = subprocess.run([sys.executable, "-m", "pip", "wheel", "--disable-pip-version-check",
+                        "--no-deps", str(src), "-w", str(tmp / "out")],
+                       capture_output=True, text=True, timeout=600)
     out = r.stdout + r.stderr
     assert r.returncode == 0, out[-4000:]
     wheels = list((tmp / "out").glob("*.whl"))
