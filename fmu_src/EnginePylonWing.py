@@ -69,7 +69,7 @@ from pythonfmu.enums import Fmi2Initial, Fmi2Status
 
 __all__ = ["EnginePylonWing"]
 
-FMU_VERSION = "0.2.0"
+FMU_VERSION = None  # the model package's __version__, written here by build_fmu.py
 PACKAGE = "epw_mmae"
 _PRIVATE_PREFIX = "_epw_mmae_fmu_"
 
@@ -110,6 +110,17 @@ def _model_package(resources: str):
     return mod
 
 
+def _version_mismatch(pkg) -> str | None:
+    """The warning when the model package found in ``resources/`` is not the
+    version this FMU was built with (None when it is, or unbuilt)."""
+    found = getattr(pkg, "__version__", None)
+    if FMU_VERSION is None or found == FMU_VERSION:
+        return None
+    return (f"the model package in resources/{PACKAGE} is version {found!r}, but this FMU was "
+            f"built with version {FMU_VERSION!r} (its modelDescription's version): the "
+            "resources were changed after the build; rebuild the FMU (build_fmu.py)")
+
+
 def _submodule(pkg, name: str):
     return _sys.modules[f"{pkg.__name__}.{name}"]
 
@@ -143,7 +154,7 @@ class EnginePylonWing(Fmi2Slave):
         super().__init__(**kwargs)
         # the folder pythonfmu unpacked the FMU's resources to (at build time: fmu_src/)
         resources = self.resources or os.path.dirname(os.path.abspath(__file__))
-        pkg = _model_package(resources)
+        self._pkg = pkg = _model_package(resources)
         component = _submodule(pkg, "component")
         # the state hooks run on the class, without an instance: they find the codec here
         type(self)._codec = _submodule(pkg, "fmu_state")
@@ -233,6 +244,9 @@ class EnginePylonWing(Fmi2Slave):
 
     def exit_initialization_mode(self):
         try:
+            mismatch = _version_mismatch(self._pkg)
+            if mismatch:
+                self._log("warning", mismatch)
             self._c.exit_initialization()
         except Exception as exc:
             self._failed("exitInitializationMode", exc)

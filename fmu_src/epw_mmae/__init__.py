@@ -19,6 +19,10 @@ layers, each a module:
 - :mod:`epw_mmae.component`         the FMU behaviour without FMI; :mod:`epw_mmae.fmu_state` its state bytes
 """
 
+# the one place the version is written: the distribution's (pyproject.toml,
+# dynamic), the FMU's modelDescription and its slave take it from here
+__version__ = "0.2.0"
+
 from .aircraft import Aircraft, AircraftError, example_aircraft, load_aircraft, with_overrides
 from .structural import StructuralModel, build_structural_model
 
