@@ -1,0 +1,1675 @@
+/*
+ * EnginePylonWing native FMU: the FMI 2.0 co-simulation interface over the
+ * numerical core (epw_core.h).
+ *
+ * What this file does, and why it is written this way
+ * ---------------------------------------------------
+ * - The model is data, not code: fmi2Instantiate reads resources/model.bin
+ *   (written at export by epw_mmae.native_blob.model_blob) from the
+ *   fmuResourceLocation URI, and the core checks its layout.  The same two C
+ *   files therefore serve every export, and sources/ compiles alone.
+ * - The GUID is derived from the model's fingerprint (the SHA-256 the
+ *   exporter puts in the blob): a modelDescription.xml and a model.bin of
+ *   different exports are refused at instantiation, without a GUID compiled
+ *   into the binary.
+ * - No global mutable state: every instance owns its parsed model, its core
+ *   and its buffers, so any number of instances live in one process and
+ *   nothing needs a lock.  (A consequence: an instance pointer is checked by
+ *   a magic number only; a host that uses a freed instance is not caught.)
+ * - Nothing is allocated per step: doStep and getReal use buffers made at
+ *   instantiation (the core allocates only for a step size it has not seen).
+ * - Inputs are stored when set and checked when they are used (doStep), as
+ *   in the Python FMU: an input that is not finite or out of its range gives
+ *   fmi2Discard from doStep naming it, its value and its range, and the
+ *   instance steps on once the input is good.
+ * - The configuration was fixed at export: the parameters exist (their start
+ *   values are the export's) so that hosts and users can see it, but setting
+ *   another value is an error that says how to export another FMU.
+ * - Messages go to the host's logger as "%s" with the text as the argument
+ *   (a message that contains '%' cannot be misread as a format).  Errors and
+ *   discarded steps always reach the logger; other messages only when the
+ *   host turned logging on (and asked for their category).
+ *
+ * C99, libc and libm only (plus kernel32's UTF-8 conversion on Windows).
+ */
+
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#ifdef _WIN32
+#include <windows.h>
+#endif
+
+#include "fmi2Functions.h"
+#include "epw_core.h"
+
+#define INSTANCE_MAGIC 0x45504e49u     /* "EPNI" */
+#define SNAP_MAGIC 0x45504e53u         /* "EPNS" */
+#define MODEL_FILE "model.bin"
+#define MODEL_MAX_BYTES ((size_t)256 << 20)
+#define STATE_MAX_BYTES ((size_t)256 << 20)
+#define VR_TABLE_MAX 1000000u          /* value references above this are refused at export */
+#define MSG_LEN 2048
+#define OUT_CHUNK 64                   /* output rows per core call in getReal */
+
+/* the FMU state layout of this layer (the core's bytes are inside), version 1 */
+static const unsigned char STATE_MAGIC[8] = {'E', 'P', 'W', 'N', '2', 'S', 'T', 0};
+#define STATE_VERSION 1u
+#define STATE_FP_LEN 64                /* hex SHA-256 of the model */
+#define STATE_HEAD (8 + 4 * 6 + STATE_FP_LEN + 8)
+
+enum { PH_INSTANTIATED = 1, PH_INITIALIZATION = 2, PH_STEPPING = 3, PH_TERMINATED = 4,
+       PH_ERROR = 5 };
+
+/* log categories (the modelDescription's LogCategories, in this order) */
+static const char *const CATEGORIES[] = {"logStatusWarning", "logStatusDiscard", "logStatusError",
+                                         "logStatusFatal", "logAll"};
+#define N_CATEGORIES 5
+#define CAT_ALL_BITS 0x1fu
+
+typedef struct Snap {
+    unsigned magic;
+    struct Snap *next;
+    size_t size, cap;
+    unsigned char *bytes;            /* this layer's state layout */
+} Snap;
+
+typedef struct {
+    unsigned magic;
+    fmi2CallbackFunctions cb;
+    char *name;
+    int logging;
+    unsigned cats;                   /* categories the host asked for (bits of CATEGORIES) */
+    epw_model *model;
+    epw_core *core;
+    size_t n_phys, n_mount, n_vars;
+    int phase;
+    double t0;
+    double *u;                       /* physical inputs as set */
+    double *p;                       /* mount inputs as set */
+    double *p_start;                 /* the export (reference) mount */
+    unsigned char *p_dirty;          /* set since the last step took them */
+    int any_dirty;
+    int time_warned;
+    const epw_var **by_vr[4];        /* per FMI type: value reference -> variable */
+    unsigned n_by_vr[4];
+    const epw_var **phys_var, **mount_var;   /* the variable of physical / mount input k */
+    int rows[OUT_CHUNK];
+    size_t pos[OUT_CHUNK];
+    double ybuf[OUT_CHUNK];
+    char why[MSG_LEN];               /* why the instance is in the error phase */
+    char msg[MSG_LEN];
+    Snap *snaps;                     /* the FMU states this instance made */
+} Instance;
+
+/* ------------------------------------------------------------------------ */
+/* small helpers                                                             */
+/* ------------------------------------------------------------------------ */
+
+static const char *phase_name(int ph)
+{
+    switch (ph) {
+    case PH_INSTANTIATED: return "instantiated";
+    case PH_INITIALIZATION: return "in initialization mode";
+    case PH_STEPPING: return "stepping";
+    case PH_TERMINATED: return "terminated";
+    case PH_ERROR: return "in the error state";
+    default: return "in an unknown state";
+    }
+}
+
+static const char *type_name(int type)
+{
+    switch (type) {
+    case EPW_TYPE_REAL: return "Real";
+    case EPW_TYPE_INTEGER: return "Integer";
+    case EPW_TYPE_BOOLEAN: return "Boolean";
+    case EPW_TYPE_STRING: return "String";
+    default: return "?";
+    }
+}
+
+/* The shortest decimal text that reads back as v (as Python's repr), so
+ * messages show the value the host set. */
+static void fmt_num(char *buf, size_t len, double v)
+{
+    int prec;
+    if (isnan(v)) { snprintf(buf, len, "nan"); return; }
+    if (isinf(v)) { snprintf(buf, len, v > 0 ? "inf" : "-inf"); return; }
+    for (prec = 1; prec <= 17; prec++) {
+        snprintf(buf, len, "%.*g", prec, v);
+        if (strtod(buf, NULL) == v) break;
+    }
+    /* %g writes 120 as 1.2e+02 at 2 digits: plain notation for moderate
+       magnitudes, with the same digits */
+    if (strchr(buf, 'e') && v != 0.0 && fabs(v) >= 1e-4 && fabs(v) < 1e7) {
+        int e10 = (int)floor(log10(fabs(v)));
+        int dec = prec - 1 - e10;
+        snprintf(buf, len, "%.*f", dec > 0 ? dec : 0, v);
+    }
+}
+
+/* text appended to a fixed buffer, truncated at its end */
+static void appendf(char *buf, size_t len, const char *fmt, ...)
+{
+    size_t n = strlen(buf);
+    va_list ap;
+    if (n + 1 >= len) return;
+    va_start(ap, fmt);
+    vsnprintf(buf + n, len - n, fmt, ap);
+    va_end(ap);
+}
+
+static void range_text(char *buf, size_t len, const epw_var *v)
+{
+    char a[40], b[40];
+    fmt_num(a, sizeof a, v->lo);
+    fmt_num(b, sizeof b, v->hi);
+    if (isinf(v->lo) && isinf(v->hi)) snprintf(buf, len, "any finite value");
+    else if (isinf(v->hi)) snprintf(buf, len, ">= %s", a);
+    else if (isinf(v->lo)) snprintf(buf, len, "<= %s", b);
+    else snprintf(buf, len, "%s .. %s", a, b);
+}
+
+static char *dup_str(const char *s)
+{
+    size_t n = strlen(s) + 1;
+    char *d = (char *)malloc(n);
+    if (d) memcpy(d, s, n);
+    return d;
+}
+
+/* little-endian encoding of the state layout (independent of the host) */
+static void put_u32(unsigned char *b, unsigned long v)
+{
+    b[0] = (unsigned char)(v & 0xff); b[1] = (unsigned char)((v >> 8) & 0xff);
+    b[2] = (unsigned char)((v >> 16) & 0xff); b[3] = (unsigned char)((v >> 24) & 0xff);
+}
+static unsigned long get_u32(const unsigned char *b)
+{
+    return (unsigned long)b[0] | ((unsigned long)b[1] << 8) | ((unsigned long)b[2] << 16) |
+           ((unsigned long)b[3] << 24);
+}
+static void put_u64(unsigned char *b, unsigned long long v)
+{
+    int k;
+    for (k = 0; k < 8; k++) b[k] = (unsigned char)((v >> (8 * k)) & 0xff);
+}
+static unsigned long long get_u64(const unsigned char *b)
+{
+    unsigned long long v = 0;
+    int k;
+    for (k = 7; k >= 0; k--) v = (v << 8) | b[k];
+    return v;
+}
+static void put_f64(unsigned char *b, double d)
+{
+    unsigned long long v;
+    memcpy(&v, &d, sizeof v);
+    put_u64(b, v);
+}
+static double get_f64(const unsigned char *b)
+{
+    unsigned long long v = get_u64(b);
+    double d;
+    memcpy(&d, &v, sizeof d);
+    return d;
+}
+
+/* CRC-32 (IEEE 802.3, as zlib.crc32); the table lives on the stack so that
+ * there is no static mutable data. */
+static unsigned long crc32_of(const unsigned char *p, size_t n)
+{
+    unsigned long table[256], c;
+    size_t i;
+    int k;
+    for (i = 0; i < 256; i++) {
+        c = (unsigned long)i;
+        for (k = 0; k < 8; k++) c = (c & 1) ? 0xEDB88320ul ^ (c >> 1) : c >> 1;
+        table[i] = c;
+    }
+    c = 0xFFFFFFFFul;
+    for (i = 0; i < n; i++) c = table[(c ^ p[i]) & 0xff] ^ (c >> 8);
+    return (c ^ 0xFFFFFFFFul) & 0xFFFFFFFFul;
+}
+
+/* ------------------------------------------------------------------------ */
+/* logging                                                                   */
+/* ------------------------------------------------------------------------ */
+
+static int status_cat(fmi2Status s)
+{
+    switch (s) {
+    case fmi2Warning: return 0;
+    case fmi2Discard: return 1;
+    case fmi2Error: return 2;
+    case fmi2Fatal: return 3;
+    default: return 4;
+    }
+}
+
+/* A message to the host.  Errors and discarded steps always go out (a host
+ * that gets fmi2Error must be able to say why); the rest only with logging
+ * on and its category asked for. */
+static void say_to(const fmi2CallbackFunctions *cb, const char *name, int logging, unsigned cats,
+                   fmi2Status st, const char *fmt, va_list ap)
+{
+    char buf[MSG_LEN];
+    int cat = status_cat(st);
+    int always = (st == fmi2Discard || st == fmi2Error || st == fmi2Fatal);
+    if (!cb || !cb->logger) return;
+    if (!always && !(logging && (cats & ((1u << cat) | (1u << 4))))) return;
+    vsnprintf(buf, sizeof buf, fmt, ap);
+    cb->logger(cb->componentEnvironment, name ? name : "", st, CATEGORIES[cat], "%s", buf);
+}
+
+static void say(Instance *in, fmi2Status st, const char *fmt, ...)
+{
+    va_list ap;
+    va_start(ap, fmt);
+    say_to(&in->cb, in->name, in->logging, in->cats, st, fmt, ap);
+    va_end(ap);
+}
+
+static void say_cb(const fmi2CallbackFunctions *cb, const char *name, fmi2Status st,
+                   const char *fmt, ...)
+{
+    va_list ap;
+    va_start(ap, fmt);
+    say_to(cb, name, 1, CAT_ALL_BITS, st, fmt, ap);
+    va_end(ap);
+}
+
+static Instance *as_instance(fmi2Component c)
+{
+    Instance *in = (Instance *)c;
+    return (in && in->magic == INSTANCE_MAGIC) ? in : NULL;
+}
+
+#define BEGIN(fname)                                                                         \
+    Instance *in = as_instance(c);                                                           \
+    const char *const FN = fname;                                                            \
+    if (!in) return fmi2Error;                                                               \
+    (void)FN
+
+#define NEED(cond, ...)                                                                      \
+    do {                                                                                     \
+        if (!(cond)) {                                                                       \
+            say(in, fmi2Error, __VA_ARGS__);                                                 \
+            return fmi2Error;                                                                \
+        }                                                                                    \
+    } while (0)
+
+/* ------------------------------------------------------------------------ */
+/* the model file                                                            */
+/* ------------------------------------------------------------------------ */
+
+static int hexval(int ch)
+{
+    if (ch >= '0' && ch <= '9') return ch - '0';
+    if (ch >= 'a' && ch <= 'f') return ch - 'a' + 10;
+    if (ch >= 'A' && ch <= 'F') return ch - 'A' + 10;
+    return -1;
+}
+
+static int starts_nocase(const char *s, const char *prefix)
+{
+    for (; *prefix; s++, prefix++) {
+        int a = *s, b = *prefix;
+        if (a >= 'A' && a <= 'Z') a += 'a' - 'A';
+        if (a != b) return 0;
+    }
+    return 1;
+}
+
+/* The path of resources/model.bin from fmuResourceLocation: a file URI
+ * (file:///p, file:/p, file://localhost/p; percent-encoded bytes decoded;
+ * on Windows file:///C:/p and UNC file://host/share/p) or, as some hosts
+ * pass it, a plain path.  Returns 0 and a message when it cannot be used. */
+static int model_path(const char *loc, char *out, size_t outlen, char *msg, size_t msglen)
+{
+    const char *s = loc;
+    size_t n = 0;
+    if (!loc || !loc[0]) {
+        snprintf(msg, msglen, "no fmuResourceLocation (the FMU needs its resources folder)");
+        return 0;
+    }
+    if (starts_nocase(s, "file:")) {
+        s += 5;
+        if (s[0] == '/' && s[1] == '/') {            /* an authority follows */
+            const char *auth = s + 2, *end = strchr(auth, '/');
+            size_t alen = end ? (size_t)(end - auth) : strlen(auth);
+            if (alen == 0 || (alen == 9 && starts_nocase(auth, "localhost"))) {
+                s = auth + alen;
+            } else {
+#ifdef _WIN32
+                /* UNC: keep //host/share/... as the path */
+#else
+                snprintf(msg, msglen, "fmuResourceLocation %s names the host %.*s: only local "
+                         "files are supported", loc, (int)(alen > 200 ? 200 : alen), auth);
+                return 0;
+#endif
+            }
+        }
+    } else if (strstr(s, "://")) {
+        snprintf(msg, msglen, "fmuResourceLocation %s is not a file URI (file:///...)", loc);
+        return 0;
+    }
+    /* percent-decoding */
+    for (; *s; s++) {
+        int ch = (unsigned char)*s;
+        if (ch == '%') {
+            int hi = hexval((unsigned char)s[1]), lo = hi >= 0 ? hexval((unsigned char)s[2]) : -1;
+            if (hi < 0 || lo < 0) {
+                snprintf(msg, msglen, "fmuResourceLocation %s has a bad percent-escape", loc);
+                return 0;
+            }
+            ch = hi * 16 + lo;
+            if (ch == 0) {
+                snprintf(msg, msglen, "fmuResourceLocation %s contains %%00", loc);
+                return 0;
+            }
+            s += 2;
+        } else if (ch == '?' || ch == '#') {
+            break;                                  /* a query or fragment is not part of the path */
+        }
+        if (n + 1 >= outlen) {
+            snprintf(msg, msglen, "fmuResourceLocation is too long");
+            return 0;
+        }
+        out[n++] = (char)ch;
+    }
+    out[n] = 0;
+#ifdef _WIN32
+    /* /C:/dir or /C|/dir -> C:/dir */
+    if (out[0] == '/' && ((out[1] >= 'A' && out[1] <= 'Z') || (out[1] >= 'a' && out[1] <= 'z')) &&
+        (out[2] == ':' || out[2] == '|') && (out[3] == '/' || out[3] == 0)) {
+        memmove(out, out + 1, n);
+        n--;
+        out[1] = ':';
+    }
+#endif
+    while (n > 1 && (out[n - 1] == '/' || out[n - 1] == '\\')) out[--n] = 0;
+    if (n + 1 + strlen(MODEL_FILE) + 1 > outlen) {
+        snprintf(msg, msglen, "fmuResourceLocation is too long");
+        return 0;
+    }
+    if (n == 0) {
+        snprintf(msg, msglen, "fmuResourceLocation %s has no path", loc);
+        return 0;
+    }
+    out[n++] = '/';
+    strcpy(out + n, MODEL_FILE);
+    return 1;
+}
+
+static FILE *open_read(const char *path)
+{
+#ifdef _WIN32
+    /* the path is UTF-8 (a URI); fopen would read it in the ANSI code page */
+    wchar_t wpath[4096];
+    if (MultiByteToWideChar(CP_UTF8, MB_ERR_INVALID_CHARS, path, -1, wpath, 4096) <= 0)
+        return NULL;
+    return _wfopen(wpath, L"rb");
+#else
+    return fopen(path, "rb");
+#endif
+}
+
+/* The whole file in a new buffer (NULL and a message on failure). */
+static unsigned char *read_file(const char *path, size_t *len, char *msg, size_t msglen)
+{
+    FILE *f = open_read(path);
+    unsigned char *buf = NULL, *nb;
+    size_t cap = 0, n = 0, got;
+    if (!f) {
+        snprintf(msg, msglen, "cannot open the model file %s (is fmuResourceLocation the FMU's "
+                 "resources folder?)", path);
+        return NULL;
+    }
+    for (;;) {
+        if (n == cap) {
+            size_t ncap = cap ? 2 * cap : (size_t)1 << 16;
+            if (cap >= MODEL_MAX_BYTES) {
+                snprintf(msg, msglen, "the model file %s is larger than %lu bytes", path,
+                         (unsigned long)MODEL_MAX_BYTES);
+                free(buf);
+                fclose(f);
+                return NULL;
+            }
+            nb = (unsigned char *)realloc(buf, ncap);
+            if (!nb) {
+                snprintf(msg, msglen, "out of memory reading %s", path);
+                free(buf);
+                fclose(f);
+                return NULL;
+            }
+            buf = nb;
+            cap = ncap;
+        }
+        got = fread(buf + n, 1, cap - n, f);
+        n += got;
+        if (got == 0) break;
+    }
+    if (ferror(f)) {
+        snprintf(msg, msglen, "cannot read the model file %s", path);
+        free(buf);
+        fclose(f);
+        return NULL;
+    }
+    fclose(f);
+    *len = n;
+    return buf;
+}
+
+/* "{xxxxxxxx-xxxx-xxxx-xxxx-xxxxxxxxxxxx}" from the first 32 hex digits of
+ * the fingerprint; native_fmu.py writes the same into the modelDescription. */
+static int guid_of(const char *fp, char *out, size_t len)
+{
+    static const int groups[5] = {8, 4, 4, 4, 12};
+    size_t k = 0, o = 0;
+    int g, j;
+    if (len < 39 || !fp) return 0;
+    out[o++] = '{';
+    for (g = 0; g < 5; g++) {
+        if (g) out[o++] = '-';
+        for (j = 0; j < groups[g]; j++, k++) {
+            int ch = (unsigned char)fp[k];
+            if (hexval(ch) < 0) return 0;
+            out[o++] = (char)((ch >= 'A' && ch <= 'F') ? ch - 'A' + 'a' : ch);
+        }
+    }
+    out[o++] = '}';
+    out[o] = 0;
+    return 1;
+}
+
+static int guid_equal(const char *a, const char *b)
+{
+    for (; *a && *b; a++, b++) {
+        int x = (unsigned char)*a, y = (unsigned char)*b;
+        if (x >= 'A' && x <= 'F') x += 'a' - 'A';
+        if (y >= 'A' && y <= 'F') y += 'a' - 'A';
+        if (x != y) return 0;
+    }
+    return *a == *b;
+}
+
+/* ------------------------------------------------------------------------ */
+/* instances                                                                 */
+/* ------------------------------------------------------------------------ */
+
+static const epw_var *find_var(const Instance *in, int type, fmi2ValueReference vr)
+{
+    if (type < 0 || type > 3 || vr >= in->n_by_vr[type]) return NULL;
+    return in->by_vr[type][vr];
+}
+
+/* any variable with this value reference (for the message on a wrong type) */
+static const epw_var *find_any(const Instance *in, fmi2ValueReference vr, int *type)
+{
+    int t;
+    for (t = 0; t < 4; t++) {
+        const epw_var *v = find_var(in, t, vr);
+        if (v) {
+            *type = t;
+            return v;
+        }
+    }
+    return NULL;
+}
+
+static void free_instance(Instance *in)
+{
+    int t;
+    Snap *s, *next;
+    if (!in) return;
+    for (s = in->snaps; s; s = next) {
+        next = s->next;
+        s->magic = 0;
+        free(s->bytes);
+        free(s);
+    }
+    if (in->core) epw_core_free(in->core);
+    if (in->model) epw_model_free(in->model);
+    for (t = 0; t < 4; t++) free((void *)in->by_vr[t]);
+    free((void *)in->phys_var);
+    free((void *)in->mount_var);
+    free(in->u);
+    free(in->p);
+    free(in->p_start);
+    free(in->p_dirty);
+    free(in->name);
+    in->magic = 0;
+    free(in);
+}
+
+/* the inputs and flags at their start values (instantiation and reset) */
+static void to_start(Instance *in)
+{
+    size_t k;
+    for (k = 0; k < in->n_phys; k++) in->u[k] = in->phys_var[k]->start;
+    for (k = 0; k < in->n_mount; k++) {
+        in->p[k] = in->p_start[k];
+        in->p_dirty[k] = 0;
+    }
+    in->any_dirty = 0;
+    in->time_warned = 0;
+    in->t0 = 0.0;
+    in->why[0] = 0;
+    in->phase = PH_INSTANTIATED;
+}
+
+/* The variable table, checked against the model's dimensions, into the
+ * lookup tables.  0 and a message when the table is not usable. */
+static int index_variables(Instance *in, char *msg, size_t msglen)
+{
+    size_t i, n = in->n_vars;
+    unsigned maxvr[4] = {0, 0, 0, 0};
+    int seen[4] = {0, 0, 0, 0};
+    int t;
+    for (i = 0; i < n; i++) {
+        const epw_var *v = epw_model_var(in->model, i);
+        if (!v || v->type < 0 || v->type > 3 || !v->name) {
+            snprintf(msg, msglen, "the model's variable %lu is malformed", (unsigned long)i);
+            return 0;
+        }
+        if (v->vr > VR_TABLE_MAX) {
+            snprintf(msg, msglen, "the model's variable %s has value reference %u (at most %u)",
+                     v->name, v->vr, VR_TABLE_MAX);
+            return 0;
+        }
+        if (!seen[v->type] || v->vr > maxvr[v->type]) maxvr[v->type] = v->vr;
+        seen[v->type] = 1;
+    }
+    for (t = 0; t < 4; t++) {
+        in->n_by_vr[t] = seen[t] ? maxvr[t] + 1 : 0;
+        in->by_vr[t] = (const epw_var **)calloc(in->n_by_vr[t] ? in->n_by_vr[t] : 1,
+                                                sizeof(epw_var *));
+        if (!in->by_vr[t]) {
+            snprintf(msg, msglen, "out of memory");
+            return 0;
+        }
+    }
+    in->phys_var = (const epw_var **)calloc(in->n_phys ? in->n_phys : 1, sizeof(epw_var *));
+    in->mount_var = (const epw_var **)calloc(in->n_mount ? in->n_mount : 1, sizeof(epw_var *));
+    if (!in->phys_var || !in->mount_var) {
+        snprintf(msg, msglen, "out of memory");
+        return 0;
+    }
+    for (i = 0; i < n; i++) {
+        const epw_var *v = epw_model_var(in->model, i);
+        if (in->by_vr[v->type][v->vr]) {
+            snprintf(msg, msglen, "the model's variables %s and %s share the %s value reference "
+                     "%u", in->by_vr[v->type][v->vr]->name, v->name, type_name(v->type), v->vr);
+            return 0;
+        }
+        in->by_vr[v->type][v->vr] = v;
+        switch (v->kind) {
+        case EPW_VAR_INPUT_PHYS:
+            if (v->type != EPW_TYPE_REAL || v->index < 0 || (size_t)v->index >= in->n_phys ||
+                in->phys_var[v->index]) {
+                snprintf(msg, msglen, "the model's input %s has a bad index %d", v->name, v->index);
+                return 0;
+            }
+            in->phys_var[v->index] = v;
+            break;
+        case EPW_VAR_INPUT_MOUNT:
+            if (v->type != EPW_TYPE_REAL || v->index < 0 || (size_t)v->index >= in->n_mount ||
+                in->mount_var[v->index]) {
+                snprintf(msg, msglen, "the model's mount input %s has a bad index %d", v->name,
+                         v->index);
+                return 0;
+            }
+            in->mount_var[v->index] = v;
+            break;
+        case EPW_VAR_OUTPUT:
+            if (v->type != EPW_TYPE_REAL || v->index < 0 ||
+                (size_t)v->index >= epw_model_n_outputs(in->model)) {
+                snprintf(msg, msglen, "the model's output %s has a bad row %d", v->name, v->index);
+                return 0;
+            }
+            break;
+        case EPW_VAR_FIXED:
+        case EPW_VAR_CALCULATED:
+            break;
+        default:
+            snprintf(msg, msglen, "the model's variable %s has an unknown kind %d", v->name,
+                     v->kind);
+            return 0;
+        }
+    }
+    for (i = 0; i < in->n_phys; i++)
+        if (!in->phys_var[i]) {
+            snprintf(msg, msglen, "the model has no variable for physical input %lu",
+                     (unsigned long)i);
+            return 0;
+        }
+    for (i = 0; i < in->n_mount; i++) {
+        if (!in->mount_var[i]) {
+            snprintf(msg, msglen, "the model has no variable for mount parameter %lu",
+                     (unsigned long)i);
+            return 0;
+        }
+        in->p_start[i] = in->mount_var[i]->start;
+    }
+    return 1;
+}
+
+const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
+
+const char *fmi2GetVersion(void) { return fmi2Version; }
+
+fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
+                              fmi2String fmuResourceLocation,
+                              const fmi2CallbackFunctions *functions, fmi2Boolean visible,
+                              fmi2Boolean loggingOn)
+{
+    char msg[MSG_LEN], path[4096], guid[40];
+    const char *name = instanceName ? instanceName : "";
+    unsigned char *blob;
+    size_t len = 0;
+    Instance *in;
+    (void)visible;
+    if (!functions) return NULL;             /* not even a logger to say why */
+    if (fmuType != fmi2CoSimulation) {
+        say_cb(functions, name, fmi2Error, "fmi2Instantiate: this FMU is for co-simulation "
+               "only (fmuType = %d; fmi2CoSimulation = %d)", (int)fmuType, (int)fmi2CoSimulation);
+        return NULL;
+    }
+    if (!model_path(fmuResourceLocation, path, sizeof path, msg, sizeof msg)) {
+        say_cb(functions, name, fmi2Error, "fmi2Instantiate: %s", msg);
+        return NULL;
+    }
+    blob = read_file(path, &len, msg, sizeof msg);
+    if (!blob) {
+        say_cb(functions, name, fmi2Error, "fmi2Instantiate: %s", msg);
+        return NULL;
+    }
+    in = (Instance *)calloc(1, sizeof *in);
+    if (!in) {
+        free(blob);
+        say_cb(functions, name, fmi2Error, "fmi2Instantiate: out of memory");
+        return NULL;
+    }
+    in->magic = INSTANCE_MAGIC;
+    in->cb = *functions;
+    in->logging = loggingOn ? 1 : 0;
+    in->cats = CAT_ALL_BITS;
+    in->name = dup_str(name);
+    msg[0] = 0;
+    if (epw_model_parse(blob, len, &in->model, msg, sizeof msg) != EPW_OK || !in->model) {
+        free(blob);
+        say_cb(functions, name, fmi2Error, "fmi2Instantiate: the model file %s is refused: %s",
+               path, msg[0] ? msg : "(no reason given)");
+        in->model = NULL;
+        free_instance(in);
+        return NULL;
+    }
+    free(blob);
+    if (!guid_of(epw_model_fingerprint(in->model), guid, sizeof guid)) {
+        say_cb(functions, name, fmi2Error, "fmi2Instantiate: the model file %s has no valid "
+               "fingerprint", path);
+        free_instance(in);
+        return NULL;
+    }
+    if (!fmuGUID || !guid_equal(fmuGUID, guid)) {
+        say_cb(functions, name, fmi2Error, "fmi2Instantiate: GUID %s is not the GUID %s of the "
+               "model in %s (the modelDescription.xml and resources/ of different exports?)",
+               fmuGUID ? fmuGUID : "(null)", guid, path);
+        free_instance(in);
+        return NULL;
+    }
+    in->n_phys = epw_model_n_phys(in->model);
+    in->n_mount = epw_model_n_mount(in->model);
+    in->n_vars = epw_model_n_vars(in->model);
+    in->u = (double *)calloc(in->n_phys ? in->n_phys : 1, sizeof(double));
+    in->p = (double *)calloc(in->n_mount ? in->n_mount : 1, sizeof(double));
+    in->p_start = (double *)calloc(in->n_mount ? in->n_mount : 1, sizeof(double));
+    in->p_dirty = (unsigned char *)calloc(in->n_mount ? in->n_mount : 1, 1);
+    if (!in->name || !in->u || !in->p || !in->p_start || !in->p_dirty) {
+        say_cb(functions, name, fmi2Error, "fmi2Instantiate: out of memory");
+        free_instance(in);
+        return NULL;
+    }
+    if (!index_variables(in, msg, sizeof msg)) {
+        say_cb(functions, name, fmi2Error, "fmi2Instantiate: the model file %s is refused: %s",
+               path, msg);
+        free_instance(in);
+        return NULL;
+    }
+    in->core = epw_core_new(in->model, 0.0);
+    if (!in->core) {
+        say_cb(functions, name, fmi2Error, "fmi2Instantiate: out of memory for the model's "
+               "stepper");
+        free_instance(in);
+        return NULL;
+    }
+    to_start(in);
+    say(in, fmi2OK, "fmi2Instantiate: %s (%lu states, %lu physical inputs, %lu mount inputs, "
+        "%lu outputs)", epw_model_description(in->model),
+        (unsigned long)epw_model_n_states(in->model), (unsigned long)in->n_phys,
+        (unsigned long)in->n_mount, (unsigned long)epw_model_n_outputs(in->model));
+    return (fmi2Component)in;
+}
+
+void fmi2FreeInstance(fmi2Component c)
+{
+    Instance *in = as_instance(c);
+    if (in) free_instance(in);
+}
+
+fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nCategories,
+                               const fmi2String categories[])
+{
+    size_t k;
+    unsigned cats = 0;
+    int j;
+    BEGIN("fmi2SetDebugLogging");
+    NEED(nCategories == 0 || categories, "%s: categories is NULL", FN);
+    for (k = 0; k < nCategories; k++) {
+        for (j = 0; j < N_CATEGORIES; j++)
+            if (categories[k] && strcmp(categories[k], CATEGORIES[j]) == 0) break;
+        NEED(j < N_CATEGORIES, "%s: unknown log category \"%s\" (this FMU's: logStatusWarning, "
+             "logStatusDiscard, logStatusError, logStatusFatal, logAll); nothing changed", FN,
+             categories[k] ? categories[k] : "(null)");
+        cats |= 1u << j;
+    }
+    in->logging = loggingOn ? 1 : 0;
+    in->cats = nCategories ? cats : CAT_ALL_BITS;
+    return fmi2OK;
+}
+
+/* ------------------------------------------------------------------------ */
+/* the phases                                                                */
+/* ------------------------------------------------------------------------ */
+
+fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined,
+                               fmi2Real tolerance, fmi2Real startTime,
+                               fmi2Boolean stopTimeDefined, fmi2Real stopTime)
+{
+    char a[40], b[40];
+    BEGIN("fmi2SetupExperiment");
+    (void)toleranceDefined; (void)tolerance;     /* the stepping is exact: no tolerance */
+    NEED(in->phase == PH_INSTANTIATED, "%s: not allowed now (the instance is %s; FMI 2.0 allows "
+         "it only after instantiation or reset)", FN, phase_name(in->phase));
+    fmt_num(a, sizeof a, startTime);
+    NEED(isfinite(startTime), "%s: startTime = %s s is not allowed (allowed: finite)", FN, a);
+    fmt_num(b, sizeof b, stopTime);
+    NEED(!stopTimeDefined || (isfinite(stopTime) && stopTime >= startTime), "%s: stopTime = %s s "
+         "is not allowed (allowed: finite, >= startTime = %s s)", FN, b, a);
+    in->t0 = startTime;
+    return fmi2OK;
+}
+
+fmi2Status fmi2EnterInitializationMode(fmi2Component c)
+{
+    BEGIN("fmi2EnterInitializationMode");
+    NEED(in->phase == PH_INSTANTIATED, "%s: not allowed now (the instance is %s)", FN,
+         phase_name(in->phase));
+    in->phase = PH_INITIALIZATION;
+    return fmi2OK;
+}
+
+/* mount inputs that are not finite or out of range, as text; 0 if none */
+static int bad_mount(Instance *in, char *buf, size_t len, int only_dirty)
+{
+    size_t k;
+    int nbad = 0;
+    char val[40], rng[96];
+    buf[0] = 0;
+    for (k = 0; k < in->n_mount; k++) {
+        const epw_var *v = in->mount_var[k];
+        double x = in->p[k];
+        if (only_dirty && !in->p_dirty[k]) continue;
+        if (x >= v->lo && x <= v->hi && isfinite(x)) continue;
+        fmt_num(val, sizeof val, x);
+        range_text(rng, sizeof rng, v);
+        appendf(buf, len, "%s%s = %s (allowed: %s)", nbad ? ", " : "", v->name, val, rng);
+        nbad++;
+    }
+    return nbad;
+}
+
+fmi2Status fmi2ExitInitializationMode(fmi2Component c)
+{
+    char bad[MSG_LEN];
+    size_t k;
+    int differs = 0;
+    fmi2Status st = fmi2OK;
+    BEGIN("fmi2ExitInitializationMode");
+    NEED(in->phase == PH_INITIALIZATION, "%s: not allowed now (the instance is %s; call "
+         "fmi2EnterInitializationMode first)", FN, phase_name(in->phase));
+    epw_core_reset(in->core, in->t0);
+    if (bad_mount(in, bad, sizeof bad, 0)) {
+        /* as the Python FMU: the model cannot be set up with these mount inputs */
+        in->why[0] = 0;
+        appendf(in->why, sizeof in->why, "mount input %s is out of range", bad);
+        in->phase = PH_ERROR;
+        say(in, fmi2Error, "%s: %s", FN, in->why);
+        return fmi2Error;
+    }
+    for (k = 0; k < in->n_mount; k++) {
+        if (in->p[k] != in->p_start[k]) differs = 1;
+        in->p_dirty[k] = 0;
+    }
+    in->any_dirty = 0;
+    /* the matrices are exact at the export mount; another mount enters
+       through the core's mount correction (re-discretised as it says) */
+    if (differs) epw_core_set_mount(in->core, in->p);
+    in->time_warned = 0;
+    in->phase = PH_STEPPING;
+    if (!differs) {
+        /* the export's modes say whether the configuration is stable at V */
+        char list[MSG_LEN];
+        size_t i;
+        int nun = 0;
+        list[0] = 0;
+        for (i = 0; i < in->n_vars; i++) {
+            const epw_var *v = epw_model_var(in->model, i);
+            size_t nl = strlen(v->name);
+            if (v->kind == EPW_VAR_CALCULATED && nl > 5 && strcmp(v->name + nl - 5, ".zeta") == 0
+                && v->start < 0.0) {
+                char z[40];
+                fmt_num(z, sizeof z, v->start);
+                appendf(list, sizeof list, "%s%.*s (zeta = %s)", nun ? ", " : "", (int)(nl - 5),
+                        v->name, z);
+                nun++;
+            }
+        }
+        if (nun) {
+            say(in, fmi2Warning, "%s: unstable at the export's airspeed (flutter or divergence): "
+                "%s; the response grows without bound", FN, list);
+            st = fmi2Warning;
+        }
+    }
+    return st;
+}
+
+fmi2Status fmi2Terminate(fmi2Component c)
+{
+    BEGIN("fmi2Terminate");
+    NEED(in->phase == PH_STEPPING || in->phase == PH_ERROR, "%s: not allowed now (the instance "
+         "is %s)", FN, phase_name(in->phase));
+    in->phase = PH_TERMINATED;
+    return fmi2OK;
+}
+
+fmi2Status fmi2Reset(fmi2Component c)
+{
+    BEGIN("fmi2Reset");
+    to_start(in);
+    epw_core_reset(in->core, 0.0);
+    return fmi2OK;
+}
+
+/* ------------------------------------------------------------------------ */
+/* get and set                                                               */
+/* ------------------------------------------------------------------------ */
+
+/* Check every value reference of a get/set call before anything happens
+ * (all or nothing, as the Python FMU); 0 and a logged error if one is bad. */
+static int check_vrs(Instance *in, const char *fn, const fmi2ValueReference vr[], size_t nvr,
+                     int type)
+{
+    size_t k;
+    int nbad = 0, other;
+    for (k = 0; k < nvr; k++) {
+        const epw_var *v = find_var(in, type, vr[k]);
+        if (v) continue;
+        if (nbad == 0) snprintf(in->msg, sizeof in->msg, "%s: ", fn);
+        if (nbad < 10) {
+            const epw_var *w = find_any(in, vr[k], &other);
+            if (w)
+                appendf(in->msg, sizeof in->msg, "%svalue reference %u (%s) is %s, not %s",
+                        nbad ? "; " : "", vr[k], w->name, type_name(other), type_name(type));
+            else
+                appendf(in->msg, sizeof in->msg, "%svalue reference %u is not a %s variable of "
+                        "this FMU", nbad ? "; " : "", vr[k], type_name(type));
+        }
+        nbad++;
+    }
+    if (nbad) {
+        if (nbad > 10) appendf(in->msg, sizeof in->msg, " (and %d more)", nbad - 10);
+        say(in, fmi2Error, "%s", in->msg);
+    }
+    return nbad == 0;
+}
+
+static void flush_outputs(Instance *in, size_t nrow, fmi2Real value[])
+{
+    size_t i;
+    epw_core_outputs(in->core, in->u, in->rows, nrow, in->ybuf);
+    for (i = 0; i < nrow; i++) value[in->pos[i]] = in->ybuf[i];
+}
+
+fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                       fmi2Real value[])
+{
+    size_t k, nrow = 0;
+    int any_out = 0;
+    BEGIN("fmi2GetReal");
+    if (nvr == 0) return fmi2OK;
+    NEED(vr && value, "%s: vr or value is NULL", FN);
+    if (!check_vrs(in, FN, vr, nvr, EPW_TYPE_REAL)) {
+        for (k = 0; k < nvr; k++) value[k] = NAN;
+        return fmi2Error;
+    }
+    for (k = 0; k < nvr; k++) {
+        const epw_var *v = find_var(in, EPW_TYPE_REAL, vr[k]);
+        switch (v->kind) {
+        case EPW_VAR_OUTPUT:
+            in->rows[nrow] = v->index;
+            in->pos[nrow] = k;
+            any_out = 1;
+            if (++nrow == OUT_CHUNK) {
+                flush_outputs(in, nrow, value);
+                nrow = 0;
+            }
+            break;
+        case EPW_VAR_INPUT_PHYS: value[k] = in->u[v->index]; break;
+        case EPW_VAR_INPUT_MOUNT: value[k] = in->p[v->index]; break;
+        default: value[k] = v->start; break;
+        }
+    }
+    if (nrow) flush_outputs(in, nrow, value);
+    if (any_out) {
+        /* outputs are C x + D u with the inputs as set; say so when an input
+           is not a number (the outputs are then not numbers either) */
+        for (k = 0; k < in->n_phys; k++)
+            if (!isfinite(in->u[k])) {
+                char val[40];
+                fmt_num(val, sizeof val, in->u[k]);
+                say(in, fmi2Warning, "%s: the outputs are computed with the input %s = %s",
+                    FN, in->phys_var[k]->name, val);
+                return fmi2Warning;
+            }
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                          fmi2Integer value[])
+{
+    size_t k;
+    BEGIN("fmi2GetInteger");
+    if (nvr == 0) return fmi2OK;
+    NEED(vr && value, "%s: vr or value is NULL", FN);
+    if (!check_vrs(in, FN, vr, nvr, EPW_TYPE_INTEGER)) {
+        for (k = 0; k < nvr; k++) value[k] = 0;
+        return fmi2Error;
+    }
+    for (k = 0; k < nvr; k++) value[k] = (fmi2Integer)find_var(in, EPW_TYPE_INTEGER, vr[k])->start;
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                          fmi2Boolean value[])
+{
+    size_t k;
+    BEGIN("fmi2GetBoolean");
+    if (nvr == 0) return fmi2OK;
+    NEED(vr && value, "%s: vr or value is NULL", FN);
+    if (!check_vrs(in, FN, vr, nvr, EPW_TYPE_BOOLEAN)) {
+        for (k = 0; k < nvr; k++) value[k] = fmi2False;
+        return fmi2Error;
+    }
+    for (k = 0; k < nvr; k++)
+        value[k] = find_var(in, EPW_TYPE_BOOLEAN, vr[k])->start != 0.0 ? fmi2True : fmi2False;
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                         fmi2String value[])
+{
+    size_t k;
+    BEGIN("fmi2GetString");
+    if (nvr == 0) return fmi2OK;
+    NEED(vr && value, "%s: vr or value is NULL", FN);
+    if (!check_vrs(in, FN, vr, nvr, EPW_TYPE_STRING)) {
+        for (k = 0; k < nvr; k++) value[k] = "";
+        return fmi2Error;
+    }
+    for (k = 0; k < nvr; k++) {
+        const epw_var *v = find_var(in, EPW_TYPE_STRING, vr[k]);
+        value[k] = v->sstart ? v->sstart : "";
+    }
+    return fmi2OK;
+}
+
+/* The export option that sets parameter `name` ("outer.l_x1" -> "--outer-l-x1"). */
+static void option_of(const char *name, char *buf, size_t len)
+{
+    size_t n = 0;
+    if (len < 3) return;
+    buf[n++] = '-';
+    buf[n++] = '-';
+    for (; *name && n + 1 < len; name++) buf[n++] = (*name == '.' || *name == '_') ? '-' : *name;
+    buf[n] = 0;
+}
+
+/* Why setting variable v to a new value is refused now (NULL: it is not).
+ * `same` says whether the value equals the export's. */
+static const char *refuse_set(Instance *in, const epw_var *v, int same, const char *valtext)
+{
+    char opt[128], startv[64];
+    switch (v->kind) {
+    case EPW_VAR_OUTPUT:
+        snprintf(in->msg, sizeof in->msg, "%s is an output: it cannot be set", v->name);
+        return in->msg;
+    case EPW_VAR_CALCULATED:
+        snprintf(in->msg, sizeof in->msg, "%s is a calculated parameter (computed at export): "
+                 "it cannot be set", v->name);
+        return in->msg;
+    case EPW_VAR_FIXED:
+        if (in->phase != PH_INSTANTIATED && in->phase != PH_INITIALIZATION) {
+            snprintf(in->msg, sizeof in->msg, "%s is a fixed parameter: it cannot be set after "
+                     "initialisation (FMI 2.0: variability fixed)", v->name);
+            return in->msg;
+        }
+        if (same) return NULL;
+        option_of(v->name, opt, sizeof opt);
+        if (v->type == EPW_TYPE_STRING)
+            snprintf(startv, sizeof startv, "\"%.40s%s\"", v->sstart ? v->sstart : "",
+                     v->sstart && strlen(v->sstart) > 40 ? "..." : "");
+        else if (v->type == EPW_TYPE_BOOLEAN)
+            snprintf(startv, sizeof startv, "%s", v->start != 0.0 ? "true" : "false");
+        else
+            fmt_num(startv, sizeof startv, v->start);
+        if (v->type == EPW_TYPE_BOOLEAN)
+            snprintf(in->msg, sizeof in->msg, "%s = %s is not allowed: this native FMU's %s is "
+                     "fixed at export (%s); export another with `python build_fmu.py --native` "
+                     "%s the option %s (or use the Python FMU, EnginePylonWing.fmu, where it is a "
+                     "parameter)", v->name, valtext, v->name, startv,
+                     v->start != 0.0 ? "without" : "with", opt);
+        else
+            snprintf(in->msg, sizeof in->msg, "%s = %s is not allowed: this native FMU's %s is "
+                     "fixed at export (%s); export another with `python build_fmu.py --native %s "
+                     "VALUE` (or use the Python FMU, EnginePylonWing.fmu, where it is a parameter)",
+                     v->name, valtext, v->name, startv, opt);
+        return in->msg;
+    default:                         /* inputs */
+        if (in->phase == PH_TERMINATED || in->phase == PH_ERROR) {
+            snprintf(in->msg, sizeof in->msg, "input %s cannot be set now (the instance is %s)",
+                     v->name, phase_name(in->phase));
+            return in->msg;
+        }
+        return NULL;
+    }
+}
+
+/* one failed set: the message, nothing set */
+static fmi2Status set_refused(Instance *in, const char *fn, const char *why)
+{
+    say(in, fmi2Error, "%s: %s; nothing was set", fn, why);
+    return fmi2Error;
+}
+
+fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                       const fmi2Real value[])
+{
+    size_t k;
+    char val[40];
+    BEGIN("fmi2SetReal");
+    if (nvr == 0) return fmi2OK;
+    NEED(vr && value, "%s: vr or value is NULL", FN);
+    if (!check_vrs(in, FN, vr, nvr, EPW_TYPE_REAL)) return fmi2Error;
+    for (k = 0; k < nvr; k++) {
+        const epw_var *v = find_var(in, EPW_TYPE_REAL, vr[k]);
+        const char *why;
+        if (v->kind == EPW_VAR_INPUT_PHYS || v->kind == EPW_VAR_INPUT_MOUNT) {
+            /* the fast path: inputs are checked when the step uses them */
+            if (in->phase != PH_TERMINATED && in->phase != PH_ERROR) continue;
+        }
+        fmt_num(val, sizeof val, value[k]);
+        why = refuse_set(in, v, value[k] == v->start, val);
+        if (why) return set_refused(in, FN, why);
+    }
+    for (k = 0; k < nvr; k++) {
+        const epw_var *v = find_var(in, EPW_TYPE_REAL, vr[k]);
+        if (v->kind == EPW_VAR_INPUT_PHYS) {
+            in->u[v->index] = value[k];
+        } else if (v->kind == EPW_VAR_INPUT_MOUNT) {
+            in->p[v->index] = value[k];
+            in->p_dirty[v->index] = 1;
+            in->any_dirty = 1;
+        }
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                          const fmi2Integer value[])
+{
+    size_t k;
+    char val[40];
+    BEGIN("fmi2SetInteger");
+    if (nvr == 0) return fmi2OK;
+    NEED(vr && value, "%s: vr or value is NULL", FN);
+    if (!check_vrs(in, FN, vr, nvr, EPW_TYPE_INTEGER)) return fmi2Error;
+    for (k = 0; k < nvr; k++) {
+        const epw_var *v = find_var(in, EPW_TYPE_INTEGER, vr[k]);
+        const char *why;
+        snprintf(val, sizeof val, "%d", (int)value[k]);
+        why = refuse_set(in, v, (double)value[k] == v->start, val);
+        if (why) return set_refused(in, FN, why);
+    }
+    return fmi2OK;                   /* only fixed parameters, at their export values */
+}
+
+fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                          const fmi2Boolean value[])
+{
+    size_t k;
+    BEGIN("fmi2SetBoolean");
+    if (nvr == 0) return fmi2OK;
+    NEED(vr && value, "%s: vr or value is NULL", FN);
+    if (!check_vrs(in, FN, vr, nvr, EPW_TYPE_BOOLEAN)) return fmi2Error;
+    for (k = 0; k < nvr; k++) {
+        const epw_var *v = find_var(in, EPW_TYPE_BOOLEAN, vr[k]);
+        const char *why = refuse_set(in, v, (value[k] != fmi2False) == (v->start != 0.0),
+                                     value[k] ? "true" : "false");
+        if (why) return set_refused(in, FN, why);
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                         const fmi2String value[])
+{
+    size_t k;
+    char val[80];
+    BEGIN("fmi2SetString");
+    if (nvr == 0) return fmi2OK;
+    NEED(vr && value, "%s: vr or value is NULL", FN);
+    if (!check_vrs(in, FN, vr, nvr, EPW_TYPE_STRING)) return fmi2Error;
+    for (k = 0; k < nvr; k++) {
+        const epw_var *v = find_var(in, EPW_TYPE_STRING, vr[k]);
+        const char *why;
+        NEED(value[k], "%s: the value for %s is NULL; nothing was set", FN, v->name);
+        snprintf(val, sizeof val, "\"%.40s%s\"", value[k], strlen(value[k]) > 40 ? "..." : "");
+        why = refuse_set(in, v, strcmp(value[k], v->sstart ? v->sstart : "") == 0, val);
+        if (why) return set_refused(in, FN, why);
+    }
+    return fmi2OK;
+}
+
+/* ------------------------------------------------------------------------ */
+/* stepping                                                                  */
+/* ------------------------------------------------------------------------ */
+
+fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
+                      fmi2Real communicationStepSize, fmi2Boolean noSetFMUStatePriorToCurrentPoint)
+{
+    char tt[40], hh[40], val[40], rng[96];
+    double t, h = communicationStepSize;
+    size_t k;
+    int nbad = 0, rc;
+    fmi2Status st = fmi2OK;
+    BEGIN("fmi2DoStep");
+    (void)noSetFMUStatePriorToCurrentPoint;
+    if (in->phase != PH_STEPPING) {
+        say(in, fmi2Error, "%s: the instance cannot step (%s)", FN,
+            in->phase == PH_ERROR && in->why[0] ? in->why : phase_name(in->phase));
+        return fmi2Error;
+    }
+    fmt_num(hh, sizeof hh, h);
+    fmt_num(tt, sizeof tt, currentCommunicationPoint);
+    NEED(h > 0.0 && isfinite(h), "%s: communicationStepSize = %s s is not allowed (allowed: "
+         "finite, > 0 s)", FN, hh);
+    NEED(isfinite(currentCommunicationPoint), "%s: currentCommunicationPoint = %s s is not "
+         "allowed (allowed: finite)", FN, tt);
+    for (k = 0; k < in->n_phys; k++) {
+        const epw_var *v = in->phys_var[k];
+        double x = in->u[k];
+        if (x >= v->lo && x <= v->hi && isfinite(x)) continue;
+        if (nbad == 0) snprintf(in->msg, sizeof in->msg, "step discarded at t = %s s: input ", tt);
+        fmt_num(val, sizeof val, x);
+        range_text(rng, sizeof rng, v);
+        appendf(in->msg, sizeof in->msg, "%s%s = %s (allowed: %s)", nbad ? ", " : "", v->name,
+                val, rng);
+        nbad++;
+    }
+    if (nbad) {
+        say(in, fmi2Discard, "%s %s out of range", in->msg, nbad > 1 ? "are" : "is");
+        return fmi2Discard;
+    }
+    if (in->any_dirty) {
+        char bad[MSG_LEN];
+        if (bad_mount(in, bad, sizeof bad, 1)) {
+            say(in, fmi2Discard, "step discarded at t = %s s: mount input %s is out of range",
+                tt, bad);
+            return fmi2Discard;
+        }
+        epw_core_set_mount(in->core, in->p);
+        for (k = 0; k < in->n_mount; k++) in->p_dirty[k] = 0;
+        in->any_dirty = 0;
+    }
+    t = epw_core_time(in->core);
+    if (!in->time_warned && fabs(currentCommunicationPoint - t) > 1e-9 * (fabs(t) > 1 ? fabs(t) : 1)) {
+        char ct[40];
+        in->time_warned = 1;
+        fmt_num(ct, sizeof ct, t);
+        say(in, fmi2Warning, "%s: currentCommunicationPoint %s s is not the end of the previous "
+            "step (%s s); stepping on from the FMU's own time (said once)", FN, tt, ct);
+        st = fmi2Warning;
+    }
+    in->msg[0] = 0;
+    rc = epw_core_step(in->core, in->u, h, in->msg, sizeof in->msg);
+    switch (rc) {
+    case EPW_OK:
+        return st;
+    case EPW_WARNING:
+        say(in, fmi2Warning, "%s at t = %s s: %s", FN, tt, in->msg);
+        return fmi2Warning;
+    case EPW_DISCARD:
+        say(in, fmi2Discard, "step discarded at t = %s s: %s; the configuration is unstable at "
+            "this airspeed (flutter or divergence)", tt, in->msg[0] ? in->msg : "the state "
+            "would not be finite");
+        return fmi2Discard;
+    default:
+        say(in, fmi2Error, "%s: the step failed at t = %s s (h = %s s): %s", FN, tt, hh,
+            in->msg[0] ? in->msg : "(no reason given)");
+        return fmi2Error;
+    }
+}
+
+fmi2Status fmi2CancelStep(fmi2Component c)
+{
+    BEGIN("fmi2CancelStep");
+    say(in, fmi2Error, "%s: not provided (fmi2DoStep never returns fmi2Pending)", FN);
+    return fmi2Error;
+}
+
+fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value)
+{
+    BEGIN("fmi2GetStatus");
+    (void)s; (void)value;
+    say(in, fmi2Discard, "%s: not provided (fmi2DoStep never returns fmi2Pending)", FN);
+    return fmi2Discard;
+}
+
+fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value)
+{
+    BEGIN("fmi2GetRealStatus");
+    NEED(value, "%s: value is NULL", FN);
+    if (s == fmi2LastSuccessfulTime) {
+        *value = epw_core_time(in->core);
+        return fmi2OK;
+    }
+    say(in, fmi2Discard, "%s: status kind %d is not provided (fmi2LastSuccessfulTime is)", FN,
+        (int)s);
+    return fmi2Discard;
+}
+
+fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value)
+{
+    BEGIN("fmi2GetIntegerStatus");
+    (void)s; (void)value;
+    say(in, fmi2Discard, "%s: no integer status", FN);
+    return fmi2Discard;
+}
+
+fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value)
+{
+    BEGIN("fmi2GetBooleanStatus");
+    NEED(value, "%s: value is NULL", FN);
+    if (s == fmi2Terminated) {
+        *value = fmi2False;          /* the FMU never asks to end the simulation */
+        return fmi2OK;
+    }
+    say(in, fmi2Discard, "%s: status kind %d is not provided (fmi2Terminated is)", FN, (int)s);
+    return fmi2Discard;
+}
+
+fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value)
+{
+    BEGIN("fmi2GetStringStatus");
+    (void)s; (void)value;
+    say(in, fmi2Discard, "%s: no string status", FN);
+    return fmi2Discard;
+}
+
+fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vUnknown[],
+                                        size_t nUnknown, const fmi2ValueReference vKnown[],
+                                        size_t nKnown, const fmi2Real dvKnown[],
+                                        fmi2Real dvUnknown[])
+{
+    BEGIN("fmi2GetDirectionalDerivative");
+    (void)vUnknown; (void)nUnknown; (void)vKnown; (void)nKnown; (void)dvKnown; (void)dvUnknown;
+    say(in, fmi2Error, "%s: not provided (providesDirectionalDerivative is false)", FN);
+    return fmi2Error;
+}
+
+fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[],
+                                       size_t nvr, const fmi2Integer order[],
+                                       const fmi2Real value[])
+{
+    BEGIN("fmi2SetRealInputDerivatives");
+    (void)vr; (void)nvr; (void)order; (void)value;
+    say(in, fmi2Error, "%s: not provided (canInterpolateInputs is false)", FN);
+    return fmi2Error;
+}
+
+fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[],
+                                        size_t nvr, const fmi2Integer order[], fmi2Real value[])
+{
+    BEGIN("fmi2GetRealOutputDerivatives");
+    (void)vr; (void)nvr; (void)order; (void)value;
+    say(in, fmi2Error, "%s: not provided (maxOutputDerivativeOrder is 0)", FN);
+    return fmi2Error;
+}
+
+/* ------------------------------------------------------------------------ */
+/* FMU state                                                                 */
+/*                                                                           */
+/* Layout (little-endian), version 1:                                        */
+/*   0   8  magic "EPWN2ST\0"                                                */
+/*   8   4  version                                                          */
+/*   12  4  phase (1..5)                                                     */
+/*   16  4  flags (bit 0: the time warning was given)                        */
+/*   20  4  n_phys                                                           */
+/*   24  4  n_mount                                                          */
+/*   28  4  reserved (0)                                                     */
+/*   32  64 the model's fingerprint (hex SHA-256, NUL padded)                */
+/*   96  8  t0 [s]                                                           */
+/*   104    n_phys f64: the physical inputs as set                           */
+/*          n_mount f64: the mount inputs as set                             */
+/*          n_mount u8: set since the last step (1) or not (0)               */
+/*          u64 length L of the core's state, then its L bytes               */
+/*          u32 CRC-32 of everything before                                  */
+/* Input values may be NaN (an input value as the host set it); everything   */
+/* else is checked before anything changes.                                  */
+/* ------------------------------------------------------------------------ */
+
+static size_t state_fixed_size(const Instance *in)
+{
+    return STATE_HEAD + 8 * in->n_phys + 9 * in->n_mount + 8;
+}
+
+static Snap *find_snap(const Instance *in, fmi2FMUstate s)
+{
+    Snap *p;
+    for (p = in->snaps; p; p = p->next)
+        if ((void *)p == s) return p;
+    return NULL;
+}
+
+/* this instance's state into snap s (its buffer grown as needed) */
+static int save_into(Instance *in, Snap *s)
+{
+    size_t core_len = epw_core_state_size(in->core);
+    size_t need = state_fixed_size(in) + core_len + 4, off, k;
+    const char *fp = epw_model_fingerprint(in->model);
+    unsigned char *b;
+    if (need > s->cap) {
+        unsigned char *nb = (unsigned char *)realloc(s->bytes, need);
+        if (!nb) return 0;
+        s->bytes = nb;
+        s->cap = need;
+    }
+    b = s->bytes;
+    memset(b, 0, STATE_HEAD);
+    memcpy(b, STATE_MAGIC, 8);
+    put_u32(b + 8, STATE_VERSION);
+    put_u32(b + 12, (unsigned long)in->phase);
+    put_u32(b + 16, in->time_warned ? 1ul : 0ul);
+    put_u32(b + 20, (unsigned long)in->n_phys);
+    put_u32(b + 24, (unsigned long)in->n_mount);
+    put_u32(b + 28, 0);
+    memcpy(b + 32, fp, strlen(fp) < STATE_FP_LEN ? strlen(fp) : STATE_FP_LEN);
+    put_f64(b + 96, in->t0);
+    off = STATE_HEAD;
+    for (k = 0; k < in->n_phys; k++, off += 8) put_f64(b + off, in->u[k]);
+    for (k = 0; k < in->n_mount; k++, off += 8) put_f64(b + off, in->p[k]);
+    for (k = 0; k < in->n_mount; k++) b[off++] = in->p_dirty[k] ? 1 : 0;
+    put_u64(b + off, (unsigned long long)core_len);
+    off += 8;
+    if (epw_core_state_save(in->core, b + off, core_len) != EPW_OK) return 0;
+    off += core_len;
+    put_u32(b + off, crc32_of(b, off));
+    s->size = off + 4;
+    return 1;
+}
+
+/* Check this layer's part of state bytes; on success *core_off / *core_len
+ * locate the core's part.  0 and a message in in->msg otherwise. */
+static int check_layout(Instance *in, const unsigned char *b, size_t n, size_t *core_off,
+                        size_t *core_len)
+{
+    size_t fixed = state_fixed_size(in), off, k;
+    unsigned long long clen;
+    unsigned long phase, flags;
+    const char *fp = epw_model_fingerprint(in->model);
+    char fpbuf[STATE_FP_LEN + 1];
+    if (n < fixed + 4) {
+        snprintf(in->msg, sizeof in->msg, "%lu bytes is too short for a state of this FMU "
+                 "(at least %lu)", (unsigned long)n, (unsigned long)(fixed + 4));
+        return 0;
+    }
+    if (memcmp(b, STATE_MAGIC, 8) != 0) {
+        snprintf(in->msg, sizeof in->msg, "not a state of the native EnginePylonWing FMU "
+                 "(wrong magic bytes)");
+        return 0;
+    }
+    if (get_u32(b + 8) != STATE_VERSION) {
+        snprintf(in->msg, sizeof in->msg, "state layout version %lu (this FMU reads version %u)",
+                 get_u32(b + 8), STATE_VERSION);
+        return 0;
+    }
+    if (crc32_of(b, n - 4) != get_u32(b + n - 4)) {
+        snprintf(in->msg, sizeof in->msg, "checksum mismatch: the state bytes are corrupted or "
+                 "truncated");
+        return 0;
+    }
+    memset(fpbuf, 0, sizeof fpbuf);
+    memcpy(fpbuf, b + 32, STATE_FP_LEN);
+    if (strncmp(fpbuf, fp, STATE_FP_LEN) != 0) {
+        snprintf(in->msg, sizeof in->msg, "the state was saved by another model (fingerprint "
+                 "%.16s..., this FMU's %.16s...)", fpbuf, fp);
+        return 0;
+    }
+    phase = get_u32(b + 12);
+    flags = get_u32(b + 16);
+    if (phase < PH_INSTANTIATED || phase > PH_ERROR || flags > 1 || get_u32(b + 28) != 0) {
+        snprintf(in->msg, sizeof in->msg, "the state's phase %lu or flags %lu are not valid",
+                 phase, flags);
+        return 0;
+    }
+    if (get_u32(b + 20) != in->n_phys || get_u32(b + 24) != in->n_mount) {
+        snprintf(in->msg, sizeof in->msg, "the state has %lu physical and %lu mount inputs, "
+                 "this FMU %lu and %lu", get_u32(b + 20), get_u32(b + 24),
+                 (unsigned long)in->n_phys, (unsigned long)in->n_mount);
+        return 0;
+    }
+    if (!isfinite(get_f64(b + 96))) {
+        snprintf(in->msg, sizeof in->msg, "the state's start time is not finite");
+        return 0;
+    }
+    off = STATE_HEAD + 8 * (in->n_phys + in->n_mount);
+    for (k = 0; k < in->n_mount; k++)
+        if (b[off + k] > 1) {
+            snprintf(in->msg, sizeof in->msg, "the state's mount flags are not valid");
+            return 0;
+        }
+    off += in->n_mount;
+    clen = get_u64(b + off);
+    off += 8;
+    if (clen != (unsigned long long)(n - 4 - off)) {
+        snprintf(in->msg, sizeof in->msg, "the state's core part says %llu bytes, there are %lu",
+                 clen, (unsigned long)(n - 4 - off));
+        return 0;
+    }
+    *core_off = off;
+    *core_len = (size_t)clen;
+    return 1;
+}
+
+/* this layer's part of checked bytes into the instance (after the core took its part) */
+static void commit_layout(Instance *in, const unsigned char *b)
+{
+    size_t off = STATE_HEAD, k;
+    in->phase = (int)get_u32(b + 12);
+    in->time_warned = (int)(get_u32(b + 16) & 1);
+    in->t0 = get_f64(b + 96);
+    in->why[0] = 0;
+    if (in->phase == PH_ERROR)
+        snprintf(in->why, sizeof in->why, "it was in the error state when its state was saved");
+    for (k = 0; k < in->n_phys; k++, off += 8) in->u[k] = get_f64(b + off);
+    for (k = 0; k < in->n_mount; k++, off += 8) in->p[k] = get_f64(b + off);
+    in->any_dirty = 0;
+    for (k = 0; k < in->n_mount; k++) {
+        in->p_dirty[k] = b[off++];
+        if (in->p_dirty[k]) in->any_dirty = 1;
+    }
+}
+
+static Snap *new_snap(Instance *in)
+{
+    Snap *s = (Snap *)calloc(1, sizeof *s);
+    if (!s) return NULL;
+    s->magic = SNAP_MAGIC;
+    s->next = in->snaps;
+    in->snaps = s;
+    return s;
+}
+
+static void drop_snap(Instance *in, Snap *s)
+{
+    Snap **p;
+    for (p = &in->snaps; *p; p = &(*p)->next)
+        if (*p == s) {
+            *p = s->next;
+            break;
+        }
+    s->magic = 0;
+    free(s->bytes);
+    free(s);
+}
+
+fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
+{
+    Snap *s;
+    BEGIN("fmi2GetFMUstate");
+    NEED(FMUstate, "%s: FMUstate is NULL", FN);
+    if (*FMUstate) {                 /* the host hands an old state back to be overwritten */
+        s = find_snap(in, *FMUstate);
+        NEED(s, "%s: *FMUstate is not a state of this instance (pass NULL for a new one)", FN);
+    } else {
+        s = new_snap(in);
+        NEED(s, "%s: out of memory", FN);
+    }
+    if (!save_into(in, s)) {
+        if (!*FMUstate) drop_snap(in, s);
+        say(in, fmi2Error, "%s: out of memory for the state", FN);
+        return fmi2Error;
+    }
+    *FMUstate = (fmi2FMUstate)s;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate)
+{
+    Snap *s;
+    size_t off = 0, len = 0;
+    char cmsg[MSG_LEN];
+    BEGIN("fmi2SetFMUstate");
+    s = find_snap(in, FMUstate);
+    NEED(s, "%s: FMUstate is not a state of this instance (made by fmi2GetFMUstate or "
+         "fmi2DeSerializeFMUstate on it, and not freed)", FN);
+    if (!check_layout(in, s->bytes, s->size, &off, &len)) {
+        say(in, fmi2Error, "%s: the state is refused (%s); the instance is unchanged", FN, in->msg);
+        return fmi2Error;
+    }
+    cmsg[0] = 0;
+    if (epw_core_state_load(in->core, s->bytes + off, len, cmsg, sizeof cmsg) != EPW_OK) {
+        say(in, fmi2Error, "%s: the state is refused (%s); the instance is unchanged", FN,
+            cmsg[0] ? cmsg : "the core refused it");
+        return fmi2Error;
+    }
+    commit_layout(in, s->bytes);
+    return fmi2OK;
+}
+
+fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
+{
+    Snap *s;
+    BEGIN("fmi2FreeFMUstate");
+    if (!FMUstate || !*FMUstate) return fmi2OK;
+    s = find_snap(in, *FMUstate);
+    NEED(s, "%s: *FMUstate is not a state of this instance (freed twice?)", FN);
+    drop_snap(in, s);
+    *FMUstate = NULL;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, size_t *size)
+{
+    Snap *s;
+    BEGIN("fmi2SerializedFMUstateSize");
+    NEED(size, "%s: size is NULL", FN);
+    s = find_snap(in, FMUstate);
+    NEED(s, "%s: FMUstate is not a state of this instance", FN);
+    *size = s->size;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byte bytes[],
+                                 size_t size)
+{
+    Snap *s;
+    BEGIN("fmi2SerializeFMUstate");
+    s = find_snap(in, FMUstate);
+    NEED(s, "%s: FMUstate is not a state of this instance", FN);
+    NEED(bytes, "%s: bytes is NULL", FN);
+    NEED(size >= s->size, "%s: the buffer of %lu bytes is smaller than the state's %lu bytes "
+         "(ask fmi2SerializedFMUstateSize)", FN, (unsigned long)size, (unsigned long)s->size);
+    memcpy(bytes, s->bytes, s->size);
+    return fmi2OK;
+}
+
+fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedState[],
+                                   size_t size, fmi2FMUstate *FMUstate)
+{
+    const unsigned char *b = (const unsigned char *)serializedState;
+    size_t off = 0, len = 0;
+    epw_core *scratch;
+    char cmsg[MSG_LEN];
+    Snap *s;
+    BEGIN("fmi2DeSerializeFMUstate");
+    NEED(FMUstate, "%s: FMUstate is NULL", FN);
+    NEED(serializedState || size == 0, "%s: serializedState is NULL", FN);
+    NEED(size <= STATE_MAX_BYTES, "%s: %lu bytes is larger than the limit of %lu bytes", FN,
+         (unsigned long)size, (unsigned long)STATE_MAX_BYTES);
+    if (!check_layout(in, b, size, &off, &len)) {
+        say(in, fmi2Error, "%s: the %lu bytes are refused: %s", FN, (unsigned long)size, in->msg);
+        return fmi2Error;
+    }
+    /* the core's part is checked now, in a scratch stepper, so that bytes
+       that cannot be set are refused here rather than at fmi2SetFMUstate */
+    scratch = epw_core_new(in->model, 0.0);
+    NEED(scratch, "%s: out of memory", FN);
+    cmsg[0] = 0;
+    if (epw_core_state_load(scratch, b + off, len, cmsg, sizeof cmsg) != EPW_OK) {
+        epw_core_free(scratch);
+        say(in, fmi2Error, "%s: the %lu bytes are refused: %s", FN, (unsigned long)size,
+            cmsg[0] ? cmsg : "the core refused them");
+        return fmi2Error;
+    }
+    epw_core_free(scratch);
+    s = new_snap(in);
+    NEED(s, "%s: out of memory", FN);
+    s->bytes = (unsigned char *)malloc(size);
+    if (!s->bytes) {
+        drop_snap(in, s);
+        say(in, fmi2Error, "%s: out of memory", FN);
+        return fmi2Error;
+    }
+    memcpy(s->bytes, b, size);
+    s->size = s->cap = size;
+    *FMUstate = (fmi2FMUstate)s;
+    return fmi2OK;
+}

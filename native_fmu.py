@@ -1,0 +1,627 @@
+"""Export the native (no-Python) FMU: dist/EnginePylonWingNative.fmu.
+
+    python build_fmu.py --native [options]      # or: python native_fmu.py [options]
+    python build_fmu.py --native --aircraft my.toml --V 120 --rho 0.9
+    python build_fmu.py --native --on-ground --V 10          # a taxi FMU
+
+FMI 2.0 co-simulation, model identifier ``EnginePylonWingNative``: plain C
+(``fmu_src/native/``: the FMI layer ``epw_fmi2.c`` over the numerical core
+``epw_core.c``), libc and libm only, so any FMI host runs it (no Python in
+the host).  The configuration (the Python FMU's parameters: aircraft, V,
+rho, on_ground, fuel_fraction, n_modes, the engines' l_x1 and l_x2) is fixed
+here, at export; the inputs (gust, runway, every engine's mount) stay live.
+
+What the export does:
+
+1. checks the options as the Python FMU checks its parameters (every
+   problem named with its value and the allowed range);
+2. builds the model with ``epw_mmae`` exactly as the Python FMU's slave does
+   for those parameters (``fmu_src/EnginePylonWing.py``, ``_build``): the
+   state space at the start mount with its outputs in the FMU's order, and
+   the mount terms in the FMU's engine order;
+3. computes the coupled modes at the start mount (``modes[k].f``,
+   ``modes[k].zeta``; calculated parameters here computed at export);
+4. writes the matrices and the variable table with
+   ``epw_mmae.native_blob.model_blob`` into ``resources/model.bin``;
+5. writes the modelDescription.xml: the same variables (names, value
+   references, units, descriptions, start values, min/max) as the Python
+   FMU's, the parameters fixed at export with the export's values as their
+   start values, the configuration in the description;
+6. compiles ``binaries/linux64`` with the system C compiler and
+   ``binaries/win64`` when ``x86_64-w64-mingw32-gcc`` is installed (Debian:
+   ``apt-get install gcc-mingw-w64-x86-64``), and ships the C sources with the
+   FMI headers in ``sources/`` (they compile alone);
+7. zips and validates with ``fmpy.validation.validate_fmu``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import datetime
+import hashlib
+import json
+import math
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+import zipfile
+from pathlib import Path
+from xml.dom.minidom import parseString
+from xml.etree import ElementTree as ET
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent
+NATIVE_SRC = ROOT / "fmu_src" / "native"
+DIST = ROOT / "dist"
+MODEL_IDENTIFIER = "EnginePylonWingNative"
+FMU_NAME = MODEL_IDENTIFIER + ".fmu"
+C_SOURCES = ("epw_fmi2.c", "epw_core.c")
+C_HEADERS = ("epw_core.h",)
+FMI_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
+GLIBC_COMPAT = "epw_glibc_compat.h"
+MINGW_CC = "x86_64-w64-mingw32-gcc"
+FMU_VERSION = "0.2.0"
+# the same flags at export, in the README's cc line and in the tests
+CFLAGS = ("-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-fvisibility=hidden")
+
+# kinds and types of the variable table (fmu_src/native/epw_core.h)
+VAR_INPUT_PHYS, VAR_INPUT_MOUNT, VAR_OUTPUT, VAR_FIXED, VAR_CALCULATED = 1, 2, 3, 4, 5
+TYPE_CODES = {"Real": 0, "Integer": 1, "Boolean": 2, "String": 3}
+
+# The libm functions whose default symbol version on x86-64 glibc is newer
+# than the baseline (glibc 2.29 gave exp, log, pow, exp2, log2 new versions;
+# the old ones compute the same values).  Binding to the old versions lets
+# the binary load on any glibc since 2.2.5 as far as libm goes.
+_GLIBC_COMPAT_TEXT = """\
+/* Force-included (-include) when the linux64 binary is compiled at export:
+ * bind libm's exp, log, pow, exp2, log2 (and memcpy) to their original x86-64 symbol
+ * versions (GLIBC_2.2.5) instead of the GLIBC_2.29 ones a new glibc links
+ * by default, so that the FMU loads on older Linux systems.  Only for
+ * x86-64 glibc; elsewhere it does nothing. */
+#if defined(__x86_64__) && defined(__linux__)
+#include <features.h>
+#endif
+#if defined(__x86_64__) && defined(__linux__) && defined(__GLIBC__)
+__asm__(".symver exp,exp@GLIBC_2.2.5");
+__asm__(".symver log,log@GLIBC_2.2.5");
+__asm__(".symver pow,pow@GLIBC_2.2.5");
+__asm__(".symver exp2,exp2@GLIBC_2.2.5");
+__asm__(".symver log2,log2@GLIBC_2.2.5");
+/* memcpy@GLIBC_2.14 only differs for overlapping copies, which this code never makes */
+__asm__(".symver memcpy,memcpy@GLIBC_2.2.5");
+#endif
+"""
+
+
+class ExportError(RuntimeError):
+    """The native FMU could not be exported; ``problems`` lists why."""
+
+    def __init__(self, problems):
+        self.problems = list(problems)
+        super().__init__("native FMU export failed:\n  - " + "\n  - ".join(self.problems))
+
+
+# --------------------------------------------------------------------------
+# the configuration
+# --------------------------------------------------------------------------
+
+@dataclasses.dataclass(frozen=True)
+class Config:
+    """The export's configuration: the Python FMU's parameters.
+
+    ``None`` for fuel_fraction, n_modes and the engine offsets: the aircraft
+    file's own value (the example's for the built-in aircraft, which are the
+    Python FMU's start values).
+    """
+
+    aircraft: str = ""
+    V: float = 100.0
+    rho: float = 1.225
+    on_ground: bool = False
+    fuel_fraction: float | None = None
+    n_modes: int | None = None
+    offsets: tuple = ()        # ((engine, key, value [m]), ...), key "l_x1" or "l_x2"
+
+
+def _model_api():
+    from epw_mmae import aircraft, interface, limits, statespace
+    return aircraft, interface, limits, statespace
+
+
+def check_config(cfg: Config) -> list[str]:
+    """Problems with the options, one line each (as the Python FMU checks its
+    parameters at initialisation)."""
+    _, interface, limits, _ = _model_api()
+    problems = []
+    case = "ground" if cfg.on_ground else "flight"
+    problems += [f"--V / --rho: {p}" for p in
+                 limits.check_flight_condition(case, cfg.V, cfg.rho,
+                                               v_min_flight=limits.V_MIN_FLIGHT)]
+    if cfg.fuel_fraction is not None and not (math.isfinite(cfg.fuel_fraction)
+                                              and 0.0 <= cfg.fuel_fraction <= 1.0):
+        problems.append(f"--fuel-fraction: {cfg.fuel_fraction!r} is out of range "
+                        "(allowed: 0 .. 1)")
+    if cfg.n_modes is not None and not (1 <= cfg.n_modes <= limits.N_MODES_MAX):
+        problems.append(f"--n-modes: {cfg.n_modes!r} is out of range (allowed: 1 .. "
+                        f"{limits.N_MODES_MAX})")
+    for e, k, v in cfg.offsets:
+        if e not in interface.ENGINES or k not in ("l_x1", "l_x2"):
+            problems.append(f"--{e}-{k.replace('_', '-')}: not an option of this FMU")
+        elif not (math.isfinite(v) and v >= 0.0):
+            problems.append(f"--{e}-{k.replace('_', '-')}: {v!r} m is out of range "
+                            "(allowed: >= 0 m)")
+    return problems
+
+
+# --------------------------------------------------------------------------
+# the model, as the Python FMU's slave builds it
+# --------------------------------------------------------------------------
+
+@dataclasses.dataclass
+class Export:
+    """Everything the FMU is made of (before compiling)."""
+
+    config: Config
+    aircraft: object            # the Aircraft with the export's settings
+    model: object               # epw_mmae.statespace.AeroelasticModel
+    system: object              # LinearSystem at the start mount, outputs in FMU order
+    terms: object               # MountTerms, FMU output and engine order
+    variables: tuple            # epw_mmae.interface.Variable, value-reference order
+    modes: list                 # [(f [Hz], zeta [1])] * N_MODES_OUT (0, 0 where none)
+    growth: float               # largest Re(lambda) [1/s]; > 0: unstable at V
+    aircraft_sha256: str
+    description: str            # one line (the blob's)
+    md_description: str         # the modelDescription's
+
+
+def _select_terms(t, order, fmu_engines, ss):
+    """The model's mount terms with the outputs in the FMU's order and the
+    parameters in the FMU's engine order (the Python FMU's _select_terms)."""
+    names = ss.mount_parameter_names(fmu_engines)
+    pos = {n: i for i, n in enumerate(t.names)}
+    perm = np.array([pos[n] for n in names])          # FMU parameter k = model parameter perm[k]
+    inv = np.empty_like(perm)
+    inv[perm] = np.arange(perm.size)
+    return dataclasses.replace(t, names=names, p_ref=t.p_ref[perm], floor=t.floor[perm],
+                               column_param=inv[t.column_param], Ec=t.Ec[order])
+
+
+def build_export(cfg: Config) -> Export:
+    """The model and the variable table for ``cfg`` (ExportError if it cannot be built)."""
+    aircraft, interface, limits, ss = _model_api()
+    problems = check_config(cfg)
+    if problems:
+        raise ExportError(problems)
+    path = cfg.aircraft or ""
+    try:
+        ac = aircraft.load_aircraft(path or None)
+    except aircraft.AircraftError as exc:
+        raise ExportError([f"--aircraft {path!r}: {m}" for m in exc.problems]) from None
+    if set(ac.engine_names) != set(interface.ENGINES):
+        raise ExportError([f"--aircraft {path!r}: engines {sorted(ac.engine_names)!r} (the FMU "
+                           f"needs exactly the engines {list(interface.ENGINES)!r})"])
+    sha = (hashlib.sha256(Path(path).read_bytes()).hexdigest() if path else
+           hashlib.sha256(aircraft.example_path().read_bytes()).hexdigest())
+    offsets = {e: {k: float(getattr(ac.engine(e), k)) for k in ("l_x1", "l_x2")}
+               for e in interface.ENGINES}
+    for e, k, v in cfg.offsets:
+        offsets[e][k] = float(v)
+    fuel = float(ac.fuel_fraction if cfg.fuel_fraction is None else cfg.fuel_fraction)
+    n_modes = int(ac.n_modes if cfg.n_modes is None else cfg.n_modes)
+    case = "ground" if cfg.on_ground else "flight"
+    try:
+        ac = aircraft.with_overrides(ac, fuel_fraction=fuel, n_modes=n_modes, engines=offsets)
+        model = ss.build_model(ac, case=case, V=float(cfg.V), rho=float(cfg.rho))
+    except aircraft.AircraftError as exc:
+        raise ExportError([f"--aircraft {path!r}: {m}" if path else m
+                           for m in exc.problems]) from None
+    names = [c.name for c in interface.fmu_outputs()]
+    missing = [n for n in names if n not in model.output_names]
+    if missing:
+        raise ExportError([f"the model has no outputs {missing!r}"])
+    # The start values: the Python FMU's table for this aircraft (its mount,
+    # fuel, n_modes and offsets), with the export's V, rho, on_ground, file.
+    fixed = {"V": float(cfg.V), "rho": float(cfg.rho), "on_ground": bool(cfg.on_ground),
+             "fuel_fraction": fuel, "n_modes": n_modes,
+             "aircraft": str(Path(path).resolve()) if path else ""}
+    for e in interface.ENGINES:
+        for k in ("l_x1", "l_x2"):
+            fixed[f"{e}.{k}"] = offsets[e][k]
+    variables = []
+    for v in interface.fmu_variables(ac):
+        if v.causality == "parameter":
+            v = dataclasses.replace(v, start=fixed[v.name])
+        variables.append(v)
+    start = {v.name: v.start for v in variables}
+    mount_names = ss.mount_parameter_names(interface.ENGINES)
+    p = np.array([start[n] for n in mount_names], float)
+    ref = ss.mount_inputs(p, interface.ENGINES)
+    order = np.array([model.output_names.index(n) for n in names])
+    sys_full = model.system(ref)
+    system = dataclasses.replace(sys_full, C=np.ascontiguousarray(sys_full.C[order]),
+                                 D=np.ascontiguousarray(sys_full.D[order]),
+                                 output_names=tuple(names),
+                                 output_units=tuple(sys_full.output_units[i] for i in order))
+    terms = _select_terms(model.mount_terms(ref), order, interface.ENGINES, ss)
+    modes = model.modes(ref, f_max_hz=None)
+    mode_values = [(float(modes[k].f_hz), float(modes[k].zeta)) if k < len(modes) else (0.0, 0.0)
+                   for k in range(interface.N_MODES_OUT)]
+    growth = float(model.max_growth_rate(ref))
+    # the calculated parameters: computed here, for the start mount
+    out = []
+    k_mode = 0
+    for v in variables:
+        if v.causality == "calculatedParameter":
+            k, what = divmod(k_mode, 2)
+            value = mode_values[k][what]
+            text = (f"frequency of coupled aeroelastic mode {k + 1} (sorted by frequency), "
+                    "computed at export for V and the start values of the mount inputs (not "
+                    "recomputed when they change); 0 if there are fewer modes" if what == 0 else
+                    f"damping ratio of coupled aeroelastic mode {k + 1}, computed at export for "
+                    "V and the start values of the mount inputs")
+            v = dataclasses.replace(v, start=value, description=text)
+            k_mode += 1
+        elif v.causality == "parameter":
+            v = dataclasses.replace(v, description=v.description + "; fixed at export of this "
+                                    "native FMU (export another with python build_fmu.py "
+                                    "--native --help)")
+        out.append(v)
+    variables = tuple(out)
+    where = (f"aircraft file {Path(path).resolve()} (SHA-256 {sha[:16]}...)" if path else
+             "the built-in An-124-class example")
+    conf = (f"aircraft = {where}; V = {cfg.V:g} m/s; rho = {cfg.rho:g} kg/m3; on_ground = "
+            f"{'true (taxi)' if cfg.on_ground else 'false (flight)'}; fuel_fraction = {fuel:g}; "
+            f"n_modes = {n_modes}; " + "; ".join(f"{e}.{k} = {offsets[e][k]:g} m"
+                                                 for e in interface.ENGINES
+                                                 for k in ("l_x1", "l_x2")))
+    stab = ("stable at V (largest growth rate of the start mount "
+            f"{growth:.3g} 1/s)" if growth <= 0.0 else
+            f"UNSTABLE at V with the start mount (an eigenvalue has Re = {growth:.4g} 1/s > 0: "
+            "flutter or divergence)")
+    md_desc = ("EnginePylonWing, native: aeroelastic engine-pylon-wing loads model (MMAE) as "
+               "plain C (no Python in the host). Modal airframe, engines on six "
+               "elastic-dissipative bonds with rotor gyroscopic coupling, unsteady strip "
+               "aerodynamics in flight, landing gear on the runway. Outputs are increments from "
+               "the 1 g state, SI units. Configuration FIXED AT EXPORT (its parameters refuse "
+               f"other values): {conf}. The mount inputs and the gust/runway inputs are live. "
+               f"modes[k].f / modes[k].zeta are computed at export for the start mount; {stab}.")
+    return Export(config=cfg, aircraft=ac, model=model, system=system, terms=terms,
+                  variables=variables, modes=mode_values, growth=growth, aircraft_sha256=sha,
+                  description=conf, md_description=md_desc)
+
+
+def native_variables(ex: Export):
+    """The variable table of the blob (``epw_mmae.native_blob.NativeVar``)."""
+    from epw_mmae import native_blob
+    _, interface, _, ss = _model_api()
+    phys = {n: i for i, n in enumerate(interface.PHYSICAL_INPUTS)}
+    mount = {n: i for i, n in enumerate(ss.mount_parameter_names(interface.ENGINES))}
+    rows = {c.name: i for i, c in enumerate(interface.fmu_outputs())}
+    out = []
+    for vr, v in enumerate(ex.variables):
+        lo = -math.inf if v.min is None else float(v.min)
+        hi = math.inf if v.max is None else float(v.max)
+        sstart = None
+        if v.causality == "input":
+            kind, index = (VAR_INPUT_PHYS, phys[v.name]) if v.name in phys else \
+                (VAR_INPUT_MOUNT, mount[v.name])
+        elif v.causality == "output":
+            kind, index = VAR_OUTPUT, rows[v.name]
+        elif v.causality == "parameter":
+            kind, index = VAR_FIXED, -1
+        else:
+            kind, index = VAR_CALCULATED, -1
+        if v.type == "String":
+            sstart, start = str(v.start or ""), 0.0
+        else:
+            start = float(v.start) if v.start is not None else 0.0
+        out.append(native_blob.NativeVar(name=v.name, vr=vr, kind=kind, type=TYPE_CODES[v.type],
+                                         index=index, start=start, lo=lo, hi=hi, sstart=sstart))
+    return out
+
+
+def fingerprint(ex: Export, variables) -> str:
+    """SHA-256 of what the FMU computes with: the matrices, the mount terms,
+    the variable table and the configuration (the GUID is made from it)."""
+    h = hashlib.sha256()
+    s, t = ex.system, ex.terms
+    for a in (s.A, s.B, s.C, s.D, s.input_delays, t.p_ref, t.column_param, t.order, t.E, t.F,
+              t.Ec, t.floor):
+        a = np.ascontiguousarray(a)
+        h.update(str((a.dtype.str, a.shape)).encode())
+        h.update(a.tobytes())
+    h.update(json.dumps([list(s.input_source), list(t.names)]).encode())
+    h.update(json.dumps([dataclasses.astuple(v) if dataclasses.is_dataclass(v) else repr(v)
+                         for v in variables], default=repr).encode())
+    h.update(ex.description.encode())
+    h.update(FMU_VERSION.encode())
+    return h.hexdigest()
+
+
+def guid_of(fp: str) -> str:
+    """The FMU's GUID from the fingerprint (epw_fmi2.c derives the same)."""
+    x = fp[:32].lower()
+    return "{" + f"{x[:8]}-{x[8:12]}-{x[12:16]}-{x[16:20]}-{x[20:32]}" + "}"
+
+
+# --------------------------------------------------------------------------
+# the modelDescription
+# --------------------------------------------------------------------------
+
+def _num(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    return repr(float(v))
+
+
+def model_description(ex: Export, guid: str) -> bytes:
+    """modelDescription.xml of the native FMU."""
+    import build_fmu
+    units, default_experiment = build_fmu.UNIT_DEFINITIONS, build_fmu.DEFAULT_EXPERIMENT
+    now = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
+    root = ET.Element("fmiModelDescription", {
+        "fmiVersion": "2.0", "modelName": MODEL_IDENTIFIER, "guid": guid,
+        "description": ex.md_description, "author": "EnginePylonWing project",
+        "version": FMU_VERSION, "generationTool": "EnginePylonWing native_fmu.py",
+        "generationDateAndTime": now, "variableNamingConvention": "structured",
+        "numberOfEventIndicators": "0"})
+    cs = ET.SubElement(root, "CoSimulation", {
+        "modelIdentifier": MODEL_IDENTIFIER, "needsExecutionTool": "false",
+        "canHandleVariableCommunicationStepSize": "true", "canInterpolateInputs": "false",
+        "maxOutputDerivativeOrder": "0", "canRunAsynchronuously": "false",
+        "canBeInstantiatedOnlyOncePerProcess": "false",
+        "canNotUseMemoryManagementFunctions": "true", "canGetAndSetFMUstate": "true",
+        "canSerializeFMUstate": "true", "providesDirectionalDerivative": "false"})
+    sf = ET.SubElement(cs, "SourceFiles")
+    for f in C_SOURCES:
+        ET.SubElement(sf, "File", {"name": f})
+    used = {v.unit for v in ex.variables if v.type == "Real"}
+    missing = sorted(u for u in used if u is None or u not in units)
+    if missing:
+        raise ExportError([f"units without a definition in build_fmu.UNIT_DEFINITIONS: {missing}"])
+    ud = ET.SubElement(root, "UnitDefinitions")
+    for name, exps in units.items():
+        u = ET.SubElement(ud, "Unit", {"name": name})
+        ET.SubElement(u, "BaseUnit", {k: str(e) for k, e in exps.items()})
+    lc = ET.SubElement(root, "LogCategories")
+    for name, text in (("logStatusWarning", "messages with status fmi2Warning"),
+                       ("logStatusDiscard", "messages with status fmi2Discard (always logged)"),
+                       ("logStatusError", "messages with status fmi2Error (always logged)"),
+                       ("logStatusFatal", "messages with status fmi2Fatal (always logged)"),
+                       ("logAll", "all messages")):
+        ET.SubElement(lc, "Category", {"name": name, "description": text})
+    ET.SubElement(root, "DefaultExperiment", dict(default_experiment))
+    mv = ET.SubElement(root, "ModelVariables")
+    outputs, initial_unknowns = [], []
+    for i, v in enumerate(ex.variables, start=1):
+        attrs = {"name": v.name, "valueReference": str(i - 1), "description": v.description,
+                 "causality": v.causality}
+        if v.causality in ("parameter", "calculatedParameter"):
+            attrs["variability"] = "fixed"
+        if v.causality == "calculatedParameter":
+            attrs["initial"] = "calculated"
+        sv = ET.SubElement(mv, "ScalarVariable", attrs)
+        ta = {}
+        if v.causality in ("parameter", "input"):
+            ta["start"] = str(v.start) if v.type == "String" else _num(
+                bool(v.start) if v.type == "Boolean" else
+                int(v.start) if v.type == "Integer" else float(v.start))
+        if v.type == "Real":
+            ta["unit"] = v.unit
+        if v.type in ("Real", "Integer"):
+            if v.min is not None:
+                ta["min"] = _num(v.min if v.type == "Integer" else float(v.min))
+            if v.max is not None:
+                ta["max"] = _num(v.max if v.type == "Integer" else float(v.max))
+        ET.SubElement(sv, v.type, ta)
+        if v.causality == "output":
+            outputs.append(i)
+            initial_unknowns.append(i)
+        elif v.causality == "calculatedParameter":
+            initial_unknowns.append(i)
+    ms = ET.SubElement(root, "ModelStructure")
+    o = ET.SubElement(ms, "Outputs")
+    for i in outputs:
+        ET.SubElement(o, "Unknown", {"index": str(i)})
+    iu = ET.SubElement(ms, "InitialUnknowns")
+    for i in initial_unknowns:
+        ET.SubElement(iu, "Unknown", {"index": str(i)})
+    return parseString(ET.tostring(root, encoding="UTF-8")).toprettyxml(indent="  ",
+                                                                        encoding="UTF-8")
+
+
+# --------------------------------------------------------------------------
+# compiling
+# --------------------------------------------------------------------------
+
+def fmi_include_dir() -> Path:
+    """The FMI 2.0 headers fmpy ships (copied into the FMU's sources/)."""
+    import fmpy
+    d = Path(fmpy.__file__).resolve().parent / "c-code"
+    if not all((d / h).is_file() for h in FMI_HEADERS):
+        raise ExportError([f"the FMI 2.0 headers are not in {d} (fmpy installed?)"])
+    return d
+
+
+def stage_sources(dest: Path) -> list[Path]:
+    """sources/ of the FMU: the C files, the core's header, the FMI headers and
+    the glibc compatibility header; returns the C files."""
+    dest.mkdir(parents=True, exist_ok=True)
+    missing = [f for f in C_SOURCES + C_HEADERS if not (NATIVE_SRC / f).is_file()]
+    if missing:
+        raise ExportError([f"{NATIVE_SRC / f} is missing" for f in missing])
+    for f in C_SOURCES + C_HEADERS:
+        shutil.copy2(NATIVE_SRC / f, dest / f)
+    inc = fmi_include_dir()
+    for h in FMI_HEADERS:
+        shutil.copy2(inc / h, dest / h)
+    (dest / GLIBC_COMPAT).write_text(_GLIBC_COMPAT_TEXT)
+    return [dest / f for f in C_SOURCES]
+
+
+def c_compiler() -> str:
+    cc = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
+    if not cc:
+        raise ExportError(["no C compiler (cc/gcc) for the FMU's linux64 binary"])
+    return cc
+
+
+def compile_command(platform: str, sources_dir: Path, out: Path, *, cc: str | None = None,
+                    extra=()) -> list[str] | None:
+    """The compiler command line for ``platform`` (None: no compiler for it)."""
+    srcs = [str(sources_dir / f) for f in C_SOURCES]
+    if platform == "linux64":
+        cc = cc or c_compiler()
+        return ([cc, *CFLAGS, "-shared", "-fPIC", "-include", str(sources_dir / GLIBC_COMPAT),
+                 f"-I{sources_dir}", *extra, *srcs, "-o", str(out), "-lm"])
+    if platform == "win64":
+        cc = cc or shutil.which(MINGW_CC)
+        if not cc:
+            return None
+        return [cc, *CFLAGS, "-shared", "-static-libgcc", f"-I{sources_dir}", *extra, *srcs,
+                "-o", str(out), "-lm"]
+    raise ValueError(platform)
+
+
+def compile_binary(platform: str, sources_dir: Path, out: Path) -> bool:
+    cmd = compile_command(platform, sources_dir, out)
+    if cmd is None:
+        return False
+    out.parent.mkdir(parents=True, exist_ok=True)
+    r = subprocess.run(cmd, capture_output=True, text=True)
+    if r.returncode != 0 or r.stderr.strip():
+        raise ExportError([f"compiling the {platform} binary failed or warned:\n"
+                           f"{' '.join(cmd)}\n{r.stderr}"])
+    return True
+
+
+# --------------------------------------------------------------------------
+# the FMU
+# --------------------------------------------------------------------------
+
+def export(cfg: Config | None = None, dest_dir: str | Path = DIST, *, name: str = FMU_NAME,
+           quiet: bool = False, validate: bool = True) -> Path:
+    """Export the native FMU for ``cfg`` into ``dest_dir/name``; returns its path."""
+    from epw_mmae import native_blob
+    cfg = cfg or Config()
+    t_start = time.perf_counter()
+    ex = build_export(cfg)
+    nvars = native_variables(ex)
+    fp = fingerprint(ex, nvars)
+    guid = guid_of(fp)
+    blob = native_blob.model_blob(ex.system, ex.terms, nvars, description=ex.description,
+                                  fingerprint=fp)
+    md = model_description(ex, guid)
+    dest_dir = Path(dest_dir)
+    dest_dir.mkdir(parents=True, exist_ok=True)
+    out = dest_dir / name
+    notes = []
+    with tempfile.TemporaryDirectory(prefix="epw_native_") as tmp:
+        tmp = Path(tmp)
+        src = tmp / "sources"
+        stage_sources(src)
+        bins = {}
+        so = tmp / "binaries" / "linux64" / (MODEL_IDENTIFIER + ".so")
+        compile_binary("linux64", src, so)
+        bins["binaries/linux64/" + so.name] = so
+        dll = tmp / "binaries" / "win64" / (MODEL_IDENTIFIER + ".dll")
+        if compile_binary("win64", src, dll):
+            bins["binaries/win64/" + dll.name] = dll
+        else:
+            notes.append(f"note: {MINGW_CC} not found: no win64 binary (Debian: apt-get install "
+                         "gcc-mingw-w64-x86-64)")
+        part = out.with_name(out.name + ".part")
+        with zipfile.ZipFile(part, "w", zipfile.ZIP_DEFLATED) as z:
+            z.writestr("modelDescription.xml", md)
+            for arc, f in sorted(bins.items()):
+                z.write(f, arc)
+            for f in sorted(src.iterdir()):
+                z.write(f, "sources/" + f.name)
+            z.writestr("resources/model.bin", blob)
+            z.writestr("documentation/export.json", json.dumps({
+                "configuration": dataclasses.asdict(cfg), "description": ex.description,
+                "fingerprint": fp, "guid": guid, "aircraft_sha256": ex.aircraft_sha256,
+                "growth_rate_per_s": ex.growth,
+                "modes": [{"k": k + 1, "f_hz": f, "zeta": z_}
+                          for k, (f, z_) in enumerate(ex.modes)],
+                "compile": {p: " ".join(compile_command(p, Path("sources"),
+                                                        Path(f"{MODEL_IDENTIFIER}.so" if p ==
+                                                             "linux64" else
+                                                             f"{MODEL_IDENTIFIER}.dll"),
+                                                        cc="cc" if p == "linux64" else MINGW_CC))
+                            for p in ("linux64", "win64")},
+            }, indent=1))
+        part.replace(out)
+    if validate:
+        from fmpy.validation import validate_fmu
+        problems = validate_fmu(str(out))
+        if problems:
+            raise ExportError(["validate_fmu: " + p for p in problems])
+    if ex.growth > 0.0:
+        notes.append(f"warning: the configuration is unstable at V = {cfg.V:g} m/s with the "
+                     f"start mount (growth rate {ex.growth:.4g} 1/s)")
+    if not quiet:
+        for n in notes:
+            print(n, file=sys.stderr)
+        print(f"exported and validated {out} in {time.perf_counter() - t_start:.1f} s "
+              f"({ex.description})")
+    return out
+
+
+def _parser() -> argparse.ArgumentParser:
+    from epw_mmae import interface
+    ap = argparse.ArgumentParser(
+        prog="python build_fmu.py --native",
+        description="Export the native (no-Python) FMU, EnginePylonWingNative.fmu, with its "
+                    "configuration fixed. Options not given take the aircraft file's values "
+                    "(the built-in example's: the Python FMU's start values).")
+    ap.add_argument("--dest", default=str(DIST), help="output folder (default: dist/)")
+    ap.add_argument("--name", default=FMU_NAME, help=f"file name (default: {FMU_NAME})")
+    ap.add_argument("--aircraft", default="", metavar="FILE",
+                    help="aircraft TOML file (default: the built-in An-124-class example)")
+    ap.add_argument("--V", type=float, default=100.0, metavar="M/S",
+                    help="airspeed in flight, ground speed taxiing [m/s] (default 100)")
+    ap.add_argument("--rho", type=float, default=1.225, metavar="KG/M3",
+                    help="air density [kg/m3] (default 1.225)")
+    ap.add_argument("--on-ground", action="store_true",
+                    help="taxi on the runway (landing gear, runway inputs) instead of flight")
+    ap.add_argument("--fuel-fraction", type=float, default=None, metavar="F",
+                    help="wing fuel as a fraction of full tanks, 0 .. 1 [1]")
+    ap.add_argument("--n-modes", type=int, default=None, metavar="N",
+                    help="elastic base modes retained")
+    for e in interface.ENGINES:
+        for k, where in (("l_x1", "below"), ("l_x2", "forward of")):
+            ap.add_argument(f"--{e}-{k.replace('_', '-')}", type=float, default=None,
+                            metavar="M", dest=f"{e}__{k}",
+                            help=f"{e} engine centre of mass {where} the bond reference point "
+                                 "[m]")
+    return ap
+
+
+def config_from_args(args) -> Config:
+    from epw_mmae import interface
+    offsets = tuple((e, k, getattr(args, f"{e}__{k}")) for e in interface.ENGINES
+                    for k in ("l_x1", "l_x2") if getattr(args, f"{e}__{k}") is not None)
+    return Config(aircraft=args.aircraft, V=args.V, rho=args.rho, on_ground=args.on_ground,
+                  fuel_fraction=args.fuel_fraction, n_modes=args.n_modes, offsets=offsets)
+
+
+def main(argv=None) -> int:
+    args = _parser().parse_args(argv)
+    try:
+        export(config_from_args(args), args.dest, name=args.name)
+    except ExportError as exc:
+        print(exc, file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
