@@ -325,6 +325,15 @@ def native_variables(ex: Export):
     return out
 
 
+def units_text(ex: Export) -> str:
+    """resources/units.txt: the unit of each Real variable by value reference
+    (the FMI layer puts them into its messages; the blob carries none)."""
+    lines = ["# EnginePylonWingNative: value reference and unit of each Real variable"]
+    lines += [f"{vr} {v.unit}" for vr, v in enumerate(ex.variables)
+              if v.type == "Real" and v.unit]
+    return "\n".join(lines) + "\n"
+
+
 def fingerprint(ex: Export, variables) -> str:
     """SHA-256 of what the FMU computes with: the matrices, the mount terms,
     the variable table and the configuration (the GUID is made from it)."""
@@ -545,6 +554,7 @@ def export(cfg: Config | None = None, dest_dir: str | Path = DIST, *, name: str 
             for f in sorted(src.iterdir()):
                 z.write(f, "sources/" + f.name)
             z.writestr("resources/model.bin", blob)
+            z.writestr("resources/units.txt", units_text(ex))
             z.writestr("documentation/export.json", json.dumps({
                 "configuration": dataclasses.asdict(cfg), "description": ex.description,
                 "fingerprint": fp, "guid": guid, "aircraft_sha256": ex.aircraft_sha256,

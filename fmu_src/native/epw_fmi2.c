@@ -49,6 +49,8 @@
 #define INSTANCE_MAGIC 0x45504e49u     /* "EPNI" */
 #define SNAP_MAGIC 0x45504e53u         /* "EPNS" */
 #define MODEL_FILE "model.bin"
+#define UNITS_FILE "units.txt"          /* "vr unit" per Real variable, for the messages */
+#define UNITS_MAX_BYTES ((size_t)1 << 20)
 #define MODEL_MAX_BYTES ((size_t)256 << 20)
 #define STATE_MAX_BYTES ((size_t)256 << 20)
 #define VR_TABLE_MAX 1000000u          /* value references above this are refused at export */
@@ -97,6 +99,8 @@ typedef struct {
     const epw_var **by_vr[4];        /* per FMI type: value reference -> variable */
     unsigned n_by_vr[4];
     const epw_var **phys_var, **mount_var;   /* the variable of physical / mount input k */
+    char *units_text;                /* resources/units.txt, split in place */
+    const char **unit_of;            /* Real value reference -> unit ("" if none) */
     int rows[OUT_CHUNK];
     size_t pos[OUT_CHUNK];
     double ybuf[OUT_CHUNK];
@@ -163,15 +167,18 @@ static void appendf(char *buf, size_t len, const char *fmt, ...)
     va_end(ap);
 }
 
-static void range_text(char *buf, size_t len, const epw_var *v)
+/* "lo .. hi unit" of an input (the unit from resources/units.txt, if any) */
+static void range_text(char *buf, size_t len, const epw_var *v, const char *unit)
 {
     char a[40], b[40];
+    const char *sp = (unit && unit[0] && strcmp(unit, "1") != 0) ? " " : "";
+    if (!sp[0]) unit = "";
     fmt_num(a, sizeof a, v->lo);
     fmt_num(b, sizeof b, v->hi);
     if (isinf(v->lo) && isinf(v->hi)) snprintf(buf, len, "any finite value");
-    else if (isinf(v->hi)) snprintf(buf, len, ">= %s", a);
-    else if (isinf(v->lo)) snprintf(buf, len, "<= %s", b);
-    else snprintf(buf, len, "%s .. %s", a, b);
+    else if (isinf(v->hi)) snprintf(buf, len, ">= %s%s%s", a, sp, unit);
+    else if (isinf(v->lo)) snprintf(buf, len, "<= %s%s%s", b, sp, unit);
+    else snprintf(buf, len, "%s .. %s%s%s", a, b, sp, unit);
 }
 
 static char *dup_str(const char *s)
@@ -325,11 +332,12 @@ static int starts_nocase(const char *s, const char *prefix)
     return 1;
 }
 
-/* The path of resources/model.bin from fmuResourceLocation: a file URI
+/* The path of resources/<file> from fmuResourceLocation: a file URI
  * (file:///p, file:/p, file://localhost/p; percent-encoded bytes decoded;
  * on Windows file:///C:/p and UNC file://host/share/p) or, as some hosts
  * pass it, a plain path.  Returns 0 and a message when it cannot be used. */
-static int model_path(const char *loc, char *out, size_t outlen, char *msg, size_t msglen)
+static int resource_path(const char *loc, const char *file, char *out, size_t outlen, char *msg,
+                         size_t msglen)
 {
     const char *s = loc;
     size_t n = 0;
@@ -393,7 +401,7 @@ static int model_path(const char *loc, char *out, size_t outlen, char *msg, size
     }
 #endif
     while (n > 1 && (out[n - 1] == '/' || out[n - 1] == '\\')) out[--n] = 0;
-    if (n + 1 + strlen(MODEL_FILE) + 1 > outlen) {
+    if (n + 1 + strlen(file) + 1 > outlen) {
         snprintf(msg, msglen, "fmuResourceLocation is too long");
         return 0;
     }
@@ -402,7 +410,7 @@ static int model_path(const char *loc, char *out, size_t outlen, char *msg, size
         return 0;
     }
     out[n++] = '/';
-    strcpy(out + n, MODEL_FILE);
+    strcpy(out + n, file);
     return 1;
 }
 
@@ -420,22 +428,23 @@ static FILE *open_read(const char *path)
 }
 
 /* The whole file in a new buffer (NULL and a message on failure). */
-static unsigned char *read_file(const char *path, size_t *len, char *msg, size_t msglen)
+static unsigned char *read_file(const char *path, size_t limit, size_t *len, char *msg,
+                                size_t msglen)
 {
     FILE *f = open_read(path);
     unsigned char *buf = NULL, *nb;
     size_t cap = 0, n = 0, got;
     if (!f) {
-        snprintf(msg, msglen, "cannot open the model file %s (is fmuResourceLocation the FMU's "
-                 "resources folder?)", path);
+        snprintf(msg, msglen, "cannot open %s (is fmuResourceLocation the FMU's resources "
+                 "folder?)", path);
         return NULL;
     }
     for (;;) {
         if (n == cap) {
             size_t ncap = cap ? 2 * cap : (size_t)1 << 16;
-            if (cap >= MODEL_MAX_BYTES) {
-                snprintf(msg, msglen, "the model file %s is larger than %lu bytes", path,
-                         (unsigned long)MODEL_MAX_BYTES);
+            if (cap >= limit) {
+                snprintf(msg, msglen, "the file %s is larger than %lu bytes", path,
+                         (unsigned long)limit);
                 free(buf);
                 fclose(f);
                 return NULL;
@@ -455,7 +464,7 @@ static unsigned char *read_file(const char *path, size_t *len, char *msg, size_t
         if (got == 0) break;
     }
     if (ferror(f)) {
-        snprintf(msg, msglen, "cannot read the model file %s", path);
+        snprintf(msg, msglen, "cannot read %s", path);
         free(buf);
         fclose(f);
         return NULL;
@@ -522,6 +531,58 @@ static const epw_var *find_any(const Instance *in, fmi2ValueReference vr, int *t
     return NULL;
 }
 
+static const char *unit_of(const Instance *in, const epw_var *v)
+{
+    if (!in->unit_of || v->type != EPW_TYPE_REAL || v->vr >= in->n_by_vr[EPW_TYPE_REAL])
+        return "";
+    return in->unit_of[v->vr] ? in->unit_of[v->vr] : "";
+}
+
+/* resources/units.txt: "vr unit" lines (Real variables), for the messages
+ * only.  Anything unexpected leaves the units out; it never fails the
+ * instantiation. */
+static void load_units(Instance *in, const char *loc)
+{
+    char path[4096], msg[256];
+    size_t len = 0, i = 0;
+    char *t;
+    if (!resource_path(loc, UNITS_FILE, path, sizeof path, msg, sizeof msg)) return;
+    t = (char *)read_file(path, UNITS_MAX_BYTES, &len, msg, sizeof msg);
+    if (!t) return;
+    in->unit_of = (const char **)calloc(in->n_by_vr[EPW_TYPE_REAL] ? in->n_by_vr[EPW_TYPE_REAL]
+                                        : 1, sizeof(char *));
+    if (!in->unit_of) {
+        free(t);
+        return;
+    }
+    in->units_text = t;
+    while (i < len) {
+        unsigned long vr = 0;
+        size_t u0, u1;
+        int digits = 0;
+        while (i < len && t[i] >= '0' && t[i] <= '9') {
+            vr = vr * 10 + (unsigned long)(t[i++] - '0');
+            if (++digits > 9) break;
+        }
+        if (i < len && t[i] == ' ' && digits > 0 && digits <= 9) {
+            u0 = ++i;
+            while (i < len && t[i] != '\n' && (size_t)(i - u0) < 32 &&
+                   ((t[i] >= 'a' && t[i] <= 'z') || (t[i] >= 'A' && t[i] <= 'Z') ||
+                    (t[i] >= '0' && t[i] <= '9') || t[i] == '.' || t[i] == '/'))
+                i++;
+            u1 = i;
+            if ((i == len || t[i] == '\n') && u1 > u0 && vr < in->n_by_vr[EPW_TYPE_REAL]) {
+                t[u1] = 0;          /* the newline (or the end: the buffer has room) */
+                in->unit_of[vr] = t + u0;
+                i = u1 + 1;
+                continue;
+            }
+        }
+        while (i < len && t[i] != '\n') i++;
+        i++;
+    }
+}
+
 static void free_instance(Instance *in)
 {
     int t;
@@ -536,6 +597,8 @@ static void free_instance(Instance *in)
     if (in->core) epw_core_free(in->core);
     if (in->model) epw_model_free(in->model);
     for (t = 0; t < 4; t++) free((void *)in->by_vr[t]);
+    free(in->units_text);
+    free((void *)in->unit_of);
     free((void *)in->phys_var);
     free((void *)in->mount_var);
     free(in->u);
@@ -680,11 +743,11 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
                "only (fmuType = %d; fmi2CoSimulation = %d)", (int)fmuType, (int)fmi2CoSimulation);
         return NULL;
     }
-    if (!model_path(fmuResourceLocation, path, sizeof path, msg, sizeof msg)) {
+    if (!resource_path(fmuResourceLocation, MODEL_FILE, path, sizeof path, msg, sizeof msg)) {
         say_cb(functions, name, fmi2Error, "fmi2Instantiate: %s", msg);
         return NULL;
     }
-    blob = read_file(path, &len, msg, sizeof msg);
+    blob = read_file(path, MODEL_MAX_BYTES, &len, msg, sizeof msg);
     if (!blob) {
         say_cb(functions, name, fmi2Error, "fmi2Instantiate: %s", msg);
         return NULL;
@@ -741,6 +804,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         free_instance(in);
         return NULL;
     }
+    load_units(in, fmuResourceLocation);
     in->core = epw_core_new(in->model, 0.0);
     if (!in->core) {
         say_cb(functions, name, fmi2Error, "fmi2Instantiate: out of memory for the model's "
@@ -827,7 +891,7 @@ static int bad_mount(Instance *in, char *buf, size_t len, int only_dirty)
         if (only_dirty && !in->p_dirty[k]) continue;
         if (x >= v->lo && x <= v->hi && isfinite(x)) continue;
         fmt_num(val, sizeof val, x);
-        range_text(rng, sizeof rng, v);
+        range_text(rng, sizeof rng, v, unit_of(in, v));
         appendf(buf, len, "%s%s = %s (allowed: %s)", nbad ? ", " : "", v->name, val, rng);
         nbad++;
     }
@@ -1077,8 +1141,11 @@ static const char *refuse_set(Instance *in, const epw_var *v, int same, const ch
                      v->sstart && strlen(v->sstart) > 40 ? "..." : "");
         else if (v->type == EPW_TYPE_BOOLEAN)
             snprintf(startv, sizeof startv, "%s", v->start != 0.0 ? "true" : "false");
-        else
+        else {
+            const char *u = unit_of(in, v);
             fmt_num(startv, sizeof startv, v->start);
+            if (u[0] && strcmp(u, "1") != 0) appendf(startv, sizeof startv, " %s", u);
+        }
         if (v->type == EPW_TYPE_BOOLEAN)
             snprintf(in->msg, sizeof in->msg, "%s = %s is not allowed: this native FMU's %s is "
                      "fixed at export (%s); export another with `python build_fmu.py --native` "
@@ -1228,7 +1295,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
         if (x >= v->lo && x <= v->hi && isfinite(x)) continue;
         if (nbad == 0) snprintf(in->msg, sizeof in->msg, "step discarded at t = %s s: input ", tt);
         fmt_num(val, sizeof val, x);
-        range_text(rng, sizeof rng, v);
+        range_text(rng, sizeof rng, v, unit_of(in, v));
         appendf(in->msg, sizeof in->msg, "%s%s = %s (allowed: %s)", nbad ? ", " : "", v->name,
                 val, rng);
         nbad++;
