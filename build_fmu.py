@@ -3,6 +3,7 @@
     python build_fmu.py                  # build and validate dist/EnginePylonWing.fmu
     python build_fmu.py --dest DIR       # build into DIR instead
     python build_fmu.py --variables-md   # print the README variable table (Markdown)
+    python build_fmu.py --native [...]   # the native (no-Python) FMU instead: native_fmu.py
 
 Steps: pythonfmu's FmuBuilder packs the slave script ``fmu_src/EnginePylonWing.py``
 and the model package ``fmu_src/epw_mmae`` (with its data, without
@@ -343,7 +344,17 @@ def variables_markdown(fmu: str | Path) -> str:
 
 
 def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if "--native" in argv:
+        # the native FMU has an exporter of its own (native_fmu.py, beside this file)
+        if str(ROOT) not in sys.path:
+            sys.path.insert(0, str(ROOT))
+        import native_fmu
+        return native_fmu.main([a for a in argv if a != "--native"])
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--native", action="store_true",
+                    help="export the native (no-Python) FMU instead; its options: "
+                         "python build_fmu.py --native --help")
     ap.add_argument("--dest", default=str(DIST), help="output folder (default: dist/)")
     ap.add_argument("--variables-md", action="store_true",
                     help="print the variable table (Markdown) of the FMU in --dest, building "

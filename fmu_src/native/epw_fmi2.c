@@ -1283,17 +1283,28 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
             in->phase == PH_ERROR && in->why[0] ? in->why : phase_name(in->phase));
         return fmi2Error;
     }
-    fmt_num(hh, sizeof hh, h);
-    fmt_num(tt, sizeof tt, currentCommunicationPoint);
-    NEED(h > 0.0 && isfinite(h), "%s: communicationStepSize = %s s is not allowed (allowed: "
-         "finite, > 0 s)", FN, hh);
-    NEED(isfinite(currentCommunicationPoint), "%s: currentCommunicationPoint = %s s is not "
-         "allowed (allowed: finite)", FN, tt);
+    /* the times as text only for a message: formatting costs more than a step */
+#define TIMES_TEXT() (fmt_num(hh, sizeof hh, h), fmt_num(tt, sizeof tt, currentCommunicationPoint))
+    if (!(h > 0.0 && isfinite(h))) {
+        TIMES_TEXT();
+        say(in, fmi2Error, "%s: communicationStepSize = %s s is not allowed (allowed: finite, "
+            "> 0 s)", FN, hh);
+        return fmi2Error;
+    }
+    if (!isfinite(currentCommunicationPoint)) {
+        TIMES_TEXT();
+        say(in, fmi2Error, "%s: currentCommunicationPoint = %s s is not allowed (allowed: "
+            "finite)", FN, tt);
+        return fmi2Error;
+    }
     for (k = 0; k < in->n_phys; k++) {
         const epw_var *v = in->phys_var[k];
         double x = in->u[k];
         if (x >= v->lo && x <= v->hi && isfinite(x)) continue;
-        if (nbad == 0) snprintf(in->msg, sizeof in->msg, "step discarded at t = %s s: input ", tt);
+        if (nbad == 0) {
+            TIMES_TEXT();
+            snprintf(in->msg, sizeof in->msg, "step discarded at t = %s s: input ", tt);
+        }
         fmt_num(val, sizeof val, x);
         range_text(rng, sizeof rng, v, unit_of(in, v));
         appendf(in->msg, sizeof in->msg, "%s%s = %s (allowed: %s)", nbad ? ", " : "", v->name,
@@ -1307,6 +1318,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
     if (in->any_dirty) {
         char bad[MSG_LEN];
         if (bad_mount(in, bad, sizeof bad, 1)) {
+            TIMES_TEXT();
             say(in, fmi2Discard, "step discarded at t = %s s: mount input %s is out of range",
                 tt, bad);
             return fmi2Discard;
@@ -1318,6 +1330,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
     t = epw_core_time(in->core);
     if (!in->time_warned && fabs(currentCommunicationPoint - t) > 1e-9 * (fabs(t) > 1 ? fabs(t) : 1)) {
         char ct[40];
+        TIMES_TEXT();
         in->time_warned = 1;
         fmt_num(ct, sizeof ct, t);
         say(in, fmi2Warning, "%s: currentCommunicationPoint %s s is not the end of the previous "
@@ -1326,9 +1339,10 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
     }
     in->msg[0] = 0;
     rc = epw_core_step(in->core, in->u, h, in->msg, sizeof in->msg);
+    if (rc == EPW_OK) return st;
+    TIMES_TEXT();
+#undef TIMES_TEXT
     switch (rc) {
-    case EPW_OK:
-        return st;
     case EPW_WARNING:
         say(in, fmi2Warning, "%s at t = %s s: %s", FN, tt, in->msg);
         return fmi2Warning;

@@ -1,0 +1,227 @@
+"""Benchmark of the native FMU against the Python FMU and a trivial C FMU
+(prints figures; not a test).
+
+    python -m harness.bench_native [--steps N] [--rounds R] [--native FMU] [--python FMU]
+
+Measured in one run, rounds interleaved so that every loop sees the same
+machine load (medians over the rounds), each loop an fmpy ``FMU2Slave`` loop
+of setReal (1 input) + doStep + getReal (4 outputs), h = 0.01 s:
+
+* the native FMU (``EnginePylonWingNative.fmu``, the example at 100 m/s);
+* the Python FMU (``EnginePylonWing.fmu``), same inputs and outputs;
+* a trivial C FMU with 1 input and 4 outputs (it copies the input to an
+  output), generated here and compiled the same way as the native FMU
+  (``native_fmu.compile_command``, same flags): the cost of fmpy's calls;
+* the native FMU with a mount input new every step (``outer.d_d4`` within
+  ±5 %, the live-mount correction);
+* the export of the example (``python build_fmu.py --native``, wall time of
+  the command in a fresh process).
+
+Targets (issue 9): native step <= 1.5 x the trivial C FMU's; export < 10 s.
+The FMUs are built into a temporary folder unless given.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import tempfile
+import time
+import zipfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+TRIVIAL_C = r"""/* Trivial FMI 2.0 co-simulation FMU for the benchmark: 1 input, 4 outputs,
+ * doStep copies the input to y0.  The cost of a step through a host is the
+ * host's own. */
+#include <stdlib.h>
+#include <string.h>
+#include "fmi2Functions.h"
+
+typedef struct { double u, y[4], t; } Trivial;
+
+const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
+const char *fmi2GetVersion(void) { return fmi2Version; }
+fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean l, size_t n, const fmi2String k[])
+{ (void)c; (void)l; (void)n; (void)k; return fmi2OK; }
+fmi2Component fmi2Instantiate(fmi2String n, fmi2Type t, fmi2String g, fmi2String r,
+                              const fmi2CallbackFunctions *f, fmi2Boolean v, fmi2Boolean l)
+{ (void)n; (void)t; (void)g; (void)r; (void)f; (void)v; (void)l;
+  return (fmi2Component)calloc(1, sizeof(Trivial)); }
+void fmi2FreeInstance(fmi2Component c) { free(c); }
+fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean a, fmi2Real b, fmi2Real t0,
+                               fmi2Boolean d, fmi2Real e)
+{ (void)a; (void)b; (void)d; (void)e; ((Trivial *)c)->t = t0; return fmi2OK; }
+fmi2Status fmi2EnterInitializationMode(fmi2Component c) { (void)c; return fmi2OK; }
+fmi2Status fmi2ExitInitializationMode(fmi2Component c) { (void)c; return fmi2OK; }
+fmi2Status fmi2Terminate(fmi2Component c) { (void)c; return fmi2OK; }
+fmi2Status fmi2Reset(fmi2Component c) { memset(c, 0, sizeof(Trivial)); return fmi2OK; }
+fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real v[])
+{ Trivial *s = (Trivial *)c; size_t k;
+  for (k = 0; k < n; k++) { if (vr[k] > 4) return fmi2Error; v[k] = vr[k] ? s->y[vr[k] - 1] : s->u; }
+  return fmi2OK; }
+fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
+                       const fmi2Real v[])
+{ size_t k; for (k = 0; k < n; k++) { if (vr[k] != 0) return fmi2Error; ((Trivial *)c)->u = v[k]; }
+  return fmi2OK; }
+#define NOPE(decl) decl { return fmi2Error; }
+NOPE(fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference r[], size_t n, fmi2Integer v[]))
+NOPE(fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference r[], size_t n, fmi2Boolean v[]))
+NOPE(fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference r[], size_t n, fmi2String v[]))
+NOPE(fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference r[], size_t n, const fmi2Integer v[]))
+NOPE(fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference r[], size_t n, const fmi2Boolean v[]))
+NOPE(fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference r[], size_t n, const fmi2String v[]))
+NOPE(fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *s))
+NOPE(fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate s))
+NOPE(fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *s))
+NOPE(fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate s, size_t *n))
+NOPE(fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate s, fmi2Byte b[], size_t n))
+NOPE(fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte b[], size_t n, fmi2FMUstate *s))
+NOPE(fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference a[], size_t n,
+     const fmi2ValueReference b[], size_t m, const fmi2Real d[], fmi2Real e[]))
+NOPE(fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference r[], size_t n,
+     const fmi2Integer o[], const fmi2Real v[]))
+NOPE(fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference r[], size_t n,
+     const fmi2Integer o[], fmi2Real v[]))
+NOPE(fmi2Status fmi2CancelStep(fmi2Component c))
+NOPE(fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind k, fmi2Status *v))
+NOPE(fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind k, fmi2Real *v))
+NOPE(fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind k, fmi2Integer *v))
+NOPE(fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind k, fmi2Boolean *v))
+NOPE(fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind k, fmi2String *v))
+fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean b)
+{ Trivial *s = (Trivial *)c; (void)t; (void)b; s->y[0] = s->u; s->t += h; return fmi2OK; }
+"""
+
+TRIVIAL_MD = """<?xml version="1.0" encoding="UTF-8"?>
+<fmiModelDescription fmiVersion="2.0" modelName="EpwTrivialC" guid="{{0b1e5c1a-0000-4000-8000-000000000001}}" variableNamingConvention="structured" numberOfEventIndicators="0">
+  <CoSimulation modelIdentifier="EpwTrivialC" needsExecutionTool="false" canHandleVariableCommunicationStepSize="true" canNotUseMemoryManagementFunctions="true"/>
+  <ModelVariables>
+    <ScalarVariable name="u" valueReference="0" causality="input"><Real start="0"/></ScalarVariable>
+{outputs}
+  </ModelVariables>
+  <ModelStructure>
+    <Outputs>
+{unknowns}
+    </Outputs>
+    <InitialUnknowns>
+{unknowns}
+    </InitialUnknowns>
+  </ModelStructure>
+</fmiModelDescription>
+"""
+
+OUTPUTS_4 = ("outer.pylon_root.M_x", "outer.wing_section.M_x", "wing_root.M_x", "outer.cm.a_y")
+
+
+def build_trivial_c(tmp: Path) -> Path:
+    """The trivial C FMU, compiled with the native FMU's compiler command."""
+    sys.path.insert(0, str(ROOT))
+    import native_fmu
+    src = tmp / "trivial" / "sources"
+    src.mkdir(parents=True)
+    inc = native_fmu.fmi_include_dir()
+    for h in native_fmu.FMI_HEADERS:
+        (src / h).write_bytes((inc / h).read_bytes())
+    (src / native_fmu.GLIBC_COMPAT).write_text(native_fmu._GLIBC_COMPAT_TEXT)
+    (src / "trivial.c").write_text(TRIVIAL_C)
+    so = tmp / "trivial" / "EpwTrivialC.so"
+    cmd = native_fmu.compile_command("linux64", src, so)
+    # the same command with the trivial source in place of the native FMU's
+    cmd = [a for a in cmd if not a.endswith(native_fmu.C_SOURCES)]
+    cmd.insert(cmd.index("-o"), str(src / "trivial.c"))
+    cmd = [a for a in cmd if a != "-Werror"] + ["-Wno-unused-parameter"]
+    r = subprocess.run(cmd, capture_output=True, text=True)
+    if r.returncode != 0:
+        raise RuntimeError(f"compiling the trivial C FMU failed:\n{r.stderr}")
+    outs = "\n".join(f'    <ScalarVariable name="y{i}" valueReference="{i + 1}" '
+                     f'causality="output"><Real/></ScalarVariable>' for i in range(4))
+    unk = "\n".join(f'      <Unknown index="{i + 2}"/>' for i in range(4))
+    fmu = tmp / "EpwTrivialC.fmu"
+    with zipfile.ZipFile(fmu, "w") as z:
+        z.writestr("modelDescription.xml", TRIVIAL_MD.format(outputs=outs, unknowns=unk))
+        z.write(so, "binaries/linux64/EpwTrivialC.so")
+        z.write(src / "trivial.c", "sources/trivial.c")
+    return fmu
+
+
+def timed_export(dest: Path, runs: int = 3) -> tuple[Path, list[float]]:
+    """Export the example with the users' command; wall times [s] of each run."""
+    times = []
+    for _ in range(runs):
+        t0 = time.perf_counter()
+        r = subprocess.run([sys.executable, str(ROOT / "build_fmu.py"), "--native", "--dest",
+                            str(dest)], cwd=ROOT, capture_output=True, text=True)
+        times.append(time.perf_counter() - t0)
+        if r.returncode != 0:
+            raise RuntimeError(r.stderr)
+    return dest / "EnginePylonWingNative.fmu", times
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--steps", type=int, default=2000, help="steps per round")
+    ap.add_argument("--rounds", type=int, default=9, help="interleaved rounds")
+    ap.add_argument("--native", default=None, help="native FMU (default: export one now)")
+    ap.add_argument("--python", default=None, help="Python FMU (default: build one now)")
+    args = ap.parse_args(argv)
+    from fmpy import read_model_description
+
+    from harness.bench_fmu import Loop, per_step
+    with tempfile.TemporaryDirectory(prefix="epw_bench_native_") as tmp:
+        tmp = Path(tmp)
+        export_times = None
+        if args.native:
+            native = Path(args.native)
+        else:
+            native, export_times = timed_export(tmp / "native")
+        if args.python:
+            py = Path(args.python)
+        else:
+            r = subprocess.run([sys.executable, str(ROOT / "build_fmu.py"), "--dest",
+                                str(tmp / "py")], cwd=ROOT, capture_output=True, text=True)
+            if r.returncode != 0:
+                raise RuntimeError(r.stderr)
+            py = tmp / "py" / "EnginePylonWing.fmu"
+        trivial = build_trivial_c(tmp)
+        d4 = float(next(v.start for v in read_model_description(str(native)).modelVariables
+                        if v.name == "outer.d_d4"))
+        print(f"EnginePylonWing native FMU benchmark: {native}")
+        load = os.getloadavg()
+        print(f"  python {sys.version.split()[0]}, {os.cpu_count()} cores, load average "
+              f"{load[0]:.2f}; medians of {args.rounds} interleaved rounds of {args.steps} "
+              "steps (h = 0.01 s), each an fmpy FMU2Slave loop of setReal (1 input) + doStep "
+              "+ getReal (4 outputs)")
+        loops = {
+            "native FMU": Loop(native, "gust.w_y", OUTPUTS_4, "n4"),
+            "trivial C FMU (same I/O, same build)": Loop(trivial, "u",
+                                                         [f"y{i}" for i in range(4)], "t4"),
+            "Python FMU": Loop(py, "gust.w_y", OUTPUTS_4, "p4"),
+            "native FMU, mount input every step": Loop(native, "gust.w_y", OUTPUTS_4, "nm",
+                                                       mount=("outer.d_d4", d4)),
+        }
+        res = per_step(loops, args.steps, args.rounds)
+        for lp in loops.values():
+            lp.close()
+    triv = res["trivial C FMU (same I/O, same build)"][0]
+    nat = res["native FMU"][0]
+    print("\n| loop | µs per step, median (min) | ratio to the trivial C FMU |")
+    print("|---|---|---|")
+    for k, (med, mn) in res.items():
+        print(f"| {k} | {med:.2f} ({mn:.2f}) | {med / triv:.2f} |")
+    print(f"\n  native step / trivial C FMU step: {nat / triv:.2f} x (target <= 1.5: "
+          f"{'met' if nat / triv <= 1.5 else 'NOT met'})")
+    print(f"  Python FMU step / native step: {res['Python FMU'][0] / nat:.2f} x")
+    if export_times:
+        print(f"  export of the example (python build_fmu.py --native, fresh process): "
+              f"{min(export_times):.2f} s best of {len(export_times)} "
+              f"({', '.join(f'{t:.2f}' for t in export_times)} s; target < 10 s: "
+              f"{'met' if min(export_times) < 10 else 'NOT met'})")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

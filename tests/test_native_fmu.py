@@ -1,0 +1,590 @@
+"""The native (no-Python) FMU, EnginePylonWingNative.fmu (issue 9).
+
+Every FMU run happens in a process of its own (``tests/native_driver.py``
+under ``python -I``, or the C host ``tests/native_host.c``), so a crash is a
+failed test and this process never loads an FMU.  The FMUs are exported
+into a temporary folder by the command users run
+(``python build_fmu.py --native ...``); the Python FMU they are compared with
+is built the same way (``python build_fmu.py --dest ...``).
+
+What is compared with what:
+
+* outputs of the native FMU against the Python FMU's for the same inputs,
+  step by step through fmpy (the example at V = 100 m/s: a gust, variable
+  steps, mount inputs changed mid-run; a taxi FMU: runway bumps and a mount
+  change): every output within 1e-9 of its own peak;
+* the C host's CSV (``env -i``: no Python, no environment) against fmpy's run
+  of the same binary: bit for bit (one binary, the same calls);
+* the binary compiled from the FMU's ``sources/`` alone (the README's cc
+  line, and fmpy's ``build_platform_binary`` when cmake is there) against the
+  shipped binary: within 1e-12 of each output's peak;
+* the state: round trip, into a fresh instance, after refusals: bit for bit.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+TESTS = ROOT / "tests"
+DRIVER = TESTS / "native_driver.py"
+HOST = TESTS / "native_host.c"
+MARK = "@@EPW-RESULT@@"
+CC = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
+MODEL_ID = "EnginePylonWingNative"
+REL_TOL_PYTHON = 1e-9       # native against the Python FMU, of each output's peak
+REL_TOL_REBUILD = 1e-12     # from sources/ alone against the shipped binary
+
+pytestmark = pytest.mark.skipif(CC is None, reason="no C compiler")
+
+
+# --------------------------------------------------------------------------
+# helpers
+# --------------------------------------------------------------------------
+
+def _clean_env():
+    # a host's environment: no PYTHONPATH; BLAS threads left as conftest pins them
+    return {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+
+
+def driver(fmu, scenario, timeout=600, **args):
+    """The JSON result of a native_driver scenario, run in a fresh ``python -I``."""
+    with tempfile.TemporaryDirectory(prefix="epw_native_drv_") as cwd:
+        r = subprocess.run([sys.executable, "-I", str(DRIVER), str(fmu), scenario,
+                            json.dumps(args)], cwd=cwd, capture_output=True, text=True,
+                           timeout=timeout, env=_clean_env())
+    if r.returncode != 0 or MARK not in r.stdout:
+        raise AssertionError(f"scenario {scenario} exited with {r.returncode}\n--- stderr ---\n"
+                             f"{r.stderr[-4000:]}\n--- stdout ---\n{r.stdout[-2000:]}")
+    return json.loads(r.stdout.split(MARK, 1)[1])
+
+
+def export(dest, *options, name=None):
+    cmd = [sys.executable, str(ROOT / "build_fmu.py"), "--native", "--dest", str(dest)]
+    if name:
+        cmd += ["--name", name]
+    r = subprocess.run(cmd + list(options), cwd=ROOT, capture_output=True, text=True,
+                       timeout=600)
+    assert r.returncode == 0, r.stderr
+    return Path(dest) / (name or f"{MODEL_ID}.fmu"), r
+
+
+def unzip(fmu, dest):
+    with zipfile.ZipFile(fmu) as z:
+        z.extractall(dest)
+    return Path(dest)
+
+
+def md_of(fmu):
+    from fmpy import read_model_description
+    return read_model_description(str(fmu))
+
+
+def run_plan(fmu, plan, tmp, tag, params=None):
+    """Outputs (t, y, names) of the FMU for a plan (see native_driver.run)."""
+    pin, pout = tmp / f"{tag}_in.npz", tmp / f"{tag}_out.npz"
+    np.savez(pin, **plan)
+    res = driver(fmu, "run", npz_in=str(pin), npz_out=str(pout), params=params or {})
+    assert res["init"] <= 1 and res["n_bad"] == 0, res
+    d = np.load(pout)
+    return d["t"], d["y"], [str(s) for s in d["outputs"]], res
+
+
+def rel_err(y, ref):
+    """max |y - ref| over time divided by each output's peak |ref|."""
+    peak = np.max(np.abs(ref), axis=0)
+    err = np.max(np.abs(y - ref), axis=0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rel = np.where(peak > 0, err / peak, np.where(err > 0, np.inf, 0.0))
+    return rel, peak
+
+
+def one_cos(t, t0, length, amp):
+    s = (t - t0) / length
+    return np.where((s >= 0) & (s <= 1), 0.5 * amp * (1 - np.cos(2 * np.pi * s)), 0.0)
+
+
+def flight_plan():
+    """The example in flight: a 1-cos gust, variable steps, mount changes."""
+    h = np.concatenate([np.full(120, 0.01), [0.005, 0.013, 0.0071, 0.02, 0.0029],
+                        np.full(80, 0.004), np.full(120, 0.01)])
+    t = np.concatenate([[0.0], np.cumsum(h)[:-1]])
+    names = ["gust.w_y", "outer.d_d4", "outer.b_d4", "inner.H_p", "inner.d_d2"]
+    v = np.full((len(h), len(names)), np.nan)
+    v[:, 0] = one_cos(t, 0.05, 0.3, 10.0) - one_cos(t, 1.3, 0.2, 6.0)
+    k1 = np.searchsorted(t, 0.9)        # a large change: re-discretised at once
+    k2 = np.searchsorted(t, 1.25)       # small ones: the low-rank correction, then settled
+    k3 = np.searchsorted(t, 1.6)
+    return dict(h=h, names=np.array(names), values=v), (k1, k2, k3)
+
+
+def taxi_plan():
+    """Taxiing at 10 m/s: a bump under the nose gear, later under the main gear."""
+    h = np.concatenate([np.full(150, 0.01), [0.007, 0.015, 0.003], np.full(150, 0.01)])
+    t = np.concatenate([[0.0], np.cumsum(h)[:-1]])
+    names = ["runway.h_nose", "runway.h_main", "outer.b_d1", "inner.d_d4"]
+    v = np.full((len(h), len(names)), np.nan)
+    v[:, 0] = one_cos(t, 0.1, 0.4, 0.03)
+    v[:, 1] = one_cos(t, 1.1, 0.4, 0.03)
+    return dict(h=h, names=np.array(names), values=v), (np.searchsorted(t, 1.5),
+                                                        np.searchsorted(t, 2.2))
+
+
+def _set_mount_changes(plan, fmu, changes):
+    """Fill the plan's mount columns at the given steps with factors of the
+    FMU's start values (read from its modelDescription)."""
+    start = {v.name: float(v.start) for v in md_of(fmu).modelVariables if v.causality == "input"}
+    names = [str(s) for s in plan["names"]]
+    for k, name, factor in changes:
+        plan["values"][k, names.index(name)] = start[name] * factor
+    return plan
+
+
+# --------------------------------------------------------------------------
+# fixtures: the FMUs, exported by the users' commands
+# --------------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def fmus(tmp_path_factory):
+    d = tmp_path_factory.mktemp("native_fmus")
+    flight, r = export(d)
+    taxi, _ = export(d, "--on-ground", "--V", "10", name="Taxi.fmu")
+    py = d / "EnginePylonWing.fmu"
+    rp = subprocess.run([sys.executable, str(ROOT / "build_fmu.py"), "--dest", str(d)],
+                        cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert rp.returncode == 0, rp.stderr
+    return {"flight": flight, "taxi": taxi, "python": py, "dir": d, "export_log": r.stdout}
+
+
+@pytest.fixture(scope="module")
+def host_exe(tmp_path_factory, fmus):
+    """tests/native_host.c, compiled warning-free against the FMU's own headers."""
+    d = tmp_path_factory.mktemp("native_host")
+    src = unzip(fmus["flight"], d / "fmu") / "sources"
+    exe = d / "native_host"
+    r = subprocess.run([CC, "-std=c99", "-O1", "-Wall", "-Wextra", "-Werror", f"-I{src}",
+                        str(HOST), "-o", str(exe), "-ldl"], capture_output=True, text=True)
+    assert r.returncode == 0 and not r.stderr.strip(), r.stderr
+    return exe
+
+
+def write_host_plan(path, library, unzipdir, md, plan, outputs, out_prefix, runs=1,
+                    selftest=0, warmup=0):
+    """A plan file for tests/native_host.c (inputs as in the fmpy runs: the
+    host sets every input every step, so only plans without NaN columns)."""
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    names = [str(s) for s in plan["names"]]
+    vals = plan["values"]
+    assert not np.isnan(vals).any()
+    lines = [f"library {library}", f"resources {(Path(unzipdir) / 'resources').as_uri()}",
+             f"guid {md.guid}", f"runs {runs}", f"out {out_prefix}", f"steps {len(plan['h'])}",
+             f"inputs {len(names)} " + " ".join(str(vr[n]) for n in names),
+             f"outputs {len(outputs)} " + " ".join(str(vr[n]) for n in outputs),
+             f"selftest {selftest}", f"warmup {warmup}", "data"]
+    lines += [" ".join(repr(float(x)) for x in (h, *row)) for h, row in zip(plan["h"], vals)]
+    Path(path).write_text("\n".join(lines) + "\n")
+
+
+def gust_only_plan(n=400, h=0.01, mount_step=None):
+    """gust.w_y (and outer.d_d4, every step) for the C host."""
+    t = np.arange(n) * h
+    names = ["gust.w_y", "outer.d_d4"]
+    v = np.empty((n, 2))
+    v[:, 0] = one_cos(t, 0.05, 0.3, 10.0)
+    v[:, 1] = np.nan
+    return dict(h=np.full(n, h), names=np.array(names), values=v)
+
+
+def _fill_d4(plan, fmu, change_at=None, factor=1.0):
+    start = {v.name: float(v.start) for v in md_of(fmu).modelVariables}
+    v = plan["values"]
+    v[:, 1] = start["outer.d_d4"]
+    if change_at is not None:
+        v[change_at:, 1] *= factor
+    return plan
+
+
+# --------------------------------------------------------------------------
+# the same outputs as the Python FMU
+# --------------------------------------------------------------------------
+
+@pytest.mark.parametrize("case", ["flight", "taxi"])
+def test_outputs_equal_python_fmu(fmus, tmp_path, case):
+    if case == "flight":
+        plan, (k1, k2, k3) = flight_plan()
+        plan = _set_mount_changes(plan, fmus["flight"], [
+            (k1, "outer.d_d4", 3.0), (k2, "outer.b_d4", 1.1), (k2, "inner.H_p", 0.9),
+            (k3, "inner.d_d2", 1.2)])
+        params = {}
+    else:
+        plan, (k1, k2) = taxi_plan()
+        plan = _set_mount_changes(plan, fmus["taxi"], [(k1, "outer.b_d1", 0.5),
+                                                       (k2, "inner.d_d4", 1.15)])
+        params = {"on_ground": True, "V": 10.0}
+    tn, yn, names_n, _ = run_plan(fmus[case], plan, tmp_path, "native")
+    tp, yp, names_p, _ = run_plan(fmus["python"], plan, tmp_path, "python", params=params)
+    assert names_n == names_p
+    assert np.array_equal(tn, tp)
+    assert np.all(np.isfinite(yn))
+    rel, peak = rel_err(yn, yp)
+    worst = int(np.argmax(rel))
+    report = {"case": case, "steps": len(plan["h"]), "outputs": len(names_n),
+              "max_rel_err": float(rel.max()), "worst_output": names_n[worst],
+              "median_rel_err": float(np.median(rel))}
+    (fmus["dir"] / f"agreement_{case}.json").write_text(json.dumps(report, indent=1))
+    print(report)
+    # the response is not trivially zero: the inputs move every output
+    assert np.all(peak > 0.0), [n for n, p in zip(names_n, peak) if p == 0.0]
+    bad = {n: float(r) for n, r in zip(names_n, rel) if not r <= REL_TOL_PYTHON}
+    assert not bad, f"outputs off by more than {REL_TOL_PYTHON} of their peak: {bad}"
+
+
+def test_mount_change_changes_the_response(fmus, tmp_path):
+    """The mount inputs are live: the same gust with and without the mount
+    change differ after the change and agree before it (the comparison with
+    the Python FMU would pass trivially if both ignored the mount)."""
+    plan, (k1, k2, k3) = flight_plan()
+    base = {k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in plan.items()}
+    plan = _set_mount_changes(plan, fmus["flight"], [(k1, "outer.d_d4", 3.0)])
+    _, y1, names, _ = run_plan(fmus["flight"], plan, tmp_path, "with")
+    _, y0, _, _ = run_plan(fmus["flight"], base, tmp_path, "without")
+    assert np.array_equal(y1[:k1 + 1], y0[:k1 + 1])
+    i = names.index("outer.F_d4")
+    assert np.max(np.abs(y1[k1 + 1:, i] - y0[k1 + 1:, i])) > 1e-3 * np.max(np.abs(y0[:, i]))
+
+
+# --------------------------------------------------------------------------
+# the modelDescription
+# --------------------------------------------------------------------------
+
+def test_variables_match_python_fmu(fmus):
+    from fmpy.validation import validate_fmu
+    for case in ("flight", "taxi"):
+        assert validate_fmu(str(fmus[case])) == []
+    mn, mp = md_of(fmus["flight"]), md_of(fmus["python"])
+    assert mn.coSimulation.modelIdentifier == MODEL_ID != mp.coSimulation.modelIdentifier
+    cs = mn.coSimulation
+    assert cs.canGetAndSetFMUstate and cs.canSerializeFMUstate
+    assert cs.canHandleVariableCommunicationStepSize and not cs.needsExecutionTool
+    assert sorted(cs.sourceFiles) == ["epw_core.c", "epw_fmi2.c"]
+    vn = {v.name: v for v in mn.modelVariables}
+    vp = {v.name: v for v in mp.modelVariables}
+    assert list(vn) == list(vp)
+    for name, a in vn.items():
+        b = vp[name]
+        assert (a.valueReference, a.causality, a.type, a.unit) == \
+            (b.valueReference, b.causality, b.type, b.unit), name
+        assert (a.min, a.max) == (b.min, b.max), name
+        if a.causality in ("input", "output"):
+            assert a.description == b.description, name
+        if a.causality == "parameter":
+            assert a.description.startswith(b.description) and "fixed at export" in \
+                a.description, name
+        if a.causality == "calculatedParameter":
+            assert "computed at export" in a.description, name
+        if a.causality in ("input", "parameter"):
+            # the example's export values are the Python FMU's start values
+            assert a.start == b.start, (name, a.start, b.start)
+    assert "FIXED AT EXPORT" in mn.description and "V = 100 m/s" in mn.description
+
+
+def test_taxi_configuration_is_visible(fmus):
+    md = md_of(fmus["taxi"])
+    v = {x.name: x for x in md.modelVariables}
+    assert v["on_ground"].start in (True, "true") and float(v["V"].start) == 10.0
+    assert "on_ground = true (taxi)" in md.description and "V = 10 m/s" in md.description
+
+
+def test_modes_computed_at_export_equal_python_fmu_at_init(fmus):
+    """modes[k].f / .zeta: the native FMU's (computed at export for the start
+    mount) are the Python FMU's (computed at initialisation for the same
+    mount) — this checks their plumbing, not the eigen-solver."""
+    native = driver(fmus["flight"], "bad_calls")["modes"]
+    with zipfile.ZipFile(fmus["flight"]) as z:
+        exported = json.loads(z.read("documentation/export.json"))["modes"]
+    assert native == [x for m in exported for x in (m["f_hz"], m["zeta"])]
+    py = driver(fmus["python"], "bad_calls")["modes"]
+    assert np.allclose(native, py, rtol=1e-9, atol=0.0)
+    assert 0.1 < native[0] < native[2]          # sorted by frequency, in Hz
+
+
+# --------------------------------------------------------------------------
+# FMI behaviour
+# --------------------------------------------------------------------------
+
+def test_bad_input_and_bad_calls(fmus):
+    r = driver(fmus["flight"], "bad_calls")
+    OK, WARNING, DISCARD, ERROR = 0, 1, 2, 3
+    assert r["doStep_before_init"][0] == ERROR
+    assert r["exit_before_enter"][0] == ERROR
+    assert r["setupExperiment_in_init"][0] == ERROR
+    assert r["V_same_in_init"][0] == OK
+    st, msg = r["V_other_in_init"]
+    assert st == ERROR and "V = 120" in msg and "fixed at export (100 m/s)" in msg \
+        and "--native --V" in msg
+    assert r["n_modes_other"][0] == ERROR and "--n-modes" in r["n_modes_other"][1]
+    assert r["on_ground_other"][0] == ERROR and "--on-ground" in r["on_ground_other"][1]
+    assert r["aircraft_other"][0] == ERROR and "--aircraft" in r["aircraft_other"][1]
+    assert r["exit_status"] == OK
+    assert r["V_after_init"][0] == ERROR
+    assert r["set_output"][0] == ERROR and "output" in r["set_output"][1]
+    assert r["set_calculated"][0] == ERROR and "calculated" in r["set_calculated"][1]
+    for k in ("get_unknown_vr", "get_vr_2_32", "get_wrong_type"):
+        assert r[k][0] == ERROR and "value reference" in r[k][1], k
+    for key, (st, msg) in r.items():
+        if key.startswith("step_with_"):
+            name = key[len("step_with_"):].split("=")[0]
+            assert st == DISCARD and name in msg and "allowed:" in msg, (key, msg)
+        if key.startswith("step_after_"):
+            assert st == OK, key           # the instance steps on once the input is good
+    assert "gust.w_y = nan (allowed: -100 .. 100 m/s)" in r["step_with_gust.w_y=nan"][1]
+    assert "0 .. 1e+12 N.m/rad" in r["step_with_outer.b_d4=-1.0"][1]
+    for k in ("h_zero", "h_negative", "h_nan"):
+        assert r[k][0] == ERROR and "communicationStepSize" in r[k][1], k
+    assert r["wrong_communication_point"][0] == WARNING
+    assert r["debug_logging_unknown_category"][0] == ERROR
+    assert r["debug_logging_known"][0] == OK
+    assert r["terminate"] == OK and r["step_after_terminate"][0] == ERROR
+    assert r["reset"] == OK and r["after_reset_init"] == OK and r["step_after_reset"][0] == OK
+
+
+def test_states(fmus):
+    r = driver(fmus["flight"], "states", other_fmu=str(fmus["taxi"]))
+    assert r["set_status"] == 0 and r["round_trip_bitwise"], r["round_trip_maxdiff"]
+    assert r["fresh_set_status"] == 0 and r["fresh_bitwise"] and r["fresh_mount_input"]
+    for name, (st, msg) in r["refusals"].items():
+        assert st == 3 and "refused" in msg, (name, st, msg)
+    assert "another model" in r["refusals"]["other_fmu"][1]
+    assert r["after_refusals_bitwise"]
+    assert r["foreign_pointer"][0] == 3
+    assert r["interleaved_bitwise"] and r["interleaved_differ"]
+
+
+def test_guid_mismatch_is_refused(fmus):
+    r = driver(fmus["flight"], "guid_mismatch")
+    assert r["refused"]
+
+
+# --------------------------------------------------------------------------
+# no Python: the binary, the C host under env -i
+# --------------------------------------------------------------------------
+
+def _dynamic_symbols(so):
+    out = subprocess.run(["objdump", "-T", str(so)], capture_output=True, text=True,
+                         check=True).stdout
+    defined, needed = [], []
+    for line in out.splitlines():
+        parts = line.split()
+        if len(parts) < 4 or not re.fullmatch(r"[0-9a-f]{16}", parts[0]):
+            continue
+        name = parts[-1]
+        (needed if "*UND*" in line else defined).append((name, line))
+    return defined, needed
+
+
+@pytest.mark.skipif(shutil.which("objdump") is None or shutil.which("ldd") is None,
+                    reason="objdump/ldd not installed")
+def test_binary_links_no_python(fmus, tmp_path):
+    d = unzip(fmus["flight"], tmp_path / "u")
+    so = d / "binaries" / "linux64" / f"{MODEL_ID}.so"
+    ldd = subprocess.run(["ldd", str(so)], capture_output=True, text=True, check=True).stdout
+    libs = [ln.split()[0] for ln in ldd.splitlines() if ln.strip()]
+    assert not [x for x in libs if "python" in x.lower()], ldd
+    allowed = ("linux-vdso", "libc.so", "libm.so", "ld-linux", "/lib64/ld-linux")
+    assert all(any(a in x for a in allowed) for x in libs), libs
+    defined, needed = _dynamic_symbols(so)
+    assert not [n for n, _ in needed if n.startswith(("Py", "_Py"))]
+    exported = sorted(n for n, _ in defined)
+    assert exported and all(n.startswith("fmi2") for n in exported), exported
+    versions = sorted({tuple(int(x) for x in m.group(1).split("."))
+                       for _, line in needed for m in [re.search(r"GLIBC_([0-9.]+)", line)]
+                       if m})
+    newest = ".".join(map(str, versions[-1]))
+    (fmus["dir"] / "glibc.txt").write_text(newest)
+    print("newest GLIBC symbol version needed:", newest)
+    # the baseline the export binds to (native_fmu._GLIBC_COMPAT_TEXT): glibc 2.17 at most
+    assert versions[-1] <= (2, 17), newest
+
+
+def test_c_host_without_python(fmus, host_exe, tmp_path):
+    """The project's C host runs the FMU under env -i (no Python, no
+    environment), twice in one process; its CSV equals fmpy's run."""
+    d = unzip(fmus["flight"], tmp_path / "u")
+    md = md_of(fmus["flight"])
+    plan = _fill_d4(gust_only_plan(), fmus["flight"], change_at=250, factor=2.0)
+    outs = ["outer.pylon_root.M_x", "outer.wing_section.M_x", "wing_root.M_x", "outer.cm.a_y",
+            "outer.F_d4"]
+    pf = tmp_path / "plan.txt"
+    write_host_plan(pf, d / "binaries" / "linux64" / f"{MODEL_ID}.so", d, md, plan, outs,
+                    tmp_path / "host", runs=2)
+    r = subprocess.run(["env", "-i", str(host_exe), str(pf)], capture_output=True, text=True,
+                       timeout=300)
+    assert r.returncode == 0, r.stderr
+    y1 = np.loadtxt(tmp_path / "host1.csv", delimiter=",")
+    y2 = np.loadtxt(tmp_path / "host2.csv", delimiter=",")
+    assert np.array_equal(y1, y2)
+    t, y, names, _ = run_plan(fmus["flight"], plan, tmp_path, "fmpy")
+    ref = y[:, [names.index(n) for n in outs]]
+    assert np.array_equal(y1[:, 0], t)
+    assert np.array_equal(y1[:, 1:], ref), np.max(np.abs(y1[:, 1:] - ref))
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc malloc interposition")
+def test_nothing_allocated_per_step(fmus, tmp_path):
+    """Uniform steps with a gust and a mount input set every step (its value
+    changed once): no heap allocation in the FMU after the first steps."""
+    d = unzip(fmus["flight"], tmp_path / "u")
+    exe = tmp_path / "host_count"
+    r = subprocess.run([CC, "-std=c99", "-O1", "-Wall", "-Wextra", "-Werror", "-DEPW_COUNT_ALLOC",
+                        f"-I{d / 'sources'}", str(HOST), "-o", str(exe), "-ldl"],
+                       capture_output=True, text=True)
+    assert r.returncode == 0 and not r.stderr.strip(), r.stderr
+    md = md_of(fmus["flight"])
+    plan = _fill_d4(gust_only_plan(n=600), fmus["flight"], change_at=300, factor=1.05)
+    pf = tmp_path / "plan.txt"
+    write_host_plan(pf, d / "binaries" / "linux64" / f"{MODEL_ID}.so", d, md, plan,
+                    ["wing_root.M_x", "outer.F_d4"], tmp_path / "cnt", warmup=50)
+    r = subprocess.run([str(exe), str(pf)], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    m = re.search(r"allocations during steps \d+\.\.\d+: (-?\d+)", r.stdout)
+    assert m and int(m.group(1)) == 0, r.stdout
+
+
+def test_sanitizers(fmus, tmp_path):
+    """The C code (FMI layer and core, built from the FMU's sources/) under
+    -fsanitize=address,undefined: a run with a gust, a mount change and the
+    host's state and error paths, with no report."""
+    d = unzip(fmus["flight"], tmp_path / "u")
+    src = d / "sources"
+    so = tmp_path / "asan" / f"{MODEL_ID}.so"
+    so.parent.mkdir()
+    san = ["-fsanitize=address,undefined", "-fno-sanitize-recover=all", "-fno-omit-frame-pointer",
+           "-g", "-O1"]
+    r = subprocess.run([CC, "-std=c99", "-Wall", "-Wextra", "-Werror", *san, "-shared", "-fPIC",
+                        f"-I{src}", str(src / "epw_fmi2.c"), str(src / "epw_core.c"), "-o",
+                        str(so), "-lm"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    exe = tmp_path / "host_asan"
+    r = subprocess.run([CC, "-std=c99", "-Wall", "-Wextra", "-Werror", *san, f"-I{src}",
+                        str(HOST), "-o", str(exe), "-ldl"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    md = md_of(fmus["flight"])
+    plan = _fill_d4(gust_only_plan(n=300), fmus["flight"], change_at=150, factor=3.0)
+    pf = tmp_path / "plan.txt"
+    write_host_plan(pf, so, d, md, plan, ["wing_root.M_x", "outer.F_d4", "outer.cm.a_y"],
+                    tmp_path / "asan", runs=2, selftest=1)
+    env = dict(os.environ, ASAN_OPTIONS="detect_leaks=1:abort_on_error=0:exitcode=99",
+               UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1:exitcode=98")
+    r = subprocess.run([str(exe), str(pf)], capture_output=True, text=True, timeout=900,
+                       env=env)
+    if "LeakSanitizer has encountered a fatal error" in r.stderr:
+        env["ASAN_OPTIONS"] = "detect_leaks=0:exitcode=99"      # no ptrace here
+        r = subprocess.run([str(exe), str(pf)], capture_output=True, text=True, timeout=900,
+                           env=env)
+    assert r.returncode == 0, r.stderr[-4000:]
+    assert "runtime error" not in r.stderr and "AddressSanitizer" not in r.stderr, r.stderr
+
+
+# --------------------------------------------------------------------------
+# sources/ alone
+# --------------------------------------------------------------------------
+
+def _readme_cc_line():
+    text = (ROOT / "README.md").read_text()
+    m = re.search(r"^(cc -std=c99 [^\n]*sources/\*\.c[^\n]*)$", text, re.M)
+    assert m, "the README has no plain cc line for sources/"
+    return m.group(1)
+
+
+def _compare_binaries(fmus, tmp_path, unzipdir, tag):
+    """Outputs of the FMU in unzipdir (re-zipped) against the shipped one."""
+    rebuilt = tmp_path / f"{tag}.fmu"
+    with zipfile.ZipFile(rebuilt, "w") as z:
+        for f in sorted(Path(unzipdir).rglob("*")):
+            if f.is_file():
+                z.write(f, f.relative_to(unzipdir).as_posix())
+    plan, (k1, _, _) = flight_plan()
+    plan = _set_mount_changes(plan, fmus["flight"], [(k1, "outer.d_d4", 3.0)])
+    _, ya, _, _ = run_plan(fmus["flight"], plan, tmp_path, f"{tag}_shipped")
+    _, yb, _, _ = run_plan(rebuilt, plan, tmp_path, f"{tag}_rebuilt")
+    rel, _ = rel_err(yb, ya)
+    print(tag, "max rel. difference to the shipped binary:", float(rel.max()))
+    assert rel.max() <= REL_TOL_REBUILD, float(rel.max())
+
+
+def test_sources_compile_alone_with_the_readme_cc_line(fmus, tmp_path):
+    line = _readme_cc_line()
+    d = unzip(fmus["flight"], tmp_path / "u")
+    only = tmp_path / "only"
+    shutil.copytree(d / "sources", only / "sources")       # nothing but sources/
+    r = subprocess.run(line + " -Werror", shell=True, cwd=only, capture_output=True, text=True)
+    assert r.returncode == 0 and not r.stderr.strip(), (line, r.stderr)
+    out = only / f"{MODEL_ID}.so"
+    assert out.is_file(), line
+    shutil.copy2(out, d / "binaries" / "linux64" / out.name)
+    _compare_binaries(fmus, tmp_path, d, "cc_line")
+
+
+@pytest.mark.skipif(shutil.which("cmake") is None, reason="cmake not installed")
+def test_sources_compile_alone_with_fmpy_build_platform_binary(fmus, tmp_path):
+    from fmpy.build import build_platform_binary
+    d = unzip(fmus["flight"], tmp_path / "u")
+    shutil.rmtree(d / "binaries")
+    # libm at the end of the link line (fmpy's CMakeLists links no libraries)
+    build_platform_binary(d, build_dir=tmp_path / "b",
+                          cmake_options={"CMAKE_C_STANDARD_LIBRARIES:STRING": "-lm"})
+    assert (d / "binaries" / "linux64" / f"{MODEL_ID}.so").is_file()
+    _compare_binaries(fmus, tmp_path, d, "cmake")
+
+
+@pytest.mark.skipif(shutil.which("x86_64-w64-mingw32-gcc") is None, reason="no mingw-w64")
+def test_win64_binary(fmus, tmp_path):
+    d = unzip(fmus["flight"], tmp_path / "u")
+    dll = d / "binaries" / "win64" / f"{MODEL_ID}.dll"
+    data = dll.read_bytes()
+    assert data[:2] == b"MZ"
+    pe = int.from_bytes(data[0x3C:0x40], "little")
+    assert data[pe:pe + 4] == b"PE\0\0" and int.from_bytes(data[pe + 4:pe + 6], "little") == 0x8664
+    od = shutil.which("x86_64-w64-mingw32-objdump") or shutil.which("objdump")
+    p = subprocess.run([od, "-p", str(dll)], capture_output=True, text=True).stdout
+    dlls = sorted(set(re.findall(r"DLL Name: (\S+)", p)))
+    assert dlls and not [x for x in dlls if "python" in x.lower()], dlls
+    assert set(x.lower() for x in dlls) <= {"kernel32.dll", "msvcrt.dll"}, dlls
+    exports = re.findall(r"^\s*\[\s*\d+\]\s+\+?base\[\s*\d+\]\s+\w+\s+(\w+)", p, re.M)
+    exports = exports or re.findall(r"\]\s+(fmi2\w+|\w+)$", p.split("[Ordinal/Name Pointer]")[-1]
+                                     if "[Ordinal/Name Pointer]" in p else "", re.M)
+    assert exports and all(e.startswith("fmi2") for e in exports), exports[:10]
+
+
+# --------------------------------------------------------------------------
+# the exporter
+# --------------------------------------------------------------------------
+
+@pytest.mark.parametrize("options, words", [
+    (["--V", "-5"], ["--V", "-5"]),
+    (["--V", "5"], ["--V", "10"]),
+    (["--rho", "3"], ["--rho", "3"]),
+    (["--fuel-fraction", "1.5"], ["--fuel-fraction", "1.5", "0 .. 1"]),
+    (["--n-modes", "0"], ["--n-modes", "0"]),
+    (["--outer-l-x1", "-1"], ["--outer-l-x1", "-1", ">= 0"]),
+    (["--aircraft", "/nonexistent/aircraft.toml"], ["--aircraft", "nonexistent"]),
+])
+def test_exporter_refuses_bad_options(tmp_path, options, words):
+    r = subprocess.run([sys.executable, str(ROOT / "build_fmu.py"), "--native", "--dest",
+                        str(tmp_path), *options], cwd=ROOT, capture_output=True, text=True,
+                       timeout=300)
+    assert r.returncode == 1, r.stdout
+    for w in words:
+        assert w in r.stderr, (w, r.stderr)
+    assert not list(tmp_path.glob("*.fmu"))
