@@ -53,7 +53,14 @@ from pathlib import Path
 from xml.dom.minidom import parseString
 from xml.etree import ElementTree as ET
 
-import numpy as np
+# One BLAS thread (unless the caller chose): the model's matrices are small,
+# and on a loaded 2-core machine a multi-threaded OpenBLAS made building the
+# example's model take 11 s instead of 1 s.  Only effective when numpy is
+# not imported yet (python build_fmu.py --native).
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent
 NATIVE_SRC = ROOT / "fmu_src" / "native"
@@ -499,16 +506,39 @@ def compile_command(platform: str, sources_dir: Path, out: Path, *, cc: str | No
     raise ValueError(platform)
 
 
+class _Compile:
+    """A compiler run in the background (the binaries do not depend on the
+    model, so they compile while the model is built)."""
+
+    def __init__(self, platform: str, sources_dir: Path, out: Path):
+        self.platform, self.out = platform, out
+        self.cmd = compile_command(platform, sources_dir, out)
+        self.proc = None
+        if self.cmd is not None:
+            out.parent.mkdir(parents=True, exist_ok=True)
+            self.proc = subprocess.Popen(self.cmd, stdout=subprocess.PIPE,
+                                         stderr=subprocess.PIPE, text=True)
+
+    def wait(self) -> bool:
+        """True when built, False when there is no compiler for the platform;
+        ExportError when it failed or warned (the sources are warning-free)."""
+        if self.proc is None:
+            return False
+        _, err = self.proc.communicate()
+        if self.proc.returncode != 0 or err.strip():
+            raise ExportError([f"compiling the {self.platform} binary failed or warned:\n"
+                               f"{' '.join(self.cmd)}\n{err}"])
+        return True
+
+    def kill(self):
+        if self.proc is not None and self.proc.poll() is None:
+            self.proc.kill()
+            self.proc.communicate()
+
+
 def compile_binary(platform: str, sources_dir: Path, out: Path) -> bool:
-    cmd = compile_command(platform, sources_dir, out)
-    if cmd is None:
-        return False
-    out.parent.mkdir(parents=True, exist_ok=True)
-    r = subprocess.run(cmd, capture_output=True, text=True)
-    if r.returncode != 0 or r.stderr.strip():
-        raise ExportError([f"compiling the {platform} binary failed or warned:\n"
-                           f"{' '.join(cmd)}\n{r.stderr}"])
-    return True
+    """Compile the FMU's binary for ``platform``; False: no compiler for it."""
+    return _Compile(platform, sources_dir, out).wait()
 
 
 # --------------------------------------------------------------------------
@@ -521,13 +551,9 @@ def export(cfg: Config | None = None, dest_dir: str | Path = DIST, *, name: str 
     from epw_mmae import native_blob
     cfg = cfg or Config()
     t_start = time.perf_counter()
-    ex = build_export(cfg)
-    nvars = native_variables(ex)
-    fp = fingerprint(ex, nvars)
-    guid = guid_of(fp)
-    blob = native_blob.model_blob(ex.system, ex.terms, nvars, description=ex.description,
-                                  fingerprint=fp)
-    md = model_description(ex, guid)
+    problems = check_config(cfg)
+    if problems:
+        raise ExportError(problems)
     dest_dir = Path(dest_dir)
     dest_dir.mkdir(parents=True, exist_ok=True)
     out = dest_dir / name
@@ -536,12 +562,23 @@ def export(cfg: Config | None = None, dest_dir: str | Path = DIST, *, name: str 
         tmp = Path(tmp)
         src = tmp / "sources"
         stage_sources(src)
-        bins = {}
         so = tmp / "binaries" / "linux64" / (MODEL_IDENTIFIER + ".so")
-        compile_binary("linux64", src, so)
-        bins["binaries/linux64/" + so.name] = so
         dll = tmp / "binaries" / "win64" / (MODEL_IDENTIFIER + ".dll")
-        if compile_binary("win64", src, dll):
+        jobs = [_Compile("linux64", src, so), _Compile("win64", src, dll)]
+        try:
+            ex = build_export(cfg)
+            nvars = native_variables(ex)
+            fp = fingerprint(ex, nvars)
+            guid = guid_of(fp)
+            blob = native_blob.model_blob(ex.system, ex.terms, nvars,
+                                          description=ex.description, fingerprint=fp)
+            md = model_description(ex, guid)
+            built = [j.wait() for j in jobs]
+        finally:
+            for j in jobs:
+                j.kill()
+        bins = {"binaries/linux64/" + so.name: so}
+        if built[1]:
             bins["binaries/win64/" + dll.name] = dll
         else:
             notes.append(f"note: {MINGW_CC} not found: no win64 binary (Debian: apt-get install "

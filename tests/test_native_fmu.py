@@ -61,7 +61,7 @@ def _clean_env():
 def driver(fmu, scenario, timeout=600, **args):
     """The JSON result of a native_driver scenario, run in a fresh ``python -I``."""
     with tempfile.TemporaryDirectory(prefix="epw_native_drv_") as cwd:
-        r = subprocess.run([sys.executable, "-I", str(DRIVER), str(fmu), scenario,
+        r = subprocess.run([sys.executable, "-I", str(DRIVER), str(Path(fmu).resolve()), scenario,
                             json.dumps(args)], cwd=cwd, capture_output=True, text=True,
                            timeout=timeout, env=_clean_env())
     if r.returncode != 0 or MARK not in r.stdout:
