@@ -105,6 +105,14 @@ __asm__(".symver memcpy,memcpy@GLIBC_2.2.5");
 """
 
 
+def _use_own_package():
+    """The model package beside this file (fmu_src/epw_mmae), whatever else is
+    installed: the FMU is exported from the sources it ships."""
+    src = str(ROOT / "fmu_src")
+    if (ROOT / "fmu_src" / "epw_mmae").is_dir() and src not in sys.path:
+        sys.path.insert(0, src)
+
+
 class ExportError(RuntimeError):
     """The native FMU could not be exported; ``problems`` lists why."""
 
@@ -136,6 +144,7 @@ class Config:
 
 
 def _model_api():
+    _use_own_package()
     from epw_mmae import aircraft, interface, limits, statespace
     return aircraft, interface, limits, statespace
 
@@ -304,8 +313,8 @@ def build_export(cfg: Config) -> Export:
 
 def native_variables(ex: Export):
     """The variable table of the blob (``epw_mmae.native_blob.NativeVar``)."""
-    from epw_mmae import native_blob
     _, interface, _, ss = _model_api()
+    from epw_mmae import native_blob
     phys = {n: i for i, n in enumerate(interface.PHYSICAL_INPUTS)}
     mount = {n: i for i, n in enumerate(ss.mount_parameter_names(interface.ENGINES))}
     rows = {c.name: i for i, c in enumerate(interface.fmu_outputs())}
@@ -548,6 +557,7 @@ def compile_binary(platform: str, sources_dir: Path, out: Path) -> bool:
 def export(cfg: Config | None = None, dest_dir: str | Path = DIST, *, name: str = FMU_NAME,
            quiet: bool = False, validate: bool = True) -> Path:
     """Export the native FMU for ``cfg`` into ``dest_dir/name``; returns its path."""
+    _use_own_package()
     from epw_mmae import native_blob
     cfg = cfg or Config()
     t_start = time.perf_counter()
@@ -623,6 +633,7 @@ def export(cfg: Config | None = None, dest_dir: str | Path = DIST, *, name: str 
 
 
 def _parser() -> argparse.ArgumentParser:
+    _use_own_package()
     from epw_mmae import interface
     ap = argparse.ArgumentParser(
         prog="python build_fmu.py --native",
@@ -653,6 +664,7 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def config_from_args(args) -> Config:
+    _use_own_package()
     from epw_mmae import interface
     offsets = tuple((e, k, getattr(args, f"{e}__{k}")) for e in interface.ENGINES
                     for k in ("l_x1", "l_x2") if getattr(args, f"{e}__{k}") is not None)

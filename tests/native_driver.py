@@ -265,11 +265,11 @@ def bad_calls(fmu):
     st, _ = i.call("terminate")
     out["terminate"] = st
     k = len(i.messages)
-    rec("step_after_terminate", i.step(0.01), k)
+    rec("doStep_after_terminate", i.step(0.01), k)
     st, _ = i.call("reset")
     out["reset"] = st
     out["after_reset_init"] = i.init()
-    rec("step_after_reset", i.step(0.01), len(i.messages))
+    rec("doStep_after_reset", i.step(0.01), len(i.messages))
     i.free()
     return out
 
@@ -289,7 +289,17 @@ def guid_mismatch(fmu):
     return {"refused": True, "exception": seen[0]}
 
 
-SCENARIOS = {f.__name__: f for f in (run, states, bad_calls, guid_mismatch)}
+def modes(fmu, params=None):
+    """modes[k].f / .zeta after initialisation."""
+    unzipdir, md = _open(fmu)
+    i = Instance(fmu, unzipdir, md)
+    st = i.init(**(params or {}))
+    vals = i.fmu.getReal([i.vr(f"modes[{j}].{w}") for j in range(1, 21) for w in ("f", "zeta")])
+    i.free()
+    return {"init": st, "modes": vals}
+
+
+SCENARIOS = {f.__name__: f for f in (run, states, bad_calls, guid_mismatch, modes)}
 
 
 def main():
