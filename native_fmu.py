@@ -515,28 +515,77 @@ def compile_command(platform: str, sources_dir: Path, out: Path, *, cc: str | No
     raise ValueError(platform)
 
 
+BINARY_CACHE = ROOT / "build" / "native-binaries"
+
+
+def _cache_key(platform: str, cmd: list[str], sources_dir: Path) -> str | None:
+    """SHA-256 of what a binary is made from: the sources, the command line
+    (with the staging folder left out) and the compiler's identity (its path
+    and ``--version``).  None when the compiler cannot say who it is."""
+    try:
+        ver = subprocess.run([cmd[0], "--version"], capture_output=True, text=True,
+                             timeout=30).stdout
+    except (OSError, subprocess.SubprocessError):
+        return None
+    h = hashlib.sha256()
+    h.update(platform.encode())
+    h.update(shutil.which(cmd[0]).encode() if shutil.which(cmd[0]) else cmd[0].encode())
+    h.update(ver.encode())
+    h.update(" ".join(a.replace(str(sources_dir), "SOURCES") for a in cmd[1:]
+                      if not a.startswith(str(sources_dir.parent / "binaries"))).encode())
+    for f in sorted(sources_dir.iterdir()):
+        h.update(f.name.encode())
+        h.update(f.read_bytes())
+    return h.hexdigest()
+
+
 class _Compile:
     """A compiler run in the background (the binaries do not depend on the
-    model, so they compile while the model is built)."""
+    model, so they compile while the model is built).
 
-    def __init__(self, platform: str, sources_dir: Path, out: Path):
+    The sources are the same for every export (the model is data in
+    resources/), so a binary compiled before from the same sources, command
+    line and compiler is taken from ``build/native-binaries/`` (``cache=False``:
+    always compile)."""
+
+    def __init__(self, platform: str, sources_dir: Path, out: Path, cache: bool = True):
         self.platform, self.out = platform, out
         self.cmd = compile_command(platform, sources_dir, out)
         self.proc = None
-        if self.cmd is not None:
-            out.parent.mkdir(parents=True, exist_ok=True)
-            self.proc = subprocess.Popen(self.cmd, stdout=subprocess.PIPE,
-                                         stderr=subprocess.PIPE, text=True)
+        self.cached = False
+        self.key = None
+        if self.cmd is None:
+            return
+        out.parent.mkdir(parents=True, exist_ok=True)
+        if cache:
+            self.key = _cache_key(platform, self.cmd, sources_dir)
+            hit = BINARY_CACHE / f"{self.key}{out.suffix}" if self.key else None
+            if hit is not None and hit.is_file():
+                shutil.copy2(hit, out)
+                self.cached = True
+                return
+        self.proc = subprocess.Popen(self.cmd, stdout=subprocess.PIPE,
+                                     stderr=subprocess.PIPE, text=True)
 
     def wait(self) -> bool:
         """True when built, False when there is no compiler for the platform;
         ExportError when it failed or warned (the sources are warning-free)."""
+        if self.cached:
+            return True
         if self.proc is None:
             return False
         _, err = self.proc.communicate()
         if self.proc.returncode != 0 or err.strip():
             raise ExportError([f"compiling the {self.platform} binary failed or warned:\n"
                                f"{' '.join(self.cmd)}\n{err}"])
+        if self.key:
+            try:
+                BINARY_CACHE.mkdir(parents=True, exist_ok=True)
+                part = BINARY_CACHE / f"{self.key}{self.out.suffix}.{os.getpid()}.part"
+                shutil.copy2(self.out, part)
+                part.replace(BINARY_CACHE / f"{self.key}{self.out.suffix}")
+            except OSError:
+                pass                    # a read-only checkout: no cache, no harm
         return True
 
     def kill(self):
@@ -545,9 +594,9 @@ class _Compile:
             self.proc.communicate()
 
 
-def compile_binary(platform: str, sources_dir: Path, out: Path) -> bool:
+def compile_binary(platform: str, sources_dir: Path, out: Path, cache: bool = False) -> bool:
     """Compile the FMU's binary for ``platform``; False: no compiler for it."""
-    return _Compile(platform, sources_dir, out).wait()
+    return _Compile(platform, sources_dir, out, cache=cache).wait()
 
 
 # --------------------------------------------------------------------------
@@ -555,7 +604,7 @@ def compile_binary(platform: str, sources_dir: Path, out: Path) -> bool:
 # --------------------------------------------------------------------------
 
 def export(cfg: Config | None = None, dest_dir: str | Path = DIST, *, name: str = FMU_NAME,
-           quiet: bool = False, validate: bool = True) -> Path:
+           quiet: bool = False, validate: bool = True, cache: bool = True) -> Path:
     """Export the native FMU for ``cfg`` into ``dest_dir/name``; returns its path."""
     _use_own_package()
     from epw_mmae import native_blob
@@ -574,7 +623,7 @@ def export(cfg: Config | None = None, dest_dir: str | Path = DIST, *, name: str 
         stage_sources(src)
         so = tmp / "binaries" / "linux64" / (MODEL_IDENTIFIER + ".so")
         dll = tmp / "binaries" / "win64" / (MODEL_IDENTIFIER + ".dll")
-        jobs = [_Compile("linux64", src, so), _Compile("win64", src, dll)]
+        jobs = [_Compile("linux64", src, so, cache), _Compile("win64", src, dll, cache)]
         try:
             ex = build_export(cfg)
             nvars = native_variables(ex)
@@ -584,6 +633,8 @@ def export(cfg: Config | None = None, dest_dir: str | Path = DIST, *, name: str 
                                           description=ex.description, fingerprint=fp)
             md = model_description(ex, guid)
             built = [j.wait() for j in jobs]
+            how = ", ".join(f"{j.platform} {'from the cache' if j.cached else 'compiled'}"
+                            for j, b in zip(jobs, built) if b)
         finally:
             for j in jobs:
                 j.kill()
@@ -628,7 +679,7 @@ def export(cfg: Config | None = None, dest_dir: str | Path = DIST, *, name: str 
         for n in notes:
             print(n, file=sys.stderr)
         print(f"exported and validated {out} in {time.perf_counter() - t_start:.1f} s "
-              f"({ex.description})")
+              f"(binaries: {how}; {ex.description})")
     return out
 
 
@@ -642,6 +693,9 @@ def _parser() -> argparse.ArgumentParser:
                     "(the built-in example's: the Python FMU's start values).")
     ap.add_argument("--dest", default=str(DIST), help="output folder (default: dist/)")
     ap.add_argument("--name", default=FMU_NAME, help=f"file name (default: {FMU_NAME})")
+    ap.add_argument("--no-cache", action="store_true",
+                    help="compile the binaries even when build/native-binaries/ has them from "
+                         "the same sources, command line and compiler")
     ap.add_argument("--aircraft", default="", metavar="FILE",
                     help="aircraft TOML file (default: the built-in An-124-class example)")
     ap.add_argument("--V", type=float, default=100.0, metavar="M/S",
@@ -675,7 +729,7 @@ def config_from_args(args) -> Config:
 def main(argv=None) -> int:
     args = _parser().parse_args(argv)
     try:
-        export(config_from_args(args), args.dest, name=args.name)
+        export(config_from_args(args), args.dest, name=args.name, cache=not args.no_cache)
     except ExportError as exc:
         print(exc, file=sys.stderr)
         return 1
