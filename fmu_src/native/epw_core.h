@@ -76,6 +76,11 @@ const epw_var *epw_model_find(const epw_model *m, int type, unsigned vr);
 /* the export's description (aircraft, V, rho, on_ground, ...) and fingerprint (hex SHA-256) */
 const char *epw_model_description(const epw_model *m);
 const char *epw_model_fingerprint(const epw_model *m);
+/* added by the core: the name of physical input i / mount parameter i (the
+   blob's order, as indexed by EPW_VAR_INPUT_PHYS / EPW_VAR_INPUT_MOUNT), NULL
+   if i is out of range */
+const char *epw_model_physical_input(const epw_model *m, size_t i);
+const char *epw_model_mount_name(const epw_model *m, size_t i);
 
 /* A stepper at rest at t0 with the reference mount.  NULL on out of memory. */
 epw_core *epw_core_new(const epw_model *m, double t0);
@@ -98,6 +103,10 @@ void epw_core_outputs(epw_core *c, const double *u_phys, const int *rows, size_t
 double epw_core_time(const epw_core *c);
 size_t epw_core_n_steps(const epw_core *c);
 size_t epw_core_n_rediscretisations(const epw_core *c);
+/* added by the core: discretisations computed (cache misses) since creation */
+size_t epw_core_n_discretisations(const epw_core *c);
+/* added by the core: the state vector x (n_states values) */
+void epw_core_get_x(const epw_core *c, double *x);
 
 /* The complete state (time, x, mount, reference mount, history, counters)
    as bytes in a checked layout (magic, version, model fingerprint, lengths,
