@@ -504,8 +504,11 @@ def compile_command(platform: str, sources_dir: Path, out: Path, *, cc: str | No
     srcs = [str(sources_dir / f) for f in C_SOURCES]
     if platform == "linux64":
         cc = cc or c_compiler()
+        # -include: old symbol versions (see _GLIBC_COMPAT_TEXT); both hash
+        # tables, as a loader older than glibc 2.5 reads only the SYSV one
         return ([cc, *CFLAGS, "-shared", "-fPIC", "-include", str(sources_dir / GLIBC_COMPAT),
-                 f"-I{sources_dir}", *extra, *srcs, "-o", str(out), "-lm"])
+                 "-Wl,--hash-style=both", f"-I{sources_dir}", *extra, *srcs, "-o", str(out),
+                 "-lm"])
     if platform == "win64":
         cc = cc or shutil.which(MINGW_CC)
         if not cc:

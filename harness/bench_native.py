@@ -149,12 +149,15 @@ def build_trivial_c(tmp: Path) -> Path:
 
 
 def timed_export(dest: Path, runs: int = 3) -> tuple[Path, list[float]]:
-    """Export the example with the users' command; wall times [s] of each run."""
+    """Export the example with the users' command; wall times [s] of each run,
+    the first compiling the binaries (--no-cache), the others taking them from
+    build/native-binaries/."""
     times = []
-    for _ in range(runs):
+    for k in range(runs):
         t0 = time.perf_counter()
         r = subprocess.run([sys.executable, str(ROOT / "build_fmu.py"), "--native", "--dest",
-                            str(dest)], cwd=ROOT, capture_output=True, text=True)
+                            str(dest)] + (["--no-cache"] if k == 0 else []), cwd=ROOT,
+                           capture_output=True, text=True)
         times.append(time.perf_counter() - t0)
         if r.returncode != 0:
             raise RuntimeError(r.stderr)
@@ -171,6 +174,7 @@ def main(argv=None) -> int:
     from fmpy import read_model_description
 
     from harness.bench_fmu import Loop, per_step
+    load = os.getloadavg()
     with tempfile.TemporaryDirectory(prefix="epw_bench_native_") as tmp:
         tmp = Path(tmp)
         export_times = None
@@ -190,9 +194,8 @@ def main(argv=None) -> int:
         d4 = float(next(v.start for v in read_model_description(str(native)).modelVariables
                         if v.name == "outer.d_d4"))
         print(f"EnginePylonWing native FMU benchmark: {native}")
-        load = os.getloadavg()
         print(f"  python {sys.version.split()[0]}, {os.cpu_count()} cores, load average "
-              f"{load[0]:.2f}; medians of {args.rounds} interleaved rounds of {args.steps} "
+              f"{os.getloadavg()[0]:.2f}; medians of {args.rounds} interleaved rounds of {args.steps} "
               "steps (h = 0.01 s), each an fmpy FMU2Slave loop of setReal (1 input) + doStep "
               "+ getReal (4 outputs)")
         loops = {
@@ -216,10 +219,12 @@ def main(argv=None) -> int:
           f"{'met' if nat / triv <= 1.5 else 'NOT met'})")
     print(f"  Python FMU step / native step: {res['Python FMU'][0] / nat:.2f} x")
     if export_times:
-        print(f"  export of the example (python build_fmu.py --native, fresh process): "
-              f"{min(export_times):.2f} s best of {len(export_times)} "
-              f"({', '.join(f'{t:.2f}' for t in export_times)} s; target < 10 s: "
-              f"{'met' if min(export_times) < 10 else 'NOT met'})")
+        cold, warm = export_times[0], min(export_times[1:])
+        print(f"  export of the example (python build_fmu.py --native, wall time of the "
+              f"command): {cold:.2f} s compiling the binaries (--no-cache), {warm:.2f} s with "
+              f"them from build/native-binaries/; target < 10 s: "
+              f"{'met' if cold < 10 else 'NOT met'} cold, {'met' if warm < 10 else 'NOT met'} "
+              f"warm; load average before/after {load[0]:.2f} / {os.getloadavg()[0]:.2f}")
     return 0
 
 
