@@ -289,6 +289,34 @@ def guid_mismatch(fmu):
     return {"refused": True, "exception": seen[0]}
 
 
+def many_instances(fmu, n=25, steps=30, h=0.01, input_name="gust.w_y"):
+    """n instances alive at once, stepped round robin with their own gust
+    amplitudes, freed in a shuffled order; each against a run of its own."""
+    unzipdir, md = _open(fmu)
+    outs = _outputs(md)
+    insts = []
+    for i in range(n):
+        x = Instance(fmu, unzipdir, md, logging=False)
+        x.init()
+        x._vout = [x.vr(nm) for nm in outs]
+        insts.append(x)
+    ys = [[] for _ in range(n)]
+    for _ in range(steps):
+        for i, x in enumerate(insts):
+            ys[i].append(_steps(x, [x.vr(input_name)], lambda t, a=1.0 + 0.1 * i: a * _gust(t), h, 1)[0])
+    for i in np.random.default_rng(3).permutation(n):
+        insts[i].free()
+    same = []
+    for i in range(n):
+        x = Instance(fmu, unzipdir, md, logging=False)
+        x.init()
+        x._vout = [x.vr(nm) for nm in outs]
+        ref = _steps(x, [x.vr(input_name)], lambda t, a=1.0 + 0.1 * i: a * _gust(t), h, steps)
+        x.free()
+        same.append(bool(np.array_equal(np.array(ys[i]), ref)))
+    return {"n": n, "all_equal": all(same), "equal": same}
+
+
 def modes(fmu, params=None):
     """modes[k].f / .zeta after initialisation."""
     unzipdir, md = _open(fmu)
@@ -299,7 +327,8 @@ def modes(fmu, params=None):
     return {"init": st, "modes": vals}
 
 
-SCENARIOS = {f.__name__: f for f in (run, states, bad_calls, guid_mismatch, modes)}
+SCENARIOS = {f.__name__: f for f in (run, states, bad_calls, guid_mismatch, modes,
+                                     many_instances)}
 
 
 def main():

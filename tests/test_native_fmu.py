@@ -384,6 +384,11 @@ def test_states(fmus):
     assert r["interleaved_bitwise"] and r["interleaved_differ"]
 
 
+def test_many_instances(fmus):
+    r = driver(fmus["flight"], "many_instances", n=25)
+    assert r["all_equal"], r["equal"]
+
+
 def test_guid_mismatch_is_refused(fmus):
     r = driver(fmus["flight"], "guid_mismatch")
     assert r["refused"]
