@@ -458,6 +458,44 @@ def test_c_host_without_python(fmus, host_exe, tmp_path):
     assert np.array_equal(y1[:, 1:], ref), np.max(np.abs(y1[:, 1:] - ref))
 
 
+def test_resource_locations(fmus, host_exe, tmp_path):
+    """fmuResourceLocation as hosts pass it: a percent-encoded file URI (a
+    folder with a space and a non-ASCII letter), file:/, file://localhost/,
+    a trailing slash, a plain path; and one that is refused with a message."""
+    md = md_of(fmus["flight"])
+    odd = (unzip(fmus["flight"], tmp_path / "dir with space \u00fc") / "resources").resolve()
+    plain = unzip(fmus["flight"], tmp_path / "plain").resolve()
+    lib = plain / "binaries" / "linux64" / f"{MODEL_ID}.so"
+    plan = _fill_d4(gust_only_plan(n=5), fmus["flight"])
+    # the plan reader splits on whitespace: no raw spaces in the locations
+    cases = {"uri": odd.as_uri(), "file_one_slash": "file:" + str(odd).replace(" ", "%20"),
+             "localhost": "file://localhost" + str(odd).replace(" ", "%20"),
+             "trailing_slash": odd.as_uri() + "/", "plain_path": str(plain / "resources")}
+    ref = None
+    for tag, loc in cases.items():
+        pf = tmp_path / f"plan_{tag}.txt"
+        write_host_plan(pf, lib, plain, md, plan, ["wing_root.M_x"], tmp_path / f"loc_{tag}")
+        text = pf.read_text().splitlines()
+        text[1] = f"resources {loc}"
+        pf.write_text("\n".join(text) + "\n")
+        r = subprocess.run([str(host_exe), str(pf)], capture_output=True, text=True, timeout=120)
+        assert r.returncode == 0, (tag, loc, r.stderr)
+        y = np.loadtxt(tmp_path / f"loc_{tag}1.csv", delimiter=",")
+        ref = y if ref is None else ref
+        assert np.array_equal(y, ref), tag
+    for tag, loc, words in (("http", "http://example.com/resources", "not a file URI"),
+                            ("host", "file://otherhost/resources", "only local files"),
+                            ("missing", (tmp_path / "nowhere").as_uri(), "cannot open")):
+        pf = tmp_path / f"plan_{tag}.txt"
+        write_host_plan(pf, lib, plain, md, plan, ["wing_root.M_x"], tmp_path / f"loc_{tag}")
+        text = pf.read_text().splitlines()
+        text[1] = f"resources {loc}"
+        pf.write_text("\n".join(text) + "\n")
+        r = subprocess.run([str(host_exe), str(pf)], capture_output=True, text=True,
+                           timeout=120)
+        assert r.returncode != 0 and words in r.stderr, (tag, r.stderr)
+
+
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc malloc interposition")
 def test_nothing_allocated_per_step(fmus, tmp_path):
     """Heap allocations in the FMU while stepping (malloc interposed in the C
