@@ -14,8 +14,11 @@ of setReal (1 input) + doStep + getReal (4 outputs), h = 0.01 s:
   (``native_fmu.compile_command``, same flags): the cost of fmpy's calls;
 * the native FMU with a mount input new every step (``outer.d_d4`` within
   ±5 %, the live-mount correction);
+* the native core alone: step + 4 outputs in a C loop (no FMI, no host),
+  compiled from the FMU's sources with its flags;
 * the export of the example (``python build_fmu.py --native``, wall time of
-  the command in a fresh process).
+  the command in a fresh process), compiling the binaries and with them from
+  the cache.
 
 Targets (issue 9): native step <= 1.5 x the trivial C FMU's; export < 10 s.
 The FMUs are built into a temporary folder unless given.
@@ -114,6 +117,73 @@ TRIVIAL_MD = """<?xml version="1.0" encoding="UTF-8"?>
 </fmiModelDescription>
 """
 
+CORE_LOOP_C = r"""/* The native core alone: step + 4 outputs in a C loop (no FMI, no host). */
+#define _POSIX_C_SOURCE 199309L
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <time.h>
+#include "epw_core.h"
+int main(int argc, char **argv)
+{
+    FILE *f;
+    long n;
+    void *b;
+    epw_model *m;
+    epw_core *c;
+    char msg[256];
+    double u[3] = {0, 0, 0}, y[4];
+    int rows[4] = {ROWS}, k, N = argc > 2 ? atoi(argv[2]) : 20000;
+    struct timespec t0, t1;
+    if (argc < 2 || !(f = fopen(argv[1], "rb"))) return 2;
+    fseek(f, 0, SEEK_END); n = ftell(f); fseek(f, 0, SEEK_SET);
+    b = malloc((size_t)n);
+    if (fread(b, 1, (size_t)n, f) != (size_t)n) return 2;
+    fclose(f);
+    if (epw_model_parse(b, (size_t)n, &m, msg, sizeof msg) != EPW_OK) { puts(msg); return 3; }
+    c = epw_core_new(m, 0.0);
+    for (k = 0; k < 500; k++) { u[0] = sin(0.05 * k); epw_core_step(c, u, 0.01, msg, sizeof msg); }
+    clock_gettime(CLOCK_MONOTONIC, &t0);
+    for (k = 0; k < N; k++) {
+        u[0] = sin(0.05 * k);
+        epw_core_step(c, u, 0.01, msg, sizeof msg);
+        epw_core_outputs(c, u, rows, 4, y);
+    }
+    clock_gettime(CLOCK_MONOTONIC, &t1);
+    printf("%.4f %lu\n", ((t1.tv_sec - t0.tv_sec) * 1e9 + (t1.tv_nsec - t0.tv_nsec)) / N / 1e3,
+           (unsigned long)epw_model_n_states(m));
+    return 0;
+}
+"""
+
+
+def core_alone(native: Path, tmp: Path, runs: int = 5) -> tuple[float, int]:
+    """µs per step + 4 outputs of the core in a C loop, compiled from the FMU's
+    sources with its flags (median of ``runs``), and the number of states."""
+    import statistics
+    import zipfile as zf
+    sys.path.insert(0, str(ROOT))
+    import native_fmu
+    from fmpy import read_model_description
+    d = tmp / "core_alone"
+    with zf.ZipFile(native) as z:
+        z.extractall(d)
+    md = read_model_description(str(native))
+    outs = [v.name for v in md.modelVariables if v.causality == "output"]
+    rows = ", ".join(str(outs.index(n)) for n in OUTPUTS_4)
+    (d / "loop.c").write_text(CORE_LOOP_C.replace("ROWS", rows))
+    exe = d / "loop"
+    flags = [f for f in native_fmu.CFLAGS if f != "-Werror"]
+    r = subprocess.run([native_fmu.c_compiler(), *flags, f"-I{d / 'sources'}", str(d / "loop.c"),
+                        str(d / "sources" / "epw_core.c"), "-o", str(exe), "-lm"],
+                       capture_output=True, text=True)
+    if r.returncode != 0:
+        raise RuntimeError(r.stderr)
+    out = [subprocess.run([str(exe), str(d / "resources" / "model.bin")], capture_output=True,
+                          text=True, check=True).stdout.split() for _ in range(runs)]
+    return statistics.median(float(o[0]) for o in out), int(out[0][1])
+
+
 OUTPUTS_4 = ("outer.pylon_root.M_x", "outer.wing_section.M_x", "wing_root.M_x", "outer.cm.a_y")
 
 
@@ -209,6 +279,7 @@ def main(argv=None) -> int:
         res = per_step(loops, args.steps, args.rounds)
         for lp in loops.values():
             lp.close()
+        core_us, n_states = core_alone(native, tmp)
     triv = res["trivial C FMU (same I/O, same build)"][0]
     nat = res["native FMU"][0]
     print("\n| loop | µs per step, median (min) | ratio to the trivial C FMU |")
@@ -218,6 +289,8 @@ def main(argv=None) -> int:
     print(f"\n  native step / trivial C FMU step: {nat / triv:.2f} x (target <= 1.5: "
           f"{'met' if nat / triv <= 1.5 else 'NOT met'})")
     print(f"  Python FMU step / native step: {res['Python FMU'][0] / nat:.2f} x")
+    print(f"  the native core alone ({n_states} states; step + 4 outputs in a C loop, no host): "
+          f"{core_us:.2f} µs per step; the fmpy loop around the trivial C FMU: {triv:.2f} µs")
     if export_times:
         cold, warm = export_times[0], min(export_times[1:])
         print(f"  export of the example (python build_fmu.py --native, wall time of the "
