@@ -317,6 +317,21 @@ def many_instances(fmu, n=25, steps=30, h=0.01, input_name="gust.w_y"):
     return {"n": n, "all_equal": all(same), "equal": same}
 
 
+def simulate(fmu, n_calls=3):
+    """fmpy.simulate_fmu as users call it (it unpacks the FMU into a new folder
+    each time), several times in one process, with a gust input."""
+    from fmpy import simulate_fmu
+    t = np.arange(0, 1.0001, 0.01)
+    sig = np.zeros(len(t), dtype=[("time", float), ("gust.w_y", float)])
+    sig["time"] = t
+    sig["gust.w_y"] = [_gust(x) for x in t]
+    runs = [simulate_fmu(fmu, stop_time=1.0, output_interval=0.01, input=sig,
+                         output=["wing_root.M_x", "outer.F_d4"]) for _ in range(n_calls)]
+    same = all(np.array_equal(r["wing_root.M_x"], runs[0]["wing_root.M_x"]) for r in runs)
+    return {"same": bool(same), "n": len(runs[0]),
+            "peak": float(np.max(np.abs(runs[0]["wing_root.M_x"])))}
+
+
 def modes(fmu, params=None):
     """modes[k].f / .zeta after initialisation."""
     unzipdir, md = _open(fmu)
@@ -328,7 +343,7 @@ def modes(fmu, params=None):
 
 
 SCENARIOS = {f.__name__: f for f in (run, states, bad_calls, guid_mismatch, modes,
-                                     many_instances)}
+                                     many_instances, simulate)}
 
 
 def main():

@@ -250,6 +250,34 @@ def test_outputs_equal_python_fmu(fmus, tmp_path, case):
     assert not bad, f"outputs off by more than {REL_TOL_PYTHON} of their peak: {bad}"
 
 
+def test_export_options_equal_python_fmu_parameters(fmus, tmp_path):
+    """--aircraft FILE (a copy of the example's file), --fuel-fraction and an
+    engine offset fixed at export give the Python FMU's outputs with those
+    parameters set: the options reach the model as the parameters do."""
+    src = ROOT / "fmu_src" / "epw_mmae" / "data" / "an124.toml"
+    ac = tmp_path / "my aircraft.toml"
+    shutil.copy2(src, ac)
+    fmu, _ = export(tmp_path, "--aircraft", str(ac), "--fuel-fraction", "0.5",
+                    "--outer-l-x1", "1.4", "--V", "120", name="Options.fmu")
+    md = md_of(fmu)
+    v = {x.name: x for x in md.modelVariables}
+    assert v["aircraft"].start == str(ac.resolve()) and _start(v["fuel_fraction"]) == 0.5
+    assert _start(v["outer.l_x1"]) == 1.4 and _start(v["V"]) == 120.0
+    assert "SHA-256" in md.description and str(ac.resolve()) in md.description
+    h = np.full(150, 0.01)
+    t = np.arange(150) * 0.01
+    plan = dict(h=h, names=np.array(["gust.w_y"]), values=one_cos(t, 0.05, 0.3, 8.0)[:, None])
+    _, yn, names, _ = run_plan(fmu, plan, tmp_path, "opt_native")
+    _, yp, _, _ = run_plan(fmus["python"], plan, tmp_path, "opt_python",
+                           params={"aircraft": str(ac.resolve()), "fuel_fraction": 0.5,
+                                   "outer.l_x1": 1.4, "V": 120.0})
+    rel, peak = rel_err(yn, yp)
+    assert np.all(peak > 0) and rel.max() <= REL_TOL_PYTHON, float(rel.max())
+    # and not the example's response (the options changed the model)
+    _, ye, _, _ = run_plan(fmus["flight"], plan, tmp_path, "opt_example")
+    assert rel_err(ye, yp)[0].max() > 1e-3
+
+
 def test_mount_change_changes_the_response(fmus, tmp_path):
     """The mount inputs are live: the same gust with and without the mount
     change differ after the change and agree before it (the comparison with
@@ -382,6 +410,11 @@ def test_states(fmus):
     assert r["after_refusals_bitwise"]
     assert r["foreign_pointer"][0] == 3
     assert r["interleaved_bitwise"] and r["interleaved_differ"]
+
+
+def test_simulate_fmu_repeatedly(fmus):
+    r = driver(fmus["flight"], "simulate", n_calls=3)
+    assert r["same"] and r["n"] == 101 and r["peak"] > 0
 
 
 def test_many_instances(fmus):
