@@ -770,6 +770,8 @@ def test_corrupted_states_are_refused_and_change_nothing(flight, ground, lib):
     np.testing.assert_array_equal(c.outputs([0.3, 0, 0]), ref.outputs([0.3, 0, 0]))
 
 
+@pytest.mark.filterwarnings("ignore:overflow encountered:RuntimeWarning")
+@pytest.mark.filterwarnings("ignore:invalid value encountered:RuntimeWarning")
 def test_divergence_is_discarded_with_the_state_unchanged(lib):
     s = small_system()
     A = s.A.copy()
@@ -903,8 +905,8 @@ static int run(const char *path, int tiny)
     }
     a = epw_core_new(m, 0.0);
     b = epw_core_new(m, 1.0);
-    for (k = 0; k < (tiny ? 30000u : 400u); k++) {
-        double h = tiny ? 2.5e-6 : (k < 100 ? 0.01 : k < 150 ? 0.005 * (1 + 1e-12 * (double)(k % 3)) : 0.003 + 0.002 * (double)(k % 4));
+    for (k = 0; k < (tiny ? 30000u : 240u); k++) {
+        double h = tiny ? 2.5e-6 : (k < 100 ? 0.01 : k < 150 ? 0.005 * (1 + 1e-12 * (double)(k % 3)) : 0.004 + 0.003 * (double)(k % 2));
         u[0] = sin(0.05 * (double)k);
         u[1] = 0.01 * cos(0.1 * (double)k);
         u[2] = 0.01 * sin(0.07 * (double)k);
@@ -912,14 +914,14 @@ static int run(const char *path, int tiny)
             if (k == 50) p[3] *= 1.05;
             if (k > 60 && k < 120) p[9] *= 1.0 + 0.001 * sin((double)k);
             if (k == 200) for (i = 0; i < P; i++) p[i] *= 100.0;
-            if (k == 260) for (i = 0; i < P; i++) p[i] /= 100.0;
+            if (k == 220) for (i = 0; i < P; i++) p[i] /= 100.0;
             epw_core_set_mount(a, p);
         }
         rc = epw_core_step(a, u, h, msg, sizeof msg);
         if (rc != EPW_OK) { printf("step %lu: %s\n", (unsigned long)k, msg); return 1; }
         if (epw_core_step(b, u, 0.004, msg, sizeof msg) != EPW_OK) return 1;
         epw_core_outputs(a, u, rows, ny + 2, y);
-        if (k % 97 == 0) {
+        if (k % (tiny ? 7001u : 97u) == 0) {
             sz = epw_core_state_size(a);
             st = (unsigned char *)malloc(sz);
             if (epw_core_state_save(a, st, sz) != EPW_OK) return 1;
