@@ -62,6 +62,8 @@
 
 /* the byte layouts assume IEEE 754 binary64 doubles */
 typedef char epw_check_double[(sizeof(double) == 8 && DBL_MANT_DIG == 53) ? 1 : -1];
+/* index arrays are kept in double-sized slots of the exponential's workspace */
+typedef char epw_check_size_t[sizeof(size_t) <= sizeof(double) ? 1 : -1];
 
 /* ---- constants of epw_mmae.stepping (keep in step with it) ---- */
 #define KEY_REL 1e-9          /* step sizes equal to this relative precision share a discretisation */
@@ -245,68 +247,102 @@ static void axpy4(double a, const double *restrict x, double *restrict y, size_t
 
 /*
  * C = A B for k x k matrices with row stride ld (ld % 4 == 0, the columns
- * k .. ld-1 zero); C must not overlap A or B.  Blocks of 4 rows x 8 columns
- * of C are accumulated in 16 local sums over the whole inner dimension (the
- * 8-column panel of B, 64 bytes per row, stays in L1 across the row blocks);
- * inner indices whose 4 A values are all zero are skipped (the augmented
- * matrices have zero rows, A has the zero/identity block of q' = q-dot).
+ * k .. ld-1 zero); C must not overlap A or B; idx: room for k indices.
+ * Blocks of 4 x 4 of C are accumulated in 16 local sums over the inner
+ * dimension (they stay in registers: 8 SSE2 registers of two doubles; about
+ * 6 GMAC/s on one core of the development machine, near the SSE2 peak).
+ * Inner indices l are skipped where row l of B is zero (the powers of the
+ * augmented matrices have only their first n rows) or the 4 values of A are
+ * (its zero rows, the zero/identity block of q' = q-dot in A): adding
+ * exact zeros would not change the sums.
  */
 static void matmul(size_t k, size_t ld, const double *restrict A, const double *restrict B,
-                   double *restrict C)
+                   double *restrict C, size_t *restrict idx)
 {
-    size_t i, j, l, r;
+    size_t i, j, r, t, nl = 0;
     size_t k4 = k & ~(size_t)3u;
-    for (j = 0; j < ld; j += 8) {
-        size_t w = (ld - j >= 8) ? 8 : 4;
+    for (r = 0; r < k; r++) {
+        const double *b = B + r * ld;
+        for (j = 0; j < k; j++)
+            if (b[j] != 0.0) {
+                idx[nl++] = r;
+                break;
+            }
+    }
+    for (j = 0; j < ld; j += 4) {
         for (i = 0; i < k4; i += 4) {
             const double *a0 = A + i * ld, *a1 = a0 + ld, *a2 = a1 + ld, *a3 = a2 + ld;
-            double c[4][8];
-            memset(c, 0, sizeof c);
-            if (w == 8) {
-                for (l = 0; l < k; l++) {
-                    const double *b = B + l * ld + j;
-                    double x0 = a0[l], x1 = a1[l], x2 = a2[l], x3 = a3[l];
-                    size_t q;
-                    if (x0 == 0.0 && x1 == 0.0 && x2 == 0.0 && x3 == 0.0)
-                        continue;
-                    for (q = 0; q < 8; q++) {
-                        c[0][q] += x0 * b[q];
-                        c[1][q] += x1 * b[q];
-                        c[2][q] += x2 * b[q];
-                        c[3][q] += x3 * b[q];
-                    }
-                }
-            } else {
-                for (l = 0; l < k; l++) {
-                    const double *b = B + l * ld + j;
-                    double x0 = a0[l], x1 = a1[l], x2 = a2[l], x3 = a3[l];
-                    size_t q;
-                    if (x0 == 0.0 && x1 == 0.0 && x2 == 0.0 && x3 == 0.0)
-                        continue;
-                    for (q = 0; q < 4; q++) {
-                        c[0][q] += x0 * b[q];
-                        c[1][q] += x1 * b[q];
-                        c[2][q] += x2 * b[q];
-                        c[3][q] += x3 * b[q];
-                    }
-                }
+            double c00 = 0.0, c01 = 0.0, c02 = 0.0, c03 = 0.0, c10 = 0.0, c11 = 0.0, c12 = 0.0;
+            double c13 = 0.0, c20 = 0.0, c21 = 0.0, c22 = 0.0, c23 = 0.0, c30 = 0.0, c31 = 0.0;
+            double c32 = 0.0, c33 = 0.0;
+            double *c;
+            for (t = 0; t < nl; t++) {
+                size_t l = idx[t];
+                const double *b = B + l * ld + j;
+                double x0 = a0[l], x1 = a1[l], x2 = a2[l], x3 = a3[l], b0, b1, b2, b3;
+                if (x0 == 0.0 && x1 == 0.0 && x2 == 0.0 && x3 == 0.0)
+                    continue;
+                b0 = b[0];
+                b1 = b[1];
+                b2 = b[2];
+                b3 = b[3];
+                c00 += x0 * b0;
+                c01 += x0 * b1;
+                c02 += x0 * b2;
+                c03 += x0 * b3;
+                c10 += x1 * b0;
+                c11 += x1 * b1;
+                c12 += x1 * b2;
+                c13 += x1 * b3;
+                c20 += x2 * b0;
+                c21 += x2 * b1;
+                c22 += x2 * b2;
+                c23 += x2 * b3;
+                c30 += x3 * b0;
+                c31 += x3 * b1;
+                c32 += x3 * b2;
+                c33 += x3 * b3;
             }
-            for (r = 0; r < 4; r++)
-                memcpy(C + (i + r) * ld + j, c[r], w * sizeof(double));
+            c = C + i * ld + j;
+            c[0] = c00;
+            c[1] = c01;
+            c[2] = c02;
+            c[3] = c03;
+            c += ld;
+            c[0] = c10;
+            c[1] = c11;
+            c[2] = c12;
+            c[3] = c13;
+            c += ld;
+            c[0] = c20;
+            c[1] = c21;
+            c[2] = c22;
+            c[3] = c23;
+            c += ld;
+            c[0] = c30;
+            c[1] = c31;
+            c[2] = c32;
+            c[3] = c33;
         }
         for (i = k4; i < k; i++) {              /* the last k % 4 rows */
             const double *a0 = A + i * ld;
-            double c[8] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
-            for (l = 0; l < k; l++) {
+            double c0 = 0.0, c1 = 0.0, c2 = 0.0, c3 = 0.0;
+            double *c = C + i * ld + j;
+            for (t = 0; t < nl; t++) {
+                size_t l = idx[t];
                 const double *b = B + l * ld + j;
                 double x0 = a0[l];
-                size_t q;
                 if (x0 == 0.0)
                     continue;
-                for (q = 0; q < w; q++)
-                    c[q] += x0 * b[q];
+                c0 += x0 * b[0];
+                c1 += x0 * b[1];
+                c2 += x0 * b[2];
+                c3 += x0 * b[3];
             }
-            memcpy(C + i * ld + j, c, w * sizeof(double));
+            c[0] = c0;
+            c[1] = c1;
+            c[2] = c2;
+            c[3] = c3;
         }
     }
 }
@@ -447,8 +483,8 @@ static void lu_solve(size_t k, size_t ld, const double *LU, const size_t *piv, d
 /* the matrix exponential                                                   */
 /* ======================================================================== */
 
-/* workspace of expm_inplace: 8 matrices of k x ld and 2 vectors of ld */
-static size_t expm_work_size(size_t k, size_t ld) { return 8 * k * ld + 2 * ld; }
+/* workspace of expm_inplace: 8 matrices of k x ld, 2 vectors of ld and k indices */
+static size_t expm_work_size(size_t k, size_t ld) { return 8 * k * ld + 2 * ld + k; }
 
 /*
  * ell(A, m) of Al-Mohy & Higham 2009, eq. (5.5): the extra squarings that
@@ -507,6 +543,7 @@ static double *expm_inplace(size_t k, size_t ld, double *w)
     double *A = w, *A2 = w + kk, *A4 = w + 2 * kk, *A6 = w + 3 * kk, *A8 = w + 4 * kk;
     double *T1 = w + 5 * kk, *T2 = w + 6 * kk, *T3 = w + 7 * kk;
     double *v0 = w + 8 * kk, *v1 = v0 + ld;
+    size_t *idx = (size_t *)(void *)(v1 + ld);   /* k indices in the last k doubles */
     double normA, d4, d6, d8, d10, eta1, eta2, eta3, eta4, spun;
     int m, s = 0, lm, q;
     double *U, *V, *R;
@@ -543,9 +580,9 @@ static double *expm_inplace(size_t k, size_t ld, double *w)
         v0[i] = 0.0;
     vec_abs_mat(k, ld, A, v0, v1);
     normA = vec_max(v1, k);
-    matmul(k, ld, A, A, A2);
-    matmul(k, ld, A2, A2, A4);
-    matmul(k, ld, A4, A2, A6);
+    matmul(k, ld, A, A, A2, idx);
+    matmul(k, ld, A2, A2, A4, idx);
+    matmul(k, ld, A4, A2, A6, idx);
     d4 = pow(norm1(k, ld, A4, v0), 0.25);
     d6 = pow(norm1(k, ld, A6, v0), 1.0 / 6.0);
     eta1 = fmax(d4, d6);
@@ -570,7 +607,7 @@ static double *expm_inplace(size_t k, size_t ld, double *w)
         m = 5;
         goto pade;
     }
-    matmul(k, ld, A4, A4, A8);
+    matmul(k, ld, A4, A4, A8, idx);
     d8 = pow(norm1(k, ld, A8, v0), 0.125);
     eta2 = fmax(d6, d8);
     SPIN(2);                                          /* |A|^15 */
@@ -585,7 +622,7 @@ static double *expm_inplace(size_t k, size_t ld, double *w)
         m = 9;
         goto pade;
     }
-    matmul(k, ld, A6, A4, T1);
+    matmul(k, ld, A6, A4, T1, idx);
     d10 = pow(norm1(k, ld, T1, v0), 0.1);
     eta3 = fmax(d8, d10);
     eta4 = fmin(eta2, eta3);
@@ -624,7 +661,7 @@ pade:
             T1[i] = A2[i];
         for (i = 0; i < k; i++)
             T1[i * ld + i] += b3[1];
-        matmul(k, ld, A, T1, U);
+        matmul(k, ld, A, T1, U, idx);
         for (i = 0; i < kk; i++)
             V[i] = b3[2] * A2[i];
         for (i = 0; i < k; i++)
@@ -634,7 +671,7 @@ pade:
             T1[i] = A4[i] + b5[3] * A2[i];
         for (i = 0; i < k; i++)
             T1[i * ld + i] += b5[1];
-        matmul(k, ld, A, T1, U);
+        matmul(k, ld, A, T1, U, idx);
         for (i = 0; i < kk; i++)
             V[i] = b5[4] * A4[i] + b5[2] * A2[i];
         for (i = 0; i < k; i++)
@@ -648,7 +685,7 @@ pade:
             V[i] = b7[6] * A6[i] + b7[4] * A4[i] + b7[2] * A2[i];
         for (i = 0; i < k; i++)
             V[i * ld + i] += b7[0];
-        matmul(k, ld, A, T1, U);
+        matmul(k, ld, A, T1, U, idx);
     } else if (m == 9) {
         for (i = 0; i < kk; i++) {
             double t8 = A8[i], t2 = A2[i];
@@ -659,7 +696,7 @@ pade:
             T1[i * ld + i] += b9[1];
             V[i * ld + i] += b9[0];
         }
-        matmul(k, ld, A, T1, U);
+        matmul(k, ld, A, T1, U, idx);
     } else {
         /* U = A (A6 (A6 + b11 A4 + b9 A2) + b7 A6 + b5 A4 + b3 A2 + b1 I)
            V =    A6 (b12 A6 + b10 A4 + b8 A2) + b6 A6 + b4 A4 + b2 A2 + b0 I */
@@ -675,13 +712,13 @@ pade:
             Nm[i * ld + i] += b13[1];
             Rv[i * ld + i] += b13[0];
         }
-        matmul(k, ld, A6, Q, V);                 /* V = A6 Q + R */
+        matmul(k, ld, A6, Q, V, idx);                 /* V = A6 Q + R */
         for (i = 0; i < kk; i++)
             V[i] += Rv[i];
-        matmul(k, ld, A6, Mw, T1);               /* U = A (A6 Mw + N) */
+        matmul(k, ld, A6, Mw, T1, idx);               /* U = A (A6 Mw + N) */
         for (i = 0; i < kk; i++)
             Nm[i] += T1[i];
-        matmul(k, ld, A, Nm, U);
+        matmul(k, ld, A, Nm, U, idx);
     }
     /* (V - U) X = U, r = I + 2 X */
     for (i = 0; i < kk; i++)
@@ -705,7 +742,7 @@ pade:
     {
         double *other = (R == T2) ? T3 : T2;
         for (q = 0; q < s; q++) {
-            matmul(k, ld, R, R, other);
+            matmul(k, ld, R, R, other, idx);
             {
                 double *t = R;
                 R = other;
