@@ -991,3 +991,111 @@ def test_core_under_sanitizers(flight, ground, tmp_path):
     assert "driver ok" in res.stdout
     for word in ("AddressSanitizer", "LeakSanitizer", "runtime error", "UndefinedBehavior"):
         assert word not in out, out[-4000:]
+
+
+ALLOC_DRIVER = r"""
+/* counts the core's allocations (malloc, calloc, realloc wrapped by the
+   linker): none in a plain step, a correction step with a new mount value,
+   outputs or state save/load; some at a new step size */
+#include "epw_core.h"
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+static unsigned long n_alloc;
+void *__real_malloc(size_t n);
+void *__real_calloc(size_t n, size_t s);
+void *__real_realloc(void *p, size_t n);
+void *__wrap_malloc(size_t n) { n_alloc++; return __real_malloc(n); }
+void *__wrap_calloc(size_t n, size_t s) { n_alloc++; return __real_calloc(n, s); }
+void *__wrap_realloc(void *p, size_t n) { n_alloc++; return __real_realloc(p, n); }
+
+int main(int argc, char **argv)
+{
+    FILE *f = fopen(argv[1], "rb");
+    long len;
+    unsigned char *blob, *st;
+    epw_model *m;
+    epw_core *c;
+    char msg[256];
+    double u[3] = {1.0, 0.0, 0.0}, y[64], *p;
+    int rows[4] = {0, 5, 17, 59};
+    size_t i, k, P, sz;
+    unsigned long before;
+    if (argc < 2 || !f) return 2;
+    fseek(f, 0, SEEK_END);
+    len = ftell(f);
+    fseek(f, 0, SEEK_SET);
+    blob = (unsigned char *)malloc((size_t)len);
+    if (fread(blob, 1, (size_t)len, f) != (size_t)len) return 2;
+    fclose(f);
+    if (epw_model_parse(blob, (size_t)len, &m, msg, sizeof msg) != EPW_OK) return 2;
+    P = epw_model_n_mount(m);
+    p = (double *)calloc(P, sizeof(double));
+    for (i = 0; i < epw_model_n_vars(m); i++) {
+        const epw_var *v = epw_model_var(m, i);
+        if (v->kind == EPW_VAR_INPUT_MOUNT) p[v->index] = v->start;
+    }
+    c = epw_core_new(m, 0.0);
+    before = n_alloc;
+    if (epw_core_step(c, u, 0.01, msg, sizeof msg) != EPW_OK) return 2;
+    printf("first step: %lu allocations\n", n_alloc - before);
+    sz = epw_core_state_size(c) + 1000000;
+    st = (unsigned char *)malloc(sz);
+    before = n_alloc;
+    for (k = 0; k < 300; k++) {
+        u[0] = (double)(k % 7);
+        if (epw_core_step(c, u, 0.01 * (1.0 + 1e-12 * (double)(k % 3)), msg, sizeof msg)) return 2;
+        epw_core_outputs(c, u, rows, 4, y);
+    }
+    printf("plain steps: %lu allocations\n", n_alloc - before);
+    p[9] *= 1.02;
+    epw_core_set_mount(c, p);
+    if (epw_core_step(c, u, 0.01, msg, sizeof msg) != EPW_OK) return 2;
+    before = n_alloc;
+    for (k = 0; k < 20; k++) {
+        p[9] *= 1.001;
+        p[22] *= 1.0 + 0.001 * (double)k;
+        epw_core_set_mount(c, p);
+        if (epw_core_step(c, u, 0.01, msg, sizeof msg)) return 2;
+        epw_core_outputs(c, u, rows, 4, y);
+        sz = epw_core_state_size(c);
+        if (epw_core_state_save(c, st, sz) || epw_core_state_load(c, st, sz, msg, sizeof msg))
+            return 2;
+    }
+    printf("correction steps: %lu allocations\n", n_alloc - before);
+    before = n_alloc;
+    if (epw_core_step(c, u, 0.003, msg, sizeof msg) != EPW_OK) return 2;
+    printf("new step size: %lu allocations\n", n_alloc - before);
+    epw_core_free(c);
+    epw_model_free(m);
+    free(blob);
+    free(st);
+    free(p);
+    return 0;
+}
+"""
+
+
+def test_steps_allocate_nothing(flight, tmp_path):
+    """Allocations only at parse, creation and new discretisations: none in
+    plain steps (also jittered), correction steps with a new mount value
+    every step, outputs, state save and load."""
+    if _compiler() is None:
+        pytest.skip("no C compiler")
+    (tmp_path / "alloc.c").write_text(ALLOC_DRIVER)
+    exe = tmp_path / "alloc"
+    try:
+        _compile(exe, [tmp_path / "alloc.c", NATIVE / "epw_core.c"], shared=False,
+                 extra=("-Wl,--wrap=malloc,--wrap=calloc,--wrap=realloc",))
+    except AssertionError as exc:
+        pytest.skip(f"the linker cannot wrap malloc (GNU ld --wrap): {exc}")
+    blob = tmp_path / "flight.blob"
+    blob.write_bytes(flight.blob)
+    res = subprocess.run([str(exe), str(blob)], capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stdout + res.stderr
+    counts = dict(line.split(": ") for line in res.stdout.splitlines())
+    assert int(counts["first step"].split()[0]) > 0            # the wrapping works
+    assert counts["plain steps"] == "0 allocations"
+    assert counts["correction steps"] == "0 allocations"
+    assert int(counts["new step size"].split()[0]) > 0

@@ -1548,6 +1548,14 @@ struct epw_core {
     double *ubuf;                /* nu */
 };
 
+/* max(K, K_out) (+ extra) as a row count: beyond HISTORY_ROWS + 1 every use
+   (zero rows laid, rows kept) gives the same as the true value */
+static size_t rows_needed(const disc_t *d, long long extra)
+{
+    long long v = (d->K > d->K_out ? d->K : d->K_out) + extra;
+    return v > (long long)HISTORY_ROWS + 1 ? (size_t)HISTORY_ROWS + 1 : (size_t)v;
+}
+
 static void step_key(double h, int *e, double *mr)
 {
     int ee;
@@ -2094,14 +2102,13 @@ again:
     }
     if (!c->started) {
         cap0 = c->hist.cap;
-        hist_lay_zero_rows(&c->hist, c->t0, d->h, (size_t)(d->K > d->K_out ? d->K : d->K_out));
+        hist_lay_zero_rows(&c->hist, c->t0, d->h, rows_needed(d, 0));
         laid = 1;
     }
     uni0 = c->hist.uni_from;
     prev0 = c->hist.prev_uni;
     keep_time = c->t - m->tau_max - 2.0 * h;
-    N = hist_push(&c->hist, u_phys, c->t, h, d->h, keep_time,
-                  (size_t)((d->K > d->K_out ? d->K : d->K_out) + 1));
+    N = hist_push(&c->hist, u_phys, c->t, h, d->h, keep_time, rows_needed(d, 1));
 
     z = c->zbuf[c->zi];
     zn = c->zbuf[1 - c->zi];
