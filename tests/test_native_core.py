@@ -494,6 +494,10 @@ def _bad_blobs(blob: bytes):
     b = bytearray(blob)
     struct.pack_into("<d", b, 128 + 8 * 3, math.nan)        # A[0, 3]
     out.append(("NaN in A", _reheader(b), "A[3]"))
+    i = blob.index(b"outer.b_d1")                          # a mount name: invalid UTF-8
+    b = bytearray(blob)
+    b[i + 5] = 0xC0
+    out.append(("invalid UTF-8", _reheader(b), "UTF-8"))
     return out
 
 
@@ -514,6 +518,24 @@ def test_corrupted_blobs_are_refused_with_a_message(flight, lib):
     with pytest.raises(ValueError, match="src"):
         native_blob.parse_blob(_reheader(b))
     assert d["n"] == 180
+
+
+def test_non_ascii_names_round_trip(lib):
+    s = small_system()
+    vs = (native_blob.NativeVar("Böe.w_y", 3, native_blob.VAR_INPUT_PHYS, native_blob.TYPE_REAL,
+                                0, 0.0, -100.0, 100.0),
+          native_blob.NativeVar("Ψ", 4, native_blob.VAR_OUTPUT, native_blob.TYPE_REAL, 2),
+          native_blob.NativeVar("note", 0, native_blob.VAR_FIXED, native_blob.TYPE_STRING, -1,
+                                sstart="λ ≥ 0"))
+    blob = native_blob.model_blob(s, None, vs, description="Schrägströmung", fingerprint="a" * 64,
+                                  physical_inputs=PHYS)
+    assert native_blob.parse_blob(blob)["variables"] == vs
+    m = Model(lib, blob)
+    assert lib.epw_model_description(m.ptr).decode() == "Schrägströmung"
+    assert lib.epw_model_find(m.ptr, native_blob.TYPE_REAL, 4).contents.name.decode() == "Ψ"
+    v = lib.epw_model_find(m.ptr, native_blob.TYPE_STRING, 0).contents
+    assert v.sstart.decode() == "λ ≥ 0"
+    assert lib.epw_model_n_mount(m.ptr) == 0
 
 
 def test_model_blob_names_every_problem(flight):
@@ -691,6 +713,45 @@ def test_tiny_steps_merge_the_history(lib):
     agree("small system, 30000 steps of 2.5 us (history merged)", yc, yp)
     assert py.hist.N < stepping.HISTORY_ROWS
     assert np.isnan(py.hist.Hk[:py.hist.N]).any()          # rows were merged
+
+
+def test_delays_with_direct_feedthrough(lib):
+    """Fractional delays, a direct feedthrough D (outputs read the delayed
+    held inputs at t, right-continuous) and unequal steps: a small system."""
+    s = small_system(seed=4, delays=(0.0, 0.013, 0.05, 0.0271))
+    c = Core(Model(lib, small_blob(s)))
+    py = stepping.DiscreteStepper(s, PHYS)
+    rng = np.random.default_rng(9)
+    hs = [0.01] * 40 + [0.004, 0.0065, 0.01, 0.0023] * 30 + [0.005] * 40
+    sched = [(list(rng.normal(size=3)), h) for h in hs]
+    yc, yp = lockstep(c, py, sched)
+    agree("small system, fractional delays, D != 0, unequal steps", yc, yp)
+
+
+def test_singular_correction_rediscretises(lib):
+    """A mount change for which the implicit correction system 1 - dp N0 is
+    singular (dp = 1/N0, within REL_CHANGE_MAX of a large reference value):
+    both sides discretise exactly at the new value instead."""
+    s = small_system(seed=2)
+    n = s.A.shape[0]
+    rng = np.random.default_rng(12)
+    E, F = rng.normal(size=(n, 1)), rng.normal(size=(n, 1))
+    h = 0.01
+    _, _, _, P1 = stepping._hold_integrals(s.A, np.zeros((n, 0)), E, h)
+    N0 = float(F[:, 0] @ P1[:, 0])
+    p_ref = np.array([100.0 / N0])
+    terms = ss.MountTerms(names=("k",), p_ref=p_ref, column_param=np.array([0]),
+                          order=np.array([2]), E=E, F=F, Ec=rng.normal(size=(3, 1)),
+                          floor=np.array([1.0]))
+    # fewer than SETTLE_STEPS steps after the change: only the singular system
+    # re-discretises (the control, half the change, does not)
+    for frac, redisc in ((1.0, 1), (0.5, 0)):
+        c = Core(Model(lib, small_blob(s, terms)))
+        py = stepping.DiscreteStepper(s, PHYS, terms=terms, rebuild=affine_rebuild(s, terms))
+        p1 = p_ref + frac / N0
+        yc, yp = lockstep(c, py, [([1.0, 0.0, 0.5], h)] * 30, lambda k: p1 if k == 10 else None)
+        agree(f"small system, dp = {frac:g}/N0 (singular: {bool(redisc)})", yc, yp)
+        assert c.count("rediscretisations") == py.n_rediscretisations == redisc
 
 
 # --------------------------------------------------------------------------
