@@ -28,8 +28,13 @@
  *     s = ceil(log2(||A||_1 / theta13)): in flight ||A h|| is about 5e5 (stiff
  *     bonds) while |lambda h| <= 1e2, so it squares 18 times instead of 7 and
  *     the round-off of the extra squarings reaches 1e-8 of the outputs'
- *     peaks (measured against scipy); with the 2009 choice the agreement is
- *     about 5e-11;
+ *     peaks (measured against scipy); with the 2009 choice the outputs agree
+ *     to about 2e-11 (tests/test_native_core.py).  Not mirrored from scipy:
+ *     its exact recomputation of the diagonal of triangular matrices while
+ *     squaring (our augmented matrices are not triangular unless A is), and
+ *     its norm estimates for matrices of order >= 400 (computed exactly
+ *     here; the number of squarings may then differ by one, accurate either
+ *     way but no longer equal to round-off);
  *   - the input history (stepping.InputHistory): time-stamped held inputs,
  *     running integrals, the same drop and merge policy and bound;
  *   - the delayed channels: window averages of the delayed held signal over

@@ -86,6 +86,9 @@ const char *epw_model_mount_name(const epw_model *m, size_t i);
 epw_core *epw_core_new(const epw_model *m, double t0);
 void epw_core_free(epw_core *c);
 void epw_core_reset(epw_core *c, double t0);   /* at rest, reference mount, history cleared */
+/* core: "reference mount" is the export's (p = p_ref = the blob's p_ref), the
+   step and re-discretisation counters are zero again; the cache of
+   discretisations stays (it is keyed on the reference mount and step size). */
 
 /* The mount parameter vector (n_mount values, MountTerms.names order; the
    caller has checked them: finite, in range).  Takes effect from the next step. */
@@ -96,6 +99,11 @@ void epw_core_set_mount(epw_core *c, const double *p);
    make the state non-finite (state unchanged); EPW_ERROR for h not finite
    or <= 0, or out of memory for a new step size (state unchanged). */
 int epw_core_step(epw_core *c, const double *u_phys, double h, char *msg, size_t msglen);
+/* core: "state unchanged" includes the reference mount: an exact
+   re-discretisation due in a refused step is taken again with the next one
+   (to the same numbers).  As in DiscreteStepper, a compaction of old history
+   rows that made room for the refused step's row stays (it does not change
+   what the history means). */
 
 /* y[i] = row rows[i] of C(p) x(t) + D u(t) with u_phys the physical inputs at t. */
 void epw_core_outputs(epw_core *c, const double *u_phys, const int *rows, size_t nrows, double *y);
