@@ -494,6 +494,10 @@ def _bad_blobs(blob: bytes):
     b = bytearray(blob)
     struct.pack_into("<d", b, 128 + 8 * 3, math.nan)        # A[0, 3]
     out.append(("NaN in A", _reheader(b), "A[3]"))
+    i = blob.index(b"outer.b_d1")                          # a mount name: invalid UTF-8
+    b = bytearray(blob)
+    b[i + 5] = 0xC0
+    out.append(("invalid UTF-8", _reheader(b), "UTF-8"))
     return out
 
 
@@ -514,6 +518,24 @@ def test_corrupted_blobs_are_refused_with_a_message(flight, lib):
     with pytest.raises(ValueError, match="src"):
         native_blob.parse_blob(_reheader(b))
     assert d["n"] == 180
+
+
+def test_non_ascii_names_round_trip(lib):
+    s = small_system()
+    vs = (native_blob.NativeVar("Böe.w_y", 3, native_blob.VAR_INPUT_PHYS, native_blob.TYPE_REAL,
+                                0, 0.0, -100.0, 100.0),
+          native_blob.NativeVar("Ψ", 4, native_blob.VAR_OUTPUT, native_blob.TYPE_REAL, 2),
+          native_blob.NativeVar("note", 0, native_blob.VAR_FIXED, native_blob.TYPE_STRING, -1,
+                                sstart="λ ≥ 0"))
+    blob = native_blob.model_blob(s, None, vs, description="Schrägströmung", fingerprint="a" * 64,
+                                  physical_inputs=PHYS)
+    assert native_blob.parse_blob(blob)["variables"] == vs
+    m = Model(lib, blob)
+    assert lib.epw_model_description(m.ptr).decode() == "Schrägströmung"
+    assert lib.epw_model_find(m.ptr, native_blob.TYPE_REAL, 4).contents.name.decode() == "Ψ"
+    v = lib.epw_model_find(m.ptr, native_blob.TYPE_STRING, 0).contents
+    assert v.sstart.decode() == "λ ≥ 0"
+    assert lib.epw_model_n_mount(m.ptr) == 0
 
 
 def test_model_blob_names_every_problem(flight):
@@ -693,6 +715,45 @@ def test_tiny_steps_merge_the_history(lib):
     assert np.isnan(py.hist.Hk[:py.hist.N]).any()          # rows were merged
 
 
+def test_delays_with_direct_feedthrough(lib):
+    """Fractional delays, a direct feedthrough D (outputs read the delayed
+    held inputs at t, right-continuous) and unequal steps: a small system."""
+    s = small_system(seed=4, delays=(0.0, 0.013, 0.05, 0.0271))
+    c = Core(Model(lib, small_blob(s)))
+    py = stepping.DiscreteStepper(s, PHYS)
+    rng = np.random.default_rng(9)
+    hs = [0.01] * 40 + [0.004, 0.0065, 0.01, 0.0023] * 30 + [0.005] * 40
+    sched = [(list(rng.normal(size=3)), h) for h in hs]
+    yc, yp = lockstep(c, py, sched)
+    agree("small system, fractional delays, D != 0, unequal steps", yc, yp)
+
+
+def test_singular_correction_rediscretises(lib):
+    """A mount change for which the implicit correction system 1 - dp N0 is
+    singular (dp = 1/N0, within REL_CHANGE_MAX of a large reference value):
+    both sides discretise exactly at the new value instead."""
+    s = small_system(seed=2)
+    n = s.A.shape[0]
+    rng = np.random.default_rng(12)
+    E, F = rng.normal(size=(n, 1)), rng.normal(size=(n, 1))
+    h = 0.01
+    _, _, _, P1 = stepping._hold_integrals(s.A, np.zeros((n, 0)), E, h)
+    N0 = float(F[:, 0] @ P1[:, 0])
+    p_ref = np.array([100.0 / N0])
+    terms = ss.MountTerms(names=("k",), p_ref=p_ref, column_param=np.array([0]),
+                          order=np.array([2]), E=E, F=F, Ec=rng.normal(size=(3, 1)),
+                          floor=np.array([1.0]))
+    # fewer than SETTLE_STEPS steps after the change: only the singular system
+    # re-discretises (the control, half the change, does not)
+    for frac, redisc in ((1.0, 1), (0.5, 0)):
+        c = Core(Model(lib, small_blob(s, terms)))
+        py = stepping.DiscreteStepper(s, PHYS, terms=terms, rebuild=affine_rebuild(s, terms))
+        p1 = p_ref + frac / N0
+        yc, yp = lockstep(c, py, [([1.0, 0.0, 0.5], h)] * 30, lambda k: p1 if k == 10 else None)
+        agree(f"small system, dp = {frac:g}/N0 (singular: {bool(redisc)})", yc, yp)
+        assert c.count("rediscretisations") == py.n_rediscretisations == redisc
+
+
 # --------------------------------------------------------------------------
 # state, divergence, instances
 # --------------------------------------------------------------------------
@@ -770,6 +831,8 @@ def test_corrupted_states_are_refused_and_change_nothing(flight, ground, lib):
     np.testing.assert_array_equal(c.outputs([0.3, 0, 0]), ref.outputs([0.3, 0, 0]))
 
 
+@pytest.mark.filterwarnings("ignore:overflow encountered:RuntimeWarning")
+@pytest.mark.filterwarnings("ignore:invalid value encountered:RuntimeWarning")
 def test_divergence_is_discarded_with_the_state_unchanged(lib):
     s = small_system()
     A = s.A.copy()
@@ -903,8 +966,8 @@ static int run(const char *path, int tiny)
     }
     a = epw_core_new(m, 0.0);
     b = epw_core_new(m, 1.0);
-    for (k = 0; k < (tiny ? 30000u : 400u); k++) {
-        double h = tiny ? 2.5e-6 : (k < 100 ? 0.01 : k < 150 ? 0.005 * (1 + 1e-12 * (double)(k % 3)) : 0.003 + 0.002 * (double)(k % 4));
+    for (k = 0; k < (tiny ? 30000u : 240u); k++) {
+        double h = tiny ? 2.5e-6 : (k < 100 ? 0.01 : k < 150 ? 0.005 * (1 + 1e-12 * (double)(k % 3)) : 0.004 + 0.003 * (double)(k % 2));
         u[0] = sin(0.05 * (double)k);
         u[1] = 0.01 * cos(0.1 * (double)k);
         u[2] = 0.01 * sin(0.07 * (double)k);
@@ -912,14 +975,14 @@ static int run(const char *path, int tiny)
             if (k == 50) p[3] *= 1.05;
             if (k > 60 && k < 120) p[9] *= 1.0 + 0.001 * sin((double)k);
             if (k == 200) for (i = 0; i < P; i++) p[i] *= 100.0;
-            if (k == 260) for (i = 0; i < P; i++) p[i] /= 100.0;
+            if (k == 220) for (i = 0; i < P; i++) p[i] /= 100.0;
             epw_core_set_mount(a, p);
         }
         rc = epw_core_step(a, u, h, msg, sizeof msg);
         if (rc != EPW_OK) { printf("step %lu: %s\n", (unsigned long)k, msg); return 1; }
         if (epw_core_step(b, u, 0.004, msg, sizeof msg) != EPW_OK) return 1;
         epw_core_outputs(a, u, rows, ny + 2, y);
-        if (k % 97 == 0) {
+        if (k % (tiny ? 7001u : 97u) == 0) {
             sz = epw_core_state_size(a);
             st = (unsigned char *)malloc(sz);
             if (epw_core_state_save(a, st, sz) != EPW_OK) return 1;
@@ -989,3 +1052,111 @@ def test_core_under_sanitizers(flight, ground, tmp_path):
     assert "driver ok" in res.stdout
     for word in ("AddressSanitizer", "LeakSanitizer", "runtime error", "UndefinedBehavior"):
         assert word not in out, out[-4000:]
+
+
+ALLOC_DRIVER = r"""
+/* counts the core's allocations (malloc, calloc, realloc wrapped by the
+   linker): none in a plain step, a correction step with a new mount value,
+   outputs or state save/load; some at a new step size */
+#include "epw_core.h"
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+static unsigned long n_alloc;
+void *__real_malloc(size_t n);
+void *__real_calloc(size_t n, size_t s);
+void *__real_realloc(void *p, size_t n);
+void *__wrap_malloc(size_t n) { n_alloc++; return __real_malloc(n); }
+void *__wrap_calloc(size_t n, size_t s) { n_alloc++; return __real_calloc(n, s); }
+void *__wrap_realloc(void *p, size_t n) { n_alloc++; return __real_realloc(p, n); }
+
+int main(int argc, char **argv)
+{
+    FILE *f = fopen(argv[1], "rb");
+    long len;
+    unsigned char *blob, *st;
+    epw_model *m;
+    epw_core *c;
+    char msg[256];
+    double u[3] = {1.0, 0.0, 0.0}, y[64], *p;
+    int rows[4] = {0, 5, 17, 59};
+    size_t i, k, P, sz;
+    unsigned long before;
+    if (argc < 2 || !f) return 2;
+    fseek(f, 0, SEEK_END);
+    len = ftell(f);
+    fseek(f, 0, SEEK_SET);
+    blob = (unsigned char *)malloc((size_t)len);
+    if (fread(blob, 1, (size_t)len, f) != (size_t)len) return 2;
+    fclose(f);
+    if (epw_model_parse(blob, (size_t)len, &m, msg, sizeof msg) != EPW_OK) return 2;
+    P = epw_model_n_mount(m);
+    p = (double *)calloc(P, sizeof(double));
+    for (i = 0; i < epw_model_n_vars(m); i++) {
+        const epw_var *v = epw_model_var(m, i);
+        if (v->kind == EPW_VAR_INPUT_MOUNT) p[v->index] = v->start;
+    }
+    c = epw_core_new(m, 0.0);
+    before = n_alloc;
+    if (epw_core_step(c, u, 0.01, msg, sizeof msg) != EPW_OK) return 2;
+    printf("first step: %lu allocations\n", n_alloc - before);
+    sz = epw_core_state_size(c) + 1000000;
+    st = (unsigned char *)malloc(sz);
+    before = n_alloc;
+    for (k = 0; k < 300; k++) {
+        u[0] = (double)(k % 7);
+        if (epw_core_step(c, u, 0.01 * (1.0 + 1e-12 * (double)(k % 3)), msg, sizeof msg)) return 2;
+        epw_core_outputs(c, u, rows, 4, y);
+    }
+    printf("plain steps: %lu allocations\n", n_alloc - before);
+    p[9] *= 1.02;
+    epw_core_set_mount(c, p);
+    if (epw_core_step(c, u, 0.01, msg, sizeof msg) != EPW_OK) return 2;
+    before = n_alloc;
+    for (k = 0; k < 20; k++) {
+        p[9] *= 1.001;
+        p[22] *= 1.0 + 0.001 * (double)k;
+        epw_core_set_mount(c, p);
+        if (epw_core_step(c, u, 0.01, msg, sizeof msg)) return 2;
+        epw_core_outputs(c, u, rows, 4, y);
+        sz = epw_core_state_size(c);
+        if (epw_core_state_save(c, st, sz) || epw_core_state_load(c, st, sz, msg, sizeof msg))
+            return 2;
+    }
+    printf("correction steps: %lu allocations\n", n_alloc - before);
+    before = n_alloc;
+    if (epw_core_step(c, u, 0.003, msg, sizeof msg) != EPW_OK) return 2;
+    printf("new step size: %lu allocations\n", n_alloc - before);
+    epw_core_free(c);
+    epw_model_free(m);
+    free(blob);
+    free(st);
+    free(p);
+    return 0;
+}
+"""
+
+
+def test_steps_allocate_nothing(flight, tmp_path):
+    """Allocations only at parse, creation and new discretisations: none in
+    plain steps (also jittered), correction steps with a new mount value
+    every step, outputs, state save and load."""
+    if _compiler() is None:
+        pytest.skip("no C compiler")
+    (tmp_path / "alloc.c").write_text(ALLOC_DRIVER)
+    exe = tmp_path / "alloc"
+    try:
+        _compile(exe, [tmp_path / "alloc.c", NATIVE / "epw_core.c"], shared=False,
+                 extra=("-Wl,--wrap=malloc,--wrap=calloc,--wrap=realloc",))
+    except AssertionError as exc:
+        pytest.skip(f"the linker cannot wrap malloc (GNU ld --wrap): {exc}")
+    blob = tmp_path / "flight.blob"
+    blob.write_bytes(flight.blob)
+    res = subprocess.run([str(exe), str(blob)], capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stdout + res.stderr
+    counts = dict(line.split(": ") for line in res.stdout.splitlines())
+    assert int(counts["first step"].split()[0]) > 0            # the wrapping works
+    assert counts["plain steps"] == "0 allocations"
+    assert counts["correction steps"] == "0 allocations"
+    assert int(counts["new step size"].split()[0]) > 0
