@@ -74,6 +74,9 @@ class Configuration:
     modes : tuple of (float, float)
         ``(f [Hz], zeta [1])`` of the first :data:`interface.N_MODES_OUT`
         coupled modes at the start mount, (0, 0) past the last.
+    growth : float
+        Largest real part of the eigenvalues at the start mount [1/s]
+        (the neutral rigid-body roots excluded); > 0: unstable.
     unstable : str or None
         Why the configuration is unstable (flutter or divergence), if it is.
     """
@@ -84,6 +87,7 @@ class Configuration:
     notes: tuple
     fingerprint: str
     modes: tuple
+    growth: float
     unstable: str | None
 
     def stepper(self, t0: float = 0.0) -> stepping.DiscreteStepper:
@@ -185,14 +189,15 @@ def configure(params: Mapping, mount: Sequence[float], variables=None) -> Config
     table = tuple((float(modes[k].f_hz), float(modes[k].zeta)) if k < len(modes) else (0.0, 0.0)
                   for k in range(iface.N_MODES_OUT))
     unstable = None
-    growth = model.max_growth_rate(start)
+    growth = float(model.max_growth_rate(start))
     if growth > 0.0:
         which = ", ".join(f"{m.label} ({m.f_hz:.3g} Hz, zeta = {m.zeta:.3g})"
                           for m in modes if m.zeta < 0.0) or "a non-oscillatory root"
         unstable = (f"unstable at V = {params['V']!r} m/s: an eigenvalue has Re = {growth:.4g} "
                     f"1/s > 0 ({which}); the response grows without bound (flutter or "
                     "divergence)")
-    return Configuration(model, system, terms, tuple(notes), h.hexdigest(), table, unstable)
+    return Configuration(model, system, terms, tuple(notes), h.hexdigest(), table, growth,
+                         unstable)
 
 
 def _file_notes(params, p, ac, path) -> list[str]:
