@@ -16,7 +16,7 @@ What the export does:
 1. checks the options as the Python FMU checks its parameters (every
    problem named with its value and the allowed range);
 2. builds the model with ``epw_mmae`` exactly as the Python FMU's slave does
-   for those parameters (``fmu_src/EnginePylonWing.py``, ``_build``): the
+   for those parameters (``epw_mmae.component.configure``): the
    state space at the start mount with its outputs in the FMU's order, and
    the mount terms in the FMU's engine order;
 3. computes the coupled modes at the start mount (``modes[k].f``,

@@ -24,14 +24,13 @@ import os
 import shutil
 import struct
 import subprocess
-import sys
 import zlib
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from epw_mmae import interface, native_blob, stepping
+from epw_mmae import component, interface, native_blob, stepping
 from epw_mmae import statespace as ss
 from epw_mmae.aircraft import example_aircraft
 
@@ -299,26 +298,16 @@ def fingerprint(system) -> str:
 
 def fmu_model(case: str = "flight", V: float = 100.0, rho: float = 1.225) -> FmuModel:
     """System (FMU output order), mount terms (FMU parameter order), variables
-    and blob of the example aircraft, built as fmu_src/EnginePylonWing.py
-    builds its stepper (_build, _Selected, _select_terms)."""
+    and blob of the example aircraft, built as the Python FMU builds them
+    (``epw_mmae.component.configure``)."""
     ac = example_aircraft()
-    model = ss.build_model(ac, case=case, V=V, rho=rho)
-    engines = interface.ENGINES
-    mnames = ss.mount_parameter_names(engines)
+    mnames = ss.mount_parameter_names(interface.ENGINES)
     variables = fmu_variables(ac, mnames)
-    p = np.array([v.start for v in variables if v.kind == native_blob.VAR_INPUT_MOUNT])
-    ref = ss.mount_inputs(p, engines)
-    names = [c.name for c in interface.fmu_outputs()]
-    order = np.array([model.output_names.index(nm) for nm in names])
-    s = model.system(ref)
-    sys0 = Sys(s.A, s.B, s.C[order], s.D[order], s.input_source, s.input_delays)
-    t = model.mount_terms(ref)
-    pos = {nm: i for i, nm in enumerate(t.names)}
-    perm = np.array([pos[nm] for nm in mnames])
-    inv = np.empty_like(perm)
-    inv[perm] = np.arange(perm.size)
-    terms = dataclasses.replace(t, names=mnames, p_ref=t.p_ref[perm],
-                                column_param=inv[t.column_param], Ec=t.Ec[order])
+    p = [v.start for v in variables if v.kind == native_blob.VAR_INPUT_MOUNT]
+    params = {v.name: v.start for v in interface.fmu_variables(ac) if v.causality == "parameter"}
+    params.update(V=V, rho=rho, on_ground=(case == "ground"))
+    cfg = component.configure(params, p)
+    sys0, terms = cfg.system, cfg.terms
     blob = native_blob.model_blob(sys0, terms, variables, fingerprint=fingerprint(sys0),
                                   description=f"example aircraft, {case}, V = {V} m/s")
     return FmuModel(sys0, terms, variables, blob, tuple(mnames))
