@@ -238,6 +238,36 @@ static double dot_n(const double *restrict a, const double *restrict b, size_t k
     return s;
 }
 
+/*
+ * out[i] = row i of M (row stride ld, ld % 4 == 0) . z over ld values, for i < n:
+ * the step's product [Phi | Gamma] [x; u].  The same four partial sums per
+ * row as dot4, so every variant gives the same bits (ISO C: no contraction
+ * into fused multiply-adds).  Where GCC can make function variants chosen at
+ * load time (x86-64 Linux, glibc's IFUNC), an AVX2 one is built beside the
+ * baseline SSE2 one: the product is most of a step, and AVX2 does it about
+ * twice as fast; the binary still runs on any x86-64.
+ */
+#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && defined(__linux__) \
+    && !defined(EPW_NO_CLONES)
+__attribute__((target_clones("avx2", "default")))
+#endif
+static void rows_dot4(const double *restrict M, size_t ld, const double *restrict z,
+                      double *restrict out, size_t n)
+{
+    size_t i, j;
+    for (i = 0; i < n; i++) {
+        const double *a = M + i * ld;
+        double s0 = 0.0, s1 = 0.0, s2 = 0.0, s3 = 0.0;
+        for (j = 0; j < ld; j += 4) {
+            s0 += a[j] * z[j];
+            s1 += a[j + 1] * z[j + 1];
+            s2 += a[j + 2] * z[j + 2];
+            s3 += a[j + 3] * z[j + 3];
+        }
+        out[i] = (s0 + s1) + (s2 + s3);
+    }
+}
+
 /* y += a x over k4 values (k4 % 4 == 0) */
 static void axpy4(double a, const double *restrict x, double *restrict y, size_t k4)
 {
@@ -2134,8 +2164,7 @@ again:
             z[n + j] = channel_average(c, j, h);
     }
     /* x_{k+1} = Phi x_k + Gamma u-bar: one product [Phi | Gamma] [x; u-bar] */
-    for (i = 0; i < n; i++)
-        zn[i] = dot4(d->MG + i * ldz, z, ldz);
+    rows_dot4(d->MG, ldz, z, zn, n);
     /* the mount correction over the changed columns */
     if (!redisc && c->na) {
         const double *FT = m->FT;
