@@ -49,9 +49,7 @@ Peak reduction
 from __future__ import annotations
 
 import argparse
-import json
 import math
-import sys
 import time
 from pathlib import Path
 
@@ -62,8 +60,9 @@ from epw_mmae.frequency import transfer
 from epw_mmae.statespace import build_model
 
 from . import fmu_run
-from .tune import ENGINE_PARTICIPATION, prepare_aircraft, resolve_mount
-from .cli import add_study_arguments
+from .cli import add_study_arguments, print_summary, study_kwargs
+from .toolkit import case_parameters, mounts_as_dict, study_setup, write_csv, write_json
+from .tune import ENGINE_PARTICIPATION
 
 __all__ = ["afc", "multisine", "register", "OUTPUT"]
 
@@ -170,11 +169,11 @@ def _plot(path, f, A0, A1, An0, An1, tones0, tones1, band_te, norm, scheme):
     plt.close(fig)
 
 
-def afc(*, quick: bool = False, out="results/afc", aircraft=None, mount_file=None,
+def afc(*, quick: bool = False, out="results/afc", aircraft=None, mount="tuned",
         scheme: str = "fig2", V: float = 100.0, rho: float = 1.225,
         fuel_fraction: float | None = 0.0, band=(1.0, 10.0), df: float | None = None,
         step: float | None = None, settle: float | None = None, fmu=None,
-        processes: int | None = None, tune_out=None, plot: bool = True) -> dict:
+        processes: int | None = None, tuned_dir=None, plot: bool = True) -> dict:
     """The AFC study (see the module notes).
 
     Parameters
@@ -182,13 +181,11 @@ def afc(*, quick: bool = False, out="results/afc", aircraft=None, mount_file=Non
     quick : bool
         Δf = 0.1 Hz and 25 s settling (default Δf = 0.02 Hz, 30 s); h = 5 ms.
     out : path
-        Output folder (PNG, CSV, JSON).
+        Folder of ``afc.json``, ``afc.csv`` and ``afc_fig5.png``.
     aircraft : path, optional
         Aircraft file (default: built-in example).
-    mount_file : path, optional
-        Tuned mount (``tune``'s ``tuned_fig2.json``); default
-        ``tune_out/tuned_<scheme>.json`` (``tune_out`` defaults to
-        ``out/../tune``), tuned first if missing.
+    mount, tuned_dir : the fig2 mount (``tuned``, ``default`` or a file) and the tune
+        study's folder (default ``out/../tune``), :func:`harness.toolkit.resolve_mount`.
     band : (float, float)
         Analysis band [Hz].
     df, step, settle : float, optional
@@ -205,17 +202,14 @@ def afc(*, quick: bool = False, out="results/afc", aircraft=None, mount_file=Non
     if abs(T_p / h - round(T_p / h)) > 1e-6:
         raise ValueError(f"afc: the period 1/df = {T_p} s is not a whole number of steps {h} s")
     with fmu_run.single_blas_thread():
-        mount, mpath, mmeta = resolve_mount(
-            scheme, mount_file, tune_out if tune_out is not None else out.parent / "tune",
-            quick=quick, aircraft=aircraft, fuel_fraction=fuel_fraction, V=V, rho=rho, fmu=fmu,
-            processes=processes)
+        ac, mounts = study_setup(aircraft, fuel_fraction, ("original", scheme), mount, tuned_dir,
+                                 out, V=V, rho=rho, quick=quick, fmu=fmu, processes=processes)
         timing["mount"] = time.perf_counter() - t_start
-        ac = prepare_aircraft(aircraft, fuel_fraction)
         model = build_model(ac, "flight", V=V, rho=rho)
-        original = model.original_inputs()
+        original, mount = mounts["original"].inputs, mounts[scheme].inputs
         f, amp, phase = multisine(band, df)
         T = math.ceil((settle + T_p) / h - 1e-9) * h
-        params = {**fmu_run.fmu_parameters(ac, aircraft), "V": V, "rho": rho, "on_ground": False}
+        params = case_parameters(ac, aircraft, V, rho, False)
         fmu_file = str(fmu) if fmu is not None else str(fmu_run.fmu_path())
         cases = [{"T": T, "step": h, "f": f, "amp": amp, "phase": phase, "params": params,
                   "mount": m, "fmu": fmu_file} for m in (original, mount)]
@@ -292,17 +286,15 @@ def afc(*, quick: bool = False, out="results/afc", aircraft=None, mount_file=Non
 
         # ---- files
         files = {}
-        csv = out / "afc.csv"
         peak = p0
-        np.savetxt(csv, np.column_stack([f, A[0], A[1], An[0], An[1], A[0] / peak, A[1] / peak,
-                                         An[0] / peak, An[1] / peak]),
-                   delimiter=",", comments="", fmt="%.9g",
-                   header="f [Hz],A_y original FMU [m/(m/s)],A_y " + scheme + " FMU [m/(m/s)],"
-                          "A_y original analytic [m/(m/s)],A_y " + scheme + " analytic "
-                          "[m/(m/s)],normalised original FMU [1],normalised " + scheme +
-                          " FMU [1],normalised original analytic [1],normalised " + scheme +
-                          " analytic [1]")
-        files["csv"] = str(csv)
+        files["csv"] = str(write_csv(
+            out / "afc.csv",
+            ["f [Hz]", "A_y original FMU [m/(m/s)]", f"A_y {scheme} FMU [m/(m/s)]",
+             "A_y original analytic [m/(m/s)]", f"A_y {scheme} analytic [m/(m/s)]",
+             "normalised original FMU [1]", f"normalised {scheme} FMU [1]",
+             "normalised original analytic [1]", f"normalised {scheme} analytic [1]"],
+            np.column_stack([f, A[0], A[1], An[0], An[1], A[0] / peak, A[1] / peak,
+                             An[0] / peak, An[1] / peak])))
         if plot:
             png = out / "afc_fig5.png"
             _plot(png, f, A[0], A[1], An[0], An[1], tones0, tones1, band_te, p0, scheme)
@@ -314,7 +306,9 @@ def afc(*, quick: bool = False, out="results/afc", aircraft=None, mount_file=Non
         "aircraft": str(Path(aircraft).resolve()) if aircraft else "built-in example",
         "quantity": ("A_y = |a_y| / (2 pi f)^2 of outer.cm.a_y per unit gust velocity at the "
                      "nose [m per m/s]: vertical displacement amplitude of the outer engine CM"),
-        "scheme": scheme, "mount_file": str(mpath), "tuned_engines": mmeta.get("engines"),
+        "scheme": scheme,
+        "mount_file": str(mounts[scheme].path) if mounts[scheme].path else None,
+        "tuned_engines": mounts[scheme].meta.get("engines"), "mounts": mounts_as_dict(mounts),
         "excitation": {"type": "Schroeder multisine", "band_hz": list(band), "df_hz": df,
                        "n_lines": int(f.size), "rms_m_per_s": 1.0, "step_s": h,
                        "settle_s": settle, "period_s": T_p, "duration_s": T},
@@ -338,37 +332,28 @@ def afc(*, quick: bool = False, out="results/afc", aircraft=None, mount_file=Non
         "fmu_vs_analytic": check,
         "files": files, "timing_s": timing,
     }
-    (out / "afc.json").write_text(json.dumps(result, indent=1) + "\n", encoding="utf-8")
+    write_json(out / "afc.json", result)
     files["results"] = str(out / "afc.json")
     return result
 
 
-def _summary(r: dict) -> dict:
-    return {"scheme": r["scheme"], "afc_peak_reduction": r["afc_peak_reduction"],
+def summary(r: dict) -> dict:
+    """The JSON summary of an :func:`afc` result (what the command prints):
+    the peak reductions [1] in the torsion/engine band [Hz] and per tone,
+    the FMU against the analytic H(jω), the mounts, the files."""
+    return {"study": "afc", "scheme": r["scheme"], "afc_peak_reduction": r["afc_peak_reduction"],
             "afc_tone_reductions": r["afc_tone_reductions"],
             "torsion_engine_band_hz": r["torsion_engine_band_hz"],
             "reduction_by_tone": {k: v["reduction"] for k, v in r["reduction_by_tone"].items()},
             "fmu_vs_analytic_max_rel_diff": r["fmu_vs_analytic"]["max_rel_diff_significant"],
             "fmu_vs_analytic_max_diff_rel_to_peak": r["fmu_vs_analytic"]["max_diff_rel_to_peak"],
-            "files": r["files"], "seconds": round(r["timing_s"]["total"], 2)}
-
-
-def _cmd(args) -> int:
-    r = afc(quick=args.quick, out=args.out, aircraft=args.aircraft or None,
-            mount_file=args.mount or None, scheme=args.scheme, processes=args.processes)
-    json.dump(_summary(r), sys.stdout, indent=1)
-    sys.stdout.write("\n")
-    return 0
+            "mounts": r["mounts"], "files": r["files"], "seconds": round(r["timing_s"]["total"], 2)}
 
 
 def register(subparsers) -> argparse.ArgumentParser:
+    """Add the ``afc`` sub-command (figure 5: fig2 by default)."""
     p = subparsers.add_parser(
         "afc", help="AFC of the outer engine's vertical oscillation through the FMU (fig 5)")
-    add_study_arguments(p, "results/afc", "coarse lines, short record")
-    p.add_argument("--scheme", choices=("fig1", "fig2", "fig2t"), default="fig2",
-                   help="released scheme of the tuned mount (the paper's figure 5: fig2)")
-    p.add_argument("--mount", default="", help="tuned mount file (default: results/tune/"
-                   "tuned_<scheme>.json next to --out, tuned first if missing)")
-    p.add_argument("--processes", type=int, default=None, help="worker processes")
-    p.set_defaults(func=_cmd)
+    add_study_arguments(p, "results/afc", "coarse lines, short record", scheme="fig2")
+    p.set_defaults(func=lambda args: print_summary(summary(afc(**study_kwargs(args)))))
     return p

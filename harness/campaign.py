@@ -69,6 +69,7 @@ from .campaign_spec import (CASE_FORMAT, COMPONENT_UNITS, COMPONENTS, Campaign, 
                             mount_from_json)
 from .cli import add_study_arguments
 from .fmu_run import single_blas_thread
+from .toolkit import json_default as _jsonable
 
 __all__ = ["run_campaign", "execute_cases", "finished_cases", "read_result", "fmu_spot_check",
            "THREAD_ENV", "register"]
@@ -711,16 +712,6 @@ def run_campaign(campaign: Campaign | str | Path | None = None,
     return summary
 
 
-def _jsonable(x):
-    if isinstance(x, (np.floating, np.integer)):
-        return x.item()
-    if isinstance(x, np.ndarray):
-        return x.tolist()
-    if isinstance(x, Path):
-        return str(x)
-    raise TypeError(f"{type(x).__name__} is not JSON serialisable")
-
-
 # --------------------------------------------------------------------------
 # command line
 # --------------------------------------------------------------------------
@@ -770,7 +761,8 @@ def register(subparsers) -> argparse.ArgumentParser:
                     "a rerun computes only the missing cases.")
     p.add_argument("campaign", nargs="?", default="",
                    help="campaign TOML file (default: the built-in campaign)")
-    add_study_arguments(p, "results/campaign", "the campaign's [quick] reduction")
+    add_study_arguments(p, "results/campaign", "the campaign's [quick] reduction", mounts=False,
+                        processes=False)
     p.add_argument("--scheduler", default="",
                    help="address of an existing Dask scheduler, e.g. tcp://10.0.0.5:8786")
     p.add_argument("--workers", type=int, default=None,

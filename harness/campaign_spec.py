@@ -49,6 +49,8 @@ from epw_mmae import limits
 from epw_mmae.aircraft import AircraftError, example_path, parse_aircraft
 from epw_mmae.engines import EngineInputs, preset_inputs
 
+from .toolkit import mount_from_json, mount_to_json
+
 __all__ = [
     "CASE_FORMAT", "COMPONENTS", "COMPONENT_UNITS", "CampaignError", "AircraftMasses",
     "FlightPoint", "GustSpec", "TurbulenceSpec", "TaxiSpec", "MountVariant", "FmuCheckSpec",
@@ -539,19 +541,6 @@ def section_names(engine_names: Iterable[str]) -> tuple[str, ...]:
 def default_campaign_path() -> Path:
     """The built-in default campaign shipped with the harness."""
     return Path(str(resources.files("harness") / "data" / "campaign_default.toml"))
-
-
-def mount_to_json(mount: Mapping[str, EngineInputs]) -> dict:
-    """Engine inputs as plain JSON: engine -> {b_d, d_d, H_p}."""
-    return {e: {"b_d": [float(v) for v in m.b_d], "d_d": [float(v) for v in m.d_d],
-                "H_p": float(m.H_p)} for e, m in sorted(mount.items())}
-
-
-def mount_from_json(d: Mapping) -> dict[str, EngineInputs]:
-    """Inverse of :func:`mount_to_json`."""
-    return {e: EngineInputs(tuple(float(x) for x in v["b_d"]),
-                            tuple(float(x) for x in v["d_d"]), float(v["H_p"]))
-            for e, v in d.items()}
 
 
 def _read_aircraft(r: _Reader, path_value: str, base: Path | None, override: str | None):

@@ -3,8 +3,9 @@ the lower and upper wing panels at the outer engine station, and the
 resource increase coefficients T̄_N (lower) and T̄_V (upper) against
 l̄ = l_x1/l_x2 (figure 7 of the paper).
 
-``python -m harness fatigue [--out DIR] [--quick] [--aircraft FILE] [--l-bars 0.2,0.4,...]
-[--tuned-dir DIR] [--histories DIR]``
+``python -m harness fatigue [--out DIR] [--quick] [--aircraft FILE] [--processes N]
+[--mount tuned|default|FILE] [--tuned-dir DIR] [--schemes fig1,fig2] [--l-bars 0.2,0.4,...]
+[--histories DIR] [--quick-tuning]``
 
 Method (the aircraft file's ``[fatigue]`` table gives every number):
 
@@ -45,8 +46,9 @@ Method (the aircraft file's ``[fatigue]`` table gives every number):
    maps with ``--quick``; flutter margin checked) and T̄_N, T̄_V computed
    against the original mount at the same l̄; the points run in parallel.
    The production l̄ of the aircraft file is marked, and the headline T̄
-   there uses the ``tune`` study's own (full) tuned mounts when present
-   (``--tuned-dir``, default OUT/../tune).
+   there uses the mounts of the harness's mount policy (:mod:`harness.toolkit`;
+   ``--mount tuned``: the ``tune`` study's own tuned mounts in ``--tuned-dir``,
+   default OUT/../tune, tuned first when missing); ``fatigue.json`` says which.
 
 Files: ``fatigue_fig7.png``, ``fatigue_lbar.csv``, ``fatigue_damage.csv``,
 ``fatigue_rainflow.csv``, ``fatigue.json``, the tuned mounts of every l̄
@@ -76,11 +78,13 @@ from epw_mmae.engines import EngineInputs, preset_inputs
 from epw_mmae.frequency import runway_psd_freq, runway_transfer, transfer
 from epw_mmae.statespace import build_model
 
+from .cli import add_study_arguments, print_summary, scheme_list, study_kwargs
 from .fmu_run import run_parallel, save_mount
-from .taxi import (F_MAX as TAXI_F_MAX, F_MIN as TAXI_F_MIN, V_TAXI, _write_csv,
-                   mount_from_json, resolve_mount, write_json)
+from .taxi import F_MAX as TAXI_F_MAX, F_MIN as TAXI_F_MIN, V_TAXI
+from .toolkit import (aircraft_key, mount_from_json, mount_to_json, mounts_as_dict,
+                      prepare_aircraft, resolve_mounts, write_csv, write_json)
 from .turbulence import V_FLIGHT, gust_psd
-from .cli import add_study_arguments
+from .welch import input_hold
 
 # units of the rainflow-check columns (the others are names or [1])
 RAINFLOW_UNITS = {"k": "1", "record_s": "s", "alpha2": "1", "rainflow_per_hour": "1/h",
@@ -92,7 +96,8 @@ RAINFLOW_UNITS = {"k": "1", "record_s": "s", "alpha2": "1", "rainflow_per_hour":
 
 __all__ = ["SECONDS_PER_HOUR", "panel_curves", "stress_spectra", "regime_damage",
            "service_damage", "resource_coefficients", "rainflow_check",
-           "wirsching_light_factor", "fatigue_study", "register", "DEFAULT_L_BARS"]
+           "wirsching_light_factor", "fatigue_study", "summary", "plot_fig7", "register",
+           "DEFAULT_L_BARS"]
 
 SECONDS_PER_HOUR = 3600.0
 DEFAULT_L_BARS = (0.2, 0.4, 0.6, 0.8, 1.0, 1.2, 1.4)
@@ -250,7 +255,6 @@ def rainflow_check(history: Mapping[str, np.ndarray], meta: Mapping, ac: Aircraf
     curves = panel_curves(fs)
     W = _moduli(fs)
     step = float(meta["step"])
-    hold = (lambda f: np.sinc(f * step) ** 2)
     if meta["regime"] == "taxi":
         model = build_model(ac, "ground", V=meta["V"], rho=meta["rho"])
         f = np.linspace(meta["f_min"], meta["f_max"], 4000)
@@ -273,7 +277,7 @@ def rainflow_check(history: Mapping[str, np.ndarray], meta: Mapping, ac: Aircraf
             H = runway_transfer(sysm, f, [sec], ac.wheelbase, meta["V"])[:, 0]
         else:
             H = transfer(sysm, f, [sec], "gust.w_y")[:, 0]
-        G_M = np.abs(H) ** 2 * G * hold(f)
+        G_M = np.abs(H) ** 2 * G * input_hold(f, step)
         y = np.asarray(history[key], float)
         y = y - np.mean(y)
         T_rec = len(y) * step
@@ -331,7 +335,7 @@ SWEEP_GRID = 11   # grid points per axis of each engine's map at an l-bar point 
 
 def _lbar_point(case: Mapping) -> dict:
     """Tune both schemes at one l̄ and compute the damages there."""
-    from .tune import prepare_aircraft, result_mount, tune
+    from .tune import result_mount, tune
 
     t0 = time.perf_counter()
     tmp = Path(tempfile.mkdtemp(prefix="epw_fatigue_"))
@@ -360,20 +364,141 @@ def _lbar_point(case: Mapping) -> dict:
     mounts.update(tuned_mounts)
     dm = _all_damage(ac, mounts)
     return {"l_bar": case["l_bar"], "tuned": tuned,
-            "mounts": {s: {e: (m.b_d, m.d_d, m.H_p) for e, m in mm.items()}
-                       for s, mm in mounts.items()},
+            "mounts": {s: mount_to_json(mm) for s, mm in mounts.items()},
             "T": dm["T"], "T_narrow_band": dm["T_narrow_band"],
             "service": dm["service"], "seconds": time.perf_counter() - t0}
 
 
 # --------------------------------------------------------------------------
-# the study
+# the study: run, statistics, files
 # --------------------------------------------------------------------------
+
+def _sweep(aircraft, fuel_fraction, l_bars, engines, schemes, tune_quick, processes, progress,
+           mount_dir: Path) -> tuple[list[dict], list[Path]]:
+    """The l̄ points, each tuned afresh (in parallel); their tuned mounts
+    written into ``mount_dir``."""
+    cases = [{"aircraft": aircraft, "fuel_fraction": fuel_fraction, "l_bar": lb,
+              "l_bar_engines": engines, "schemes": tuple(schemes), "tune_quick": tune_quick}
+             for lb in l_bars]
+    sweep = run_parallel(_lbar_point, cases, processes=processes,
+                         desc="fatigue l-bar points (tuning each)" if progress else "")
+    files = []
+    for pt in sweep:
+        for s in schemes:
+            files.append(save_mount(
+                mount_dir / f"tuned_{s}_lbar{pt['l_bar']:.3f}.json",
+                mount_from_json(pt["mounts"][s]),
+                {"scheme": s, "l_bar": pt["l_bar"], "l_bar_engines": list(engines),
+                 "engines": pt["tuned"][s]["engines"], "quick": tune_quick,
+                 "study": "harness.fatigue_study", "aircraft": aircraft_key(aircraft),
+                 "fuel_fraction": fuel_fraction}))
+    return sweep, files
+
+
+def _rainflow(ac: Aircraft, aircraft, fuel_fraction, schemes, histories_dir: Path, out: Path,
+              quick: bool, check_duration, mount, tuned_dir, processes, fmu, progress):
+    """The rainflow check on the FMU histories of the taxi and turbulence
+    studies (run here into ``out/check`` when missing or made for other
+    settings), and the resource ratio of each regime from them.  Returns
+    (rows, {regime: history file}, ratio rows)."""
+    fs = ac.fatigue
+    checks: list[dict] = []
+    check_src = {}
+    for regime in ("taxi", "turbulence"):
+        path = histories_dir / regime / f"{regime}_history.npz"
+        got = _load_history(path)
+        if got is None or not _history_ok(got[1], ac, aircraft, fuel_fraction):
+            check_out = out / "check" / regime
+            dur = check_duration if check_duration is not None else (150.0 if quick else 600.0)
+            kw = dict(out=check_out, quick=quick, duration=dur, processes=processes, fmu=fmu,
+                      progress=progress, fuel_fraction=fuel_fraction,
+                      schemes=("original",) + tuple(schemes), mount=mount, tuned_dir=tuned_dir)
+            if regime == "taxi":
+                from .taxi import taxi_study
+                taxi_study(aircraft, roughness=fs.runway_roughness, **kw)
+            else:
+                from .turbulence import turbulence_study
+                turbulence_study(aircraft, sigma=fs.turbulence_sigma, outputs=(_output(fs),),
+                                 **kw)
+            path = check_out / f"{regime}_history.npz"
+            got = _load_history(path)
+        check_src[regime] = str(path)
+        checks += rainflow_check(got[0], got[1], ac)
+    # resource ratios per regime from rainflow counting of the FMU histories
+    # (both mounts see the same input realisation, so the ratio is much more
+    # precise than either damage) against the spectral ratios of the same runs
+    ratio_check = []
+    by = {(c["regime"], c["scheme"], c["panel"]): c for c in checks}
+    for (regime, scheme, panel), c in by.items():
+        o = by.get((regime, "original", panel))
+        if scheme == "original" or o is None:
+            continue
+        ratio_check.append({
+            "regime": regime, "scheme": scheme, "panel": panel,
+            "T_rainflow": o["rainflow_per_hour"] / c["rainflow_per_hour"],
+            "T_dirlik": o["dirlik_per_hour"] / c["dirlik_per_hour"],
+            "T_narrow_band": o["narrow_band_per_hour"] / c["narrow_band_per_hour"]})
+    return checks, check_src, ratio_check
+
+
+def _write_files(out: Path, ac: Aircraft, schemes, sweep, prod, mounts, checks, l_prod,
+                 headline_T, headline_label) -> list[Path]:
+    """fatigue_lbar.csv, fatigue_damage.csv, fatigue_rainflow.csv, fatigue_fig7.png."""
+    files = []
+    rows = []
+    for pt in sweep:
+        r = [pt["l_bar"]]
+        for s in schemes:
+            r += [pt["T"][s]["T_N"], pt["T"][s]["T_V"], pt["T_narrow_band"][s]["T_N"],
+                  pt["T_narrow_band"][s]["T_V"]]
+            for e in ac.engine_names:
+                r += [pt["tuned"][s]["engines"][e]["b"], pt["tuned"][s]["engines"][e]["d"]]
+            r += [pt["tuned"][s]["damping_gain"]]
+        rows.append(r)
+    hdr = ["l_bar [1]"]
+    for s in schemes:
+        hdr += [f"T_N_{s} [1]", f"T_V_{s} [1]", f"T_N_{s}_narrow_band [1]",
+                f"T_V_{s}_narrow_band [1]"]
+        for e in ac.engine_names:
+            hdr += [f"b_{s}_{e} [N.m/rad]", f"d_{s}_{e} [N.m.s/rad]"]
+        hdr += [f"damping_gain_{s} [1]"]
+    files.append(write_csv(out / "fatigue_lbar.csv", hdr, rows))
+    drows = []
+    for s in mounts:
+        for r in ("turbulence", "taxi"):
+            for p in PANELS:
+                d = prod["per_hour"][s][r][p]
+                drows.append((s, r, p, d["dirlik"], d["narrow_band"], d["rms_stress"], d["N0"],
+                              d["alpha2"], mounts[s].source))
+        for p in PANELS:
+            t = prod["service"][s][p]
+            drows.append((s, "service", p, t["dirlik"]["total"], t["narrow_band"]["total"], "",
+                          "", "", mounts[s].source))
+    files.append(write_csv(out / "fatigue_damage.csv",
+                           ["scheme", "regime", "panel",
+                            "damage_dirlik [1 per h; service: total]",
+                            "damage_narrow_band [1 per h; service: total]",
+                            "rms_stress [Pa]", "N0 [1/s]", "alpha2 [1]", "mount_source"], drows))
+    if checks:
+        keys = list(checks[0].keys())
+        files.append(write_csv(out / "fatigue_rainflow.csv",
+                               [f"{k} [{RAINFLOW_UNITS[k]}]" if k in RAINFLOW_UNITS else k
+                                for k in keys],
+                               [[c[k] if c[k] is not None else "" for k in keys]
+                                for c in checks]))
+    files.append(plot_fig7(out / "fatigue_fig7.png", sweep, schemes, l_prod, headline_T,
+                           headline_label))
+    return files
+
+
+_HEADLINE_LABEL = {"tuned": "tune-study mount", "default": "aircraft-file default",
+                   "file": "mount file"}
+
 
 def fatigue_study(aircraft: str | Path | None = None, *, out: str | Path = "results/fatigue",
                   quick: bool = False, fuel_fraction: float = 0.0,
                   l_bars: Sequence[float] | None = None, schemes: Sequence[str] = ("fig1", "fig2"),
-                  production_schemes: Sequence[str] = (),
+                  production_schemes: Sequence[str] = (), mount: str | Path = "tuned",
                   tuned_dir: str | Path | None = None, histories_dir: str | Path | None = None,
                   tune_quick: bool | None = None, rainflow: bool = True,
                   check_duration: float | None = None, processes: int | None = None,
@@ -399,10 +524,11 @@ def fatigue_study(aircraft: str | Path | None = None, *, out: str | Path = "resu
         Further released schemes evaluated at the production l̄ only, with
         the tune study's mounts (e.g. ``fig2t``, the other reading of
         figure 2), without a sweep.
-    tuned_dir : path, optional
-        The ``tune`` study's folder (default ``out/../tune``) for the headline
-        at the production l̄; without its files the sweep's own tuning there
-        is used.
+    mount, tuned_dir :
+        The mounts of the headline at the production l̄ (and of the check
+        runs made here): ``tuned``, ``default`` or a mount file (one
+        released scheme); the tune study's folder (default ``out/../tune``),
+        see :func:`harness.toolkit.resolve_mount`.
     histories_dir : path, optional
         Folder holding ``taxi/taxi_history.npz`` and
         ``turbulence/turbulence_history.npz`` (default ``out/..``).
@@ -424,16 +550,15 @@ def fatigue_study(aircraft: str | Path | None = None, *, out: str | Path = "resu
     -------
     dict (JSON-serialisable)
         ``production``: damages per regime and panel, service totals and
-        T̄ at the production l̄ (``headline``: with the tune study's mounts);
+        T̄ at the production l̄ (``headline``: with the mounts of ``mount``);
         ``lbar_sweep``: T̄_N, T̄_V per scheme and l̄ with the tuned mounts;
-        ``rainflow_check``: rows per regime, scheme and panel; ``files``.
+        ``rainflow_check``: rows per regime, scheme and panel; ``mounts``;
+        ``files``.
     """
-    from .tune import prepare_aircraft
-
     t_start = time.perf_counter()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    tuned_dir = out.parent / "tune" if tuned_dir is None else Path(tuned_dir)
+    tuned_dir = out.parent / "tune" if tuned_dir is None else Path(tuned_dir)   # check runs too
     histories_dir = out.parent if histories_dir is None else Path(histories_dir)
     tune_quick = quick if tune_quick is None else bool(tune_quick)
     ac = prepare_aircraft(aircraft, fuel_fraction)
@@ -448,130 +573,29 @@ def fatigue_study(aircraft: str | Path | None = None, *, out: str | Path = "resu
         l_bars.append(l_prod)
     l_bars = sorted(float(l) for l in l_bars)
 
-    # ---- production l-bar, with the tune study's mounts (the headline)
-    mounts = {"original": preset_inputs(ac, "original")}
-    sources = {"original": "original mount of the aircraft file"}
+    # ---- run and statistics: the production l-bar with the study's mounts
+    # (the headline), the l-bar sweep, the rainflow check
     extra = tuple(s for s in production_schemes if s not in schemes)
-    for s in tuple(schemes) + extra:
-        m, src = resolve_mount(ac, s, tuned_dir, aircraft=aircraft, fuel_fraction=fuel_fraction)
-        mounts[s], sources[s] = m, src
-    prod = _all_damage(ac, mounts)
-
-    # ---- the l-bar sweep, each point tuned afresh, in parallel
-    cases = [{"aircraft": aircraft, "fuel_fraction": fuel_fraction, "l_bar": lb,
-              "l_bar_engines": engines, "schemes": tuple(schemes), "tune_quick": tune_quick}
-             for lb in l_bars]
-    sweep = run_parallel(_lbar_point, cases, processes=processes,
-                         desc="fatigue l-bar points (tuning each)" if progress else "")
-    mount_dir = out / "mounts"
-    files = []
-    for pt in sweep:
-        for s in schemes:
-            m = {e: EngineInputs(tuple(v[0]), tuple(v[1]), float(v[2]))
-                 for e, v in pt["mounts"][s].items()}
-            p = save_mount(mount_dir / f"tuned_{s}_lbar{pt['l_bar']:.3f}.json", m,
-                           {"scheme": s, "l_bar": pt["l_bar"], "l_bar_engines": list(engines),
-                            "engines": pt["tuned"][s]["engines"],
-                            "quick": tune_quick, "study": "harness.fatigue_study",
-                            "aircraft": str(Path(aircraft).resolve()) if aircraft else "",
-                            "fuel_fraction": fuel_fraction})
-            files.append(p)
+    all_schemes = tuple(schemes) + extra
+    mounts = resolve_mounts(ac, ("original",) + all_schemes, mount, tuned_dir,
+                            aircraft=aircraft, fuel_fraction=fuel_fraction, quick=quick, fmu=fmu,
+                            processes=processes)
+    prod = _all_damage(ac, {s: m.inputs for s, m in mounts.items()})
+    sweep, mount_files = _sweep(aircraft, fuel_fraction, l_bars, engines, schemes, tune_quick,
+                                processes, progress, out / "mounts")
     prod_sweep = min(sweep, key=lambda p: abs(p["l_bar"] - l_prod))
-    if not any(src.startswith("tuned mount file") for s, src in sources.items()
-               if s != "original"):
-        headline_T = {**{s: prod["T"][s] for s in extra}, **prod_sweep["T"]}
-        headline_src = "the sweep's tuning at the production l-bar (no tune-study files)"
-        if extra:
-            headline_src += "; " + "; ".join(f"{s}: {sources[s]}" for s in extra)
-    else:
-        headline_T = prod["T"]
-        headline_src = "; ".join(f"{s}: {sources[s]}" for s in tuple(schemes) + extra)
-
-    # ---- rainflow check on FMU histories
-    checks: list[dict] = []
-    check_src = {}
+    headline_src = "; ".join(f"{s}: {mounts[s].source}" for s in all_schemes)
+    kinds = {mounts[s].kind for s in all_schemes}
+    headline_label = _HEADLINE_LABEL[kinds.pop()] if len(kinds) == 1 else "study mounts"
+    checks, check_src, ratio_check = ([], {}, [])
     if rainflow:
-        for regime, sub in (("taxi", "taxi"), ("turbulence", "turbulence")):
-            path = histories_dir / sub / f"{regime}_history.npz"
-            got = _load_history(path)
-            if got is None or not _history_ok(got[1], ac, aircraft, fuel_fraction):
-                check_out = out / "check" / regime
-                dur = check_duration if check_duration is not None else (150.0 if quick else 600.0)
-                kw = dict(out=check_out, quick=quick, duration=dur, processes=processes,
-                          fmu=fmu, progress=progress, fuel_fraction=fuel_fraction)
-                if regime == "taxi":
-                    from .taxi import taxi_study
-                    taxi_study(aircraft, roughness=fs.runway_roughness,
-                               schemes=("original",) + tuple(schemes), tuned_dir=tuned_dir, **kw)
-                else:
-                    from .turbulence import turbulence_study
-                    turbulence_study(aircraft, sigma=fs.turbulence_sigma,
-                                     schemes=("original",) + tuple(schemes), tuned_dir=tuned_dir,
-                                     outputs=(_output(fs),), **kw)
-                path = check_out / f"{regime}_history.npz"
-                got = _load_history(path)
-            check_src[regime] = str(path)
-            checks += rainflow_check(got[0], got[1], ac)
-
-    # resource ratios per regime from rainflow counting of the FMU histories
-    # (both mounts see the same input realisation, so the ratio is much more
-    # precise than either damage) against the spectral ratios of the same runs
-    ratio_check = []
-    by = {(c["regime"], c["scheme"], c["panel"]): c for c in checks}
-    for (regime, scheme, panel), c in by.items():
-        o = by.get((regime, "original", panel))
-        if scheme == "original" or o is None:
-            continue
-        ratio_check.append({
-            "regime": regime, "scheme": scheme, "panel": panel,
-            "T_rainflow": o["rainflow_per_hour"] / c["rainflow_per_hour"],
-            "T_dirlik": o["dirlik_per_hour"] / c["dirlik_per_hour"],
-            "T_narrow_band": o["narrow_band_per_hour"] / c["narrow_band_per_hour"]})
+        checks, check_src, ratio_check = _rainflow(
+            ac, aircraft, fuel_fraction, schemes, histories_dir, out, quick, check_duration,
+            mount, tuned_dir, processes, fmu, progress)
 
     # ---- files
-    rows = []
-    for pt in sweep:
-        r = [pt["l_bar"]]
-        for s in schemes:
-            r += [pt["T"][s]["T_N"], pt["T"][s]["T_V"], pt["T_narrow_band"][s]["T_N"],
-                  pt["T_narrow_band"][s]["T_V"]]
-            for e in ac.engine_names:
-                r += [pt["tuned"][s]["engines"][e]["b"], pt["tuned"][s]["engines"][e]["d"]]
-            r += [pt["tuned"][s]["damping_gain"]]
-        rows.append(r)
-    hdr = ["l_bar [1]"]
-    for s in schemes:
-        hdr += [f"T_N_{s} [1]", f"T_V_{s} [1]", f"T_N_{s}_narrow_band [1]",
-                f"T_V_{s}_narrow_band [1]"]
-        for e in ac.engine_names:
-            hdr += [f"b_{s}_{e} [N.m/rad]", f"d_{s}_{e} [N.m.s/rad]"]
-        hdr += [f"damping_gain_{s} [1]"]
-    files.append(_write_csv(out / "fatigue_lbar.csv", hdr, rows))
-    drows = []
-    for s in mounts:
-        for r in ("turbulence", "taxi"):
-            for p in PANELS:
-                d = prod["per_hour"][s][r][p]
-                drows.append((s, r, p, d["dirlik"], d["narrow_band"], d["rms_stress"], d["N0"],
-                              d["alpha2"]))
-        for p in PANELS:
-            t = prod["service"][s][p]
-            drows.append((s, "service", p, t["dirlik"]["total"], t["narrow_band"]["total"], "",
-                          "", ""))
-    files.append(_write_csv(out / "fatigue_damage.csv",
-                            ["scheme", "regime", "panel",
-                             "damage_dirlik [1 per h; service: total]",
-                             "damage_narrow_band [1 per h; service: total]",
-                             "rms_stress [Pa]", "N0 [1/s]", "alpha2 [1]"], drows))
-    if checks:
-        keys = list(checks[0].keys())
-        files.append(_write_csv(out / "fatigue_rainflow.csv",
-                                [f"{k} [{RAINFLOW_UNITS[k]}]" if k in RAINFLOW_UNITS else k
-                                 for k in keys],
-                                [[c[k] if c[k] is not None else "" for k in keys]
-                                 for c in checks]))
-    files.append(plot_fig7(out / "fatigue_fig7.png", sweep, schemes, l_prod, headline_T,
-                           "tune-study mount" if headline_T is prod["T"] else "sweep point"))
+    files = mount_files + _write_files(out, ac, schemes, sweep, prod, mounts, checks, l_prod,
+                                       prod["T"], headline_label)
 
     def _per_hour(s):
         return {r: {p: {k: v for k, v in prod["per_hour"][s][r][p].items()}
@@ -592,21 +616,22 @@ def fatigue_study(aircraft: str | Path | None = None, *, out: str | Path = "resu
         "definition": ("T_N (lower panel), T_V (upper) = D_original / D_modified of the service "
                        "profile (Dirlik damage, spectral summation over turbulence and taxi)"),
         "production": {
-            "l_bar": l_prod, "mount_sources": sources,
+            "l_bar": l_prod, "mount_sources": {s: m.source for s, m in mounts.items()},
             "per_hour": {s: _per_hour(s) for s in mounts},
             "service": prod["service"], "T": prod["T"], "T_narrow_band": prod["T_narrow_band"],
-            "headline": {"T": headline_T, "source": headline_src},
+            "headline": {"T": prod["T"], "source": headline_src},
             "sweep_T_at_production": prod_sweep["T"]},
         "lbar_sweep": {"l_bar_engines": list(engines), "tune_quick": tune_quick,
                        "points": [{k: v for k, v in pt.items() if k != "mounts"}
                                   for pt in sweep]},
         "rainflow_check": checks, "rainflow_histories": check_src,
         "regime_ratio_check": ratio_check,
+        "mounts": mounts_as_dict(mounts),
         "files": [str(Path(p).relative_to(out)) for p in files],
     }
-    for s in tuple(schemes) + extra:
-        result[f"resource_gain_lower_{s}"] = headline_T[s]["T_N"]
-        result[f"resource_gain_upper_{s}"] = headline_T[s]["T_V"]
+    for s in all_schemes:
+        result[f"resource_gain_lower_{s}"] = prod["T"][s]["T_N"]
+        result[f"resource_gain_upper_{s}"] = prod["T"][s]["T_V"]
     result["elapsed_s"] = time.perf_counter() - t_start
     write_json(out / "fatigue.json", result)
     return result
@@ -652,56 +677,53 @@ def plot_fig7(path: Path, sweep, schemes, l_prod: float, headline,
     return Path(path)
 
 
-def _print_summary(res: dict) -> None:
+def summary(res: dict) -> dict:
+    """The JSON summary of a :func:`fatigue_study` result (what the command
+    prints): the resource coefficients T̄_N, T̄_V [1] at the production l̄
+    (Dirlik, the study's mounts) and over the l̄ sweep, the rainflow check
+    (rainflow / Dirlik, rainflow / narrow band [1] per regime, scheme and
+    panel), the mounts, the files."""
     pr = res["production"]
-    print(f"fatigue at {res['section']}, production l-bar = {pr['l_bar']:.3f}")
-    for s, t in pr["headline"]["T"].items():
-        print(f"  {s}: T_N = {t['T_N']:.3f}, T_V = {t['T_V']:.3f}")
-    print(f"  ({pr['headline']['source']})")
-    print("l-bar sweep (tuned at each point):")
-    for p in res["lbar_sweep"]["points"]:
-        print(f"  l-bar {p['l_bar']:.2f}: " + ", ".join(
-            f"{s} T_N {v['T_N']:.3f} T_V {v['T_V']:.3f}" for s, v in p["T"].items()))
-    if res["rainflow_check"]:
-        print("rainflow check (damage per hour, rainflow / Dirlik, rainflow / narrow band):")
-        for c in res["rainflow_check"]:
-            print(f"  {c['regime']:<10} {c['scheme']:<8} {c['panel']:<5} "
-                  f"RF/Dirlik {c['rainflow_over_dirlik']:.3f}  RF/NB "
-                  f"{c['rainflow_over_narrow_band']:.3f}  (W-L {c['wirsching_light']:.3f}, "
-                  f"±{100 * c['rainflow_rel_error']:.0f} %)")
-    for c in res.get("regime_ratio_check", []):
-        print(f"  {c['regime']:<10} {c['scheme']:<8} {c['panel']:<5} T: rainflow "
-              f"{c['T_rainflow']:.3f}, Dirlik {c['T_dirlik']:.3f}, narrow band "
-              f"{c['T_narrow_band']:.3f}")
-    print("files:", ", ".join(res["files"]))
+    return {
+        "study": "fatigue", "section": res["section"], "l_bar_production": pr["l_bar"],
+        "units": {"T_*": "1 (D_original / D_modified)", "l_bar*": "1",
+                  "rainflow_over_*": "1"},
+        **{k: v for k, v in res.items() if k.startswith("resource_gain_")},
+        "T_production": pr["headline"]["T"], "T_production_source": pr["headline"]["source"],
+        "T_sweep": {f"{p['l_bar']:.3f}": p["T"] for p in res["lbar_sweep"]["points"]},
+        "rainflow_check": {f"{c['regime']}/{c['scheme']}/{c['panel']}":
+                           {"rainflow_over_dirlik": c["rainflow_over_dirlik"],
+                            "rainflow_over_narrow_band": c["rainflow_over_narrow_band"]}
+                           for c in res["rainflow_check"]},
+        "mounts": res["mounts"], "files": res["files"], "seconds": round(res["elapsed_s"], 2)}
 
 
 def _cmd(args) -> int:
     l_bars = [float(v) for v in args.l_bars.split(",")] if args.l_bars else None
-    res = fatigue_study(args.aircraft or None, out=args.out, quick=args.quick, l_bars=l_bars,
-                        tuned_dir=args.tuned_dir or None, histories_dir=args.histories or None,
-                        tune_quick=True if args.quick_tuning else None,
-                        processes=args.processes)
-    _print_summary(res)
-    return 0
+    res = fatigue_study(**study_kwargs(args), l_bars=l_bars, schemes=args.schemes,
+                        histories_dir=args.histories or None,
+                        tune_quick=True if args.quick_tuning else None, progress=False)
+    return print_summary(summary(res))
+
+
+_DESCRIPTION = ("Spectral summation of fatigue damage (Dirlik, narrow band; rainflow check on "
+                "FMU histories) for the lower and upper wing panels at the outer engine, and "
+                "the resource increase coefficients T_N, T_V against l_x1/l_x2 with a tuned "
+                "mount at each point.")
 
 
 def register(subparsers) -> argparse.ArgumentParser:
     """Add the ``fatigue`` sub-command."""
-    p = subparsers.add_parser(
-        "fatigue", help="spectral fatigue of the wing panels; resource coefficients vs l-bar "
-                        "(figure 7)",
-        description="Spectral summation of fatigue damage (Dirlik, narrow band; rainflow check "
-                    "on FMU histories) for the lower and upper wing panels at the outer engine, "
-                    "and the resource increase coefficients T_N, T_V against l_x1/l_x2 with a "
-                    "tuned mount at each point.")
+    p = subparsers.add_parser("fatigue", description=_DESCRIPTION,
+                              help="spectral fatigue of the wing panels; resource coefficients "
+                                   "vs l-bar (figure 7)")
     add_study_arguments(p, "results/fatigue", "three l-bar points, short checks")
+    p.add_argument("--schemes", type=scheme_list, default=("fig1", "fig2"),
+                   help="released schemes, comma-separated (default: fig1,fig2)")
     p.add_argument("--l-bars", default="", help="comma-separated l-bar points")
-    p.add_argument("--tuned-dir", default="", help="the tune study's folder (default OUT/../tune)")
     p.add_argument("--histories", default="",
                    help="folder with taxi/ and turbulence/ histories (default OUT/..)")
     p.add_argument("--quick-tuning", action="store_true",
                    help="quick (7 x 7) tuning at every l-bar point (default: as --quick)")
-    p.add_argument("--processes", type=int, default=None, help="worker processes")
     p.set_defaults(func=_cmd)
     return p

@@ -37,9 +37,7 @@ the FMU's outputs: max |y_FMU − y_lsim| / max |y_lsim|.
 from __future__ import annotations
 
 import argparse
-import json
 import math
-import sys
 import time
 from pathlib import Path
 
@@ -50,8 +48,8 @@ from epw_mmae.inputs import (cs25_design_gust_velocity, cs25_gradients,
 from epw_mmae.statespace import build_model
 
 from . import fmu_run
-from .tune import prepare_aircraft, resolve_mount
-from .cli import add_study_arguments
+from .cli import add_study_arguments, print_summary, study_kwargs
+from .toolkit import case_parameters, mounts_as_dict, study_setup, write_csv, write_json
 
 __all__ = ["gust", "decay_metrics", "register", "OUTPUTS"]
 
@@ -186,12 +184,12 @@ def _plot_sweep(path, sweep):
     plt.close(fig)
 
 
-def gust(*, quick: bool = False, out="results/gust", aircraft=None, mount_file=None,
+def gust(*, quick: bool = False, out="results/gust", aircraft=None, mount="tuned",
          scheme: str = "fig1", V: float = 100.0, rho: float = 1.225, U: float = 10.0,
          amplitude: str = "paper", U_ref: float = 17.07, F_g: float = 1.0,
          fuel_fraction: float | None = 0.0, gradients=None, H: float | None = None,
          step: float = 0.01, t0: float = 0.2, window: float | None = None, fmu=None,
-         processes: int | None = None, tune_out=None, plot: bool = True) -> dict:
+         processes: int | None = None, tuned_dir=None, plot: bool = True) -> dict:
     """Discrete-gust study (see the module notes).
 
     Parameters
@@ -202,10 +200,8 @@ def gust(*, quick: bool = False, out="results/gust", aircraft=None, mount_file=N
         Output folder (PNG, CSV, JSON).
     aircraft : path, optional
         Aircraft file (default: built-in example).
-    mount_file : path, optional
-        Tuned mount (``tune``'s ``tuned_fig1.json``); default:
-        ``tune_out/tuned_<scheme>.json`` (``tune_out`` defaults to
-        ``out/../tune``), tuned first if missing.
+    mount, tuned_dir : the fig1 mount (``tuned``, ``default`` or a file) and the tune
+        study's folder (default ``out/../tune``), :func:`harness.toolkit.resolve_mount`.
     scheme : str
         Released scheme of the tuned mount.
     V, rho : float
@@ -234,14 +230,11 @@ def gust(*, quick: bool = False, out="results/gust", aircraft=None, mount_file=N
     if amplitude not in ("paper", "cs25"):
         raise ValueError(f"amplitude: {amplitude!r} (allowed: paper, cs25)")
     with fmu_run.single_blas_thread():
-        mount, mpath, mmeta = resolve_mount(
-            scheme, mount_file, tune_out if tune_out is not None else out.parent / "tune",
-            quick=quick, aircraft=aircraft, fuel_fraction=fuel_fraction, V=V, rho=rho, fmu=fmu,
-            processes=processes)
-        timing["mount"] = time.perf_counter() - t_start
-        ac = prepare_aircraft(aircraft, fuel_fraction)
+        ac, mounts = study_setup(aircraft, fuel_fraction, ("original", scheme), mount, tuned_dir,
+                                 out, V=V, rho=rho, quick=quick, fmu=fmu, processes=processes)
         model = build_model(ac, "flight", V=V, rho=rho)
-        original = model.original_inputs()
+        original, mount = mounts["original"].inputs, mounts[scheme].inputs
+        timing["setup"] = time.perf_counter() - t_start
         tau_max = float(model.system(original).input_delays.max())
         Hs = [float(h) for h in (gradients if gradients is not None
                                  else cs25_gradients(3 if quick else 12))]
@@ -256,7 +249,7 @@ def gust(*, quick: bool = False, out="results/gust", aircraft=None, mount_file=N
         window = float(window if window is not None else (6.0 if quick else 10.0))
         T = t0 + 2.0 * max(Hs) / V + tau_max + window
         T = math.ceil(T / step - 1e-9) * step
-        params = {**fmu_run.fmu_parameters(ac, aircraft), "V": V, "rho": rho, "on_ground": False}
+        params = case_parameters(ac, aircraft, V, rho, False)
         fmu_file = str(fmu) if fmu is not None else str(fmu_run.fmu_path())
         cases = [{"H": h, "U": U_of(h), "t0": t0, "V": V, "T": T, "step": step, "mount": m,
                   "params": params, "fmu": fmu_file, "label": lab}
@@ -330,16 +323,13 @@ def gust(*, quick: bool = False, out="results/gust", aircraft=None, mount_file=N
                      f"{o} tuned lsim [N.m]"]
             data += [ro[o], rt[o], norm[o][0], norm[o][1], ref["original"][:, k],
                      ref["tuned"][:, k]]
-        np.savetxt(osc, np.column_stack(data), delimiter=",", header=",".join(cols),
-                   comments="", fmt="%.9g")
-        files["oscillograms_csv"] = str(osc)
-        swc = out / "gust_sweep.csv"
-        with open(swc, "w", encoding="utf-8") as fh:
-            fh.write("H [m],U_ds [m/s]," + ",".join(f"{o} {lab} peak [N.m]" for o in _RECORD
-                                                     for lab in ("original", "tuned")) + "\n")
-            for r in sweep:
-                fh.write(f"{r['H']:.6g},{r['U_ds']:.6g}," + ",".join(
-                    f"{r[o][lab]:.6g}" for o in _RECORD for lab in ("original", "tuned")) + "\n")
+        files["oscillograms_csv"] = str(write_csv(osc, cols, np.column_stack(data)))
+        swc = write_csv(out / "gust_sweep.csv",
+                        ["H [m]", "U_ds [m/s]"] + [f"{o} {lab} peak [N.m]" for o in _RECORD
+                                                   for lab in ("original", "tuned")],
+                        [[r["H"], r["U_ds"]] + [r[o][lab] for o in _RECORD
+                                                for lab in ("original", "tuned")]
+                         for r in sweep])
         files["sweep_csv"] = str(swc)
         if plot:
             for o in OUTPUTS:
@@ -356,8 +346,9 @@ def gust(*, quick: bool = False, out="results/gust", aircraft=None, mount_file=N
         "study": "gust", "V": V, "rho": rho, "fuel_fraction": fuel_fraction,
         "aircraft": str(Path(aircraft).resolve()) if aircraft else "built-in example",
         "amplitude": amplitude, "U_ds_critical": U_of(H_c), "step": step, "t0": t0,
-        "duration": T, "scheme": scheme, "mount_file": str(mpath),
-        "tuned_engines": mmeta.get("engines"),
+        "duration": T, "scheme": scheme,
+        "mount_file": str(mounts[scheme].path) if mounts[scheme].path else None,
+        "tuned_engines": mounts[scheme].meta.get("engines"), "mounts": mounts_as_dict(mounts),
         "gradients": Hs, "critical_H": H_c, "critical_H_rule": crit_rule,
         "gust_end_s": t_after,
         "peaks": peaks, "peak_reduction_pylon_root": peaks["outer.pylon_root.M_x"]["reduction"],
@@ -365,13 +356,17 @@ def gust(*, quick: bool = False, out="results/gust", aircraft=None, mount_file=N
         "sweep": sweep, "sweep_max": sweep_max, "decay": decay, "cross_check": cross,
         "files": files, "timing_s": timing,
     }
-    (out / "gust.json").write_text(json.dumps(result, indent=1) + "\n", encoding="utf-8")
+    write_json(out / "gust.json", result)
     files["results"] = str(out / "gust.json")
     return result
 
 
-def _summary(r: dict) -> dict:
-    s = {"critical_H": r["critical_H"], "U_ds": r["U_ds_critical"]}
+def summary(r: dict) -> dict:
+    """The JSON summary of a :func:`gust` result (what the command prints):
+    the critical gradient H [m] and U_ds [m/s]; per output the peaks |ΔM_x|
+    [N m] original and tuned, their ratio and the decay; the FMU against
+    lsim; the mounts; the files."""
+    s = {"study": "gust", "critical_H_m": r["critical_H"], "U_ds_m_per_s": r["U_ds_critical"]}
     for o in OUTPUTS:
         p, d = r["peaks"][o], r["decay"][o]
         s[o] = {"peak_original_Nm": p["original"], "peak_tuned_Nm": p["tuned"],
@@ -379,32 +374,24 @@ def _summary(r: dict) -> dict:
                 "settle_10pct_s": {k: d[k]["settle_10pct_s"] for k in d},
                 "sigma_per_s": {k: d[k]["sigma_per_s"] for k in d}}
     s["fmu_vs_lsim_max_rel_error"] = r["cross_check"]["max"]
+    s["mounts"] = r["mounts"]
     s["files"] = r["files"]
     s["seconds"] = round(r["timing_s"]["total"], 2)
     return s
 
 
 def _cmd(args) -> int:
-    r = gust(quick=args.quick, out=args.out, aircraft=args.aircraft or None,
-             mount_file=args.mount or None, scheme=args.scheme, H=args.H,
-             amplitude=args.amplitude, processes=args.processes)
-    json.dump(_summary(r), sys.stdout, indent=1)
-    sys.stdout.write("\n")
-    return 0
+    return print_summary(summary(gust(**study_kwargs(args), H=args.H, amplitude=args.amplitude)))
 
 
 def register(subparsers) -> argparse.ArgumentParser:
+    """Add the ``gust`` sub-command."""
     p = subparsers.add_parser(
         "gust", help="1-cos gust through the FMU: oscillograms original vs tuned (figs 3, 4)")
-    add_study_arguments(p, "results/gust", "3 gradients, short record")
-    p.add_argument("--scheme", choices=("fig1", "fig2", "fig2t"), default="fig1",
-                   help="released scheme of the tuned mount (the paper's figures: fig1)")
-    p.add_argument("--mount", default="", help="tuned mount file (default: results/tune/"
-                   "tuned_<scheme>.json next to --out, tuned first if missing)")
+    add_study_arguments(p, "results/gust", "3 gradients, short record", scheme="fig1")
     p.add_argument("--H", type=float, default=None,
                    help="gust gradient of the oscillograms [m] (default: the critical one)")
     p.add_argument("--amplitude", choices=("paper", "cs25"), default="paper",
                    help="U_ds = 10 m/s (paper) or the CS-25 U_ds(H) with F_g = 1")
-    p.add_argument("--processes", type=int, default=None, help="worker processes")
     p.set_defaults(func=_cmd)
     return p

@@ -54,11 +54,11 @@ import time
 from pathlib import Path
 from typing import Mapping
 
+from .cli import add_study_arguments, print_summary
 from .fmu_run import available_cpus, fmu_path
-from .taxi import write_json
-from .cli import add_study_arguments
+from .toolkit import write_json
 
-__all__ = ["run_report", "results_table", "REQUIRED_KEYS", "TONE_KEYS", "register"]
+__all__ = ["run_report", "results_table", "summary", "REQUIRED_KEYS", "TONE_KEYS", "register"]
 
 REQUIRED_KEYS = ("damping_gain_fig1", "damping_gain_fig2", "afc_peak_reduction_fig2",
                  "resource_gain_lower_fig1", "resource_gain_upper_fig1",
@@ -152,11 +152,11 @@ def run_report(aircraft: str | Path | None = None, *, out: str | Path = "results
                                    aircraft=aircraft, fmu=fmu, processes=processes,
                                    **opt.get("tune", {}))
     res["gust"] = timed("gust", gust, quick=quick, out=out / "gust", aircraft=aircraft,
-                        tune_out=tune_dir, fmu=fmu, processes=processes, **opt.get("gust", {}))
+                        tuned_dir=tune_dir, fmu=fmu, processes=processes, **opt.get("gust", {}))
     res["afc"] = timed("afc", afc, quick=quick, out=out / "afc", aircraft=aircraft,
-                       tune_out=tune_dir, fmu=fmu, processes=processes, **opt.get("afc", {}))
+                       tuned_dir=tune_dir, fmu=fmu, processes=processes, **opt.get("afc", {}))
     res["afc_fig2t"] = timed("afc fig2t", afc, quick=quick, out=out / "afc_fig2t",
-                             aircraft=aircraft, scheme="fig2t", tune_out=tune_dir, fmu=fmu,
+                             aircraft=aircraft, scheme="fig2t", tuned_dir=tune_dir, fmu=fmu,
                              processes=processes, **opt.get("afc", {}))
     taxi_opt = {"schemes": ("original", "fig2", "fig2t"), **opt.get("taxi", {})}
     res["taxi"] = timed("taxi", taxi_study, aircraft, out=out / "taxi", quick=quick,
@@ -255,6 +255,7 @@ def _summary(res, timing, quick, aircraft, processes) -> dict:
                  "about Ox3): the other reading of figure 2's 'horizontal axis a-a'; fig2 is "
                  "the paper's coordinates (q_d5, parallel to Ox2)",
     }
+    s["mounts"] = {k: r["mounts"] for k, r in res.items()}
     s["quick"] = bool(quick)
     s["aircraft"] = str(aircraft or "built-in example")
     s["timing_s"] = timing
@@ -381,7 +382,7 @@ def _rel(out: Path, p) -> str:
 
 
 def _markdown(res, s, out: Path) -> str:
-    t1, t2 = res["tune_fig1"], res["tune_fig2"]
+    t1 = res["tune_fig1"]
     g, a, tx, tb, fat = res["gust"], res["afc"], res["taxi"], res["turbulence"], res["fatigue"]
     L = []
     w = L.append
@@ -711,6 +712,15 @@ def _markdown(res, s, out: Path) -> str:
 # command line
 # --------------------------------------------------------------------------
 
+def summary(s: Mapping, out) -> dict:
+    """The JSON summary the command prints: the headline numbers
+    (``REQUIRED_KEYS``, ``TONE_KEYS``, all ratios [1]), the mounts of every
+    study, where the report and summary.json are, the run time [s]."""
+    return {**{k: s[k] for k in REQUIRED_KEYS + TONE_KEYS}, "mounts": s["mounts"],
+            "report": str(Path(out) / "report.md"), "summary": str(Path(out) / "summary.json"),
+            "seconds": round(s["timing_s"]["total"], 2)}
+
+
 def _cmd(args) -> int:
     if args.table_from:
         sys.stdout.write(results_table(json.loads(Path(args.table_from).read_text(
@@ -718,9 +728,7 @@ def _cmd(args) -> int:
         return 0
     s = run_report(args.aircraft or None, out=args.out, quick=args.quick,
                    processes=args.processes)
-    print(json.dumps({k: s[k] for k in REQUIRED_KEYS + TONE_KEYS}, indent=1))
-    print(f"report: {Path(args.out) / 'report.md'} ({s['timing_s']['total']:.0f} s)")
-    return 0
+    return print_summary(summary(s, args.out))
 
 
 def register(subparsers) -> argparse.ArgumentParser:
@@ -729,8 +737,7 @@ def register(subparsers) -> argparse.ArgumentParser:
         "report", help="run every study and write report.md and summary.json",
         description="Run tune (fig1, fig2), gust, afc, taxi, turbulence and fatigue through the "
                     "FMU and write a report comparing the headline numbers with the paper's.")
-    add_study_arguments(p, "results", "the quick version of every study")
-    p.add_argument("--processes", type=int, default=None, help="worker processes")
+    add_study_arguments(p, "results", "the quick version of every study", mounts=False)
     p.add_argument("--table-from", default="", metavar="SUMMARY_JSON",
                    help="print the README's results table from a summary.json and exit")
     p.set_defaults(func=_cmd)

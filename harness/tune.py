@@ -72,27 +72,27 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import itertools
-import json
 import math
 import re
-import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from epw_mmae import build_structural_model, load_aircraft, with_overrides
+from epw_mmae import build_structural_model
 from epw_mmae.coupled import ENGINE_TONES, engine_participation
 from epw_mmae.engines import EngineInputs, mount_preset
+from epw_mmae.flutter import first_unstable_speed
 from epw_mmae.statespace import NEUTRAL_ROOT_TOL, build_model
 
 from . import fmu_run
-from .cli import add_study_arguments
+from .cli import add_study_arguments, print_summary
+from .toolkit import (aircraft_key, case_parameters, mount_from_start_values, prepare_aircraft,
+                      tuned_mount_file, write_csv, write_json)
 
-__all__ = ["tune", "prepare_aircraft", "engine_tone_damping", "tone_damping", "growth_rate",
-           "first_unstable_speed", "tuned_mount_file", "resolve_mount", "scheme_inputs",
-           "result_mount", "register", "TONE_F_MAX_HZ", "ENGINE_PARTICIPATION", "ROBUST_BOX",
+__all__ = ["tune", "engine_tone_damping", "tone_damping", "scheme_inputs", "result_mount",
+           "summary", "register", "TONE_F_MAX_HZ", "ENGINE_PARTICIPATION", "ROBUST_BOX",
            "RELEASED_SCHEMES"]
 
 TONE_F_MAX_HZ = 10.0
@@ -106,31 +106,6 @@ _TONE_RE = re.compile(r"^(%s)\d*'*$" % "|".join(ENGINE_TONES))
 # the aircraft of a study point and its models (cached per process)
 # --------------------------------------------------------------------------
 
-def prepare_aircraft(aircraft=None, fuel_fraction: float | None = 0.0, l_bar: float | None = None,
-                     l_bar_engines=("outer",)):
-    """The aircraft of a study point.
-
-    Parameters
-    ----------
-    aircraft : path, optional
-        Aircraft file (default: the built-in example).
-    fuel_fraction : float or None
-        Wing fuel fraction [1]; 0 = no fuel (the paper's cases); None keeps
-        the file's value.
-    l_bar : float, optional
-        l̄ = l_x1 / l_x2 of the engines ``l_bar_engines``: l_x1 is set to
-        l̄ · l_x2, the forward offset l_x2 is kept.
-    """
-    ac = load_aircraft(aircraft or None)
-    engines = None
-    if l_bar is not None:
-        if not (math.isfinite(l_bar) and l_bar >= 0.0):
-            raise ValueError(f"l_bar: {l_bar!r} (allowed: finite, >= 0)")
-        engines = {e: {"l_x1": float(l_bar) * ac.engine(e).l_x2, "l_x2": ac.engine(e).l_x2}
-                   for e in l_bar_engines}
-    return with_overrides(ac, fuel_fraction=fuel_fraction, engines=engines)
-
-
 def scheme_inputs(ac, scheme: str, released) -> dict[str, EngineInputs]:
     """Engine inputs with the engines of ``released`` ({engine: (b, d)} or
     pairs) on ``scheme`` with their own added spring ``b`` and damper ``d``;
@@ -143,11 +118,7 @@ def scheme_inputs(ac, scheme: str, released) -> dict[str, EngineInputs]:
 
 def result_mount(result: dict) -> dict[str, EngineInputs]:
     """The tuned mount (all engines) of a :func:`tune` result."""
-    sv = result["mount_start_values"]
-    engines = sorted({k.rpartition(".")[0] for k in sv})
-    return {e: EngineInputs(tuple(sv[f"{e}.b_d{k}"] for k in range(1, 7)),
-                            tuple(sv[f"{e}.d_d{k}"] for k in range(1, 7)), sv[f"{e}.H_p"])
-            for e in engines}
+    return mount_from_start_values(result["mount_start_values"])
 
 
 @dataclass(frozen=True)
@@ -180,15 +151,14 @@ class _Context:
                             engine_participation(m.energy, e) >= ENGINE_PARTICIPATION]
                         for e in self.engines}
         self.orig_abs_re = {m.label: -float(m.eigenvalue.real) for m in self.ref}
-        self._speed_models = {}
+        # the models of the flutter-margin scan speeds (epw_mmae.flutter.first_unstable_speed)
+        self.speed_models: dict = {}
 
-    def model_at(self, V: float):
-        V = float(V)
-        m = self._speed_models.get(V)
-        if m is None:
-            m = self._speed_models[V] = build_model(self.ac, "flight", V=V, rho=self.key.rho,
-                                                    structural=self.sm)
-        return m
+    def unstable_speed(self, inputs, V_max: float, dV: float) -> float | None:
+        """Lowest airspeed [m/s] up to ``V_max`` with a growing root at this
+        mount, or None (:func:`epw_mmae.flutter.first_unstable_speed`)."""
+        return first_unstable_speed(self.sm, inputs, V_max, dV, rho=self.key.rho,
+                                    cache=self.speed_models)
 
 
 _CONTEXTS: dict = {}
@@ -287,35 +257,6 @@ def tone_damping(ctx: _Context, inputs) -> dict:
                              "min_zeta": float(min(m.zeta for m in tones)),
                              "tones": [_row(m) for m in tones]}
     return out
-
-
-def growth_rate(model, inputs) -> float:
-    """Largest Re λ [1/s] of the state matrix, the neutral rigid-body roots
-    left out: > 0 means unstable at the model's speed
-    (:meth:`AeroelasticModel.max_growth_rate`)."""
-    return model.max_growth_rate(inputs)
-
-
-def first_unstable_speed(ctx: _Context, inputs, V_max: float, dV: float = 12.5,
-                         tol: float = 0.5) -> float | None:
-    """Lowest airspeed up to ``V_max`` with a growing root (flutter or
-    divergence, :func:`growth_rate` > 0), scanned every ``dV`` and bisected
-    to ``tol`` [m/s]; None if stable throughout."""
-    speeds = list(np.arange(dV, V_max, dV)) + [V_max]
-    lo = 0.0
-    for v in speeds:
-        if growth_rate(ctx.model_at(v), inputs) > 0.0:
-            hi = float(v)
-            while hi - lo > tol:
-                mid = 0.5 * (lo + hi)
-                m = build_model(ctx.ac, "flight", V=mid, rho=ctx.key.rho, structural=ctx.sm)
-                if growth_rate(m, inputs) > 0.0:
-                    hi = mid
-                else:
-                    lo = mid
-            return hi
-        lo = float(v)
-    return None
 
 
 def _point(ctx: _Context, scheme: str, engine: str, b: float, d: float, base=()) -> tuple:
@@ -442,7 +383,7 @@ def _grid_row(case) -> list:
 def _margin_case(case):
     key, scheme, released, V_max, dV = case
     ctx = _context(key)
-    return first_unstable_speed(ctx, scheme_inputs(ctx.ac, scheme, released), V_max, dV)
+    return ctx.unstable_speed(scheme_inputs(ctx.ac, scheme, released), V_max, dV)
 
 
 def _box_case(case):
@@ -459,47 +400,8 @@ def _box_case(case):
 # the study
 # --------------------------------------------------------------------------
 
-def tuned_mount_file(out, scheme: str) -> Path:
-    """Where :func:`tune` writes the tuned mount of ``scheme``."""
-    return Path(out) / f"tuned_{scheme}.json"
-
-
-def resolve_mount(scheme: str, mount_file=None, tune_out=None, *, quick: bool = False,
-                  aircraft=None, fuel_fraction: float | None = 0.0, V: float = 100.0,
-                  rho: float = 1.225, fmu=None, processes: int | None = None):
-    """The tuned mount a later study runs with: ``(mount, path, meta)``.
-
-    ``mount_file`` given: that file.  Otherwise ``tune_out/tuned_<scheme>.json``
-    when it exists and was tuned for the same aircraft, fuel, V, rho and
-    l̄ (not a quick tuning for a full study); else :func:`tune` is run
-    first (into ``tune_out``) and its file used.
-    """
-    if mount_file:
-        path = Path(mount_file)
-        return fmu_run.load_mount(path), path, fmu_run.mount_header(path).get("meta", {})
-    if tune_out is None:
-        raise ValueError("resolve_mount: give mount_file or tune_out")
-    path = tuned_mount_file(tune_out, scheme)
-    want = {"scheme": scheme, "aircraft": str(Path(aircraft).resolve()) if aircraft else "",
-            "fuel_fraction": fuel_fraction, "V": V, "rho": rho, "l_bar": None}
-    if path.is_file():
-        try:
-            meta = fmu_run.mount_header(path).get("meta", {})
-            ok = all(meta.get(k) == v for k, v in want.items()) and \
-                (quick or not meta.get("quick", False))
-            if ok:
-                return fmu_run.load_mount(path), path, meta
-        except ValueError:
-            pass
-    print(f"tuning {scheme} first (no matching {path})", file=sys.stderr)
-    tune(scheme, quick=quick, out=tune_out, aircraft=aircraft, fuel_fraction=fuel_fraction,
-         V=V, rho=rho, fmu=fmu, processes=processes, verify_fmu=False)
-    return fmu_run.load_mount(path), path, fmu_run.mount_header(path).get("meta", {})
-
-
 def _fmu_check(ctx: _Context, mount, fmu) -> dict:
-    params = {**fmu_run.fmu_parameters(ctx.ac, ctx.key.aircraft or None),
-              "V": ctx.key.V, "rho": ctx.key.rho, "on_ground": False}
+    params = case_parameters(ctx.ac, ctx.key.aircraft, ctx.key.V, ctx.key.rho, False)
     fm = fmu_run.read_modes(parameters=params, mount=mount, fmu=fmu)
     mm = ctx.model.modes(mount, f_max_hz=None)[:fmu_run.N_MODES_FMU]
     n = min(len(fm), len(mm))
@@ -554,6 +456,241 @@ def _plot_map(path, scheme, bond, B, Dd, maps, opt, default_pt, checked):
     plt.close(fig)
 
 
+def _maps(key: _Key, scheme: str, engines, B, Dd, processes) -> dict:
+    """Pass 1: each engine's objective on the grid B × Dd, the other engines
+    on the original mount (grid rows in parallel)."""
+    n = len(B)
+    cases = [(key, scheme, e, float(b), [float(d) for d in Dd]) for e in engines for b in B]
+    rows = fmu_run.run_parallel(_grid_row, cases, processes, desc=f"tune {scheme} maps")
+    maps = {}
+    for k, e in enumerate(engines):
+        rr = rows[k * n:(k + 1) * n]
+        obj = np.array([[p[0] for p in r] for r in rr])
+        growth = np.array([[p[4] for p in r] for r in rr])
+        stable = (growth < 0.0) & np.isfinite(obj)
+        if not stable.any():
+            raise RuntimeError(f"{scheme}: no grid point is stable at V = {key.V} m/s "
+                               f"({e} engine released)")
+        masked = np.where(stable, obj, -np.inf)
+        i, j = np.unravel_index(np.argmax(masked), masked.shape)
+        maps[e] = {"obj": obj, "zeta": np.array([[p[1] for p in r] for r in rr]),
+                   "least": [[p[2] for p in r] for r in rr],
+                   "all": np.array([[p[3] for p in r] for r in rr]), "growth": growth,
+                   "stable": stable, "masked": masked, "best": (int(i), int(j))}
+    return maps
+
+
+def _refine(ctx: _Context, scheme: str, maps, B, Dd, b_range, d_range, quick: bool):
+    """Nelder–Mead on (log b, log d) of each engine from its best stable grid
+    point (released alone), then pass 2: each engine again with the others at
+    their tuned mounts.  Returns (released alone {e: (b, d)}, tuned {e: (b, d)},
+    evaluations {e: n}); ``maps[e]["alone_objective"]`` is set."""
+    from scipy.optimize import minimize
+
+    lb = np.log10([b_range[0], d_range[0]])
+    ub = np.log10([b_range[1], d_range[1]])
+
+    def refine(e, x0, base, f0, maxfev):
+        def neg(x):
+            x = np.clip(x, lb, ub)
+            r = _point(ctx, scheme, e, 10 ** x[0], 10 ** x[1], base)
+            return -r[0] if (r[4] < 0.0 and np.isfinite(r[0])) else 1e3
+
+        res = minimize(neg, x0, method="Nelder-Mead", bounds=list(zip(lb, ub)),
+                       options={"xatol": 0.02 if quick else 0.005, "fatol": 1e-5,
+                                "maxfev": maxfev,
+                                "initial_simplex": np.array([x0, x0 + [0.15, 0.0],
+                                                             x0 + [0.0, 0.15]])})
+        better = res.fun < -f0 and res.fun < 1e3           # 1e3: no valid point found
+        x = np.clip(res.x, lb, ub) if better else np.asarray(x0, float)
+        return (float(10 ** x[0]), float(10 ** x[1])), int(res.nfev), \
+            (-res.fun if better else f0)
+
+    alone, nfev = {}, {}
+    for e in ctx.engines:
+        i, j = maps[e]["best"]
+        x0 = np.log10([B[i], Dd[j]])
+        alone[e], nfev[e], val = refine(e, x0, (), maps[e]["masked"][i, j],
+                                        40 if quick else 120)
+        maps[e]["alone_objective"] = val
+    opt = dict(alone)
+    for e in ctx.engines:
+        base = tuple((o, bd) for o, bd in opt.items() if o != e)
+        cur = _point(ctx, scheme, e, *opt[e], base)
+        f0 = cur[0] if cur[4] < 0.0 and np.isfinite(cur[0]) else -np.inf
+        opt[e], k2, _ = refine(e, np.log10(opt[e]), base, f0, 20 if quick else 60)
+        nfev[e] += k2
+    return alone, opt, nfev
+
+
+def _margin(ctx: _Context, key: _Key, scheme: str, opt, maps, B, Dd, V_req: float, dV: float,
+            processes, neighbours: bool, quick: bool):
+    """The flutter margin of the tuned mount of all engines (and, with
+    ``neighbours``, of each engine's grid neighbours, the map's circles);
+    if the tuned mount fails, :func:`_keep_margin`.  Returns (opt, checked
+    {e: [(b, d, ok)]}, margin_limited, margin_fix)."""
+    engines = ctx.engines
+    n = len(B)
+    pts = [("tuned", None, tuple(opt.items()))]
+    for e in (engines if neighbours else ()):
+        i, j = maps[e]["best"]
+        others = tuple((o, bd) for o, bd in opt.items() if o != e)
+        for ii in range(max(i - 1, 0), min(i + 2, n)):
+            for jj in range(max(j - 1, 0), min(j + 2, n)):
+                if maps[e]["stable"][ii, jj]:
+                    pts.append((e, (float(B[ii]), float(Dd[jj])),
+                                others + ((e, (float(B[ii]), float(Dd[jj]))),)))
+    speeds = fmu_run.run_parallel(_margin_case, [(key, scheme, rel, V_req, dV)
+                                                 for _, _, rel in pts], processes,
+                                  desc=f"tune {scheme} flutter margin")
+    checked = {e: [] for e in engines}
+    for (e, bd, _), s in zip(pts[1:], speeds[1:]):
+        checked[e].append((bd[0], bd[1], s is None))
+    if speeds[0] is None:
+        return opt, checked, False, {}
+    opt, fix = _keep_margin(ctx, key, scheme, opt, maps, B, Dd, V_req, dV, processes, checked,
+                            8 if quick else 40, 4 if quick else 8)
+    return opt, checked, True, fix
+
+
+def _tone_table(ctx: _Context, orig: dict, best: dict) -> list[dict]:
+    """Every tone of each engine, original and tuned, with its gain."""
+    table = []
+    for e in ctx.engines:
+        for lab in ctx.members[e]:
+            o = orig["labels"][lab]
+            t = best["labels"].get(lab)
+            table.append({
+                "engine": e, "label": lab, "key": f"{lab} ({e})",
+                "named_engine_tone": lab in ctx.named[e],
+                "participation_original": o["participation"][e],
+                "participation_vertical_original": float(engine_participation(
+                    next(m.energy for m in ctx.ref if m.label == lab), e, "vertical")),
+                "f_hz_original": o["f_hz"], "zeta_original": o["zeta"],
+                "abs_re_original": -o["re_lambda"],
+                "f_hz_tuned": t["f_hz"] if t else None, "zeta_tuned": t["zeta"] if t else None,
+                "abs_re_tuned": -t["re_lambda"] if t else None,
+                "participation_tuned": t["participation"][e] if t else None,
+                "gain": (t["re_lambda"] / o["re_lambda"]) if t else None})
+    return table
+
+
+def _robustness(key: _Key, scheme: str, engines, opt, orig: dict, table, processes) -> dict:
+    """The ±ROBUST_BOX box of b, d of every engine around the tuned mount
+    (3^(2 n_engines) mounts in parallel): the worst damping gain, where, the
+    worst gain of each engine's objective and of each tone (written into
+    ``table`` too)."""
+    facs = (1.0 - ROBUST_BOX, 1.0, 1.0 + ROBUST_BOX)
+    combos = list(itertools.product(facs, repeat=2 * len(engines)))
+    rel = [tuple((e, (opt[e][0] * c[2 * k], opt[e][1] * c[2 * k + 1]))
+                 for k, e in enumerate(engines)) for c in combos]
+    box = fmu_run.run_parallel(_box_case, [(key, scheme, r) for r in rel], processes,
+                               desc=f"tune {scheme} robustness box")
+    gains_box = [b_["min_re"] / orig["all"]["min_re"] if b_["growth"] < 0.0 else 0.0
+                 for b_ in box]
+    k_worst = int(np.argmin(gains_box))
+    per_tone_worst, lost = {}, {}
+    for r in table:
+        o = -orig["labels"][r["label"]]["re_lambda"]
+        # a tone missing at a mount has left the oscillatory roots
+        # (overdamped: a real pair) or the tracking; it is counted,
+        # not taken as a loss of damping
+        vals = [(-b_["labels"][r["label"]] / o) if b_["growth"] < 0.0 else 0.0
+                for b_ in box if r["label"] in b_["labels"]]
+        lost[r["key"]] = len(box) - len(vals)
+        per_tone_worst[r["key"]] = float(min(vals)) if vals else None
+        r["gain_worst_in_box"] = per_tone_worst[r["key"]]
+        r["n_lost_in_box"] = lost[r["key"]]
+    return {"box": f"b and d of every engine x (1 - {ROBUST_BOX:g}, 1, 1 + {ROBUST_BOX:g})"
+                   f", {len(combos)} mounts; unstable ones count as gain 0; a tone "
+                   "missing at a mount (overdamped, or lost by the tracking) is left out "
+                   "of its worst gain and counted",
+            "n_mounts": len(combos), "n_unstable": int(sum(b_["growth"] >= 0.0 for b_ in box)),
+            "damping_gain_worst": float(gains_box[k_worst]),
+            "worst_at": {e: {"b_factor": combos[k_worst][2 * k],
+                             "d_factor": combos[k_worst][2 * k + 1]}
+                         for k, e in enumerate(engines)},
+            "engine_objective_worst": {
+                e: float(min((b_["engines"][e] if b_["growth"] < 0.0 else 0.0
+                              for b_ in box if math.isfinite(b_["engines"][e])),
+                             default=float("nan"))) for e in engines},
+            "tone_gain_worst": per_tone_worst,
+            "tone_lost_in_box": lost}
+
+
+def _statistics(ctx: _Context, tuned, orig: dict, best: dict, table) -> dict:
+    """The gains of the tuned mount: per tone (``tone_damping_gains``, the
+    best tone), by family and by label of the least-damped set, and with
+    the rotors stopped (H_p = 0; fig1 is meant to work as a gyroscopic
+    damper, fig2 as an inertial one; ``gain_without_rotors`` written into
+    ``table``); the tones that appear only at the tuned mount."""
+    new_tones = [r for lab, r in best["labels"].items()
+                 if lab not in orig["labels"] and r["f_hz"] <= TONE_F_MAX_HZ and
+                 (r["engine"] is not None or
+                  max(r["participation"].values()) >= ENGINE_PARTICIPATION)]
+    tone_gains = {r["key"]: r["gain"] for r in table}
+    finite = [g for g in tone_gains.values() if g is not None and math.isfinite(g)]
+    best_tone = max(finite) if finite else None
+    no_rotor = tone_damping(ctx, {k: dataclasses.replace(v, H_p=0.0) for k, v in tuned.items()})
+    for r in table:
+        t = no_rotor["labels"].get(r["label"])
+        r["gain_without_rotors"] = (t["re_lambda"] / orig["labels"][r["label"]]["re_lambda"]
+                                    if t else None)
+    best_by = {t["label"]: t for t in best["all"]["tones"]}
+    return {
+        "new_tones": new_tones, "tone_gains": tone_gains, "best_tone": best_tone,
+        "best_tone_key": next((k for k, g in tone_gains.items() if g == best_tone), None),
+        "no_rotor": no_rotor,
+        "gain_no_rotor": no_rotor["all"]["min_re"] / orig["all"]["min_re"],
+        "fam_gain": {f: best["all"]["by_family"][f] / orig["all"]["by_family"][f]
+                     for f in orig["all"]["by_family"] if f in best["all"]["by_family"]},
+        "tone_gain": {t["label"]: best_by[t["label"]]["re_lambda"] / t["re_lambda"]
+                      for t in orig["all"]["tones"] if t["label"] in best_by}}
+
+
+def _per_engine(ctx: _Context, opt, alone, maps, B, Dd, best, no_rotor, nfev) -> dict:
+    per_engine = {}
+    for e in ctx.engines:
+        be = best["engines"][e]
+        per_engine[e] = {"b": opt[e][0], "d": opt[e][1],
+                         "b_alone": alone[e][0], "d_alone": alone[e][1],
+                         "objective_alone": maps[e]["alone_objective"],
+                         "objective_gain": be["objective"],
+                         "objective_without_rotors": no_rotor["engines"][e]["objective"],
+                         "tones_of_engine": list(ctx.members[e]),
+                         "min_re": be["min_re"], "min_zeta": be["min_zeta"],
+                         "least": be["least"], "tones": be["tones"],
+                         "grid_best": {"b": float(B[maps[e]["best"][0]]),
+                                       "d": float(Dd[maps[e]["best"][1]]),
+                                       "objective": float(maps[e]["masked"][maps[e]["best"]])},
+                         "n_stable": int(maps[e]["stable"].sum()),
+                         "refine_evaluations": nfev[e]}
+    return per_engine
+
+
+def _write_files(out: Path, scheme: str, bond: int, tuned, meta: dict, B, Dd, maps,
+                 save: bool, plot: bool, per_engine, default_pt, checked) -> dict:
+    """The tuned mount file, the maps' CSV and PNG; {what: path}."""
+    files = {}
+    if save:
+        files["mount"] = str(fmu_run.save_mount(tuned_mount_file(out, scheme), tuned, meta))
+        b_unit, d_unit = fmu_run.mount_units(bond)
+        rows = [(e, float(B[ii]), float(Dd[jj]), float(mp["obj"][ii, jj]),
+                 float(mp["zeta"][ii, jj]), mp["least"][ii][jj], float(mp["all"][ii, jj]),
+                 float(mp["growth"][ii, jj]), int(mp["stable"][ii, jj]))
+                for e, mp in maps.items() for ii in range(len(B)) for jj in range(len(Dd))]
+        files["map_csv"] = str(write_csv(
+            out / f"tune_{scheme}_map.csv",
+            ["engine", f"b_d{bond} [{b_unit}]", f"d_d{bond} [{d_unit}]", "objective [1]",
+             "min_zeta [1]", "least_damped_tone", "min_re_all_engines [1/s]",
+             "max_growth_rate [1/s]", "stable"], rows))
+    if plot:
+        png = out / f"tune_{scheme}_map.png"
+        _plot_map(png, scheme, bond, B, Dd, maps, per_engine, default_pt, checked)
+        files["map_png"] = str(png)
+    return files
+
+
 def tune(scheme: str = "fig1", *, quick: bool = False, out="results/tune", aircraft=None,
          l_bar: float | None = None, l_bar_engines=("outer",), fuel_fraction: float | None = 0.0,
          V: float = 100.0, rho: float = 1.225, V_D: float = 250.0, margin: float = 1.15,
@@ -574,7 +711,7 @@ def tune(scheme: str = "fig1", *, quick: bool = False, out="results/tune", aircr
         and the mount; e.g. one tuning per l̄ point of a sweep).
     aircraft : path, optional
         Aircraft file (default: the built-in example).
-    l_bar, l_bar_engines : see :func:`prepare_aircraft`.
+    l_bar, l_bar_engines : see :func:`harness.toolkit.prepare_aircraft`.
     fuel_fraction : float or None
         0 = no fuel (the paper's case); None keeps the file's value.
     V, rho : float
@@ -604,8 +741,8 @@ def tune(scheme: str = "fig1", *, quick: bool = False, out="results/tune", aircr
         ``damping_gain`` (least damped engine tone over all engines, tuned /
         original), ``tone_table``, ``tone_damping_gains``,
         ``damping_gain_best_tone``, ``damping_gain_robust``, ``original``,
-        ``flutter``, ``fmu_check``, ``mount_start_values``, ``files``,
-        ``timing_s``.
+        ``flutter``, ``fmu_check``, ``mount_start_values``, ``mounts``,
+        ``files``, ``timing_s``.
     """
     t_start = time.perf_counter()
     timing = {}
@@ -614,8 +751,8 @@ def tune(scheme: str = "fig1", *, quick: bool = False, out="results/tune", aircr
     else:
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
-    key = _Key(str(Path(aircraft).resolve()) if aircraft else "", fuel_fraction,
-               None if l_bar is None else float(l_bar), tuple(l_bar_engines), float(V), float(rho))
+    key = _Key(aircraft_key(aircraft), fuel_fraction, None if l_bar is None else float(l_bar),
+               tuple(l_bar_engines), float(V), float(rho))
     with fmu_run.single_blas_thread():
         ctx = _context(key)
         ac = ctx.ac
@@ -634,210 +771,39 @@ def tune(scheme: str = "fig1", *, quick: bool = False, out="results/tune", aircr
         default = tone_damping(ctx, ctx.sm.inputs(scheme))
         timing["model"] = time.perf_counter() - t_start
 
-        # ---- pass 1: each engine's map, the others on the original mount
+        # ---- run: maps, refinement, flutter margin
         n = int(n_grid or (7 if quick else 21))
         B = np.geomspace(*b_range, n)
         Dd = np.geomspace(*d_range, n)
         t0 = time.perf_counter()
-        cases = [(key, scheme, e, float(b), [float(d) for d in Dd]) for e in engines for b in B]
-        rows = fmu_run.run_parallel(_grid_row, cases, processes, desc=f"tune {scheme} maps")
-        maps = {}
-        for k, e in enumerate(engines):
-            rr = rows[k * n:(k + 1) * n]
-            obj = np.array([[p[0] for p in r] for r in rr])
-            growth = np.array([[p[4] for p in r] for r in rr])
-            stable = (growth < 0.0) & np.isfinite(obj)
-            if not stable.any():
-                raise RuntimeError(f"{scheme}: no grid point is stable at V = {V} m/s "
-                                   f"({e} engine released)")
-            masked = np.where(stable, obj, -np.inf)
-            i, j = np.unravel_index(np.argmax(masked), masked.shape)
-            maps[e] = {"obj": obj, "zeta": np.array([[p[1] for p in r] for r in rr]),
-                       "least": [[p[2] for p in r] for r in rr],
-                       "all": np.array([[p[3] for p in r] for r in rr]), "growth": growth,
-                       "stable": stable, "masked": masked, "best": (int(i), int(j))}
+        maps = _maps(key, scheme, engines, B, Dd, processes)
         timing["map"] = time.perf_counter() - t0
-
-        # ---- refinement (Nelder-Mead on log b, log d)
-        from scipy.optimize import minimize
-
         t0 = time.perf_counter()
-        lb = np.log10([b_range[0], d_range[0]])
-        ub = np.log10([b_range[1], d_range[1]])
-
-        def refine(e, x0, base, f0, maxfev):
-            def neg(x):
-                x = np.clip(x, lb, ub)
-                r = _point(ctx, scheme, e, 10 ** x[0], 10 ** x[1], base)
-                return -r[0] if (r[4] < 0.0 and np.isfinite(r[0])) else 1e3
-
-            res = minimize(neg, x0, method="Nelder-Mead", bounds=list(zip(lb, ub)),
-                           options={"xatol": 0.02 if quick else 0.005, "fatol": 1e-5,
-                                    "maxfev": maxfev,
-                                    "initial_simplex": np.array([x0, x0 + [0.15, 0.0],
-                                                                 x0 + [0.0, 0.15]])})
-            better = res.fun < -f0 and res.fun < 1e3           # 1e3: no valid point found
-            x = np.clip(res.x, lb, ub) if better else np.asarray(x0, float)
-            return (float(10 ** x[0]), float(10 ** x[1])), int(res.nfev), \
-                (-res.fun if better else f0)
-
-        alone, nfev = {}, {}
-        for e in engines:
-            i, j = maps[e]["best"]
-            x0 = np.log10([B[i], Dd[j]])
-            alone[e], nfev[e], val = refine(e, x0, (), maps[e]["masked"][i, j],
-                                            40 if quick else 120)
-            maps[e]["alone_objective"] = val
-        # pass 2: each engine again with the others at their tuned mounts
-        opt = dict(alone)
-        for e in engines:
-            base = tuple((o, bd) for o, bd in opt.items() if o != e)
-            cur = _point(ctx, scheme, e, *opt[e], base)
-            f0 = cur[0] if cur[4] < 0.0 and np.isfinite(cur[0]) else -np.inf
-            opt[e], k2, _ = refine(e, np.log10(opt[e]), base, f0, 20 if quick else 60)
-            nfev[e] += k2
+        alone, opt, nfev = _refine(ctx, scheme, maps, B, Dd, b_range, d_range, quick)
         timing["refine"] = time.perf_counter() - t0
-
-        # ---- flutter margin of the tuned mount; each engine's grid neighbours
         t0 = time.perf_counter()
         V_req = margin * V_D
         dV = 25.0 if quick else 12.5
-        pts = [("tuned", None, tuple(opt.items()))]
-        # the neighbours are for the map's circles (not in quick mode)
-        for e in (engines if plot and not quick else ()):
-            i, j = maps[e]["best"]
-            others = tuple((o, bd) for o, bd in opt.items() if o != e)
-            for ii in range(max(i - 1, 0), min(i + 2, n)):
-                for jj in range(max(j - 1, 0), min(j + 2, n)):
-                    if maps[e]["stable"][ii, jj]:
-                        pts.append((e, (float(B[ii]), float(Dd[jj])),
-                                    others + ((e, (float(B[ii]), float(Dd[jj]))),)))
-        speeds = fmu_run.run_parallel(_margin_case, [(key, scheme, rel, V_req, dV)
-                                                     for _, _, rel in pts], processes,
-                                      desc=f"tune {scheme} flutter margin")
-        checked = {e: [] for e in engines}
-        for (e, bd, _), s in zip(pts[1:], speeds[1:]):
-            checked[e].append((bd[0], bd[1], s is None))
-        margin_limited = False
-        margin_fix = {}
-        if speeds[0] is not None:
-            margin_limited = True
-            opt, margin_fix = _keep_margin(ctx, key, scheme, opt, maps, B, Dd, V_req, dV,
-                                           processes, checked, 8 if quick else 40,
-                                           4 if quick else 8)
+        opt, checked, margin_limited, margin_fix = _margin(
+            ctx, key, scheme, opt, maps, B, Dd, V_req, dV, processes,
+            neighbours=plot and not quick, quick=quick)
         timing["margin"] = time.perf_counter() - t0
 
+        # ---- statistics of the tuned mount
         tuned = scheme_inputs(ac, scheme, opt)
         best = tone_damping(ctx, tuned)
-        speed_opt = first_unstable_speed(ctx, tuned, V_req, dV)
+        speed_opt = ctx.unstable_speed(tuned, V_req, dV)
         gain = best["all"]["min_re"] / orig["all"]["min_re"]
-
-        # ---- every tone of each engine, original and tuned
-        table = []
-        for e in engines:
-            for lab in ctx.members[e]:
-                o = orig["labels"][lab]
-                t = best["labels"].get(lab)
-                table.append({
-                    "engine": e, "label": lab, "key": f"{lab} ({e})",
-                    "named_engine_tone": lab in ctx.named[e],
-                    "participation_original": o["participation"][e],
-                    "participation_vertical_original": float(engine_participation(
-                        next(m.energy for m in ctx.ref if m.label == lab), e, "vertical")),
-                    "f_hz_original": o["f_hz"], "zeta_original": o["zeta"],
-                    "abs_re_original": -o["re_lambda"],
-                    "f_hz_tuned": t["f_hz"] if t else None, "zeta_tuned": t["zeta"] if t else None,
-                    "abs_re_tuned": -t["re_lambda"] if t else None,
-                    "participation_tuned": t["participation"][e] if t else None,
-                    "gain": (t["re_lambda"] / o["re_lambda"]) if t else None})
-        new_tones = [r for lab, r in best["labels"].items()
-                     if lab not in orig["labels"] and r["f_hz"] <= TONE_F_MAX_HZ and
-                     (r["engine"] is not None or
-                      max(r["participation"].values()) >= ENGINE_PARTICIPATION)]
-        tone_gains = {r["key"]: r["gain"] for r in table}
-        finite = [g for g in tone_gains.values() if g is not None and math.isfinite(g)]
-        best_tone = max(finite) if finite else None
-        best_tone_key = next((k for k, g in tone_gains.items() if g == best_tone), None)
-
-        # ---- robustness: b, d of every engine x (0.9, 1, 1.1)
+        table = _tone_table(ctx, orig, best)
         rob = None
         if robust:
             t0 = time.perf_counter()
-            facs = (1.0 - ROBUST_BOX, 1.0, 1.0 + ROBUST_BOX)
-            combos = list(itertools.product(facs, repeat=2 * len(engines)))
-            rel = [tuple((e, (opt[e][0] * c[2 * k], opt[e][1] * c[2 * k + 1]))
-                         for k, e in enumerate(engines)) for c in combos]
-            box = fmu_run.run_parallel(_box_case, [(key, scheme, r) for r in rel], processes,
-                                       desc=f"tune {scheme} robustness box")
-            gains_box = [b_["min_re"] / orig["all"]["min_re"] if b_["growth"] < 0.0 else 0.0
-                         for b_ in box]
-            k_worst = int(np.argmin(gains_box))
-            per_tone_worst, lost = {}, {}
-            for r in table:
-                o = -orig["labels"][r["label"]]["re_lambda"]
-                # a tone missing at a mount has left the oscillatory roots
-                # (overdamped: a real pair) or the tracking; it is counted,
-                # not taken as a loss of damping
-                vals = [(-b_["labels"][r["label"]] / o) if b_["growth"] < 0.0 else 0.0
-                        for b_ in box if r["label"] in b_["labels"]]
-                lost[r["key"]] = len(box) - len(vals)
-                per_tone_worst[r["key"]] = float(min(vals)) if vals else None
-                r["gain_worst_in_box"] = per_tone_worst[r["key"]]
-                r["n_lost_in_box"] = lost[r["key"]]
-            rob = {"box": f"b and d of every engine x (1 - {ROBUST_BOX:g}, 1, 1 + {ROBUST_BOX:g})"
-                          f", {len(combos)} mounts; unstable ones count as gain 0; a tone "
-                          "missing at a mount (overdamped, or lost by the tracking) is left out "
-                          "of its worst gain and counted",
-                   "n_mounts": len(combos), "n_unstable": int(sum(b_["growth"] >= 0.0
-                                                               for b_ in box)),
-                   "damping_gain_worst": float(gains_box[k_worst]),
-                   "worst_at": {e: {"b_factor": combos[k_worst][2 * k],
-                                    "d_factor": combos[k_worst][2 * k + 1]}
-                                for k, e in enumerate(engines)},
-                   "engine_objective_worst": {
-                       e: float(min((b_["engines"][e] if b_["growth"] < 0.0 else 0.0
-                                     for b_ in box if math.isfinite(b_["engines"][e])),
-                                    default=float("nan"))) for e in engines},
-                   "tone_gain_worst": per_tone_worst,
-                   "tone_lost_in_box": lost}
+            rob = _robustness(key, scheme, engines, opt, orig, table, processes)
             timing["robust"] = time.perf_counter() - t0
-
-        # the rotors' share: the same tuned bonds with the rotors stopped
-        # (H_p = 0) — fig1 is meant to work as a gyroscopic damper, fig2 as an
-        # inertial one
-        no_rotor = tone_damping(ctx, {k: dataclasses.replace(v, H_p=0.0)
-                                      for k, v in tuned.items()})
-        gain_no_rotor = no_rotor["all"]["min_re"] / orig["all"]["min_re"]
-        for r in table:
-            t = no_rotor["labels"].get(r["label"])
-            r["gain_without_rotors"] = (t["re_lambda"] / orig["labels"][r["label"]]["re_lambda"]
-                                        if t else None)
-        fam_gain = {f: best["all"]["by_family"][f] / orig["all"]["by_family"][f]
-                    for f in orig["all"]["by_family"] if f in best["all"]["by_family"]}
-        tone_gain = {}
-        best_by = {t["label"]: t for t in best["all"]["tones"]}
-        for t in orig["all"]["tones"]:
-            if t["label"] in best_by:
-                tone_gain[t["label"]] = best_by[t["label"]]["re_lambda"] / t["re_lambda"]
-        per_engine = {}
-        for e in engines:
-            be = best["engines"][e]
-            per_engine[e] = {"b": opt[e][0], "d": opt[e][1],
-                             "b_alone": alone[e][0], "d_alone": alone[e][1],
-                             "objective_alone": maps[e]["alone_objective"],
-                             "objective_gain": be["objective"],
-                             "objective_without_rotors": no_rotor["engines"][e]["objective"],
-                             "tones_of_engine": list(ctx.members[e]),
-                             "min_re": be["min_re"], "min_zeta": be["min_zeta"],
-                             "least": be["least"], "tones": be["tones"],
-                             "grid_best": {"b": float(B[maps[e]["best"][0]]),
-                                           "d": float(Dd[maps[e]["best"][1]]),
-                                           "objective": float(maps[e]["masked"][maps[e]["best"]])},
-                             "n_stable": int(maps[e]["stable"].sum()),
-                             "refine_evaluations": nfev[e]}
+        st = _statistics(ctx, tuned, orig, best, table)
+        per_engine = _per_engine(ctx, opt, alone, maps, B, Dd, best, st["no_rotor"], nfev)
 
         # ---- files
-        files = {}
         meta = {"scheme": scheme, "bond": bond,
                 "engines": {e: {"b": opt[e][0], "d": opt[e][1]} for e in engines},
                 "b_unit": "N.m/rad", "d_unit": "N.m.s/rad",
@@ -848,26 +814,8 @@ def tune(scheme: str = "fig1", *, quick: bool = False, out="results/tune", aircr
                 "objective": "each engine's bond tuned for the geometric mean of its tones' "
                              "damping gains",
                 "engine_tone_damping_min_re": best["all"]["min_re"], "damping_gain": gain}
-        if save:
-            files["mount"] = str(fmu_run.save_mount(tuned_mount_file(out, scheme), tuned, meta))
-            csv = out / f"tune_{scheme}_map.csv"
-            with open(csv, "w", encoding="utf-8") as fh:
-                fh.write(f"engine,b_d{bond} [N.m/rad],d_d{bond} [N.m.s/rad],objective [1],"
-                         "min_zeta [1],least_damped_tone,min_re_all_engines [1/s],"
-                         "max_growth_rate [1/s],stable\n")
-                for e in engines:
-                    mp = maps[e]
-                    for ii in range(n):
-                        for jj in range(n):
-                            fh.write(f"{e},{B[ii]:.6g},{Dd[jj]:.6g},{mp['obj'][ii, jj]:.6g},"
-                                     f"{mp['zeta'][ii, jj]:.6g},{mp['least'][ii][jj]},"
-                                     f"{mp['all'][ii, jj]:.6g},{mp['growth'][ii, jj]:.6g},"
-                                     f"{int(mp['stable'][ii, jj])}\n")
-            files["map_csv"] = str(csv)
-        if plot:
-            png = out / f"tune_{scheme}_map.png"
-            _plot_map(png, scheme, bond, B, Dd, maps, per_engine, default_pt, checked)
-            files["map_png"] = str(png)
+        files = _write_files(out, scheme, bond, tuned, meta, B, Dd, maps, save, plot,
+                             per_engine, default_pt, checked) if out is not None else {}
 
         # ---- the optimum through the FMU
         fmu_check = None
@@ -912,17 +860,17 @@ def tune(scheme: str = "fig1", *, quick: bool = False, out="results/tune", aircr
                     "tones": best["all"]["tones"]},
         "damping_gain": gain,
         "zeta_gain": best["all"]["min_zeta"] / orig["all"]["min_zeta"],
-        "damping_gain_by_family": fam_gain,
-        "damping_gain_by_tone": tone_gain,
+        "damping_gain_by_family": st["fam_gain"],
+        "damping_gain_by_tone": st["tone_gain"],
         "tone_table": table,
-        "new_tones_tuned": new_tones,
-        "tone_damping_gains": tone_gains,
-        "damping_gain_best_tone": best_tone,
-        "best_tone": best_tone_key,
+        "new_tones_tuned": st["new_tones"],
+        "tone_damping_gains": st["tone_gains"],
+        "damping_gain_best_tone": st["best_tone"],
+        "best_tone": st["best_tone_key"],
         "damping_gain_robust": rob["damping_gain_worst"] if rob else None,
         "robust": rob,
-        "damping_gain_without_rotors": gain_no_rotor,
-        "least_damped_without_rotors": no_rotor["all"]["least"],
+        "damping_gain_without_rotors": st["gain_no_rotor"],
+        "least_damped_without_rotors": st["no_rotor"]["all"]["least"],
         "flutter": {"V_D": V_D, "margin": margin, "V_required": V_req, "scan_step": dV,
                     "first_unstable_speed_optimum": speed_opt,
                     "optimum_ok": speed_opt is None, "margin_limited": margin_limited,
@@ -931,34 +879,51 @@ def tune(scheme: str = "fig1", *, quick: bool = False, out="results/tune", aircr
                                 for e, v in checked.items()}},
         "fmu_check": fmu_check,
         "mount_start_values": fmu_run.mount_start_values(tuned),
+        "mounts": {scheme: _mount_record(scheme, bond, opt, files.get("mount"), quick)},
         "fmu_parameters": fmu_run.fmu_parameters(ac, key.aircraft or None),
         "files": files,
         "timing_s": timing,
     }
     if save and out is not None:
-        (out / f"tune_{scheme}.json").write_text(json.dumps(result, indent=1) + "\n",
-                                                  encoding="utf-8")
-        files["results"] = str(out / f"tune_{scheme}.json")
+        files["results"] = str(write_json(out / f"tune_{scheme}.json", result))
     return result
+
+
+def _mount_record(scheme: str, bond: int, opt, path, quick: bool) -> dict:
+    """``mounts`` of a tune result, in the form of
+    :meth:`harness.toolkit.Mount.as_dict`: the mount this run tuned."""
+    b_unit, d_unit = fmu_run.mount_units(bond)
+    d = {"scheme": scheme, "kind": "tuned",
+         "source": f"tuned by this run{f', written to {path}' if path else ''}",
+         "file": path, "bond": bond, "b_unit": b_unit, "d_unit": d_unit,
+         "engines": {e: {"b": bd[0], "d": bd[1]} for e, bd in opt.items()}}
+    if quick:
+        d["quick_tuning"] = True
+    return d
 
 
 # --------------------------------------------------------------------------
 # command line
 # --------------------------------------------------------------------------
 
-def _summary(r: dict) -> dict:
-    s = {"scheme": r["scheme"],
+def summary(r: dict) -> dict:
+    """The JSON summary of a :func:`tune` result (what the command prints)."""
+    s = {"study": "tune", "scheme": r["scheme"],
          "engines": {e: {"b": v["b"], "d": v["d"], "objective_gain": v["objective_gain"],
                          "least_damped": v["least"]}
                      for e, v in r["optimum"]["engines"].items()},
-         "original_min_re": r["original"]["min_re"], "tuned_min_re": r["optimum"]["min_re"],
+         "b_unit": r["mounts"][r["scheme"]]["b_unit"],
+         "d_unit": r["mounts"][r["scheme"]]["d_unit"],
+         "original_min_re_per_s": r["original"]["min_re"],
+         "tuned_min_re_per_s": r["optimum"]["min_re"],
          "least_damped_tuned": r["optimum"]["least"], "damping_gain": r["damping_gain"],
          "damping_gain_robust": r["damping_gain_robust"],
          "damping_gain_best_tone": r["damping_gain_best_tone"], "best_tone": r["best_tone"],
          "tone_damping_gains": r["tone_damping_gains"],
          "damping_gain_without_rotors": r["damping_gain_without_rotors"],
          "zeta_gain": r["zeta_gain"], "flutter_margin_ok": r["flutter"]["optimum_ok"],
-         "mount_file": r["files"].get("mount"), "seconds": round(r["timing_s"]["total"], 2)}
+         "mount_file": r["files"].get("mount"), "mounts": r["mounts"], "files": r["files"],
+         "seconds": round(r["timing_s"]["total"], 2)}
     if r["fmu_check"] is not None:
         s["fmu_modes_match"] = r["fmu_check"]["match"]
         s["fmu_max_rel_diff_f"] = r["fmu_check"]["tuned"]["max_rel_diff_f"]
@@ -967,29 +932,26 @@ def _summary(r: dict) -> dict:
 
 def _cmd(args) -> int:
     schemes = {"both": ("fig1", "fig2"), "all": RELEASED_SCHEMES}.get(args.scheme, (args.scheme,))
-    summary = {}
+    out = {}
     for s in schemes:
         r = tune(s, quick=args.quick, out=args.out, aircraft=args.aircraft or None,
                  l_bar=args.l_bar, V_D=args.V_D, verify_fmu=not args.no_fmu,
                  processes=args.processes)
-        summary[s] = _summary(r)
-    json.dump(summary, sys.stdout, indent=1)
-    sys.stdout.write("\n")
-    return 0
+        out[s] = summary(r)
+    return print_summary(out)
 
 
 def register(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser(
         "tune", help="stage 1: tune the released bond of each engine (damping maps, optimum, "
                      "per-tone gains, mount file)")
-    add_study_arguments(p, "results/tune", "coarse 7 x 7 maps, short refinement")
+    add_study_arguments(p, "results/tune", "coarse 7 x 7 maps, short refinement", mounts=False)
     p.add_argument("--scheme", choices=RELEASED_SCHEMES + ("both", "all"), default="both",
                    help="released scheme; both: fig1 and fig2 (the paper's); all: with fig2t")
     p.add_argument("--l-bar", type=float, default=None,
                    help="l_x1/l_x2 of the outer engine (l_x2 kept)")
     p.add_argument("--V-D", type=float, default=250.0,
                    help="design dive speed [m/s]: no growing root below 1.15 V_D")
-    p.add_argument("--processes", type=int, default=None, help="worker processes")
     p.add_argument("--no-fmu", action="store_true", help="skip the check through the FMU")
     p.set_defaults(func=_cmd)
     return p

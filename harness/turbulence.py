@@ -2,8 +2,9 @@
 (CS-25.341(b)) through the FMU: load PSDs, RMS, Ā and N₀ of the section
 bending moments, original mount against the tuned released mounts.
 
-``python -m harness turbulence [--out DIR] [--quick] [--aircraft FILE] [--method filter|phases]
-[--sigma M/S] [--tuned-dir DIR] [--duration S] [--seed N]``
+``python -m harness turbulence [--out DIR] [--quick] [--aircraft FILE] [--processes N]
+[--mount tuned|default|FILE] [--tuned-dir DIR] [--schemes fig1,fig2] [--method filter|phases]
+[--sigma M/S] [--duration S] [--seed N] [--V M/S]``
 
 Case: V = 100 m/s, ρ = 1.225 kg/m³, no fuel, vertical turbulence of scale
 L = 762 m and RMS σ (default the aircraft file's ``fatigue.turbulence_sigma``,
@@ -31,14 +32,15 @@ compared with the analytic ones of the model (the transfer of
 :func:`epw_mmae.frequency.turbulence_response`): the design statistics Ā and
 N₀ use the von Kármán PSD (CS-25.341(b)); the check of the FMU against the
 model uses the PSD actually fed (and the input hold, |sinc(fh)|²), seen
-through the Welch window (:class:`harness.taxi.WelchExpectation`), and the
+through the Welch window (:class:`harness.welch.WelchExpectation`), and the
 N₀ counted on the record's samples with the sampled-process rate
-(:func:`harness.taxi.sampled_crossing_rate`).
+(:func:`harness.welch.sampled_crossing_rate`).
 
-Mounts: ``original`` and the tuned ``fig1`` and ``fig2`` mounts of the
-``tune`` study (``tuned_<scheme>.json`` in ``--tuned-dir``, default
-``OUT/../tune``) when tuned for this aircraft and fuel, else the schemes'
-defaults in the aircraft file; the result says which.
+Mounts: ``original`` and the ``fig1`` and ``fig2`` mounts by the harness's
+mount policy (:mod:`harness.toolkit`: ``--mount tuned``, the ``tune``
+study's ``tuned_<scheme>.json`` in ``--tuned-dir``, default ``OUT/../tune``,
+tuned first when missing; ``default``; or a mount file for one scheme);
+``turbulence.json`` says which.
 
 Files: ``turbulence_psd.png``, ``turbulence_psd.csv`` (Welch grid),
 ``turbulence_psd_analytic.csv`` (fine grid), ``turbulence_statistics.csv``,
@@ -63,14 +65,16 @@ from epw_mmae.frequency import transfer
 from epw_mmae.stepping import discretise_zoh
 from epw_mmae.statespace import LinearSystem, build_model
 
-from .cli import add_study_arguments
-from .fmu_run import fmu_parameters, fmu_path, run_parallel
-from .taxi import (WelchExpectation, _json_default, _periodic_at, _write_csv, band_comparison,
-                   mount_to_json, resolve_mount, rms_n0_errors, run_fmu_case,
-                   sampled_crossing_rate, series_statistics, settle_time, spectrum_statistics,
-                   study_aircraft, welch_dof, welch_psd, write_json)
+from .cli import add_record_arguments, add_study_arguments, print_summary, record_kwargs
+from .fmu_run import fmu_path, run_parallel
+from .toolkit import (case_parameters, json_default, mount_to_json, mounts_as_dict,
+                      run_fmu_case, study_setup, write_csv, write_json)
+from .welch import (WelchExpectation, input_hold, periodic_at, record_lengths,
+                    sampled_crossing_rate, series_statistics, settle_steps, spectrum_statistics,
+                    welch_check, welch_dof, welch_records)
 
-__all__ = ["OUTPUTS", "GustSignal", "gust_psd", "gust_signal", "turbulence_study", "register"]
+__all__ = ["OUTPUTS", "V_FLIGHT", "GustSignal", "gust_psd", "gust_signal", "turbulence_study",
+           "summary", "plot_turbulence", "register"]
 
 #: the section bending moments of the study [N m]
 OUTPUTS = ("outer.pylon_root.M_x", "outer.wing_section.M_x", "inner.pylon_root.M_x",
@@ -156,7 +160,7 @@ def gust_signal(V: float, n_steps: int, step: float, rng: np.random.Generator,
         def phi(Om):
             return epw_inputs.von_karman_psd(Om, L, sigma)
         prof = epw_inputs.synthesize_profile(phi, length, dx, rng, random_amplitude=True)
-        w = _periodic_at(prof.x, prof.z, V * (t + 0.5 * step))
+        w = periodic_at(prof.x, prof.z, V * (t + 0.5 * step))
         psd = gust_psd("phases", V, sigma, L, f_lo=V / (prof.x.size * dx), f_hi=0.5 / step)
         label = f"von Karman PSD by random phases, L = {L:g} m, sigma = {sigma:g} m/s"
     else:
@@ -184,16 +188,119 @@ def _gain2(sys: LinearSystem, f: np.ndarray, outputs=OUTPUTS) -> np.ndarray:
     return np.abs(transfer(sys, f, list(outputs), "gust.w_y")) ** 2
 
 
+def _statistics(schemes, systems, records, mounts, gust: GustSignal, outputs, V: float, L: float,
+                sigma: float, step: float, nperseg: int, n_data: int, f_max: float) -> dict:
+    """The analytic PSDs (von Kármán for the design statistics, the PSD fed
+    for the check, with the input hold, seen through the Welch window), the
+    Welch PSD of each FMU record and their statistics."""
+    # one frequency grid for everything: the fine grid of the Welch expectation
+    we = WelchExpectation(step, nperseg, 0.0, f_max, pad=max(8, 16384 // nperseg))
+    f_fine = we.nu
+    H2 = {s: _gain2(systems[s], f_fine, outputs) for s in schemes}
+    G_vk = epw_inputs.von_karman_psd_freq(f_fine, V, L, 1.0)[:, None]
+    G_fed = gust.psd(f_fine)[:, None]
+    S_vk = {s: H2[s] * G_vk for s in schemes}      # per (m/s)² of RMS gust: Ā² density
+    S_fed = {s: H2[s] * G_fed for s in schemes}
+    hold = input_hold(f_fine, step)[:, None]        # the FMU holds each input over a step
+
+    nu = welch_dof(n_data, nperseg)
+    welch, expect = welch_records(records, {s: S_fed[s] * hold for s in schemes}, we, step,
+                                  nperseg)
+    res: dict[str, dict] = {}
+    for s in schemes:
+        Y, (fw, Pw), E = records[s], welch[s], expect[s]
+        st_vk = spectrum_statistics(f_fine, S_vk[s])
+        st_fed = spectrum_statistics(f_fine, S_fed[s])
+        per = {}
+        for j, o in enumerate(outputs):
+            ser = series_statistics(Y[:, j], step)
+            per[o] = {
+                "A_bar": st_vk["rms"][j],                   # von Karman, per m/s (CS-25)
+                "N0": st_vk["N0"][j],
+                "alpha2": st_vk["alpha2"][j],
+                "rms_analytic_input": st_fed["rms"][j],
+                "N0_analytic_input": st_fed["N0"][j],
+                "N0_analytic_sampled": float(sampled_crossing_rate(
+                    f_fine, S_fed[s][:, j] * hold[:, 0], step)[0]),
+                "rms_fmu": ser["rms"],
+                "N0_fmu": ser["N0"],
+                "A_bar_fmu": ser["rms"] / sigma,
+                **welch_check(fw, Pw[:, j], we.f, E[:, j], nu, nperseg, 0.0, f_max),
+            }
+        res[s] = {"mount_source": mounts[s].source, "outputs": per}
+    ratios = {}
+    if "original" in res:
+        for s in schemes:
+            if s == "original":
+                continue
+            ratios[s] = {o: {"A_bar": res[s]["outputs"][o]["A_bar"]
+                             / res["original"]["outputs"][o]["A_bar"],
+                             "N0": res[s]["outputs"][o]["N0"] / res["original"]["outputs"][o]["N0"],
+                             "rms_fmu": res[s]["outputs"][o]["rms_fmu"]
+                             / res["original"]["outputs"][o]["rms_fmu"]}
+                         for o in outputs}
+    return {"we": we, "f_fine": f_fine, "S_vk": S_vk, "S_fed": S_fed, "nu": nu, "schemes": res,
+            "ratios": ratios, "welch": welch, "expected": expect}
+
+
+def _write_files(out: Path, schemes, outputs, st: dict, records, t0: float, w_data, meta: dict,
+                 sigma: float, V: float, label: str) -> list[Path]:
+    """turbulence_psd.csv, turbulence_psd_analytic.csv, turbulence_statistics.csv,
+    turbulence_history.npz, turbulence_psd.png."""
+    files = []
+    welch, expect, S_vk, res = st["welch"], st["expected"], st["S_vk"], st["schemes"]
+    n_e = next(iter(expect.values())).shape[0]
+    fw = next(iter(welch.values()))[0][:n_e]
+    hdr, cols = ["f_hz"], [fw]
+    for s in schemes:
+        A_w = st["we"].at_bins(st["S_fed"][s])
+        for j, o in enumerate(outputs):
+            hdr += [f"S_analytic_input_{s}_{o} [N2m2/Hz]", f"S_expected_welch_{s}_{o} [N2m2/Hz]",
+                    f"S_welch_fmu_{s}_{o} [N2m2/Hz]"]
+            cols += [A_w[:, j], expect[s][:, j], welch[s][1][:n_e, j]]
+    files.append(write_csv(out / "turbulence_psd.csv", hdr, zip(*cols)))
+    hdr = ["f_hz"] + [f"S_vonKarman_unit_{s}_{o} [N2m2/Hz per (m/s)2]" for s in schemes
+                      for o in outputs]
+    cols = [st["f_fine"]] + [S_vk[s][:, j] for s in schemes for j in range(len(outputs))]
+    files.append(write_csv(out / "turbulence_psd_analytic.csv", hdr, zip(*cols)))
+    rows = []
+    for s in schemes:
+        for o in outputs:
+            r = res[s]["outputs"][o]
+            rows.append((s, o, r["A_bar"], r["rms_analytic_input"], r["rms_fmu"],
+                         r["rms_rel_error"], r["N0"], r["N0_analytic_input"],
+                         r["N0_analytic_sampled"], r["N0_fmu"], r["N0_rel_error"], r["alpha2"],
+                         res[s]["mount_source"]))
+    files.append(write_csv(out / "turbulence_statistics.csv",
+                           ["scheme", "output", "A_bar [N m per m/s]",
+                            "rms_analytic_input [N m]", "rms_fmu [N m]", "rms_rel_error [1]",
+                            "N0 [1/s]", "N0_analytic_input [1/s]", "N0_analytic_sampled [1/s]",
+                            "N0_fmu [1/s]", "N0_rel_error [1]", "alpha2 [1]", "mount_source"],
+                           rows))
+    key = meta["output"]
+    hist = {"t0": t0, "step": meta["step"], "gust.w_y": w_data.astype(np.float32)}
+    for s in schemes:
+        for j, o in enumerate(outputs):
+            if o == key:
+                hist[f"{o}@{s}"] = records[s][:, j].astype(np.float32)
+    np.savez_compressed(out / "turbulence_history.npz",
+                        meta=json.dumps(meta, default=json_default), **hist)
+    files.append(out / "turbulence_history.npz")
+    files.append(plot_turbulence(out / "turbulence_psd.png", st["f_fine"], S_vk, welch, sigma, V,
+                                 outputs, label))
+    return files
+
+
 def turbulence_study(aircraft: str | Path | None = None, *, out: str | Path = "results/turbulence",
                      quick: bool = False, V: float = V_FLIGHT, rho: float = 1.225,
                      fuel_fraction: float = 0.0, sigma: float | None = None,
                      L: float = epw_inputs.CS25_TURBULENCE_SCALE_M, method: str = "phases",
                      schemes: Sequence[str] = ("original", "fig1", "fig2"),
-                     tuned_dir: str | Path | None = None, duration: float | None = None,
-                     step: float = STEP, f_max: float = F_MAX, nperseg: int | None = None,
-                     seed: int = 341, outputs: Sequence[str] = OUTPUTS,
-                     processes: int | None = None, fmu: str | Path | None = None,
-                     progress: bool = True) -> dict:
+                     mount: str | Path = "tuned", tuned_dir: str | Path | None = None,
+                     duration: float | None = None, step: float = STEP, f_max: float = F_MAX,
+                     nperseg: int | None = None, seed: int = 341,
+                     outputs: Sequence[str] = OUTPUTS, processes: int | None = None,
+                     fmu: str | Path | None = None, progress: bool = True) -> dict:
     """Turbulence study: FMU runs in von Kármán turbulence, Welch PSDs and
     statistics of the section moments against the analytic model.
 
@@ -219,9 +326,10 @@ def turbulence_study(aircraft: str | Path | None = None, *, out: str | Path = "r
         why ``phases`` is the default).
     schemes : sequence of str
         Mounts compared.
-    tuned_dir : path, optional
-        Folder of ``tuned_fig1.json`` / ``tuned_fig2.json`` (default
-        ``out/../tune``, where the ``tune`` study writes them).
+    mount, tuned_dir :
+        The released schemes' mounts: ``tuned``, ``default`` or a mount file
+        (one released scheme); the tune study's folder (default
+        ``out/../tune``), see :func:`harness.toolkit.resolve_mount`.
     duration : float, optional
         Seconds of data after the transient (default 1800, quick 150).
     step : float
@@ -242,143 +350,53 @@ def turbulence_study(aircraft: str | Path | None = None, *, out: str | Path = "r
     Returns
     -------
     dict
-        JSON-serialisable: case, gust, per scheme and output Ā (von Kármán),
-        the as-fed analytic RMS, the FMU RMS with its standard error, N₀ both
-        ways, the band comparison summary; the tuned/original ratios of Ā; the
-        files written.
+        JSON-serialisable: case, gust, per scheme and output Ā [N m per m/s]
+        (von Kármán), the as-fed analytic RMS [N m], the FMU RMS with its
+        standard error, N₀ [1/s] both ways, the band comparison summary; the
+        tuned/original ratios of Ā; ``mounts``; the files written.
     """
     t_start = time.perf_counter()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    tuned_dir = out.parent / "tune" if tuned_dir is None else Path(tuned_dir)
-    duration = (150.0 if quick else 1800.0) if duration is None else float(duration)
-    nperseg = (1024 if quick else 2048) if nperseg is None else int(nperseg)
+    duration, nperseg = record_lengths(quick, duration, nperseg)
     outputs = tuple(outputs)
-    ac = study_aircraft(aircraft, fuel_fraction)
+    ac, mounts = study_setup(aircraft, fuel_fraction, schemes, mount, tuned_dir, out,
+                             quick=quick, fmu=fmu, processes=processes)
     if sigma is None:
         sigma = float(ac.fatigue.turbulence_sigma) if ac.fatigue is not None else 1.0
+
+    # ---- run: the gust and the FMU runs, in parallel
     model = build_model(ac, "flight", V=V, rho=rho)
-    mounts = {s: resolve_mount(ac, s, tuned_dir, aircraft=aircraft, fuel_fraction=fuel_fraction)
-              for s in schemes}
-    systems = {s: model.system(m) for s, (m, _) in mounts.items()}
-    t_settle = max(settle_time(sysm) for sysm in systems.values())
-    n_settle = int(math.ceil(t_settle / step))
+    systems = {s: model.system(m.inputs) for s, m in mounts.items()}
+    n_settle = settle_steps(systems.values(), step)
     n_data = int(round(duration / step))
     n_steps = n_settle + n_data
     gust = gust_signal(V, n_steps, step, np.random.default_rng(seed), method, sigma, L)
-
     fmu = Path(fmu) if fmu else fmu_path()
-    params = {**fmu_parameters(ac, aircraft), "V": float(V), "rho": float(rho),
-              "on_ground": False}
+    params = case_parameters(ac, aircraft, V, rho, False)
     cases = [{"stop_time": n_steps * step, "step": step, "outputs": list(outputs),
               "inputs": {"gust.w_y": (gust.t, gust.w)}, "parameters": params,
-              "mount": mounts[s][0], "fmu": str(fmu)} for s in schemes]
+              "mount": mounts[s].inputs, "fmu": str(fmu)} for s in schemes]
     runs = run_parallel(run_fmu_case, cases, processes=processes,
                         desc="turbulence FMU runs" if progress else "")
     sel = slice(n_settle + 1, None)
+    records = {s: np.column_stack([run[o][sel] for o in outputs])
+               for s, run in zip(schemes, runs)}
 
-    # one frequency grid for everything: the fine grid of the Welch expectation
-    we = WelchExpectation(step, nperseg, 0.0, f_max, pad=max(8, 16384 // nperseg))
-    f_fine = we.nu
-    H2 = {s: _gain2(systems[s], f_fine, outputs) for s in schemes}
-    G_vk = epw_inputs.von_karman_psd_freq(f_fine, V, L, 1.0)[:, None]
-    G_fed = gust.psd(f_fine)[:, None]
-    S_vk = {s: H2[s] * G_vk for s in schemes}      # per (m/s)² of RMS gust: Ā² density
-    S_fed = {s: H2[s] * G_fed for s in schemes}
-    hold = np.sinc(f_fine * step)[:, None] ** 2     # the FMU holds each input over a step
+    # ---- statistics
+    st = _statistics(schemes, systems, records, mounts, gust, outputs, V, L, sigma, step,
+                     nperseg, n_data, f_max)
 
-    nu = welch_dof(n_data, nperseg)
-    res: dict[str, dict] = {}
-    welch, expect = {}, {}
-    for s, run in zip(schemes, runs):
-        Y = np.column_stack([run[o][sel] for o in outputs])
-        fw, Pw = welch_psd(Y, step, nperseg)
-        fe, E = we.f, we(S_fed[s] * hold)
-        welch[s], expect[s] = (fw, Pw), E
-        st_vk = spectrum_statistics(f_fine, S_vk[s])
-        st_fed = spectrum_statistics(f_fine, S_fed[s])
-        per = {}
-        for j, o in enumerate(outputs):
-            ser = series_statistics(Y[:, j], step)
-            bands = band_comparison(fw, Pw[:, j], E[:, j], nu, nperseg, band_hz=0.5,
-                                    f_lo=0.0, f_hi=f_max)
-            zs = np.array([b["z"] for b in bands])
-            per[o] = {
-                "A_bar": st_vk["rms"][j],                   # von Karman, per m/s (CS-25)
-                "N0": st_vk["N0"][j],
-                "alpha2": st_vk["alpha2"][j],
-                "rms_analytic_input": st_fed["rms"][j],
-                "N0_analytic_input": st_fed["N0"][j],
-                "N0_analytic_sampled": float(sampled_crossing_rate(
-                    f_fine, S_fed[s][:, j] * hold[:, 0], step)[0]),
-                "rms_fmu": ser["rms"],
-                "N0_fmu": ser["N0"],
-                "A_bar_fmu": ser["rms"] / sigma,
-                **rms_n0_errors(E[:, j], fe, nu, nperseg, 0.0, f_max),
-                "band_max_abs_z": float(np.max(np.abs(zs))) if zs.size else float("nan"),
-                "band_chi2_per_band": float(np.mean(zs ** 2)) if zs.size else float("nan"),
-                "n_bands": int(zs.size),
-            }
-        res[s] = {"mount_source": mounts[s][1], "outputs": per}
-
-    ratios = {}
-    if "original" in res:
-        for s in schemes:
-            if s == "original":
-                continue
-            ratios[s] = {o: {"A_bar": res[s]["outputs"][o]["A_bar"]
-                             / res["original"]["outputs"][o]["A_bar"],
-                             "N0": res[s]["outputs"][o]["N0"] / res["original"]["outputs"][o]["N0"],
-                             "rms_fmu": res[s]["outputs"][o]["rms_fmu"]
-                             / res["original"]["outputs"][o]["rms_fmu"]}
-                         for o in outputs}
-
-    # files
-    files = []
-    n_e = next(iter(expect.values())).shape[0]
-    fw = next(iter(welch.values()))[0][:n_e]
-    hdr, cols = ["f_hz"], [fw]
-    for s in schemes:
-        A_w = we.at_bins(S_fed[s])
-        for j, o in enumerate(outputs):
-            hdr += [f"S_analytic_input_{s}_{o} [N2m2/Hz]", f"S_expected_welch_{s}_{o} [N2m2/Hz]",
-                    f"S_welch_fmu_{s}_{o} [N2m2/Hz]"]
-            cols += [A_w[:, j], expect[s][:, j], welch[s][1][:n_e, j]]
-    files.append(_write_csv(out / "turbulence_psd.csv", hdr, zip(*cols)))
-    hdr = ["f_hz"] + [f"S_vonKarman_unit_{s}_{o} [N2m2/Hz per (m/s)2]" for s in schemes
-                      for o in outputs]
-    cols = [f_fine] + [S_vk[s][:, j] for s in schemes for j in range(len(outputs))]
-    files.append(_write_csv(out / "turbulence_psd_analytic.csv", hdr, zip(*cols)))
-    rows = []
-    for s in schemes:
-        for o in outputs:
-            r = res[s]["outputs"][o]
-            rows.append((s, o, r["A_bar"], r["rms_analytic_input"], r["rms_fmu"],
-                         r["rms_rel_error"], r["N0"], r["N0_analytic_input"],
-                         r["N0_analytic_sampled"], r["N0_fmu"], r["N0_rel_error"], r["alpha2"]))
-    files.append(_write_csv(out / "turbulence_statistics.csv",
-                            ["scheme", "output", "A_bar [N m per m/s]",
-                             "rms_analytic_input [N m]", "rms_fmu [N m]", "rms_rel_error [1]",
-                             "N0 [1/s]", "N0_analytic_input [1/s]", "N0_analytic_sampled [1/s]",
-                             "N0_fmu [1/s]", "N0_rel_error [1]", "alpha2 [1]"], rows))
+    # ---- files
     key = "outer.wing_section.M_x"
-    hist = {"t0": runs[0]["time"][sel][0], "step": step,
-            "gust.w_y": gust.w[sel].astype(np.float32)}
-    for s, run in zip(schemes, runs):
-        for o in outputs:
-            if o == key:
-                hist[f"{o}@{s}"] = run[o][sel].astype(np.float32)
     meta = {"regime": "turbulence", "V": V, "rho": rho, "fuel_fraction": fuel_fraction,
             "aircraft": str(aircraft or ""), "sigma": sigma, "L": L, "method": method,
             "step": step, "f_max": f_max, "seed": seed, "output": key,
             "f_lo_phases": V / (V * (n_steps + 1) * step) if method == "phases" else 0.0,
-            "mounts": {s: mounts[s][1] for s in schemes}, "input_psd": gust.label,
-            "mount_values": {s: mount_to_json(mounts[s][0]) for s in schemes}}
-    np.savez_compressed(out / "turbulence_history.npz",
-                        meta=json.dumps(meta, default=_json_default), **hist)
-    files.append(out / "turbulence_history.npz")
-    files.append(plot_turbulence(out / "turbulence_psd.png", f_fine, S_vk, welch, sigma, V,
-                                 outputs, gust.label))
+            "mounts": {s: mounts[s].source for s in schemes}, "input_psd": gust.label,
+            "mount_values": {s: mount_to_json(mounts[s].inputs) for s in schemes}}
+    files = _write_files(out, schemes, outputs, st, records, runs[0]["time"][sel][0],
+                         gust.w[sel], meta, sigma, V, gust.label)
 
     result = {
         "study": "turbulence",
@@ -388,11 +406,12 @@ def turbulence_study(aircraft: str | Path | None = None, *, out: str | Path = "r
                  "rms_sample": float(np.std(gust.w[sel])),
                  "rms_input_psd": _psd_rms(gust.psd, 0.5 / step)},
         "simulation": {"step": step, "settle_s": n_settle * step, "data_s": n_data * step,
-                       "welch_nperseg": nperseg, "welch_dof": nu,
-                       "welch_bin_rel_error": math.sqrt(2.0 / nu)},
+                       "welch_nperseg": nperseg, "welch_dof": st["nu"],
+                       "welch_bin_rel_error": math.sqrt(2.0 / st["nu"])},
         "outputs": list(outputs),
-        "schemes": res,
-        "ratios_to_original": ratios,
+        "schemes": st["schemes"],
+        "ratios_to_original": st["ratios"],
+        "mounts": mounts_as_dict(mounts),
         "files": [p.name for p in files],
     }
     result["elapsed_s"] = time.perf_counter() - t_start
@@ -446,28 +465,29 @@ def plot_turbulence(path: Path, f, S_vk, welch, sigma, V, outputs, label) -> Pat
     return Path(path)
 
 
-def _print_summary(res: dict) -> None:
-    print(f"turbulence at {res['case']['V']:g} m/s, {res['gust']['label']}, "
-          f"{res['simulation']['data_s']:.0f} s of data")
-    print(f"{'scheme':<9} {'output':<24} {'A_bar':>11} {'FMU RMS/sigma':>13} {'±1σ':>6} "
-          f"{'N0':>6} {'N0 FMU':>7}")
-    for s, r in res["schemes"].items():
-        for o, v in r["outputs"].items():
-            print(f"{s:<9} {o:<24} {v['A_bar']:11.4g} {v['A_bar_fmu']:13.4g} "
-                  f"{100 * v['rms_rel_error']:5.1f}% {v['N0']:6.3f} {v['N0_fmu']:7.3f}")
-    for s, r in res["schemes"].items():
-        if s != "original":
-            print(f"{s}: {r['mount_source']}")
-    print("files:", ", ".join(res["files"]))
+def summary(res: dict) -> dict:
+    """The JSON summary of a :func:`turbulence_study` result (what the
+    command prints): per scheme and output Ā [N m per m/s] and N₀ [1/s]
+    (von Kármán), the FMU's RMS/σ with its relative standard error and the
+    largest |z| of its 0.5 Hz bands; the Ā ratios to the original; the
+    mounts; the files."""
+    keys = ("A_bar", "A_bar_fmu", "rms_rel_error", "N0", "N0_fmu", "band_max_abs_z")
+    return {"study": "turbulence", "V": res["case"]["V"], "sigma": res["case"]["sigma"],
+            "gust": res["gust"]["label"], "data_s": res["simulation"]["data_s"],
+            "units": {"V": "m/s", "sigma": "m/s", "data_s": "s", "A_bar*": "N.m per m/s",
+                      "N0*": "1/s", "rms_rel_error": "1", "band_max_abs_z": "1",
+                      "A_bar_ratio": "1"},
+            "schemes": {s: {o: {k: v[k] for k in keys} for o, v in r["outputs"].items()}
+                        for s, r in res["schemes"].items()},
+            "A_bar_ratio": {s: {o: q["A_bar"] for o, q in r.items()}
+                            for s, r in res["ratios_to_original"].items()},
+            "mounts": res["mounts"], "files": res["files"],
+            "seconds": round(res["elapsed_s"], 2)}
 
 
 def _cmd(args) -> int:
-    res = turbulence_study(args.aircraft or None, out=args.out, quick=args.quick,
-                           method=args.method, sigma=args.sigma,
-                           tuned_dir=args.tuned_dir or None, duration=args.duration,
-                           seed=args.seed, V=args.V)
-    _print_summary(res)
-    return 0
+    return print_summary(summary(turbulence_study(**record_kwargs(args), method=args.method,
+                                                  sigma=args.sigma)))
 
 
 def register(subparsers) -> argparse.ArgumentParser:
@@ -478,15 +498,10 @@ def register(subparsers) -> argparse.ArgumentParser:
                     "of the section bending moments from the FMU (Welch) against the analytic "
                     "model; RMS, A-bar and N0, original mount vs the tuned schemes.")
     add_study_arguments(p, "results/turbulence", "short run")
+    add_record_arguments(p, ("fig1", "fig2"), V_FLIGHT, "airspeed [m/s] (default 100)", 341)
     p.add_argument("--method", choices=("filter", "phases"), default="phases",
                    help="gust synthesis: rational filter or random phases")
     p.add_argument("--sigma", type=float, default=None,
                    help="RMS gust velocity [m/s] (default: the aircraft file's, else 1)")
-    p.add_argument("--tuned-dir", default="",
-                   help="folder with tuned_fig1.json / tuned_fig2.json (default: OUT/../tune)")
-    p.add_argument("--duration", type=float, default=None,
-                   help="seconds of data after the transient (default 1800, quick 150)")
-    p.add_argument("--V", type=float, default=V_FLIGHT, help="airspeed [m/s] (default 100)")
-    p.add_argument("--seed", type=int, default=341, help="seed of the gust")
     p.set_defaults(func=_cmd)
     return p

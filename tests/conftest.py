@@ -8,3 +8,47 @@ import os
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+
+import pytest  # noqa: E402
+
+
+# --------------------------------------------------------------------------
+# the harness studies' shared runs (each built once per session, on demand)
+# --------------------------------------------------------------------------
+
+@pytest.fixture(scope="session")
+def fmu(tmp_path_factory):
+    """The FMU of the current sources, built once for this session into a
+    temporary folder (not dist/)."""
+    pytest.importorskip("fmpy")
+    pytest.importorskip("pythonfmu")
+    from harness import fmu_run
+
+    return fmu_run._build_module().build(tmp_path_factory.mktemp("fmu"))
+
+
+@pytest.fixture(scope="session")
+def tuned(fmu, tmp_path_factory):
+    """Quick tunings of fig1, fig2 and fig2t into one folder, through the
+    session's FMU: (folder, {scheme: tune result})."""
+    from harness.tune import tune
+
+    out = tmp_path_factory.mktemp("tune")
+    return out, {s: tune(s, quick=True, out=out, fmu=fmu) for s in ("fig1", "fig2", "fig2t")}
+
+
+@pytest.fixture(scope="session")
+def report(tmp_path_factory):
+    """One reduced report (quick settings, two turbulence outputs, a single
+    l-bar point): (folder, summary)."""
+    pytest.importorskip("fmpy")
+    pytest.importorskip("pythonfmu")
+    from harness.report import run_report
+
+    out = tmp_path_factory.mktemp("report")
+    summary = run_report(None, out=out, quick=True, progress=False, study_options={
+        "turbulence": {"outputs": ("outer.wing_section.M_x", "outer.pylon_root.M_x")},
+        "fatigue": {"l_bars": [0.8]},
+    })
+    return out, summary

@@ -356,7 +356,7 @@ def test_turbulence_case_against_a_long_simulated_record(tiny):
     estimate has a standard error of about 0.025 (200 s, correlation time
     ~0.5 s): within 0.05."""
     from epw_mmae.stepping import DiscreteStepper
-    from harness.taxi import _periodic_at
+    from harness.welch import periodic_at as _periodic_at
 
     camp, cases = tiny
     c = next(k for k in cases if k.type == "turbulence" and k.mount == "original"

@@ -18,7 +18,7 @@ from .engines import EngineInputs
 from .statespace import NEUTRAL_ROOT_TOL, build_model
 from .structural import StructuralModel
 
-__all__ = ["FlutterResult", "flutter_sweep"]
+__all__ = ["FlutterResult", "flutter_sweep", "first_unstable_speed"]
 
 
 @dataclass(frozen=True)
@@ -182,3 +182,41 @@ def flutter_sweep(structural: StructuralModel, inputs: dict[str, EngineInputs] |
     return FlutterResult(V=V, labels=tuple(labels), f_hz=F, zeta=Z, flutter_speed=flutter_speed,
                          flutter_frequency_hz=flutter_f, flutter_mode=flutter_mode,
                          divergence_speed=divergence, rho=float(rho))
+
+
+def first_unstable_speed(structural: StructuralModel, inputs: dict[str, EngineInputs],
+                         V_max: float, dV: float = 12.5, tol: float = 0.5, rho: float = 1.225,
+                         cache: dict | None = None) -> float | None:
+    """Lowest airspeed [m/s] up to ``V_max`` with a growing root (flutter or
+    divergence: :meth:`AeroelasticModel.max_growth_rate` > 0, the neutral
+    rigid-body roots left out), or None if stable throughout.
+
+    The speeds dV, 2 dV, ... below V_max and V_max itself are scanned in
+    turn; the first unstable one is bisected against the last stable one
+    (0 m/s before the first) to ``tol`` [m/s], returning the unstable end.
+    ``cache`` (speed [m/s] -> model) keeps the models of the scan speeds for
+    the next call (e.g. over many mounts); the bisection's are not kept.
+    """
+    cache = {} if cache is None else cache
+
+    def model_at(v, keep):
+        m = cache.get(v) if keep else None
+        if m is None:
+            m = build_model(structural.aircraft, "flight", V=v, rho=rho, structural=structural)
+            if keep:
+                cache[v] = m
+        return m
+
+    lo = 0.0
+    for v in [float(x) for x in np.arange(dV, V_max, dV)] + [float(V_max)]:
+        if model_at(v, True).max_growth_rate(inputs) > 0.0:
+            hi = v
+            while hi - lo > tol:
+                mid = 0.5 * (lo + hi)
+                if model_at(mid, False).max_growth_rate(inputs) > 0.0:
+                    hi = mid
+                else:
+                    lo = mid
+            return hi
+        lo = v
+    return None
