@@ -831,26 +831,8 @@ def tune(scheme: str = "fig1", *, quick: bool = False, out="results/tune", aircr
         "study": "tune", "scheme": scheme, "bond": bond, "V": V, "rho": rho,
         "fuel_fraction": fuel_fraction, "aircraft": key.aircraft or "built-in example",
         "l_bar": l_bar, "l_bar_engines": list(l_bar_engines),
-        "engine_tones": (f"tones of an engine: the aeroelastic modes below {TONE_F_MAX_HZ:g} Hz "
-                         "at the original mount named SDV*/SB*/SPR* with that engine's pylon "
-                         "and bonds dominant, or with at least "
-                         f"{100 * ENGINE_PARTICIPATION:.0f} % of their strain energy in that "
-                         "engine's pylon and bonds (engine participation), tracked by MAC"),
-        "objective": ("each engine's released bond tuned separately (pass 1: others original; "
-                      "pass 2: others tuned) for the damping of its tones: the geometric mean "
-                      "over its tones of |Re lambda| tuned / original, stable at V and no "
-                      f"growing root below {margin:g} V_D"),
-        "gain_definition": ("damping_gain = min |Re lambda| of the engine tones of all engines, "
-                            "tuned / original; per tone: |Re lambda| tuned / original of each "
-                            "tone of each engine (named, or >= "
-                            f"{100 * ENGINE_PARTICIPATION:.0f} % of the strain energy in the "
-                            "engine's pylon and bonds); robust: worst damping_gain over the "
-                            f"box b, d x (1 +- {ROBUST_BOX:g}) of every engine"),
-        "original": {"min_re": orig["all"]["min_re"], "min_zeta": orig["all"]["min_zeta"],
-                     "least": orig["all"]["least"], "tones": orig["all"]["tones"],
-                     "engines": {e: {"min_re": orig["engines"][e]["min_re"],
-                                     "least": orig["engines"][e]["least"],
-                                     "tones": orig["engines"][e]["tones"]} for e in engines}},
+        **_definitions(margin),
+        "original": _original_record(orig, engines),
         "aircraft_default": {"b": default_pt[0], "d": default_pt[1],
                              "min_re": default["all"]["min_re"], "least": default["all"]["least"],
                              "damping_gain": default["all"]["min_re"] / orig["all"]["min_re"]},
@@ -874,9 +856,7 @@ def tune(scheme: str = "fig1", *, quick: bool = False, out="results/tune", aircr
         "flutter": {"V_D": V_D, "margin": margin, "V_required": V_req, "scan_step": dV,
                     "first_unstable_speed_optimum": speed_opt,
                     "optimum_ok": speed_opt is None, "margin_limited": margin_limited,
-                    "margin_fix": margin_fix,
-                    "checked": {e: [{"b": b, "d": d, "ok": ok} for b, d, ok in v]
-                                for e, v in checked.items()}},
+                    "margin_fix": margin_fix, "checked": _checked_record(checked)},
         "fmu_check": fmu_check,
         "mount_start_values": fmu_run.mount_start_values(tuned),
         "mounts": {scheme: _mount_record(scheme, bond, opt, files.get("mount"), quick)},
@@ -887,6 +867,40 @@ def tune(scheme: str = "fig1", *, quick: bool = False, out="results/tune", aircr
     if save and out is not None:
         files["results"] = str(write_json(out / f"tune_{scheme}.json", result))
     return result
+
+
+def _definitions(margin: float) -> dict:
+    """What a tune result's tones, objective and gains are."""
+    return {
+        "engine_tones": (f"tones of an engine: the aeroelastic modes below {TONE_F_MAX_HZ:g} Hz "
+                         "at the original mount named SDV*/SB*/SPR* with that engine's pylon "
+                         "and bonds dominant, or with at least "
+                         f"{100 * ENGINE_PARTICIPATION:.0f} % of their strain energy in that "
+                         "engine's pylon and bonds (engine participation), tracked by MAC"),
+        "objective": ("each engine's released bond tuned separately (pass 1: others original; "
+                      "pass 2: others tuned) for the damping of its tones: the geometric mean "
+                      "over its tones of |Re lambda| tuned / original, stable at V and no "
+                      f"growing root below {margin:g} V_D"),
+        "gain_definition": ("damping_gain = min |Re lambda| of the engine tones of all engines, "
+                            "tuned / original; per tone: |Re lambda| tuned / original of each "
+                            "tone of each engine (named, or >= "
+                            f"{100 * ENGINE_PARTICIPATION:.0f} % of the strain energy in the "
+                            "engine's pylon and bonds); robust: worst damping_gain over the "
+                            f"box b, d x (1 +- {ROBUST_BOX:g}) of every engine")}
+
+
+def _original_record(orig: dict, engines) -> dict:
+    """The original mount's engine tones: least damped |Re λ| [1/s], ζ [1]."""
+    return {"min_re": orig["all"]["min_re"], "min_zeta": orig["all"]["min_zeta"],
+            "least": orig["all"]["least"], "tones": orig["all"]["tones"],
+            "engines": {e: {"min_re": orig["engines"][e]["min_re"],
+                            "least": orig["engines"][e]["least"],
+                            "tones": orig["engines"][e]["tones"]} for e in engines}}
+
+
+def _checked_record(checked) -> dict:
+    """The flutter-margin checks of each engine: b [N m/rad], d [N m s/rad], ok."""
+    return {e: [{"b": b, "d": d, "ok": ok} for b, d, ok in v] for e, v in checked.items()}
 
 
 def _mount_record(scheme: str, bond: int, opt, path, quick: bool) -> dict:
