@@ -301,9 +301,11 @@ def resolve_mount(ac: Aircraft, scheme: str, mount: str | os.PathLike = "tuned",
             why = f"{path} cannot be used ({exc})"
     from .tune import tune
 
-    print(f"tuning {scheme} first: {why} (the same as: python -m harness tune --scheme "
-          f"{scheme} --out {tuned_dir}{' --quick' if quick else ''}"
-          f"{f' --aircraft {aircraft}' if aircraft else ''})", file=sys.stderr, flush=True)
+    command = ""
+    if fuel_fraction == 0.0 and (V, rho) == (TUNING_V, TUNING_RHO):
+        command = (f" (the same as: python -m harness tune --scheme {scheme} --out {tuned_dir}"
+                   f"{' --quick' if quick else ''}{f' --aircraft {aircraft}' if aircraft else ''})")
+    print(f"tuning {scheme} first: {why}{command}", file=sys.stderr, flush=True)
     tune(scheme, quick=quick, out=tuned_dir, aircraft=aircraft, fuel_fraction=fuel_fraction,
          V=V, rho=rho, fmu=fmu, processes=processes, verify_fmu=False)
     meta = fmu_run.mount_header(path).get("meta", {})
