@@ -56,6 +56,7 @@ from xml.etree import ElementTree as ET
 import numpy as np
 
 from epw_mmae import __version__ as PACKAGE_VERSION
+from epw_mmae import interface
 from epw_mmae.engines import EngineInputs
 
 __all__ = ["ROOT", "FMU_NAME", "FMU_ENV", "FmuVersionWarning", "fmu_path", "fmu_version",
@@ -239,8 +240,8 @@ def _extracted(path: Path):
 # --------------------------------------------------------------------------
 
 def mount_units(k: int) -> tuple[str, str]:
-    """Units of bond ``k`` (1..6): stiffness, damping."""
-    return ("N/m", "N.s/m") if k <= 3 else ("N.m/rad", "N.m.s/rad")
+    """Units of bond ``k`` (1..6): stiffness, damping (``epw_mmae.interface.bond_units``)."""
+    return interface.bond_units(k)
 
 
 def mount_start_values(mount: Mapping[str, EngineInputs]) -> dict[str, float]:
@@ -260,10 +261,8 @@ def _mount_unit_table(engines: Iterable[str]) -> dict[str, str]:
     u = {}
     for e in engines:
         for k in range(1, 7):
-            u[f"{e}.b_d{k}"] = mount_units(k)[0]
-        for k in range(1, 7):
-            u[f"{e}.d_d{k}"] = mount_units(k)[1]
-        u[f"{e}.H_p"] = "N.m.s"
+            u[f"{e}.b_d{k}"], u[f"{e}.d_d{k}"] = interface.bond_units(k)
+        u[f"{e}.H_p"] = interface.MOUNT_UNITS["H_p"]
     return u
 
 

@@ -27,7 +27,8 @@ from typing import Iterable
 
 from . import limits
 
-__all__ = ["ENGINES", "PHYSICAL_INPUTS", "N_MODES_OUT", "BOND_TEXT", "COMPONENTS",
+__all__ = ["ENGINES", "PHYSICAL_INPUTS", "N_MODES_OUT", "BOND_TEXT", "COMPONENTS", "MOUNT_UNITS",
+           "bond_units",
            "Channel", "Variable", "section_names", "output_channels", "fmu_outputs",
            "fmu_variables", "physical_input_bounds", "mount_bounds"]
 
@@ -41,6 +42,15 @@ N_MODES_OUT = 20
 BOND_TEXT = ("translation along Ox1 (up)", "translation along Ox2 (forward, rotor axis)",
              "translation along Ox3", "rotation about Ox1",
              "rotation about the axis a-a (parallel to Ox2 through O_d)", "rotation about Ox3")
+
+#: units of the mount inputs: bond k = 1..3 (translations), 4..6 (rotations); the rotors
+MOUNT_UNITS = {"b_d": ("N/m", "N.m/rad"), "d_d": ("N.s/m", "N.m.s/rad"), "H_p": "N.m.s"}
+
+
+def bond_units(k: int) -> tuple[str, str]:
+    """FMI units of bond ``k`` (1..6): (stiffness, damping)."""
+    return MOUNT_UNITS["b_d"][k >= 4], MOUNT_UNITS["d_d"][k >= 4]
+
 
 #: section-load components in the order of :data:`epw_mmae.loads` rows
 COMPONENTS = ("F_x", "F_y", "F_z", "M_x", "M_y", "M_z")
@@ -226,8 +236,8 @@ def fmu_variables(defaults) -> tuple[Variable, ...]:
         v.append(Variable(name, "input", "Real", unit, f"{text} ({lo:g} .. {hi:g})", 0.0, lo, hi))
     for e in ENGINES:
         m = ac.engine(e).mount
-        for arr, what, units in (("b_d", "stiffness", ("N/m", "N.m/rad")),
-                                 ("d_d", "damping", ("N.s/m", "N.m.s/rad"))):
+        for arr, what in (("b_d", "stiffness"), ("d_d", "damping")):
+            units = MOUNT_UNITS[arr]
             values = m.b_d if arr == "b_d" else m.d_d
             for k in range(6):
                 lo, hi = mount_bounds(f"{arr}{k + 1}")
@@ -235,7 +245,7 @@ def fmu_variables(defaults) -> tuple[Variable, ...]:
                                   f"{e} engine bond {what} {arr}{k + 1}: {BOND_TEXT[k]} "
                                   f"({lo:g} .. {hi:g})", float(values[k]), lo, hi))
         lo, hi = mount_bounds("H_p")
-        v.append(Variable(f"{e}.H_p", "input", "Real", "N.m.s",
+        v.append(Variable(f"{e}.H_p", "input", "Real", MOUNT_UNITS["H_p"],
                           f"{e} engine rotors' kinetic moment about +Ox2 (right-hand rule; "
                           f"{lo:g} .. {hi:g})", float(ac.engine(e).H_p), lo, hi))
     for ch in fmu_outputs():
