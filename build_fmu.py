@@ -152,8 +152,8 @@ def _stage_slave(tmp: Path, version: str) -> Path:
     text = SCRIPT.read_text(encoding="utf-8")
     text, n = _SLAVE_VERSION_LINE.subn(f"FMU_VERSION = {version!r}", text)
     if n != 1:
-        raise BuildError([f"{SCRIPT}: {n} lines 'FMU_VERSION = ...' at the start of a line "
-                          "(allowed: exactly 1, where the build writes the version)"])
+        raise BuildError([(f"{SCRIPT}: {n} lines 'FMU_VERSION = ...' at the start of a line "
+                          "(allowed: exactly 1, where the build writes the version)")])
     dest = tmp / "slave" / SCRIPT.name
     dest.parent.mkdir()
     dest.write_text(text, encoding="utf-8")
@@ -164,7 +164,7 @@ def _model_modules():
     """The model package's interface and aircraft modules (from PACKAGE)."""
     if str(PACKAGE.parent) not in sys.path:
         sys.path.insert(0, str(PACKAGE.parent))
-    from epw_mmae import aircraft, interface  # noqa: E402
+    from epw_mmae import aircraft, interface
     return interface, aircraft
 
 
@@ -388,8 +388,8 @@ def build(dest_dir: str | Path = DIST, *, check_model: bool = True, quiet: bool 
                 raise BuildError([f"{required} is missing from the FMU"])
         slave = _zip_text(raw, f"resources/{SCRIPT.name}")
         if f"\nFMU_VERSION = {version!r}" not in slave:
-            raise BuildError([f"resources/{SCRIPT.name} in the FMU does not record the version "
-                              f"{version!r} (FMU_VERSION)"])
+            raise BuildError([(f"resources/{SCRIPT.name} in the FMU does not record the version "
+                              f"{version!r} (FMU_VERSION)")])
         guid = _guid(md)
         binaries = {}          # zip name -> file to put there (replacing pythonfmu's)
         renames = {}           # pythonfmu's binary -> its new name behind the guard

@@ -60,7 +60,7 @@ from xml.etree import ElementTree as ET
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-import numpy as np  # noqa: E402
+import numpy as np
 
 ROOT = Path(__file__).resolve().parent
 # a checkout: fmu_src/ beside this file; an installed wheel: this file is a
@@ -213,7 +213,7 @@ class Export:
 
 def build_export(cfg: Config) -> Export:
     """The model and the variable table for ``cfg`` (ExportError if it cannot be built)."""
-    aircraft, interface, limits, ss = _model_api()
+    aircraft, interface, _limits, ss = _model_api()
     component = _component()
     problems = check_config(cfg)
     if problems:
@@ -224,8 +224,8 @@ def build_export(cfg: Config) -> Export:
     except aircraft.AircraftError as exc:
         raise ExportError([f"--aircraft {path!r}: {m}" for m in exc.problems]) from None
     if set(ac.engine_names) != set(interface.ENGINES):
-        raise ExportError([f"--aircraft {path!r}: engines {sorted(ac.engine_names)!r} (the FMU "
-                           f"needs exactly the engines {list(interface.ENGINES)!r})"])
+        raise ExportError([(f"--aircraft {path!r}: engines {sorted(ac.engine_names)!r} (the FMU "
+                           f"needs exactly the engines {list(interface.ENGINES)!r})")])
     sha = (hashlib.sha256(Path(path).read_bytes()).hexdigest() if path else
            hashlib.sha256(aircraft.example_path().read_bytes()).hexdigest())
     offsets = {e: {k: float(getattr(ac.engine(e), k)) for k in ("l_x1", "l_x2")}
@@ -380,7 +380,7 @@ def model_description(ex: Export, guid: str) -> bytes:
     """modelDescription.xml of the native FMU."""
     import build_fmu
     units, default_experiment = build_fmu.UNIT_DEFINITIONS, build_fmu.DEFAULT_EXPERIMENT
-    now = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
+    now = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
     root = ET.Element("fmiModelDescription", {
         "fmiVersion": "2.0", "modelName": MODEL_IDENTIFIER, "guid": guid,
         "description": ex.md_description, "author": "EnginePylonWing project",
@@ -569,8 +569,8 @@ class _Compile:
             return False
         _, err = self.proc.communicate()
         if self.proc.returncode != 0 or err.strip():
-            raise ExportError([f"compiling the {self.platform} binary failed or warned:\n"
-                               f"{' '.join(self.cmd)}\n{err}"])
+            raise ExportError([(f"compiling the {self.platform} binary failed or warned:\n"
+                               f"{' '.join(self.cmd)}\n{err}")])
         if self.key:
             try:
                 BINARY_CACHE.mkdir(parents=True, exist_ok=True)

@@ -58,13 +58,21 @@ import sys as _sys
 # True on pythonfmu's second execution of this source (see the docstring)
 _REEXECUTED = locals() is not globals()
 
-import ctypes  # noqa: E402
-import hashlib  # noqa: E402
-import importlib.util  # noqa: E402
-import os  # noqa: E402
-import pkgutil  # noqa: E402
+import ctypes
+import hashlib
+import importlib.util
+import os
+import pkgutil
 
-from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real, String
+from pythonfmu import (
+    Boolean,
+    Fmi2Causality,
+    Fmi2Slave,
+    Fmi2Variability,
+    Integer,
+    Real,
+    String,
+)
 from pythonfmu.enums import Fmi2Initial, Fmi2Status
 
 __all__ = ["EnginePylonWing"]
@@ -129,7 +137,7 @@ class _Snapshot:
     """An FMU state in memory (what fmi2GetFMUstate hands the host): the
     component's state tree (arrays copied), or the reason it is invalid."""
 
-    __slots__ = ("tree", "invalid")
+    __slots__ = ("invalid", "tree")
 
     def __init__(self, tree=None, invalid=None):
         self.tree = tree
@@ -170,8 +178,8 @@ class EnginePylonWing(Fmi2Slave):
         cls = {"Real": Real, "Integer": Integer, "Boolean": Boolean, "String": String}
         c = self._c
         for i, v in enumerate(c.variables):
-            kw = dict(causality=caus[v.causality], description=v.description,
-                      getter=lambda i=i: c.value(i))
+            kw = {"causality": caus[v.causality], "description": v.description,
+                      "getter": lambda i=i: c.value(i)}
             if v.variability == "fixed":
                 kw["variability"] = Fmi2Variability.fixed
             if v.causality == "calculatedParameter":

@@ -54,7 +54,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-
 from epw_mmae.coupled import engine_participation
 from epw_mmae.frequency import transfer
 from epw_mmae.statespace import build_model
@@ -64,7 +63,7 @@ from .cli import add_study_arguments, print_summary, study_kwargs
 from .toolkit import case_parameters, mounts_as_dict, study_setup, write_csv, write_json
 from .tune import ENGINE_PARTICIPATION
 
-__all__ = ["afc", "multisine", "register", "OUTPUT"]
+__all__ = ["OUTPUT", "afc", "multisine", "register"]
 
 OUTPUT = "outer.cm.a_y"
 ENGINE = "outer"
@@ -95,7 +94,7 @@ def _signal(t, f, amp, phase):
 def _run_case(case) -> dict:
     """One FMU run (worker): the multisine in, a_y out."""
     h = case["step"]
-    n = int(round(case["T"] / h))
+    n = round(case["T"] / h)
     t = np.arange(n + 1) * h
     w = _signal(t + 0.5 * h, case["f"], case["amp"], case["phase"])
     r = fmu_run.simulate(case["T"], h, [OUTPUT], inputs={"gust.w_y": (t, w)},
@@ -105,7 +104,7 @@ def _run_case(case) -> dict:
 
 def _lines(t, y, f, amp, phase, T_p, h):
     """Complex response per unit input at each line from the last period."""
-    Np = int(round(T_p / h))
+    Np = round(T_p / h)
     ts, ys = t[-Np - 1:-1], y[-Np - 1:-1]
     df = 1.0 / T_p
     m = np.rint(f / df).astype(int)

@@ -141,13 +141,13 @@ def per_step(loops: dict, n: int, rounds: int) -> dict:
 
 def model_alone(n: int = 3000) -> dict:
     """Per-step cost [µs] of the stepper alone and of dlsim, and their agreement."""
-    from scipy import signal
+    import dataclasses
 
     from epw_mmae import interface
     from epw_mmae.aircraft import example_aircraft
     from epw_mmae.statespace import build_model
     from epw_mmae.stepping import DiscreteStepper, discretise_zoh
-    import dataclasses
+    from scipy import signal
 
     m = build_model(example_aircraft(), "flight", V=100.0)
     s = m.system()
@@ -236,6 +236,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     import numpy
     import scipy
+
     from harness.fmu_run import fmu_path
     path = Path(args.fmu) if args.fmu else fmu_path()
     print(f"EnginePylonWing FMU benchmark: {path}")

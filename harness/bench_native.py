@@ -163,8 +163,9 @@ def core_alone(native: Path, tmp: Path, runs: int = 5) -> tuple[float, int]:
     import statistics
     import zipfile as zf
     sys.path.insert(0, str(ROOT))
-    import native_fmu
     from fmpy import read_model_description
+
+    import native_fmu
     d = tmp / "core_alone"
     with zf.ZipFile(native) as z:
         z.extractall(d)

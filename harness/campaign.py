@@ -57,22 +57,39 @@ import os
 import sys
 import time
 import uuid
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 
 from .campaign_cases import gust_history, run_case, run_cases
 from .campaign_post import postprocess, write_csv
-from .campaign_spec import (CASE_FORMAT, COMPONENT_UNITS, COMPONENTS, Campaign, CampaignError,
-                            Case, campaign_summary, case_id, expand_cases, load_campaign,
-                            mount_from_json)
+from .campaign_spec import (
+    CASE_FORMAT,
+    COMPONENT_UNITS,
+    COMPONENTS,
+    Campaign,
+    CampaignError,
+    Case,
+    campaign_summary,
+    case_id,
+    expand_cases,
+    load_campaign,
+    mount_from_json,
+)
 from .cli import add_study_arguments
 from .fmu_run import single_blas_thread
 from .toolkit import json_default as _jsonable
 
-__all__ = ["run_campaign", "execute_cases", "finished_cases", "read_result", "fmu_spot_check",
-           "THREAD_ENV", "register"]
+__all__ = [
+    "THREAD_ENV",
+    "execute_cases",
+    "finished_cases",
+    "fmu_spot_check",
+    "read_result",
+    "register",
+    "run_campaign",
+]
 
 #: environment of every worker process: one thread for BLAS and OpenMP
 THREAD_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
@@ -148,7 +165,7 @@ class _Log:
 
     def __call__(self, event: str, **kw) -> None:
         rec = {"event": event, "run": self.run,
-               "time": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="milliseconds"), **kw}
+               "time": _dt.datetime.now(_dt.UTC).isoformat(timespec="milliseconds"), **kw}
         with open(self.path, "a", encoding="utf-8") as fh:
             fh.write(json.dumps(rec) + "\n")
 
@@ -338,12 +355,11 @@ def fmu_spot_check(camp: Campaign, cases: Sequence[Case], fmu=None) -> list[dict
         per output, ``worst`` [1], ``passed`` (worst <= the campaign's
         tolerance), ``fmu`` path, ``seconds``.
     """
+    from epw_mmae.aircraft import example_aircraft, parse_aircraft, with_overrides
     from fmpy import read_model_description
 
-    from epw_mmae.aircraft import example_aircraft, parse_aircraft, with_overrides
-
     from . import fmu_run
-    from .campaign_spec import tomllib   # tomllib, or tomli on Python 3.10
+    from .campaign_spec import tomllib  # tomllib, or tomli on Python 3.10
 
     fmu = Path(fmu) if fmu is not None else fmu_run.fmu_path()
     md = read_model_description(str(fmu))

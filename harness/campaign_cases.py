@@ -46,23 +46,29 @@ import os
 import socket
 import time
 from collections import OrderedDict
-from typing import Any, Mapping
+from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
-
 from epw_mmae import inputs as epw_inputs
 from epw_mmae.aircraft import example_aircraft, parse_aircraft, with_overrides
 from epw_mmae.frequency import runway_psd_freq, runway_transfer, transfer
 from epw_mmae.stepping import DiscreteStepper
 
-from .campaign_spec import CASE_FORMAT, COMPONENTS, canonical_json, case_id, mount_from_json
+from .campaign_spec import (
+    CASE_FORMAT,
+    COMPONENTS,
+    canonical_json,
+    case_id,
+    mount_from_json,
+)
 
 try:
     import tomllib
 except ModuleNotFoundError:     # Python 3.10: the backport
     import tomli as tomllib
 
-__all__ = ["run_case", "run_cases", "gust_history", "convex_hull", "design_ellipse", "clear_caches"]
+__all__ = ["clear_caches", "convex_hull", "design_ellipse", "gust_history", "run_case", "run_cases"]
 
 
 class _LRU:
@@ -114,8 +120,8 @@ def _aircraft(text: str | None, sha: str):
 
 def _system(defn: Mapping, aircraft_text: str | None, kind: str):
     """(LinearSystem, AeroelasticModel, max growth rate [1/s]) of a case, cached."""
-    from epw_mmae.structural import build_structural_model
     from epw_mmae.statespace import build_model
+    from epw_mmae.structural import build_structural_model
 
     sha = defn["aircraft_sha256"]
     ff = float(defn["fuel_fraction"])
@@ -252,7 +258,7 @@ def gust_history(defn: Mapping, aircraft_text: str | None = None):
     tau = float(np.max(sys_.input_delays)) if len(sys_.input_delays) else 0.0
     T = float(defn["t0"]) + 2.0 * float(defn["H"]) / float(defn["V_TAS"]) + tau \
         + float(defn["record_after"])
-    n = int(math.ceil(T / h - 1e-9))
+    n = math.ceil(T / h - 1e-9)
     t = np.arange(n + 1) * h
     w = _gust_signal(defn, t)
     st = entry["steppers"].get(h)

@@ -23,16 +23,27 @@ from __future__ import annotations
 import csv
 import math
 import os
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
-from typing import Any, Callable, Iterable, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
 from .campaign_cases import convex_hull, design_ellipse
 from .campaign_spec import COMPONENT_UNITS, COMPONENTS, Campaign, Case
 
-__all__ = ["Accumulator", "envelope", "critical_cases", "potato_data", "plot_potato", "write_csv",
-           "write_envelope_csv", "write_critical_csv", "write_potato_csv", "postprocess"]
+__all__ = [
+    "Accumulator",
+    "critical_cases",
+    "envelope",
+    "plot_potato",
+    "postprocess",
+    "potato_data",
+    "write_critical_csv",
+    "write_csv",
+    "write_envelope_csv",
+    "write_potato_csv",
+]
 
 _MOUNT_STYLE = ("C0", "C3", "C2", "C1", "C4", "C5", "C6")
 _SOURCE_LINE = {"gust": "-", "turbulence": "--", "taxi": ":"}

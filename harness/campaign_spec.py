@@ -38,10 +38,11 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
-from typing import Any, Iterable, Mapping
+from typing import Any
 
 from epw_mmae import inputs as epw_inputs
 from epw_mmae import limits
@@ -55,11 +56,31 @@ except ModuleNotFoundError:     # Python 3.10: the backport
 from .toolkit import mount_from_json, mount_to_json
 
 __all__ = [
-    "CASE_FORMAT", "COMPONENTS", "COMPONENT_UNITS", "CampaignError", "AircraftMasses",
-    "FlightPoint", "GustSpec", "TurbulenceSpec", "TaxiSpec", "MountVariant", "FmuCheckSpec",
-    "Campaign", "Case", "isa_density", "tas_from_eas", "eas_from_tas", "default_campaign_path",
-    "load_campaign", "parse_campaign", "expand_cases", "case_id", "canonical_json",
-    "section_names", "mount_to_json", "mount_from_json",
+    "CASE_FORMAT",
+    "COMPONENTS",
+    "COMPONENT_UNITS",
+    "AircraftMasses",
+    "Campaign",
+    "CampaignError",
+    "Case",
+    "FlightPoint",
+    "FmuCheckSpec",
+    "GustSpec",
+    "MountVariant",
+    "TaxiSpec",
+    "TurbulenceSpec",
+    "canonical_json",
+    "case_id",
+    "default_campaign_path",
+    "eas_from_tas",
+    "expand_cases",
+    "isa_density",
+    "load_campaign",
+    "mount_from_json",
+    "mount_to_json",
+    "parse_campaign",
+    "section_names",
+    "tas_from_eas",
 ]
 
 #: version of the case definition and result layout; part of every case's identity
@@ -484,7 +505,7 @@ class _Reader:
             self.add(f"{path}{key}: {v!r} has fewer than {min_len} entries")
         out = [self.check_number(x, f"{path}{key}[{i}]", lo, hi, lo_open, hi_open, unit)
                for i, x in enumerate(v)]
-        if len(set(x for x in out if math.isfinite(x))) < len([x for x in out if math.isfinite(x)]):
+        if len({x for x in out if math.isfinite(x)}) < len([x for x in out if math.isfinite(x)]):
             self.add(f"{path}{key}: {v!r} has repeated values")
         return tuple(out)
 
@@ -897,8 +918,8 @@ def parse_campaign(data: Mapping[str, Any], source: str = "campaign", *,
         raise CampaignError([f"the campaign expands to {n} cases (allowed: <= {MAX_CASES})"],
                             source)
     if n == 0:
-        raise CampaignError(["the campaign expands to no case (check the flight points, fuel "
-                             "fractions, gradients and mounts)"], source)
+        raise CampaignError([("the campaign expands to no case (check the flight points, fuel "
+                             "fractions, gradients and mounts)")], source)
     return camp
 
 
@@ -919,8 +940,8 @@ def load_campaign(path: str | Path | None = None, *, quick: bool = False,
         raise CampaignError([f"{str(p)!r} cannot be read ({exc.strerror or exc})"],
                             source) from None
     if len(raw) > CAMPAIGN_FILE_MAX_BYTES:
-        raise CampaignError([f"{str(p)!r} is {len(raw)} bytes (allowed: <= "
-                             f"{CAMPAIGN_FILE_MAX_BYTES})"], source)
+        raise CampaignError([(f"{str(p)!r} is {len(raw)} bytes (allowed: <= "
+                             f"{CAMPAIGN_FILE_MAX_BYTES})")], source)
     try:
         data = tomllib.loads(raw.decode("utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:

@@ -13,12 +13,20 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from typing import Mapping
+from collections.abc import Mapping
 
 from .toolkit import json_default
 
-__all__ = ["AIRCRAFT_HELP", "add_aircraft_argument", "add_study_arguments", "study_kwargs",
-           "add_record_arguments", "record_kwargs", "print_summary", "scheme_list"]
+__all__ = [
+    "AIRCRAFT_HELP",
+    "add_aircraft_argument",
+    "add_record_arguments",
+    "add_study_arguments",
+    "print_summary",
+    "record_kwargs",
+    "scheme_list",
+    "study_kwargs",
+]
 
 AIRCRAFT_HELP = "aircraft TOML file (default: built-in example)"
 RELEASED_SCHEMES = ("fig1", "fig2", "fig2t")

@@ -65,11 +65,10 @@ import math
 import shutil
 import tempfile
 import time
+from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Mapping, Sequence
 
 import numpy as np
-
 from epw_mmae import fatigue as fat
 from epw_mmae import inputs as epw_inputs
 from epw_mmae import spectral
@@ -80,9 +79,19 @@ from epw_mmae.statespace import build_model
 
 from .cli import add_study_arguments, print_summary, scheme_list, study_kwargs
 from .fmu_run import run_parallel, save_mount
-from .taxi import F_MAX as TAXI_F_MAX, F_MIN as TAXI_F_MIN, V_TAXI
-from .toolkit import (aircraft_key, mount_from_json, mount_to_json, mounts_as_dict,
-                      prepare_aircraft, resolve_mounts, write_csv, write_json)
+from .taxi import F_MAX as TAXI_F_MAX
+from .taxi import F_MIN as TAXI_F_MIN
+from .taxi import V_TAXI
+from .toolkit import (
+    aircraft_key,
+    mount_from_json,
+    mount_to_json,
+    mounts_as_dict,
+    prepare_aircraft,
+    resolve_mounts,
+    write_csv,
+    write_json,
+)
 from .turbulence import V_FLIGHT, gust_psd
 from .welch import input_hold
 
@@ -94,10 +103,21 @@ RAINFLOW_UNITS = {"k": "1", "record_s": "s", "alpha2": "1", "rainflow_per_hour":
                   "rainflow_package_over_epw": "1", "rms_stress_history": "Pa",
                   "rms_stress_psd": "Pa"}
 
-__all__ = ["SECONDS_PER_HOUR", "panel_curves", "stress_spectra", "regime_damage",
-           "service_damage", "resource_coefficients", "rainflow_check",
-           "wirsching_light_factor", "fatigue_study", "summary", "plot_fig7", "register",
-           "DEFAULT_L_BARS"]
+__all__ = [
+    "DEFAULT_L_BARS",
+    "SECONDS_PER_HOUR",
+    "fatigue_study",
+    "panel_curves",
+    "plot_fig7",
+    "rainflow_check",
+    "regime_damage",
+    "register",
+    "resource_coefficients",
+    "service_damage",
+    "stress_spectra",
+    "summary",
+    "wirsching_light_factor",
+]
 
 SECONDS_PER_HOUR = 3600.0
 DEFAULT_L_BARS = (0.2, 0.4, 0.6, 0.8, 1.0, 1.2, 1.4)
@@ -410,9 +430,9 @@ def _rainflow(ac: Aircraft, aircraft, fuel_fraction, schemes, histories_dir: Pat
         if got is None or not _history_ok(got[1], ac, aircraft, fuel_fraction):
             check_out = out / "check" / regime
             dur = check_duration if check_duration is not None else (150.0 if quick else 600.0)
-            kw = dict(out=check_out, quick=quick, duration=dur, processes=processes, fmu=fmu,
-                      progress=progress, fuel_fraction=fuel_fraction,
-                      schemes=("original",) + tuple(schemes), mount=mount, tuned_dir=tuned_dir)
+            kw = {"out": check_out, "quick": quick, "duration": dur, "processes": processes, "fmu": fmu,
+                      "progress": progress, "fuel_fraction": fuel_fraction,
+                      "schemes": ("original",) + tuple(schemes), "mount": mount, "tuned_dir": tuned_dir}
             if regime == "taxi":
                 from .taxi import taxi_study
                 taxi_study(aircraft, roughness=fs.runway_roughness, **kw)

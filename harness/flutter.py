@@ -7,12 +7,11 @@ schemes: V-g / V-f data, flutter and divergence speeds.
 from __future__ import annotations
 
 import numpy as np
-
 from epw_mmae import build_structural_model, load_aircraft
 from epw_mmae.engines import SCHEMES
 from epw_mmae.flutter import FlutterResult, flutter_sweep
 
-__all__ = ["flutter_study", "plot_vg", "format_summary"]
+__all__ = ["flutter_study", "format_summary", "plot_vg"]
 
 
 def flutter_study(aircraft: str | None = None, schemes=SCHEMES, v_max: float = 250.0,
@@ -57,8 +56,8 @@ def flutter_study(aircraft: str | None = None, schemes=SCHEMES, v_max: float = 2
 
 
 def format_summary(results: dict[str, FlutterResult], v_max: float) -> str:
-    lines = [f"{'scheme':<10} {'flutter speed':>16} {'frequency':>10} {'mode':>6} "
-             f"{'divergence':>14}"]
+    lines = [(f"{'scheme':<10} {'flutter speed':>16} {'frequency':>10} {'mode':>6} "
+             f"{'divergence':>14}")]
     for s, r in results.items():
         fs = (f"{r.flutter_speed:11.1f} m/s" if r.flutter_speed is not None
               else f"none below {v_max:g} m/s".rjust(16))

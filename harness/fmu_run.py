@@ -47,23 +47,39 @@ import sys
 import tempfile
 import warnings
 import zipfile
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from multiprocessing import util as _mp_util
 from pathlib import Path
-from typing import Any, Callable, Iterable, Mapping, Sequence
+from typing import Any
 from xml.etree import ElementTree as ET
 
 import numpy as np
-
 from epw_mmae import __version__ as PACKAGE_VERSION
 from epw_mmae import interface
 from epw_mmae.engines import EngineInputs
 
-__all__ = ["ROOT", "FMU_NAME", "FMU_ENV", "FmuVersionWarning", "fmu_path", "fmu_version",
-           "simulate", "run_parallel", "save_mount",
-           "load_mount", "mount_header", "mount_start_values", "mount_units", "fmu_parameters",
-           "read_modes", "available_cpus", "single_blas_thread", "limit_blas_threads",
-           "MOUNT_FORMAT"]
+__all__ = [
+    "FMU_ENV",
+    "FMU_NAME",
+    "MOUNT_FORMAT",
+    "ROOT",
+    "FmuVersionWarning",
+    "available_cpus",
+    "fmu_parameters",
+    "fmu_path",
+    "fmu_version",
+    "limit_blas_threads",
+    "load_mount",
+    "mount_header",
+    "mount_start_values",
+    "mount_units",
+    "read_modes",
+    "run_parallel",
+    "save_mount",
+    "simulate",
+    "single_blas_thread",
+]
 
 ROOT = Path(__file__).resolve().parent.parent
 FMU_NAME = "EnginePylonWing.fmu"
@@ -363,7 +379,7 @@ def simulate(stop_time: float, step: float, outputs: Sequence[str],
         problems.append(f"stop_time: {stop_time!r} (allowed: finite, > 0 s)")
     if problems:
         raise ValueError("simulate:\n  - " + "\n  - ".join(problems))
-    n = int(round(stop_time / step))
+    n = round(stop_time / step)
     if n < 1 or abs(n * step - stop_time) > 1e-9 * max(1.0, stop_time):
         raise ValueError(f"simulate: stop_time {stop_time!r} s is not a whole number of steps "
                          f"{step!r} s")
@@ -587,8 +603,8 @@ def _read_mount_doc(path: Path) -> dict:
             from None
     except json.JSONDecodeError as exc:
         raise ValueError(f"mount file {str(path)!r} is not valid JSON ({exc})") from None
-    if not isinstance(doc, dict):
-        raise ValueError(f"mount file {str(path)!r}: expected a JSON object")
+    if not isinstance(doc, dict):   # the file's content is wrong, not a caller's argument
+        raise ValueError(f"mount file {str(path)!r}: expected a JSON object")  # noqa: TRY004
     return doc
 
 
@@ -609,8 +625,8 @@ def load_mount(path: str | os.PathLike) -> dict[str, EngineInputs]:
     path = Path(path)
     doc = _read_mount_doc(path)
     values = doc.get("start_values", doc if "header" not in doc else None)
-    if not isinstance(values, dict):
-        raise ValueError(f"mount file {str(path)!r}: no 'start_values' object")
+    if not isinstance(values, dict):   # the file's content is wrong, not a caller's argument
+        raise ValueError(f"mount file {str(path)!r}: no 'start_values' object")  # noqa: TRY004
     units = doc.get("header", {}).get("units", {}) if isinstance(doc.get("header"), dict) else {}
     problems = []
     engines: dict[str, dict] = {}

@@ -42,22 +42,24 @@ import time
 from pathlib import Path
 
 import numpy as np
-
-from epw_mmae.inputs import (cs25_design_gust_velocity, cs25_gradients,
-                             one_minus_cosine_gust)
+from epw_mmae.inputs import (
+    cs25_design_gust_velocity,
+    cs25_gradients,
+    one_minus_cosine_gust,
+)
 from epw_mmae.statespace import build_model
 
 from . import fmu_run
 from .cli import add_study_arguments, print_summary, study_kwargs
 from .toolkit import case_parameters, mounts_as_dict, study_setup, write_csv, write_json
 
-__all__ = ["gust", "decay_metrics", "register", "OUTPUTS"]
+__all__ = ["OUTPUTS", "decay_metrics", "gust", "register"]
 
 OUTPUTS = ("outer.pylon_root.M_x", "outer.wing_section.M_x")
 _RECORD = OUTPUTS + ("wing_root.M_x",)
 _FIG = {"outer.pylon_root.M_x": ("fig3", "ΔM̄_x at the outer pylon root (figure 3)"),
-        "outer.wing_section.M_x": ("fig4", "ΔM̄_x at the wing section of the outer engine "
-                                           "(figure 4)")}
+        "outer.wing_section.M_x": ("fig4", ("ΔM̄_x at the wing section of the outer engine "
+                                           "(figure 4)"))}
 
 
 def _gust_signal(t, t0, V, H, U):
@@ -67,7 +69,7 @@ def _gust_signal(t, t0, V, H, U):
 
 def _run_case(case) -> dict:
     """One FMU run (worker)."""
-    n = int(round(case["T"] / case["step"]))
+    n = round(case["T"] / case["step"])
     t = np.arange(n + 1) * case["step"]
     w = _gust_signal(t + 0.5 * case["step"], case["t0"], case["V"], case["H"], case["U"])
     r = fmu_run.simulate(case["T"], case["step"], list(_RECORD), inputs={"gust.w_y": (t, w)},

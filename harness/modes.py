@@ -10,7 +10,7 @@ from epw_mmae import build_structural_model, load_aircraft
 from epw_mmae.aircraft import AircraftError
 from epw_mmae.engines import SCHEMES
 
-__all__ = ["mode_table", "format_table"]
+__all__ = ["format_table", "mode_table"]
 
 
 def mode_table(aircraft: str | None = None, schemes=SCHEMES, f_max_hz: float = 12.0,

@@ -51,14 +51,14 @@ import math
 import platform
 import sys
 import time
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Mapping
 
 from .cli import add_study_arguments, print_summary
 from .fmu_run import available_cpus, fmu_path
 from .toolkit import write_json
 
-__all__ = ["run_report", "results_table", "summary", "REQUIRED_KEYS", "TONE_KEYS", "register"]
+__all__ = ["REQUIRED_KEYS", "TONE_KEYS", "register", "results_table", "run_report", "summary"]
 
 REQUIRED_KEYS = ("damping_gain_fig1", "damping_gain_fig2", "afc_peak_reduction_fig2",
                  "resource_gain_lower_fig1", "resource_gain_upper_fig1",

@@ -60,13 +60,12 @@ import argparse
 import json
 import math
 import time
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Mapping, Sequence
 
 import numpy as np
 import scipy.signal as sig
-
 from epw_mmae import inputs as epw_inputs
 from epw_mmae.aircraft import Aircraft
 from epw_mmae.frequency import runway_psd_freq, runway_transfer
@@ -74,14 +73,46 @@ from epw_mmae.statespace import LinearSystem, build_model
 
 from .cli import add_record_arguments, add_study_arguments, print_summary, record_kwargs
 from .fmu_run import fmu_path, run_parallel
-from .toolkit import (case_parameters, json_default, mount_to_json, mounts_as_dict,
-                      prepare_aircraft, run_fmu_case, study_setup, write_csv, write_json)
-from .welch import (WelchExpectation, input_hold, periodic_at, record_lengths,
-                    sampled_crossing_rate, series_statistics, settle_steps, spectrum_statistics,
-                    welch_check, welch_dof, welch_psd, welch_records)
+from .toolkit import (
+    case_parameters,
+    json_default,
+    mount_to_json,
+    mounts_as_dict,
+    prepare_aircraft,
+    run_fmu_case,
+    study_setup,
+    write_csv,
+    write_json,
+)
+from .welch import (
+    WelchExpectation,
+    input_hold,
+    periodic_at,
+    record_lengths,
+    sampled_crossing_rate,
+    series_statistics,
+    settle_steps,
+    spectrum_statistics,
+    welch_check,
+    welch_dof,
+    welch_psd,
+    welch_records,
+)
 
-__all__ = ["OUTPUT", "V_TAXI", "F_MIN", "F_MAX", "RunwaySpec", "runway_spec", "load_profile",
-           "gear_elevations", "taxi_study", "summary", "plot_taxi", "register"]
+__all__ = [
+    "F_MAX",
+    "F_MIN",
+    "OUTPUT",
+    "V_TAXI",
+    "RunwaySpec",
+    "gear_elevations",
+    "load_profile",
+    "plot_taxi",
+    "register",
+    "runway_spec",
+    "summary",
+    "taxi_study",
+]
 
 #: the load of figure 6: wing bending moment at the outer engine station [N m]
 OUTPUT = "outer.wing_section.M_x"
@@ -418,7 +449,7 @@ def taxi_study(aircraft: str | Path | None = None, *, out: str | Path = "results
     model = build_model(ac, "ground", V=V, rho=rho)
     systems = {s: model.system(m.inputs) for s, m in mounts.items()}
     n_settle = settle_steps(systems.values(), step)
-    u, n_steps, n_data = _runway_inputs(ac, rw, V, step, n_settle, int(round(duration / step)),
+    u, n_steps, n_data = _runway_inputs(ac, rw, V, step, n_settle, round(duration / step),
                                         nperseg, f_min, f_max, seed)
     fmu = Path(fmu) if fmu else fmu_path()
     params = case_parameters(ac, aircraft, V, rho, True)

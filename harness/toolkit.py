@@ -43,12 +43,12 @@ import json
 import math
 import os
 import sys
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any
 
 import numpy as np
-
 from epw_mmae import load_aircraft, with_overrides
 from epw_mmae.aircraft import Aircraft
 from epw_mmae.engines import EngineInputs, preset_inputs
@@ -56,10 +56,27 @@ from epw_mmae.engines import EngineInputs, preset_inputs
 from . import fmu_run
 from .fmu_run import _jsonable as json_default
 
-__all__ = ["prepare_aircraft", "aircraft_key", "Mount", "MOUNT_KINDS", "resolve_mount",
-           "resolve_mounts", "study_setup", "mounts_as_dict", "tuned_mount_file", "mount_to_json",
-           "mount_from_json", "mount_from_start_values", "case_parameters", "run_fmu_case",
-           "write_json", "write_csv", "json_default", "TUNING_V", "TUNING_RHO"]
+__all__ = [
+    "MOUNT_KINDS",
+    "TUNING_RHO",
+    "TUNING_V",
+    "Mount",
+    "aircraft_key",
+    "case_parameters",
+    "json_default",
+    "mount_from_json",
+    "mount_from_start_values",
+    "mount_to_json",
+    "mounts_as_dict",
+    "prepare_aircraft",
+    "resolve_mount",
+    "resolve_mounts",
+    "run_fmu_case",
+    "study_setup",
+    "tuned_mount_file",
+    "write_csv",
+    "write_json",
+]
 
 #: the tuning case of the ``tune`` study (the paper's): airspeed [m/s], density [kg/m^3]
 TUNING_V = 100.0

@@ -79,7 +79,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-
 from epw_mmae import build_structural_model
 from epw_mmae.coupled import ENGINE_TONES, engine_participation
 from epw_mmae.engines import EngineInputs, mount_preset
@@ -88,18 +87,35 @@ from epw_mmae.statespace import NEUTRAL_ROOT_TOL, build_model
 
 from . import fmu_run
 from .cli import add_study_arguments, print_summary
-from .toolkit import (aircraft_key, case_parameters, mount_from_start_values, prepare_aircraft,
-                      tuned_mount_file, write_csv, write_json)
+from .toolkit import (
+    aircraft_key,
+    case_parameters,
+    mount_from_start_values,
+    prepare_aircraft,
+    tuned_mount_file,
+    write_csv,
+    write_json,
+)
 
-__all__ = ["tune", "engine_tone_damping", "tone_damping", "scheme_inputs", "result_mount",
-           "summary", "register", "TONE_F_MAX_HZ", "ENGINE_PARTICIPATION", "ROBUST_BOX",
-           "RELEASED_SCHEMES"]
+__all__ = [
+    "ENGINE_PARTICIPATION",
+    "RELEASED_SCHEMES",
+    "ROBUST_BOX",
+    "TONE_F_MAX_HZ",
+    "engine_tone_damping",
+    "register",
+    "result_mount",
+    "scheme_inputs",
+    "summary",
+    "tone_damping",
+    "tune",
+]
 
 TONE_F_MAX_HZ = 10.0
 ENGINE_PARTICIPATION = 0.25   # [1] share of strain energy in an engine's pylon and bonds
 ROBUST_BOX = 0.10             # [1] relative half-width of the robustness box in b and d
 RELEASED_SCHEMES = ("fig1", "fig2", "fig2t")
-_TONE_RE = re.compile(r"^(%s)\d*'*$" % "|".join(ENGINE_TONES))
+_TONE_RE = re.compile(r"^({})\d*'*$".format("|".join(ENGINE_TONES)))
 
 
 # --------------------------------------------------------------------------

@@ -54,27 +54,53 @@ import argparse
 import json
 import math
 import time
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 import scipy.signal as sig
-
 from epw_mmae import inputs as epw_inputs
 from epw_mmae.frequency import transfer
-from epw_mmae.stepping import discretise_zoh
 from epw_mmae.statespace import LinearSystem, build_model
+from epw_mmae.stepping import discretise_zoh
 
 from .cli import add_record_arguments, add_study_arguments, print_summary, record_kwargs
 from .fmu_run import fmu_path, run_parallel
-from .toolkit import (case_parameters, json_default, mount_to_json, mounts_as_dict,
-                      run_fmu_case, study_setup, write_csv, write_json)
-from .welch import (WelchExpectation, input_hold, periodic_at, record_lengths,
-                    sampled_crossing_rate, series_statistics, settle_steps, spectrum_statistics,
-                    welch_check, welch_dof, welch_records)
+from .toolkit import (
+    case_parameters,
+    json_default,
+    mount_to_json,
+    mounts_as_dict,
+    run_fmu_case,
+    study_setup,
+    write_csv,
+    write_json,
+)
+from .welch import (
+    WelchExpectation,
+    input_hold,
+    periodic_at,
+    record_lengths,
+    sampled_crossing_rate,
+    series_statistics,
+    settle_steps,
+    spectrum_statistics,
+    welch_check,
+    welch_dof,
+    welch_records,
+)
 
-__all__ = ["OUTPUTS", "V_FLIGHT", "GustSignal", "gust_psd", "gust_signal", "turbulence_study",
-           "summary", "plot_turbulence", "register"]
+__all__ = [
+    "OUTPUTS",
+    "V_FLIGHT",
+    "GustSignal",
+    "gust_psd",
+    "gust_signal",
+    "plot_turbulence",
+    "register",
+    "summary",
+    "turbulence_study",
+]
 
 #: the section bending moments of the study [N m]
 OUTPUTS = ("outer.pylon_root.M_x", "outer.wing_section.M_x", "inner.pylon_root.M_x",
@@ -145,7 +171,7 @@ def gust_signal(V: float, n_steps: int, step: float, rng: np.random.Generator,
         filt = epw_inputs.von_karman_filter(V, L, sigma)
         hh = 0.5 * step
         Phi, Gam = discretise_zoh(filt.A, filt.B, hh)
-        n_burn = int(math.ceil(40.0 * (L / V) / hh))
+        n_burn = math.ceil(40.0 * (L / V) / hh)
         n_half = 2 * (n_steps + 1) + n_burn
         noise = rng.standard_normal(n_half) * math.sqrt(epw_inputs.filter_noise_variance(hh))
         y = _run_discrete(Phi, Gam[:, 0], filt.C[0], noise)
@@ -369,7 +395,7 @@ def turbulence_study(aircraft: str | Path | None = None, *, out: str | Path = "r
     model = build_model(ac, "flight", V=V, rho=rho)
     systems = {s: model.system(m.inputs) for s, m in mounts.items()}
     n_settle = settle_steps(systems.values(), step)
-    n_data = int(round(duration / step))
+    n_data = round(duration / step)
     n_steps = n_settle + n_data
     gust = gust_signal(V, n_steps, step, np.random.default_rng(seed), method, sigma, L)
     fmu = Path(fmu) if fmu else fmu_path()
@@ -436,7 +462,7 @@ def plot_turbulence(path: Path, f, S_vk, welch, sigma, V, outputs, label) -> Pat
     styles = {"original": ("C0", "-"), "fig1": ("C2", "-."), "fig2": ("C3", "--")}
     n = len(outputs)
     ncol = 2
-    nrow = int(math.ceil(n / ncol))
+    nrow = math.ceil(n / ncol)
     fig, axes = plt.subplots(nrow, ncol, figsize=(11, 3.2 * nrow), squeeze=False)
     first = next(iter(S_vk))
     for j, o in enumerate(outputs):

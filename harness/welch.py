@@ -10,20 +10,35 @@ spectral moments are :mod:`epw_mmae.spectral`.
 
 from __future__ import annotations
 
+import itertools
 import math
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 import scipy.linalg as la
 import scipy.signal as sig
-
 from epw_mmae import spectral
 from epw_mmae.statespace import NEUTRAL_ROOT_TOL, LinearSystem
 
-__all__ = ["settle_time", "settle_steps", "record_lengths", "input_hold", "welch_psd", "welch_dof", "WelchExpectation",
-           "expected_welch_psd", "band_comparison", "series_statistics",
-           "sampled_crossing_rate", "spectrum_statistics", "rms_n0_errors", "welch_records", "welch_check",
-           "periodic_at"]
+__all__ = [
+    "WelchExpectation",
+    "band_comparison",
+    "expected_welch_psd",
+    "input_hold",
+    "periodic_at",
+    "record_lengths",
+    "rms_n0_errors",
+    "sampled_crossing_rate",
+    "series_statistics",
+    "settle_steps",
+    "settle_time",
+    "spectrum_statistics",
+    "welch_check",
+    "welch_dof",
+    "welch_psd",
+    "welch_records",
+]
 
 
 # --------------------------------------------------------------------------
@@ -58,7 +73,7 @@ def record_lengths(quick: bool, duration: float | None = None,
 def settle_steps(systems, step: float) -> int:
     """Communication steps of ``step`` [s] to discard: the longest
     :func:`settle_time` of ``systems``."""
-    return int(math.ceil(max(settle_time(s) for s in systems) / step))
+    return math.ceil(max(settle_time(s) for s in systems) / step)
 
 
 def input_hold(f: np.ndarray, step: float) -> np.ndarray:
@@ -157,11 +172,11 @@ class WelchExpectation:
         self.delta = fs / M
         w = sig.get_window("hann", nperseg)
         Kc = np.abs(np.fft.fft(w, n=M)) ** 2 / (fs * np.sum(w * w))   # K(m δ), period M
-        j = np.arange(max(1, int(math.ceil(f_lo / self.delta - 1e-9))),
-                      int(math.floor(f_hi / self.delta + 1e-9)) + 1)
+        j = np.arange(max(1, math.ceil(f_lo / self.delta - 1e-9)),
+                      math.floor(f_hi / self.delta + 1e-9) + 1)
         self.j = j
         self.nu = j * self.delta
-        n_k = min(nperseg // 2, int(math.ceil(f_hi * nperseg / fs)) + 4)
+        n_k = min(nperseg // 2, math.ceil(f_hi * nperseg / fs) + 4)
         k = np.arange(n_k + 1)
         self.f = k * fs / nperseg
         kp = (k * pad)[:, None]
@@ -221,7 +236,7 @@ def band_comparison(f: np.ndarray, P: np.ndarray, E: np.ndarray, nu: float, nper
     rho2 = _window_bin_correlation(nperseg) ** 2
     edges = np.arange(max(f_lo, f[1]), min(f_hi, f[-1]) + 1e-12, band_hz)
     rows = []
-    for a, b in zip(edges[:-1], edges[1:]):
+    for a, b in itertools.pairwise(edges):
         sel = np.where((f >= a) & (f < b))[0]
         if sel.size == 0:
             continue

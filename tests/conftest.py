@@ -10,8 +10,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 
-import pytest  # noqa: E402
-
+import pytest
 
 # --------------------------------------------------------------------------
 # the harness studies' shared runs (each built once per session, on demand)

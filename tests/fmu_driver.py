@@ -20,8 +20,13 @@ import time
 import numpy as np
 from fmpy import extract, read_model_description, simulate_fmu
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+from fmpy.fmi2 import (
+    FMU2Slave,
+    fmi2CallbackAllocateMemoryTYPE,
+    fmi2CallbackFreeMemoryTYPE,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+)
 
 MARK = "@@EPW-RESULT@@"
 OK, WARNING, DISCARD, ERROR, FATAL = 0, 1, 2, 3, 4
@@ -179,7 +184,7 @@ def run_inputs(fmu, inputs, h, n, params=None, outputs=None, logging=True):
     for k in range(n + 1):
         vals = {name: seq[min(k, len(seq) - 1)] for name, seq in inputs.items()}
         inst.set(**{n_.replace(".", "__"): v for n_, v in vals.items()})
-        st, y = inst.get(*outputs)
+        _st, y = inst.get(*outputs)
         ys.append(y)
         if k < n:
             statuses.append(inst.step(h))
@@ -371,7 +376,7 @@ def parameters_after_init(fmu):
     unzipdir, md = _open(fmu)
     a = Instance(fmu, unzipdir, md)
     a.init(V=100.0)
-    st, s = a.call("getFMUstate")
+    _st, s = a.call("getFMUstate")
     n0 = len(a.messages)
     status = a.set(V=150.0)
     msgs = [m for _, m in a.since(n0)]

@@ -221,7 +221,7 @@ def bad_calls(fmu):
     k = len(i.messages)
     rec("V_after_init", i.set(V=V), k)
     k = len(i.messages)
-    rec("set_output", i.set(**{"wing_root__M_x": 1.0}), k)
+    rec("set_output", i.set(wing_root__M_x=1.0), k)
     k = len(i.messages)
     rec("set_calculated", i.set(**{"modes[1]__f": 1.0}), k)
     k = len(i.messages)

@@ -15,8 +15,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from scipy.linalg import expm
-
 from epw_mmae.aero.strips import Strips, build_strip_aero
 from epw_mmae.aero.typical_section import (
     TypicalSection,
@@ -32,6 +30,7 @@ from epw_mmae.aero.unsteady import (
     theodorsen,
     wagner_jones,
 )
+from scipy.linalg import expm
 
 
 def one_strip(b=1.3, a=-0.2, cla=2.0 * np.pi, cos_sweep=1.0, gust_gain=1.0, width=1.0):

@@ -9,13 +9,17 @@ import math
 
 import numpy as np
 import pytest
-
 from epw_mmae import build_structural_model, example_aircraft, load_aircraft
+from epw_mmae.aero.layout import section_lift_slope
 from epw_mmae.aero.strips import Strips, build_strip_aero
 from epw_mmae.aero.unsteady import helmbold_lift_slope
 from epw_mmae.flutter import flutter_sweep
-from epw_mmae.aero.layout import section_lift_slope
-from epw_mmae.statespace import SPEED_OF_SOUND, STRUCTURAL_SHARE, build_model, root_participation
+from epw_mmae.statespace import (
+    SPEED_OF_SOUND,
+    STRUCTURAL_SHARE,
+    build_model,
+    root_participation,
+)
 
 DATA = __import__("pathlib").Path(__file__).parent / "data"
 
@@ -135,8 +139,11 @@ def test_explicit_section_lift_slope_is_used_as_given(goland):
 def _scaled_example(gj: float, outer_pylon_ei: float):
     import copy
 
-    from epw_mmae.aircraft import example_path, parse_aircraft
-    from epw_mmae.aircraft import tomllib   # tomllib, or tomli on Python 3.10
+    from epw_mmae.aircraft import (
+        example_path,
+        parse_aircraft,
+        tomllib,  # tomllib, or tomli on Python 3.10
+    )
 
     d = copy.deepcopy(tomllib.loads(example_path().read_text(encoding="utf-8")))
     d["wing"]["GJ"] = [gj * v for v in d["wing"]["GJ"]]

@@ -29,9 +29,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 import scipy.linalg as la
-
-from epw_mmae import AircraftError, build_structural_model, example_aircraft, load_aircraft
-from epw_mmae import limits
+from epw_mmae import (
+    AircraftError,
+    build_structural_model,
+    example_aircraft,
+    limits,
+    load_aircraft,
+)
 from epw_mmae.aircraft import B_D_MIN, AircraftModelError, example_path, with_overrides
 from epw_mmae.statespace import build_model
 from epw_mmae.structure.modes import ModeCountError, RigidModeCountError

@@ -337,7 +337,6 @@ def run_one(seed: int, folder: Path, outcomes: dict | None = None) -> dict | Non
             outcomes[what] = outcomes.get(what, 0) + 1
 
     import numpy as np
-
     from epw_mmae import AircraftError, build_structural_model, load_aircraft
 
     text, what, case = mutant(seed)

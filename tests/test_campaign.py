@@ -24,16 +24,29 @@ import math
 
 import numpy as np
 import pytest
-
 from campaign_helpers import n_tiny_cases, tiny_campaign
 from epw_mmae import inputs as epw_inputs
 from epw_mmae.frequency import runway_response, turbulence_response
+
 from harness import campaign as cmp
-from harness.campaign_cases import (_system, convex_hull, design_ellipse, gust_history,
-                                    run_case)
+from harness.campaign_cases import (
+    _system,
+    convex_hull,
+    design_ellipse,
+    gust_history,
+    run_case,
+)
 from harness.campaign_post import critical_cases, envelope
-from harness.campaign_spec import (COMPONENTS, CampaignError, Case, eas_from_tas, expand_cases,
-                                   isa_density, load_campaign, tas_from_eas)
+from harness.campaign_spec import (
+    COMPONENTS,
+    CampaignError,
+    Case,
+    eas_from_tas,
+    expand_cases,
+    isa_density,
+    load_campaign,
+    tas_from_eas,
+)
 
 
 @pytest.fixture(scope="module")
@@ -230,7 +243,7 @@ def test_single_gust_envelope_is_its_peaks(tiny):
     camp, cases = tiny
     c = _gust(cases)
     res = run_case(c.definition)
-    t, w, Y, info = gust_history(c.definition)
+    t, _w, Y, info = gust_history(c.definition)
     assert info["stable"]
     env = envelope([c], {c.id: res}, camp.stations)
     assert len(env) == len(camp.stations) * 6 * 2
@@ -277,7 +290,7 @@ def test_gust_history_against_lsim_of_the_continuous_gust(tiny):
     The holding of midpoint samples is the only approximation."""
     from scipy import signal
 
-    camp, cases = tiny
+    _camp, cases = tiny
     c = _gust(cases, "up", 20.0)
     d = dict(c.definition)
     sys_ = _system(d, None, "flight")[0]["sys"]
@@ -287,7 +300,7 @@ def test_gust_history_against_lsim_of_the_continuous_gust(tiny):
     rows = [sys_.index("output", o) for o in check]
     t10, _, Y10, _ = gust_history(d)
     Y5 = gust_history({**d, "step": 0.005})[2]
-    tf = np.arange(int(round(t10[-1] / 5e-4)) + 1) * 5e-4
+    tf = np.arange(round(t10[-1] / 5e-4) + 1) * 5e-4
     U = np.zeros((tf.size, len(sys_.input_source)))
     for j in range(len(sys_.input_source)):
         U[:, j] = epw_inputs.one_minus_cosine_gust(
@@ -356,9 +369,10 @@ def test_turbulence_case_against_a_long_simulated_record(tiny):
     estimate has a standard error of about 0.025 (200 s, correlation time
     ~0.5 s): within 0.05."""
     from epw_mmae.stepping import DiscreteStepper
+
     from harness.welch import periodic_at as _periodic_at
 
-    camp, cases = tiny
+    _camp, cases = tiny
     c = next(k for k in cases if k.type == "turbulence" and k.mount == "original"
              and k.definition["flight_point"] == "SL")
     d = c.definition
@@ -371,7 +385,7 @@ def test_turbulence_case_against_a_long_simulated_record(tiny):
     rho = C[ia, ib] / (Ax * Ay)
     assert res["rms"][f"{st}.{a}"] == pytest.approx(Ax, rel=1e-12)
     V, h, Tp = d["V_TAS"], 0.005, 200.0
-    N = int(round(Tp / h))
+    N = round(Tp / h)
     prof = epw_inputs.synthesize_profile(lambda Om: epw_inputs.von_karman_psd(Om, d["scale"], 1.0),
                                          V * Tp, V * h, np.random.default_rng(11))
     t = np.arange(2 * N) * h
@@ -393,7 +407,7 @@ def test_turbulence_case_against_a_long_simulated_record(tiny):
     assert sy == pytest.approx(Ay, rel=0.015)
     assert r_rec == pytest.approx(rho, abs=0.01)
     # the design ellipse for U_sigma = 1 m/s (the record's) and the record
-    ex, ey = design_ellipse(Ax, Ay, rho, 1.0)
+    ex, _ey = design_ellipse(Ax, Ay, rho, 1.0)
     assert ex.max() == pytest.approx(sx, rel=0.015)
     X, Z = Ys[:, 0] / Ax, Ys[:, 1] / Ay
     inside = np.mean((X * X - 2 * rho * X * Z + Z * Z) / (1 - rho * rho) <= 1.0)

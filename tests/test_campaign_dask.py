@@ -23,9 +23,10 @@ import pytest
 
 pytest.importorskip("distributed")
 
-from campaign_helpers import n_tiny_cases, tiny_campaign  # noqa: E402
-from harness import campaign as cmp  # noqa: E402
-from harness.campaign_spec import expand_cases, load_campaign  # noqa: E402
+from campaign_helpers import n_tiny_cases, tiny_campaign
+
+from harness import campaign as cmp
+from harness.campaign_spec import expand_cases, load_campaign
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -98,7 +99,7 @@ def test_worker_killed_mid_campaign_loses_nothing(tmp_path):
             if done >= 3:
                 busy = {w: k for w, k in client.processing().items() if k}
                 if busy:
-                    addr = sorted(busy)[0]
+                    addr = min(busy)
                     pid = client.run(os.getpid, workers=[addr])[addr]
                     killed.update(pid=pid, keys=list(busy[addr]), done=done)
                     os.kill(pid, signal.SIGKILL)

@@ -15,8 +15,8 @@ import pytest
 pytest.importorskip("fmpy")
 pytest.importorskip("pythonfmu")
 
-from harness.__main__ import build_parser, main  # noqa: E402
-from harness.toolkit import tuned_mount_file  # noqa: E402
+from harness.__main__ import build_parser, main
+from harness.toolkit import tuned_mount_file
 
 STUDIES = ("tune", "gust", "afc", "taxi", "turbulence", "fatigue", "report")
 MOUNT_STUDIES = ("gust", "afc", "taxi", "turbulence", "fatigue")

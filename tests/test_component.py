@@ -8,7 +8,6 @@ import math
 
 import numpy as np
 import pytest
-
 from epw_mmae import component, interface
 from epw_mmae import statespace as ss
 from epw_mmae.aircraft import example_aircraft
@@ -72,7 +71,7 @@ def test_mount_terms_select_permutes_parameters_consistently():
 
 
 def test_outputs_are_zero_at_rest_and_follow_a_gust(running):
-    c, log = running
+    c, _log = running
     out = list(range(c.out_vr0, c.out_vr0 + c.n_out))
     assert c.get(out, "Real") == [0.0] * c.n_out
     c.set([vr(c, "gust.w_y")], [5.0], "Real")
@@ -114,7 +113,7 @@ def test_out_of_range_mount_input_discards_the_step_naming_it(running):
 
 
 def test_state_round_trip_through_bytes_is_exact(running):
-    c, log = running
+    c, _log = running
     out = list(range(c.out_vr0, c.out_vr0 + c.n_out))
     saved = decode_state(encode_state(c.state()))
     c.set([vr(c, "gust.w_y")], [3.0], "Real")

@@ -2,13 +2,13 @@
 tones, section loads."""
 
 import dataclasses
+import itertools
 import json
 import math
 
 import numpy as np
 import pytest
 import scipy.linalg as la
-
 from epw_mmae import build_structural_model, example_aircraft
 from epw_mmae.aircraft import Mount, Table
 from epw_mmae.coupled import first_order, matrices
@@ -47,8 +47,8 @@ def test_coupled_matrices_invariants(model):
 
 def test_mount_changes_only_the_bond_blocks(model):
     cm = model.coupled
-    M0, D0, K0, _ = matrices(cm, model.inputs("original"))
-    M1, D1, K1, _ = matrices(cm, model.inputs("fig2"))
+    M0, _D0, K0, _ = matrices(cm, model.inputs("original"))
+    M1, _D1, K1, _ = matrices(cm, model.inputs("fig2"))
     assert np.array_equal(M0, M1)
     dK = K1 - K0
     mask = np.zeros_like(dK, bool)
@@ -177,7 +177,7 @@ def test_example_tone_order(model):
     f = {m.label: m.f_hz for m in modes}
     order = ["SK1", "SDV", "SB", "SK2", "SG11", "SIFL"]
     seq = [f[k] for k in order]
-    assert all(a < b for a, b in zip(seq, seq[1:])), f
+    assert all(a < b for a, b in itertools.pairwise(seq)), f
     assert all(1.0 < x < 10.0 for x in seq)
     assert f["SI1"] < f["SK1"]
     # labels are unique
@@ -217,7 +217,7 @@ def test_static_1g_wing_root_moment_equals_weight_outboard(model, ac):
     from the aircraft file by direct integration."""
     loads = model.static_1g()
     sec = model.structure.sections["wing_root"]
-    xs, ys, zs = sec.frame
+    xs, ys, _zs = sec.frame
     r_s = model.structure.coords[sec.node]
     g = ac.gravity
     w = ac.wing

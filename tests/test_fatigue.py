@@ -6,10 +6,9 @@ import numpy as np
 import pytest
 import rainflow  # independent cross-check only; the model package does not use it
 import scipy.integrate
-from scipy.special import gamma
-
 from epw_mmae import fatigue, spectral
 from epw_mmae.spectral import SpectralMoments, spectral_moments
+from scipy.special import gamma
 
 UNIT = fatigue.SNCurve(k=3.0, C=1.0, name="unit test curve")
 

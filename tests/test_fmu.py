@@ -28,15 +28,13 @@ ROOT = Path(__file__).resolve().parents[1]
 fmpy = pytest.importorskip("fmpy")
 pytest.importorskip("pythonfmu")
 
-from fmpy import read_model_description  # noqa: E402
-from fmpy.validation import validate_fmu  # noqa: E402
-
-from epw_mmae import interface, limits  # noqa: E402
-from epw_mmae.aircraft import example_aircraft, load_aircraft  # noqa: E402
-from epw_mmae.statespace import build_model, mount_inputs, mount_vector  # noqa: E402
-from epw_mmae.stepping import DiscreteStepper  # noqa: E402
-
-from fmu_host import run_scenario  # noqa: E402
+from epw_mmae import interface, limits
+from epw_mmae.aircraft import example_aircraft, load_aircraft
+from epw_mmae.statespace import build_model, mount_inputs, mount_vector
+from epw_mmae.stepping import DiscreteStepper
+from fmpy import read_model_description
+from fmpy.validation import validate_fmu
+from fmu_host import run_scenario
 
 OK, WARNING, DISCARD, ERROR, FATAL = 0, 1, 2, 3, 4
 PHYS = interface.PHYSICAL_INPUTS
@@ -358,7 +356,7 @@ def test_aircraft_special_files_give_a_clear_error_quickly(fmu_path, tmp_path):
 
 def test_unstable_configuration_warns(fmu_path, tmp_path):
     text = (ROOT / "fmu_src/epw_mmae/data/an124.toml").read_text()
-    gj = re.search(r"^GJ = \[([^\]]*)\]", text, flags=re.M)
+    gj = re.search(r"^GJ = \[([^\]]*)\]", text, flags=re.MULTILINE)
     soft = ", ".join(f"{0.05 * float(x):g}" for x in gj.group(1).split(","))
     path = tmp_path / "soft_wing.toml"
     path.write_text(text[:gj.start()] + f"GJ = [{soft}]" + text[gj.end():])
@@ -372,7 +370,7 @@ def test_parameters_overriding_a_user_file_are_logged(fmu_path, tmp_path):
     text = (ROOT / "fmu_src/epw_mmae/data/an124.toml").read_text()
     path = tmp_path / "half_fuel.toml"
     path.write_text(re.sub(r"^fuel_fraction = 0\.0", "fuel_fraction = 0.5", text, count=1,
-                           flags=re.M))
+                           flags=re.MULTILINE))
     r = run_scenario(fmu_path, "statuses", params={"aircraft": str(path), "outer.b_d4": 2e8})
     warnings = [m for s, m in r["messages"] if s == WARNING]
     assert r["init"] == WARNING

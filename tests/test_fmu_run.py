@@ -14,12 +14,12 @@ import pytest
 pytest.importorskip("fmpy")
 pytest.importorskip("pythonfmu")
 
-from epw_mmae import build_structural_model, example_aircraft  # noqa: E402
-from epw_mmae.engines import EngineInputs  # noqa: E402
-from epw_mmae.statespace import build_model  # noqa: E402
-from epw_mmae.stepping import DiscreteStepper  # noqa: E402
+from epw_mmae import build_structural_model, example_aircraft
+from epw_mmae.engines import EngineInputs
+from epw_mmae.statespace import build_model
+from epw_mmae.stepping import DiscreteStepper
 
-from harness import fmu_run  # noqa: E402
+from harness import fmu_run
 
 
 def _square(x):

@@ -2,14 +2,15 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 import scipy.integrate
 import scipy.linalg
 import scipy.signal
-from scipy.special import gamma
-
 from epw_mmae import inputs
+from scipy.special import gamma
 
 V = 100.0  # airspeed of the seed's case [m/s]
 L = 762.0  # CS-25 scale length [m]
@@ -149,7 +150,7 @@ def test_von_karman_filter_variance():
     P = scipy.linalg.solve_continuous_lyapunov(A, -W * B @ B.T)
     var_c = (C @ P @ C.T)[0, 0] / sigma**2
     # independent: (1/pi) int_0^inf |N/D|^2(ix) dx by adaptive quadrature
-    nd2 = lambda x: abs(  # noqa: E731
+    nd2 = lambda x: abs(
         (1 + 2.7478j * x - 0.3398 * x**2) / (1 + 2.9958j * x - 1.9754 * x**2 - 0.1539j * x**3)
     ) ** 2
     q, _ = scipy.integrate.quad(nd2, 0, np.inf, limit=400)
@@ -217,7 +218,7 @@ def test_profile_mean_square_is_exact():
 def test_profile_welch_psd_matches_houbolt():
     A, dx, N = inputs.iso8608_roughness("C"), 0.05, 2**17
     rng = np.random.default_rng(20240601)
-    x, z = inputs.synthesize_profile(
+    _x, z = inputs.synthesize_profile(
         lambda Om: inputs.runway_psd(Om, A),
         N * dx,
         dx,
@@ -242,7 +243,7 @@ def test_profile_welch_psd_matches_houbolt():
     assert abs(ratio.mean() - 1) < 4 * sd_mean  # 4 sd_mean = 0.023
     # octave bands, each within 4 of its own standard deviations
     edges = 16 / (nper * dx) * 2.0 ** np.arange(0, 12)
-    for lo, hi in zip(edges[:-1], edges[1:]):
+    for lo, hi in itertools.pairwise(edges):
         sel = (f[band] >= lo) & (f[band] < hi)
         if sel.sum() >= 8:
             assert abs(ratio[sel].mean() - 1) < 4 * sd_bin / np.sqrt(sel.sum() / 2)

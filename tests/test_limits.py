@@ -5,7 +5,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import scipy.linalg as la
-
 from epw_mmae import limits
 from epw_mmae.aircraft import example_aircraft
 from epw_mmae.engines import EngineInputs

@@ -29,7 +29,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from epw_mmae import component, interface, native_blob, stepping
 from epw_mmae import statespace as ss
 from epw_mmae.aircraft import example_aircraft

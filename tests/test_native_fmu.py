@@ -126,7 +126,7 @@ def flight_plan():
     k1 = np.searchsorted(t, 0.9)        # a large change: re-discretised at once
     k2 = np.searchsorted(t, 1.25)       # small ones: the low-rank correction, then settled
     k3 = np.searchsorted(t, 1.6)
-    return dict(h=h, names=np.array(names), values=v), (k1, k2, k3)
+    return {"h": h, "names": np.array(names), "values": v}, (k1, k2, k3)
 
 
 def taxi_plan():
@@ -137,7 +137,7 @@ def taxi_plan():
     v = np.full((len(h), len(names)), np.nan)
     v[:, 0] = one_cos(t, 0.1, 0.4, 0.03)
     v[:, 1] = one_cos(t, 1.1, 0.4, 0.03)
-    return dict(h=h, names=np.array(names), values=v), (np.searchsorted(t, 1.5),
+    return {"h": h, "names": np.array(names), "values": v}, (np.searchsorted(t, 1.5),
                                                         np.searchsorted(t, 2.2))
 
 
@@ -203,7 +203,7 @@ def gust_only_plan(n=400, h=0.01, mount_step=None):
     v = np.empty((n, 2))
     v[:, 0] = one_cos(t, 0.05, 0.3, 10.0)
     v[:, 1] = np.nan
-    return dict(h=np.full(n, h), names=np.array(names), values=v)
+    return {"h": np.full(n, h), "names": np.array(names), "values": v}
 
 
 def _fill_d4(plan, fmu, change_at=None, factor=1.0):
@@ -266,8 +266,8 @@ def test_export_options_equal_python_fmu_parameters(fmus, tmp_path):
     assert "SHA-256" in md.description and str(ac.resolve()) in md.description
     h = np.full(150, 0.01)
     t = np.arange(150) * 0.01
-    plan = dict(h=h, names=np.array(["gust.w_y"]), values=one_cos(t, 0.05, 0.3, 8.0)[:, None])
-    _, yn, names, _ = run_plan(fmu, plan, tmp_path, "opt_native")
+    plan = {"h": h, "names": np.array(["gust.w_y"]), "values": one_cos(t, 0.05, 0.3, 8.0)[:, None]}
+    _, yn, _names, _ = run_plan(fmu, plan, tmp_path, "opt_native")
     _, yp, _, _ = run_plan(fmus["python"], plan, tmp_path, "opt_python",
                            params={"aircraft": str(ac.resolve()), "fuel_fraction": 0.5,
                                    "outer.l_x1": 1.4, "V": 120.0})
@@ -282,7 +282,7 @@ def test_mount_change_changes_the_response(fmus, tmp_path):
     """The mount inputs are live: the same gust with and without the mount
     change differ after the change and agree before it (the comparison with
     the Python FMU would pass trivially if both ignored the mount)."""
-    plan, (k1, k2, k3) = flight_plan()
+    plan, (k1, _k2, _k3) = flight_plan()
     base = {k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in plan.items()}
     plan = _set_mount_changes(plan, fmus["flight"], [(k1, "outer.d_d4", 3.0)])
     _, y1, names, _ = run_plan(fmus["flight"], plan, tmp_path, "with")
@@ -602,7 +602,7 @@ def test_sanitizers(fmus, tmp_path):
 
 def _readme_cc_line():
     text = (ROOT / "README.md").read_text()
-    m = re.search(r"^(cc -std=c99 [^\n]*sources/\*\.c[^\n]*)$", text, re.M)
+    m = re.search(r"^(cc -std=c99 [^\n]*sources/\*\.c[^\n]*)$", text, re.MULTILINE)
     assert m, "the README has no plain cc line for sources/"
     return m.group(1)
 
@@ -661,9 +661,9 @@ def test_win64_binary(fmus, tmp_path):
     p = subprocess.run([od, "-p", str(dll)], capture_output=True, text=True).stdout
     dlls = sorted(set(re.findall(r"DLL Name: (\S+)", p)))
     assert dlls and not [x for x in dlls if "python" in x.lower()], dlls
-    assert set(x.lower() for x in dlls) <= {"kernel32.dll", "msvcrt.dll"}, dlls
+    assert {x.lower() for x in dlls} <= {"kernel32.dll", "msvcrt.dll"}, dlls
     table = p.split("[Ordinal/Name Pointer] Table", 1)[1].split("\n\n", 1)[0]
-    exports = re.findall(r"^\s*\[\s*\d+\]\s+(\S+)\s*$", table, re.M)
+    exports = re.findall(r"^\s*\[\s*\d+\]\s+(\S+)\s*$", table, re.MULTILINE)
     assert len(exports) >= 30 and all(e.startswith("fmi2") for e in exports), exports
 
 

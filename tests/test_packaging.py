@@ -30,9 +30,8 @@ import warnings
 import zipfile
 from pathlib import Path
 
-import pytest
-
 import epw_mmae
+import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 VERSION = epw_mmae.__version__
@@ -147,7 +146,7 @@ def test_the_fmu_records_the_package_version(built):
     with zipfile.ZipFile(built) as z:
         slave = z.read("resources/EnginePylonWing.py").decode("utf-8")
         shipped = z.read("resources/epw_mmae/__init__.py").decode("utf-8")
-    assert re.findall(r"^FMU_VERSION = .*$", slave, re.M) == [f"FMU_VERSION = {VERSION!r}"]
+    assert re.findall(r"^FMU_VERSION = .*$", slave, re.MULTILINE) == [f"FMU_VERSION = {VERSION!r}"]
     assert f'__version__ = "{VERSION}"' in shipped
 
 

@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 import scipy.linalg
 import scipy.signal
-
 from epw_mmae import inputs, spectral
 
 
@@ -250,6 +249,6 @@ def test_A_bar_dryden_through_lag_vs_lyapunov():
 
 
 def test_shape_errors_name_the_matrix():
-    A, B, C, D = _oscillator()
+    A, _B, C, _D = _oscillator()
     with pytest.raises(ValueError, match=r"B has shape \(3, 1\).*D has shape"):
         spectral.freq_response(A, np.ones((3, 1)), C, np.ones((2, 2)), [1.0])

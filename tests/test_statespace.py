@@ -5,13 +5,12 @@ function, and Welch spectra against H S H*."""
 
 import numpy as np
 import pytest
-from scipy import signal
-
 from epw_mmae import build_structural_model, example_aircraft, load_aircraft
 from epw_mmae.flutter import flutter_sweep
 from epw_mmae.frequency import runway_response, transfer
-from epw_mmae.inputs import synthesize_profile, runway_psd
+from epw_mmae.inputs import runway_psd, synthesize_profile
 from epw_mmae.statespace import build_model
+from scipy import signal
 
 DATA = __import__("pathlib").Path(__file__).parent / "data"
 

@@ -7,16 +7,21 @@ splits every step at each breakpoint of the delayed inputs.
 
 from __future__ import annotations
 
+import itertools
 import pickle
 from dataclasses import dataclass
 
 import numpy as np
 import pytest
 import scipy.linalg as la
-from scipy import signal
-
 from epw_mmae import stepping
-from epw_mmae.stepping import DiscreteStepper, delay_split, discretise_zoh, step_size_key
+from epw_mmae.stepping import (
+    DiscreteStepper,
+    delay_split,
+    discretise_zoh,
+    step_size_key,
+)
+from scipy import signal
 
 
 @dataclass(frozen=True)
@@ -102,7 +107,7 @@ def exact_reference(sys, U, hs):
                 if t + 1e-12 < tp < t1 - 1e-12:
                     cuts.add(tp)
         cuts = sorted(cuts)
-        for a, b in zip(cuts[:-1], cuts[1:]):
+        for a, b in itertools.pairwise(cuts):
             mid = 0.5 * (a + b)
             u = np.array([w(s, mid - tau) for s, tau in zip(src, sys.input_delays)])
             Phi, Gam = discretise_zoh(sys.A, sys.B, b - a)
@@ -185,8 +190,8 @@ def test_first_order_closed_form():
 # --------------------------------------------------------------------------
 
 
-PATHS = [dict(modal=True, uniform_path=True), dict(modal=True, uniform_path=False),
-         dict(modal=False, uniform_path=True), dict(modal=False, uniform_path=False)]
+PATHS = [{"modal": True, "uniform_path": True}, {"modal": True, "uniform_path": False},
+         {"modal": False, "uniform_path": True}, {"modal": False, "uniform_path": False}]
 PATH_IDS = ["modal-uniform", "modal-general", "dense-uniform", "dense-general"]
 
 

@@ -17,7 +17,6 @@ import os
 
 import numpy as np
 import pytest
-
 from epw_mmae import interface, stepping
 from epw_mmae.aircraft import example_aircraft
 from epw_mmae.statespace import build_model, mount_inputs
@@ -54,7 +53,7 @@ def run_pair(model, kind, h, T):
     terms = model.mount_terms()
     names = list(terms.names)
     p_at = schedule(kind, names, terms.p_ref.copy())
-    n = int(round(T / h))
+    n = round(T / h)
     t = np.arange(n + 1) * h
     w = np.where(t < 0.5, 5.0 * (1 - np.cos(2 * np.pi * t / 0.5)), 0.0)   # 1-cos gust, 10 m/s
 

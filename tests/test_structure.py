@@ -8,7 +8,6 @@ import re
 import numpy as np
 import pytest
 import scipy.linalg as la
-
 from epw_mmae import AircraftError, example_aircraft, load_aircraft
 from epw_mmae.aircraft import example_path, with_overrides
 from epw_mmae.structure.fe import BeamSection, beam_element
@@ -163,7 +162,7 @@ def test_every_problem_reported_at_once(tmp_path):
     text = text.replace("semi_span = 36.65", "semi_span = 36.65\nwingspan = 73.3")     # unknown key
     text = text.replace("mass = 5500.0", "mass = -5500.0", 1)                       # negative mass
     text = text.replace("  EI_vertical = 9.4e7", "  EI_vertical = -9.4e7")            # negative stiffness
-    text = re.sub(r"^x_tail = .*$", "", text, count=1, flags=re.M)                # missing value
+    text = re.sub(r"^x_tail = .*$", "", text, count=1, flags=re.MULTILINE)                # missing value
     p = tmp_path / "bad.toml"
     p.write_text(text)
     with pytest.raises(AircraftError) as info:

@@ -15,11 +15,11 @@ import pytest
 pytest.importorskip("fmpy")
 pytest.importorskip("pythonfmu")
 
-from harness.afc import afc  # noqa: E402
+from harness.afc import afc
 
 
 def test_afc_quick(fmu, tuned, tmp_path):
-    out, res = tuned
+    _out, res = tuned
     r = afc(quick=True, out=tmp_path, mount=res["fig2"]["files"]["mount"], fmu=fmu)
     assert r["mounts"]["fig2"]["kind"] == "file" and r["mounts"]["fig2"]["bond"] == 5
     assert r["mounts"]["fig2"]["engines"]["outer"]["b"] == res["fig2"]["optimum"]["engines"][

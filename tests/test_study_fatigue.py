@@ -11,9 +11,9 @@ import math
 
 import numpy as np
 import pytest
-
 from epw_mmae import example_aircraft, spectral, with_overrides
 from epw_mmae.spectral import SpectralMoments
+
 from harness import fatigue_study as fs_mod
 
 

@@ -17,11 +17,11 @@ import pytest
 pytest.importorskip("fmpy")
 pytest.importorskip("pythonfmu")
 
-from harness.gust import decay_metrics, gust  # noqa: E402
+from harness.gust import decay_metrics, gust
 
 
 def test_gust_quick(fmu, tuned, tmp_path):
-    out, res = tuned
+    _out, res = tuned
     r = gust(quick=True, out=tmp_path, mount=res["fig1"]["files"]["mount"], fmu=fmu,
              gradients=[15.0, 60.0], window=3.0)
     # the mount it ran: the file given, holding the tuned optimum of bond 4

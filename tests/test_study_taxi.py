@@ -15,9 +15,9 @@ import json
 
 import numpy as np
 import pytest
-
 from epw_mmae import example_aircraft
 from epw_mmae import inputs as epw_inputs
+
 from harness.taxi import load_profile, runway_spec, taxi_study
 
 

@@ -18,11 +18,11 @@ import pytest
 pytest.importorskip("fmpy")
 pytest.importorskip("pythonfmu")
 
-from epw_mmae import build_structural_model, example_aircraft  # noqa: E402
+from epw_mmae import build_structural_model, example_aircraft
 
-from harness import fmu_run  # noqa: E402
-from harness.toolkit import prepare_aircraft  # noqa: E402
-from harness.tune import result_mount, scheme_inputs, tune  # noqa: E402
+from harness import fmu_run
+from harness.toolkit import prepare_aircraft
+from harness.tune import result_mount, scheme_inputs, tune
 
 
 @pytest.fixture(scope="module")
@@ -35,7 +35,7 @@ def structural():
 def test_tune_quick(tuned, structural, scheme):
     out, res = tuned
     r = res[scheme]
-    ac, sm = structural
+    ac, _sm = structural
     engines = ac.engine_names
     opt = r["optimum"]["engines"]
     # every engine's own objective, the geometric mean of its tones' damping

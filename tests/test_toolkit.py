@@ -14,13 +14,17 @@ import json
 import shutil
 
 import pytest
-
 from epw_mmae import example_aircraft
 from epw_mmae.engines import preset_inputs
 
 from harness import fmu_run
-from harness.toolkit import (prepare_aircraft, resolve_mount, resolve_mounts, tuned_mount_file,
-                             write_csv)
+from harness.toolkit import (
+    prepare_aircraft,
+    resolve_mount,
+    resolve_mounts,
+    tuned_mount_file,
+    write_csv,
+)
 
 
 @pytest.fixture(scope="module")
@@ -94,7 +98,7 @@ def test_quick_tuning_is_not_good_enough_for_a_full_study(ac, tuned, monkeypatch
 
 
 def test_mount_file_checks(ac, tuned, tmp_path):
-    tune_dir, res = tuned
+    tune_dir, _res = tuned
     f1 = tuned_mount_file(tune_dir, "fig1")
     m = resolve_mount(ac, "fig1", str(f1))
     assert m.kind == "file" and m.path == f1 and m.inputs == fmu_run.load_mount(f1)

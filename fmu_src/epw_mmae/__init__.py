@@ -23,8 +23,21 @@ layers, each a module:
 # dynamic), the FMU's modelDescription and its slave take it from here
 __version__ = "0.2.0"
 
-from .aircraft import Aircraft, AircraftError, example_aircraft, load_aircraft, with_overrides
+from .aircraft import (
+           Aircraft,
+           AircraftError,
+           example_aircraft,
+           load_aircraft,
+           with_overrides,
+)
 from .structural import StructuralModel, build_structural_model
 
-__all__ = ["Aircraft", "AircraftError", "example_aircraft", "load_aircraft", "with_overrides",
-           "StructuralModel", "build_structural_model"]
+__all__ = [
+           "Aircraft",
+           "AircraftError",
+           "StructuralModel",
+           "build_structural_model",
+           "example_aircraft",
+           "load_aircraft",
+           "with_overrides",
+]

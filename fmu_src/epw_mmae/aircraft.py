@@ -21,13 +21,15 @@ that does not reach the wing, ...) and raise them together in one
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 import os
 import stat
 import sys
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterable, Mapping
+from typing import Any
 
 import numpy as np
 
@@ -45,22 +47,22 @@ except ModuleNotFoundError:     # Python 3.10: the backport (a dependency there)
             "installed: pip install tomli", name="tomli") from None
 
 __all__ = [
+    "Aircraft",
     "AircraftError",
     "AircraftModelError",
-    "Table",
-    "PointMass",
-    "Fuselage",
-    "LiftingSurface",
-    "Pylon",
-    "Mount",
     "Engine",
-    "GearLeg",
-    "ReleasedScheme",
     "FatigueSection",
-    "Aircraft",
-    "load_aircraft",
+    "Fuselage",
+    "GearLeg",
+    "LiftingSurface",
+    "Mount",
+    "PointMass",
+    "Pylon",
+    "ReleasedScheme",
+    "Table",
     "example_aircraft",
     "example_path",
+    "load_aircraft",
     "validate",
     "with_overrides",
 ]
@@ -579,9 +581,9 @@ POINT_MASSES_MAX = 100
 #: 0.7 GB on the 2-core development machine
 MODEL_MAX_NODES = 400
 
-_STIFF = dict(lo=0.0, lo_open=True, hi=STIFFNESS_MAX)
-_MPL = dict(lo=0.0, hi=MASS_PER_LENGTH_MAX)
-_IPL = dict(lo=0.0, hi=INERTIA_PER_LENGTH_MAX)
+_STIFF = {"lo": 0.0, "lo_open": True, "hi": STIFFNESS_MAX}
+_MPL = {"lo": 0.0, "hi": MASS_PER_LENGTH_MAX}
+_IPL = {"lo": 0.0, "hi": INERTIA_PER_LENGTH_MAX}
 
 
 def _show(v: Any, limit: int = 60) -> str:
@@ -602,7 +604,7 @@ def _is_number(v: Any) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool)
 
 
-def _float(v: int | float) -> float:
+def _float(v: float) -> float:
     """float(v), infinite for an integer too large for a float."""
     try:
         return float(v)
@@ -771,7 +773,7 @@ class _Reader:
             self.incomplete = True
             return (lo, hi)
         s = tuple(float(x) for x in v)
-        if any(b <= a for a, b in zip(s, s[1:])):
+        if any(b <= a for a, b in itertools.pairwise(s)):
             self.problem(f"{path}{key}: {_show(list(s))} must be strictly increasing")
         if abs(s[0] - lo) > 1e-9 * max(1.0, abs(lo)) or abs(s[-1] - hi) > 1e-9 * max(1.0, abs(hi)):
             self.problem(f"{path}{key}: {_show(list(s))} must run from {lo} to {hi}")
@@ -970,7 +972,7 @@ def _read_fatigue(r: _Reader, data: Mapping) -> FatigueSection | None:
     if "fatigue" in data:
         fd = r.table(data, "fatigue", "")
         r.unknown(fd, _FATIGUE_KEYS, "fatigue.")
-        pos = dict(lo=0.0, lo_open=True)
+        pos = {"lo": 0.0, "lo_open": True}
         fatigue = FatigueSection(
             section=r.string(fd, "section", "fatigue."),
             W_lower=r.number(fd, "W_lower", "fatigue.", **pos),
@@ -1296,8 +1298,8 @@ def parse_aircraft(data: Mapping[str, Any], source: str = "aircraft description"
     """
     depth = _nesting_depth(data)
     if depth > limits.TOML_MAX_DEPTH:
-        raise AircraftError([f"aircraft: nests {depth} levels deep "
-                             f"(allowed: {limits.TOML_MAX_DEPTH})"], source)
+        raise AircraftError([(f"aircraft: nests {depth} levels deep "
+                             f"(allowed: {limits.TOML_MAX_DEPTH})")], source)
     ac, problems, incomplete = _parse(data)
     if not incomplete and not _nonfinite(ac):
         named = [_problem_key(p) for p in problems]

@@ -24,19 +24,26 @@ from __future__ import annotations
 
 import hashlib
 import math
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
 from . import aircraft as aircraft_mod
 from . import interface as iface
-from . import limits
+from . import limits, stepping
 from . import statespace as ss
-from . import stepping
 
-__all__ = ["Component", "Configuration", "ConfigurationError", "configure", "PHASES",
-           "WARNING", "DISCARD", "ERROR"]
+__all__ = [
+    "DISCARD",
+    "ERROR",
+    "PHASES",
+    "WARNING",
+    "Component",
+    "Configuration",
+    "ConfigurationError",
+    "configure",
+]
 
 WARNING, DISCARD, ERROR = "warning", "discard", "error"
 PHASES = ("instantiated", "initialisation", "run", "error", "terminated")
@@ -160,8 +167,8 @@ def configure(params: Mapping, mount: Sequence[float], variables=None) -> Config
     except aircraft_mod.AircraftError as exc:
         raise ConfigurationError([f"aircraft {path!r}: {m}" for m in exc.problems]) from None
     if set(ac.engine_names) != set(iface.ENGINES):
-        raise ConfigurationError([f"aircraft {path!r}: engines {sorted(ac.engine_names)!r} (this "
-                                  f"FMU needs exactly the engines {list(iface.ENGINES)!r})"])
+        raise ConfigurationError([(f"aircraft {path!r}: engines {sorted(ac.engine_names)!r} (this "
+                                  f"FMU needs exactly the engines {list(iface.ENGINES)!r})")])
     notes = _file_notes(params, p, ac, path) if path else []
     case = "ground" if params["on_ground"] else "flight"
     try:
@@ -539,8 +546,8 @@ class Component:
             problems.append(f"phase {tree.get('phase')!r}")
         vals = tree.get("values")
         if not isinstance(vals, list) or len(vals) != len(self.variables):
-            return problems + [f"{len(vals) if isinstance(vals, list) else '?'} variable values, "
-                               f"this FMU has {len(self.variables)}"]
+            return problems + [(f"{len(vals) if isinstance(vals, list) else '?'} variable values, "
+                               f"this FMU has {len(self.variables)}")]
         types = {"Real": (float, int), "Integer": (int,), "Boolean": (bool,), "String": (str,)}
         for i, (v, var) in enumerate(zip(vals, self.variables)):
             if self.out_vr0 <= i < self._mode_vr0:

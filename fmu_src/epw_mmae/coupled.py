@@ -45,12 +45,28 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.linalg as la
 
-from .engines import G_G_UNIT, EngineInputs, EngineKinematics, bond_matrices, engine_kinematics
+from .engines import (
+    G_G_UNIT,
+    EngineInputs,
+    EngineKinematics,
+    bond_matrices,
+    engine_kinematics,
+)
 from .structure.model import engine_mass_at_cm
 from .structure.modes import BasicForms
 
-__all__ = ["CoupledModel", "Mode", "build_coupled", "matrices", "coupled_modes",
-           "label_modes", "track", "mac_matrix", "engine_participation", "RIGID_TOL_HZ"]
+__all__ = [
+    "RIGID_TOL_HZ",
+    "CoupledModel",
+    "Mode",
+    "build_coupled",
+    "coupled_modes",
+    "engine_participation",
+    "label_modes",
+    "mac_matrix",
+    "matrices",
+    "track",
+]
 
 RIGID_TOL_HZ = 0.02  # modes below this in vacuo are rigid-body modes
 
@@ -207,7 +223,7 @@ class Mode:
     energy: dict
     engine: str | None = None
 
-    def renamed(self, label: str) -> "Mode":
+    def renamed(self, label: str) -> Mode:
         return Mode(label, self.f_hz, self.zeta, self.eigenvalue, self.q, self.energy,
                     self.engine)
 

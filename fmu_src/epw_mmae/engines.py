@@ -43,15 +43,15 @@ from .structure.model import engine_axes
 
 __all__ = [
     "BOND_NAMES",
+    "G_G_UNIT",
+    "SCHEMES",
     "EngineInputs",
     "EngineKinematics",
-    "engine_kinematics",
     "bond_matrices",
+    "engine_kinematics",
     "gyroscopic_matrix",
-    "G_G_UNIT",
     "mount_preset",
     "preset_inputs",
-    "SCHEMES",
 ]
 
 BOND_NAMES = ("along Ox1", "along Ox2", "along Ox3", "about Ox1", "about a-a", "about Ox3")
@@ -79,7 +79,7 @@ class EngineInputs:
     H_p: float
 
     @classmethod
-    def from_engine(cls, e: Engine, mount: Mount | None = None) -> "EngineInputs":
+    def from_engine(cls, e: Engine, mount: Mount | None = None) -> EngineInputs:
         m = e.mount if mount is None else mount
         return cls(tuple(m.b_d), tuple(m.d_d), float(e.H_p))
 

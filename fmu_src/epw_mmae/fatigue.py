@@ -26,8 +26,10 @@ Sources
 
 from __future__ import annotations
 
+import itertools
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
-from typing import Iterable, Literal, NamedTuple, Sequence
+from typing import Literal, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -36,21 +38,21 @@ from scipy.special import gammaln
 from .spectral import SpectralMoments
 
 __all__ = [
-    "SNCurve",
-    "wing_panel_sn_curve",
     "AL2024_T3_LOWER_PANEL",
-    "AL7075_T6_UPPER_PANEL",
     "AL2024_T4_SMOOTH_BASQUIN",
     "AL7075_T6_SMOOTH_BASQUIN",
-    "narrow_band_damage",
-    "dirlik_damage",
+    "AL7075_T6_UPPER_PANEL",
+    "DamageRegime",
     "RainflowCycles",
-    "rainflow_reversals",
+    "SNCurve",
+    "combine_damage",
+    "dirlik_damage",
+    "narrow_band_damage",
     "rainflow_cycles",
     "rainflow_damage",
-    "DamageRegime",
-    "combine_damage",
+    "rainflow_reversals",
     "resource_ratio",
+    "wing_panel_sn_curve",
 ]
 
 
@@ -92,7 +94,7 @@ class SNCurve:
         _raise_if(problems, f"SNCurve {self.name!r}")
 
     @classmethod
-    def from_point(cls, S_a: float, N: float, k: float, name: str = "") -> "SNCurve":
+    def from_point(cls, S_a: float, N: float, k: float, name: str = "") -> SNCurve:
         """Curve of exponent k through (S_a [Pa], N cycles): C = N S_a^k."""
         problems: list[str] = []
         for label, v in (("S_a", S_a), ("N", N), ("k", k)):
@@ -102,7 +104,7 @@ class SNCurve:
         return cls(float(k), float(np.exp(np.log(N) + k * np.log(S_a))), name)
 
     @classmethod
-    def from_basquin(cls, sigma_f: float, b: float, name: str = "") -> "SNCurve":
+    def from_basquin(cls, sigma_f: float, b: float, name: str = "") -> SNCurve:
         """Curve from Basquin's S_a = sigma'_f (2 N)^b (reversals 2N).
 
         Solving for N: N = (1/2)(S_a / sigma'_f)^(1/b), i.e. k = -1/b and C = sigma'_f^k / 2.
@@ -390,7 +392,7 @@ def rainflow_cycles(signal: ArrayLike) -> RainflowCycles:
                 stack.pop()
                 stack.append(last)
     held = stack[start:]
-    for a, b in zip(held[:-1], held[1:]):
+    for a, b in itertools.pairwise(held):
         ranges.append(abs(b - a))
         counts.append(0.5)
     return RainflowCycles(np.asarray(ranges, dtype=float), np.asarray(counts, dtype=float))

@@ -18,7 +18,7 @@ from .engines import EngineInputs
 from .statespace import NEUTRAL_ROOT_TOL, build_model
 from .structural import StructuralModel
 
-__all__ = ["FlutterResult", "flutter_sweep", "first_unstable_speed"]
+__all__ = ["FlutterResult", "first_unstable_speed", "flutter_sweep"]
 
 
 @dataclass(frozen=True)

@@ -31,8 +31,14 @@ import zlib
 
 import numpy as np
 
-__all__ = ["encode_state", "decode_state", "STATE_MAGIC", "STATE_VERSION", "STATE_MAX_BYTES",
-           "STATE_MAX_JSON"]
+__all__ = [
+    "STATE_MAGIC",
+    "STATE_MAX_BYTES",
+    "STATE_MAX_JSON",
+    "STATE_VERSION",
+    "decode_state",
+    "encode_state",
+]
 
 STATE_MAGIC = b"EPWFMUST"
 STATE_VERSION = 1
@@ -92,7 +98,8 @@ def encode_state(state: dict) -> bytes:
 def decode_state(data: bytes) -> dict:
     """The state tree of :func:`encode_state` bytes; ValueError says what is wrong."""
     if not isinstance(data, (bytes, bytearray)):
-        raise ValueError("not bytes")
+        # ValueError like every other refusal: the caller reports it as a bad state
+        raise ValueError("not bytes")  # noqa: TRY004
     n = len(data)
     if n < _STATE_HEAD.size + 4:
         raise ValueError(f"{n} bytes is too short for an EnginePylonWing state")

@@ -25,8 +25,15 @@ from . import spectral
 from .inputs import runway_psd, von_karman_psd_freq
 from .statespace import LinearSystem
 
-__all__ = ["transfer", "runway_transfer", "ResponseStatistics", "response_statistics",
-           "turbulence_response", "runway_response", "runway_psd_freq"]
+__all__ = [
+    "ResponseStatistics",
+    "response_statistics",
+    "runway_psd_freq",
+    "runway_response",
+    "runway_transfer",
+    "transfer",
+    "turbulence_response",
+]
 
 
 def _rows(sys: LinearSystem, outputs) -> list[int]:

@@ -30,37 +30,38 @@ Sources
 
 from __future__ import annotations
 
+from collections.abc import Callable, Mapping
 from types import MappingProxyType
-from typing import Callable, Mapping, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 __all__ = [
-    "CS25_TURBULENCE_SCALE_M",
-    "CS25_GRADIENT_MIN_M",
     "CS25_GRADIENT_MAX_M",
-    "VON_KARMAN_SCALE_FACTOR",
+    "CS25_GRADIENT_MIN_M",
+    "CS25_TURBULENCE_SCALE_M",
     "FILTER_NOISE_INTENSITY",
-    "ISO8608_N0",
     "ISO8608_GD_N0",
+    "ISO8608_N0",
+    "VON_KARMAN_SCALE_FACTOR",
     "FilterStateSpace",
     "Profile",
-    "one_minus_cosine_gust",
-    "cs25_reference_gust_velocity",
     "cs25_design_gust_velocity",
-    "flight_profile_alleviation",
     "cs25_gradients",
+    "cs25_reference_gust_velocity",
+    "cs25_turbulence_intensity",
+    "dryden_filter",
+    "dryden_psd",
+    "filter_noise_variance",
+    "flight_profile_alleviation",
+    "iso8608_roughness",
+    "one_minus_cosine_gust",
+    "runway_psd",
+    "synthesize_profile",
+    "von_karman_filter",
     "von_karman_psd",
     "von_karman_psd_freq",
-    "dryden_psd",
-    "cs25_turbulence_intensity",
-    "von_karman_filter",
-    "dryden_filter",
-    "filter_noise_variance",
-    "runway_psd",
-    "iso8608_roughness",
-    "synthesize_profile",
 ]
 
 # --------------------------------------------------------------------------------------------
@@ -648,7 +649,7 @@ def synthesize_profile(
     if not callable(psd):
         problems.append("psd must be callable")
     _raise_if(problems, "synthesize_profile")
-    N = int(round(length / dx))
+    N = round(length / dx)
     if N < 4:
         raise ValueError(f"synthesize_profile: length / dx must give at least 4 samples, got {N}")
     dOmega = 2.0 * np.pi / (N * dx)

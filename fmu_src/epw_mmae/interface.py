@@ -22,15 +22,28 @@ Units are written the way FMI 2.0 unit names are (``N.m``, ``m/s2``).
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass
-from typing import Iterable
 
 from . import limits
 
-__all__ = ["ENGINES", "PHYSICAL_INPUTS", "N_MODES_OUT", "BOND_TEXT", "COMPONENTS", "MOUNT_UNITS",
-           "bond_units",
-           "Channel", "Variable", "section_names", "output_channels", "fmu_outputs",
-           "fmu_variables", "physical_input_bounds", "mount_bounds"]
+__all__ = [
+    "BOND_TEXT",
+    "COMPONENTS",
+    "ENGINES",
+    "MOUNT_UNITS",
+    "N_MODES_OUT",
+    "PHYSICAL_INPUTS",
+    "Channel",
+    "Variable",
+    "bond_units",
+    "fmu_outputs",
+    "fmu_variables",
+    "mount_bounds",
+    "output_channels",
+    "physical_input_bounds",
+    "section_names",
+]
 
 #: the engines of the FMU, outboard first (the aircraft file must have exactly these)
 ENGINES = ("outer", "inner")
@@ -187,8 +200,8 @@ def mount_bounds(key: str) -> tuple[float, float]:
 
 
 _PHYSICAL_TEXT = {
-    "gust.w_y": ("m/s", "vertical gust velocity at the aircraft nose, positive up (flight); "
-                 "it reaches each aerodynamic strip x/V later"),
+    "gust.w_y": ("m/s", ("vertical gust velocity at the aircraft nose, positive up (flight); "
+                 "it reaches each aerodynamic strip x/V later")),
     "runway.h_nose": ("m", "runway elevation under the nose gear (taxi, on_ground = true)"),
     "runway.h_main": ("m", "runway elevation under the main gear (taxi, on_ground = true)"),
 }

@@ -12,9 +12,20 @@ discretisation has no eigenvalue above 1 + 1e-5).  SI units.
 
 from __future__ import annotations
 
-__all__ = ["SPEED_OF_SOUND", "V_MIN_FLIGHT", "V_MAX", "RHO_MAX", "B_D_MAX", "D_D_MAX",
-           "H_P_MAX", "GUST_MAX", "RUNWAY_MAX", "N_MODES_MAX", "AIRCRAFT_FILE_MAX_BYTES",
-           "TOML_MAX_DEPTH"]
+__all__ = [
+    "AIRCRAFT_FILE_MAX_BYTES",
+    "B_D_MAX",
+    "D_D_MAX",
+    "GUST_MAX",
+    "H_P_MAX",
+    "N_MODES_MAX",
+    "RHO_MAX",
+    "RUNWAY_MAX",
+    "SPEED_OF_SOUND",
+    "TOML_MAX_DEPTH",
+    "V_MAX",
+    "V_MIN_FLIGHT",
+]
 
 #: [m/s] sea level ISA; the model is subsonic (Mach of the lift slope < 1)
 SPEED_OF_SOUND = 340.3

@@ -76,16 +76,39 @@ import math
 import re
 import struct
 import zlib
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
-__all__ = ["NativeVar", "model_blob", "parse_blob", "BLOB_MAGIC", "BLOB_VERSION", "HEADER_SIZE",
-           "VAR_INPUT_PHYS", "VAR_INPUT_MOUNT", "VAR_OUTPUT", "VAR_FIXED", "VAR_CALCULATED",
-           "TYPE_REAL", "TYPE_INTEGER", "TYPE_BOOLEAN", "TYPE_STRING", "MAX_STATES",
-           "MAX_CHANNELS", "MAX_OUTPUTS", "MAX_PHYS", "MAX_MOUNT", "MAX_COLS", "MAX_VARS",
-           "MAX_STRING", "MAX_DESCRIPTION", "MAX_BLOB_BYTES"]
+__all__ = [
+    "BLOB_MAGIC",
+    "BLOB_VERSION",
+    "HEADER_SIZE",
+    "MAX_BLOB_BYTES",
+    "MAX_CHANNELS",
+    "MAX_COLS",
+    "MAX_DESCRIPTION",
+    "MAX_MOUNT",
+    "MAX_OUTPUTS",
+    "MAX_PHYS",
+    "MAX_STATES",
+    "MAX_STRING",
+    "MAX_VARS",
+    "TYPE_BOOLEAN",
+    "TYPE_INTEGER",
+    "TYPE_REAL",
+    "TYPE_STRING",
+    "VAR_CALCULATED",
+    "VAR_FIXED",
+    "VAR_INPUT_MOUNT",
+    "VAR_INPUT_PHYS",
+    "VAR_OUTPUT",
+    "NativeVar",
+    "model_blob",
+    "parse_blob",
+]
 
 BLOB_MAGIC = b"EPWMODEL"
 BLOB_VERSION = 1

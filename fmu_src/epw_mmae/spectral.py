@@ -35,18 +35,18 @@ import scipy.linalg
 from numpy.typing import ArrayLike
 
 __all__ = [
-    "freq_response",
-    "delayed_input_response",
-    "response_psd",
-    "output_auto_psd",
-    "siso_response_psd",
-    "SpectralMoments",
-    "spectral_moments",
-    "rms",
-    "zero_crossing_rate",
-    "peak_rate",
-    "bandwidth_alpha2",
     "A_bar",
+    "SpectralMoments",
+    "bandwidth_alpha2",
+    "delayed_input_response",
+    "freq_response",
+    "output_auto_psd",
+    "peak_rate",
+    "response_psd",
+    "rms",
+    "siso_response_psd",
+    "spectral_moments",
+    "zero_crossing_rate",
 ]
 
 
@@ -388,7 +388,7 @@ class SpectralMoments:
         m1: float | np.ndarray | None = None,
         m2: float | np.ndarray | None = None,
         m4: float | np.ndarray | None = None,
-    ) -> "SpectralMoments":
+    ) -> SpectralMoments:
         """Build from known moments.
 
         m0 [q^2], m1 [q^2 rad/s], m2 [q^2 (rad/s)^2], m4 [q^2 (rad/s)^4]; omitted ones are

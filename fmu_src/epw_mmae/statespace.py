@@ -37,19 +37,28 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 import scipy.linalg as la
 
+from . import interface, limits
 from .aero.layout import StripSet, strip_set
 from .aero.strips import StripAero, build_strip_aero
 from .aircraft import Aircraft, AircraftError
 from .coupled import Mode, label_modes, matrices, track
-from . import interface, limits
 from .engines import EngineInputs, preset_inputs
 from .limits import SPEED_OF_SOUND
 from .loads import strip_section_operator
 from .structural import StructuralModel, build_structural_model, model_errors
 from .structure.fe import NDOF
 
-__all__ = ["LinearSystem", "AeroelasticModel", "MountTerms", "build_model", "mount_inputs",
-           "mount_parameter_names", "mount_vector", "root_participation", "SPEED_OF_SOUND"]
+__all__ = [
+    "SPEED_OF_SOUND",
+    "AeroelasticModel",
+    "LinearSystem",
+    "MountTerms",
+    "build_model",
+    "mount_inputs",
+    "mount_parameter_names",
+    "mount_vector",
+    "root_participation",
+]
 
 # A root is structural (aeroelastic) when most of its participation lies in q and q̇
 # (see root_participation); the aerodynamic lag and gust roots have little.
@@ -96,7 +105,7 @@ class LinearSystem:
         except ValueError:
             raise KeyError(f"no {kind} named {name!r}") from None
 
-    def select_outputs(self, names) -> "LinearSystem":
+    def select_outputs(self, names) -> LinearSystem:
         """The same system with only the outputs ``names``, in that order.
 
         Raises
@@ -188,7 +197,7 @@ class MountTerms:
     Ec: np.ndarray
     floor: np.ndarray
 
-    def select(self, output_rows, names) -> "MountTerms":
+    def select(self, output_rows, names) -> MountTerms:
         """The terms for a system whose outputs are ``output_rows`` of this
         one's (see :meth:`LinearSystem.select_outputs`) and whose parameter
         vector is ordered as ``names`` (a permutation of :attr:`names`)."""
@@ -273,7 +282,7 @@ class AeroelasticModel:
         inputs = self.original_inputs() if inputs is None else inputs
         cm = self.structural.coupled
         n = cm.n
-        M, Dm, K, _ = matrices(cm, inputs)
+        _M, Dm, K, _ = matrices(cm, inputs)
         a = self.aero
         n_s = self.strips.strips.n_s
         n_w = a.n_w if a is not None else 0
@@ -609,7 +618,7 @@ def _without_dead_gust_states(aero: StripAero) -> StripAero:
     keep = np.abs(aero.B_g).sum(axis=1) > 0.0
     if keep.all():
         return aero
-    sl = lambda lm: dataclasses.replace(lm, x_g=lm.x_g[:, keep])  # noqa: E731
+    sl = lambda lm: dataclasses.replace(lm, x_g=lm.x_g[:, keep])
     return dataclasses.replace(
         aero, A_g=aero.A_g[np.ix_(keep, keep)], B_g=aero.B_g[keep], C_g=aero.C_g[:, keep],
         lift=sl(aero.lift), moment=sl(aero.moment),

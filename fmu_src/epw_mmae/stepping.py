@@ -113,14 +113,26 @@ from __future__ import annotations
 
 import math
 from collections import OrderedDict
-from typing import Any, Callable, Hashable, Mapping, Sequence
+from collections.abc import Callable, Hashable, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 import scipy.linalg as la
 
-__all__ = ["discretise_zoh", "step_size_key", "delay_split", "DiscreteStepper", "InputHistory",
-           "StepDiverged", "SNAP_TOL", "KEY_REL", "HISTORY_ROWS", "REL_CHANGE_MAX", "SETTLE_STEPS",
-           "COND_MAX"]
+__all__ = [
+    "COND_MAX",
+    "HISTORY_ROWS",
+    "KEY_REL",
+    "REL_CHANGE_MAX",
+    "SETTLE_STEPS",
+    "SNAP_TOL",
+    "DiscreteStepper",
+    "InputHistory",
+    "StepDiverged",
+    "delay_split",
+    "discretise_zoh",
+    "step_size_key",
+]
 
 KEY_REL = 1e-9      # step sizes that agree to this relative precision share a cache entry
 SNAP_TOL = 1e-9     # time alignments within this fraction of a step are snapped to it
@@ -241,8 +253,23 @@ def _cmul_rows(c: np.ndarray, M: np.ndarray) -> np.ndarray:
 class _SystemData:
     """A validated system mapped onto the stepper's physical inputs."""
 
-    __slots__ = ("system", "token", "A", "B", "C", "D", "delays", "src", "sources_used", "n",
-                 "nu", "ny", "tau_max", "D_nonzero", "delayed")
+    __slots__ = (
+        "A",
+        "B",
+        "C",
+        "D",
+        "D_nonzero",
+        "delayed",
+        "delays",
+        "n",
+        "nu",
+        "ny",
+        "sources_used",
+        "src",
+        "system",
+        "tau_max",
+        "token",
+    )
 
     def __init__(self, system, physical_inputs: tuple[str, ...], token: Hashable):
         A = np.asarray(system.A, float)
@@ -367,7 +394,6 @@ def _modal_basis(A: np.ndarray):
     # eigenvalue condition numbers (normalised right vectors): ‖left vector‖
     kap = np.linalg.norm(Vi, axis=1) if Vi is not None else np.full(n, np.inf)
     bad = kap > 1e4
-    block_idx = np.zeros(0, np.intp)
     T11 = np.zeros((0, 0))
     if bad.any():
         scale = max(1.0, float(np.abs(lam).max()))
@@ -606,7 +632,7 @@ class InputHistory:
         before the start, laid out for the uniform path)."""
         count = min(int(count), self.max_rows // 4)
         if count + 16 > self.cap:
-            self._alloc(min(self.max_rows, 1 << int(math.ceil(math.log2(count + 64)))))
+            self._alloc(min(self.max_rows, 1 << math.ceil(math.log2(count + 64))))
         self.T[:count] = t0 - h * np.arange(count, 0, -1)
         self.H[:count] = h
         self.Hk[:count] = h
@@ -1098,8 +1124,8 @@ class DiscreteStepper:
         if not isinstance(state, Mapping):
             return ["stepper state: not a mapping"]
         if state.get("version") != STATE_VERSION:
-            return [f"stepper state: version {state.get('version')!r} (expected "
-                    f"{STATE_VERSION})"]
+            return [(f"stepper state: version {state.get('version')!r} (expected "
+                    f"{STATE_VERSION})")]
         problems = []
         n = self._base.n
         if state.get("n_states") != n:

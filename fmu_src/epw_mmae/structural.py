@@ -28,11 +28,16 @@ from .aircraft import Aircraft, AircraftError, AircraftModelError
 from .coupled import CoupledModel, Mode, build_coupled, coupled_modes, track
 from .engines import BOND_NAMES, EngineInputs, preset_inputs
 from .loads import SectionLoads, section_loads, static_1g
-from .structure.modes import (RIGID_FREQ_TOL_HZ, BasicForms, ModeCountError, RigidModeCountError,
-                              basic_forms)
 from .structure.model import Structure, build_structure
+from .structure.modes import (
+    RIGID_FREQ_TOL_HZ,
+    BasicForms,
+    ModeCountError,
+    RigidModeCountError,
+    basic_forms,
+)
 
-__all__ = ["StructuralModel", "build_structural_model", "model_errors", "CASES"]
+__all__ = ["CASES", "StructuralModel", "build_structural_model", "model_errors"]
 
 CASES = ("flight", "ground")
 _DOF_NAMES = ("translation along x", "translation along y", "translation along z",
@@ -295,13 +300,13 @@ def _check_arguments(ac: Aircraft, case: str, n_modes) -> None:
     _check_call({"case": case, "n_modes": n_modes})
     if case == "ground" and ac.support != "free":
         raise AircraftModelError(
-            [f"settings.support: {ac.support!r} cannot stand on the landing gear (allowed: "
-             "case 'flight' only; case 'ground' needs support = 'free')"], _source(ac, case))
+            [(f"settings.support: {ac.support!r} cannot stand on the landing gear (allowed: "
+             "case 'flight' only; case 'ground' needs support = 'free')")], _source(ac, case))
     legs = sorted(g.name for g in ac.gear)
     if case == "ground" and legs != ["main", "nose"]:
         raise AircraftModelError(
-            [f"gear: legs {legs} cannot hold the aircraft on the ground (allowed: a nose and a "
-             "main leg, [[gear]] tables with name = 'nose' and 'main')"], _source(ac, case))
+            [(f"gear: legs {legs} cannot hold the aircraft on the ground (allowed: a nose and a "
+             "main leg, [[gear]] tables with name = 'nose' and 'main')")], _source(ac, case))
 
 
 def _check_call(arguments: dict) -> None:

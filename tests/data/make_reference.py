@@ -18,7 +18,7 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parents[1]))
 
-from epw_mmae.inputs import one_minus_cosine_gust  # noqa: E402
+from epw_mmae.inputs import one_minus_cosine_gust
 
 STEP = 0.01  # [s]
 OUTPUTS = ("outer.pylon_root.M_x", "outer.wing_section.M_x", "inner.pylon_root.M_x",
@@ -38,8 +38,8 @@ def gust_case():
     V, H, U = 100.0, 30.0, 10.0
     t = np.arange(0.0, 4.0 + STEP / 2, STEP / 4)
     w = one_minus_cosine_gust(V * (t - 0.2), H, U)
-    return dict(stop_time=4.0, inputs={"gust.w_y": (t, w)},
-                parameters={"V": V, "rho": 1.225, "on_ground": False})
+    return {"stop_time": 4.0, "inputs": {"gust.w_y": (t, w)},
+                "parameters": {"V": V, "rho": 1.225, "on_ground": False}}
 
 
 def taxi_case():
@@ -55,10 +55,10 @@ def taxi_case():
     def bump(x):
         return np.where((x >= 0) & (x <= L), 0.5 * h0 * (1 - np.cos(2 * np.pi * x / L)), 0.0)
 
-    return dict(stop_time=6.0,
-                inputs={"runway.h_nose": (t, bump(V * (t - 0.5))),
+    return {"stop_time": 6.0,
+                "inputs": {"runway.h_nose": (t, bump(V * (t - 0.5))),
                         "runway.h_main": (t, bump(V * (t - 0.5) - wb))},
-                parameters={"V": V, "rho": 1.225, "on_ground": True})
+                "parameters": {"V": V, "rho": 1.225, "on_ground": True}}
 
 
 CASES = {"reference_gust.csv": gust_case, "reference_taxi.csv": taxi_case}

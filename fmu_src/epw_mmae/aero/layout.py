@@ -22,7 +22,7 @@ from ..structure.fe import NDOF, shape_functions
 from .strips import Strips
 from .unsteady import helmbold_lift_slope
 
-__all__ = ["StripSet", "strip_set", "half_chord_sweep", "wing_lift_slope", "section_lift_slope"]
+__all__ = ["StripSet", "half_chord_sweep", "section_lift_slope", "strip_set", "wing_lift_slope"]
 
 
 @dataclass(frozen=True)
@@ -126,11 +126,11 @@ def _surface_strips(sm: StructuralModel, comp: str, s: LiftingSurface, mach: flo
         T_h = u_loc[1]
         T_a = t_loc[0] - math.tan(sweep) * t_loc[2]
         x_qc = point[0] + (f_ea - 0.25) * chord  # quarter chord, streamwise
-        rows.append(dict(
-            name=f"{comp}.strip{i}", b=0.5 * chord * math.cos(sweep), a=2 * f_ea - 1,
-            width=d_eta * s.semi_span * axis_per_z, cla=cla, cos_sweep=math.cos(sweep),
-            x_gust=-x_qc, gust_gain=float(R[1, 1]), T_h=T_h, T_a=T_a, point=point,
-            lift_dir=R[1], pitch_axis=R[0], element=k, engine=""))
+        rows.append({
+            "name": f"{comp}.strip{i}", "b": 0.5 * chord * math.cos(sweep), "a": 2 * f_ea - 1,
+            "width": d_eta * s.semi_span * axis_per_z, "cla": cla, "cos_sweep": math.cos(sweep),
+            "x_gust": -x_qc, "gust_gain": float(R[1, 1]), "T_h": T_h, "T_a": T_a, "point": point,
+            "lift_dir": R[1], "pitch_axis": R[0], "element": k, "engine": ""})
 
 
 def _nacelle_strips(sm: StructuralModel, mach: float, rows):
@@ -145,11 +145,11 @@ def _nacelle_strips(sm: StructuralModel, mach: float, rows):
         for kind, T_h, T_a, n, ax, gg in (
                 ("horizontal", S[1], S[5], (0, 1, 0), (0, 0, 1), 1.0),
                 ("vertical", S[2], -S[4], (0, 0, 1), (0, -1, 0), 0.0)):
-            rows.append(dict(
-                name=f"{e.name}.nacelle.{kind}", b=0.5 * L, a=0.0, width=Dn, cla=cla,
-                cos_sweep=1.0, x_gust=-x_qc, gust_gain=gg, T_h=T_h, T_a=T_a, point=e.cm,
-                lift_dir=np.array(n, float), pitch_axis=np.array(ax, float), element=-1,
-                engine=e.name, full=True))
+            rows.append({
+                "name": f"{e.name}.nacelle.{kind}", "b": 0.5 * L, "a": 0.0, "width": Dn, "cla": cla,
+                "cos_sweep": 1.0, "x_gust": -x_qc, "gust_gain": gg, "T_h": T_h, "T_a": T_a, "point": e.cm,
+                "lift_dir": np.array(n, float), "pitch_axis": np.array(ax, float), "element": -1,
+                "engine": e.name, "full": True})
 
 
 def strip_set(sm: StructuralModel, mach: float) -> StripSet:

@@ -82,7 +82,7 @@ import numpy as np
 
 from .unsteady import WAGNER_JONES_A, WAGNER_JONES_B, kussner_coefficients
 
-__all__ = ["Strips", "StripLoadMap", "StripAero", "build_strip_aero"]
+__all__ = ["StripAero", "StripLoadMap", "Strips", "build_strip_aero"]
 
 _STRIP_FIELDS = ("b", "a", "width", "cla", "cos_sweep", "x_gust", "gust_gain")
 

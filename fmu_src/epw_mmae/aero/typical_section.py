@@ -52,14 +52,14 @@ from .strips import Strips, build_strip_aero
 from .unsteady import theodorsen
 
 __all__ = [
-    "TypicalSection",
     "FlutterPoint",
-    "structural_matrices",
-    "state_matrix",
+    "TypicalSection",
     "aeroelastic_eigenvalues",
-    "typical_section_flutter",
-    "theodorsen_flutter",
     "divergence_speed",
+    "state_matrix",
+    "structural_matrices",
+    "theodorsen_flutter",
+    "typical_section_flutter",
 ]
 
 # Oscillatory eigenvalues: |Im p| / omega_alpha above this; the lag-state roots are real.

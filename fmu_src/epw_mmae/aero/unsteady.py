@@ -29,18 +29,18 @@ from numpy.typing import ArrayLike
 from scipy.special import hankel2
 
 __all__ = [
+    "KUSSNER_2TERM_BETA",
+    "KUSSNER_2TERM_C",
+    "KUSSNER_3TERM_BETA",
+    "KUSSNER_3TERM_C",
     "WAGNER_JONES_A",
     "WAGNER_JONES_B",
-    "KUSSNER_2TERM_C",
-    "KUSSNER_2TERM_BETA",
-    "KUSSNER_3TERM_C",
-    "KUSSNER_3TERM_BETA",
+    "helmbold_lift_slope",
+    "jones_theodorsen",
+    "kussner",
     "kussner_coefficients",
     "theodorsen",
-    "jones_theodorsen",
     "wagner_jones",
-    "kussner",
-    "helmbold_lift_slope",
 ]
 
 # --------------------------------------------------------------------------------------------

@@ -39,12 +39,12 @@ import scipy.sparse as sp
 
 __all__ = [
     "BeamSection",
-    "shape_functions",
-    "element_frame",
-    "beam_element",
-    "rigid_transport",
     "ConstraintSet",
     "Triplets",
+    "beam_element",
+    "element_frame",
+    "rigid_transport",
+    "shape_functions",
 ]
 
 NDOF = 6
@@ -93,8 +93,8 @@ class BeamSection:
     J2: float = 0.0
     J3: float = 0.0
 
-    def lerp(self, other: "BeamSection", t: float) -> "BeamSection":
-        f = lambda a, b: (1.0 - t) * a + t * b  # noqa: E731
+    def lerp(self, other: BeamSection, t: float) -> BeamSection:
+        f = lambda a, b: (1.0 - t) * a + t * b
         return BeamSection(*(f(getattr(self, k), getattr(other, k))
                              for k in self.__dataclass_fields__))
 

@@ -30,13 +30,21 @@ category               mechanism
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse as sp
 
 from ..aircraft import Aircraft, LiftingSurface
-from .fe import NDOF, BeamSection, ConstraintSet, Triplets, beam_element, rigid_transport
+from .fe import (
+    NDOF,
+    BeamSection,
+    ConstraintSet,
+    Triplets,
+    beam_element,
+    rigid_transport,
+)
 
 __all__ = ["Element", "Section", "Structure", "build_structure", "engine_mass_at_cm"]
 
@@ -234,7 +242,7 @@ class _Builder:
                                        f.EI_vertical.s, f.mass_per_length.s, attach_x]))
         self.xs = xs = xs[::-1]  # nose to tail
         self.fus = fus = [self.node([x, f.y, 0.0], "fuselage") for x in xs]
-        for a, b in zip(fus, fus[1:]):
+        for a, b in itertools.pairwise(fus):
             secs = []
             for n in (a, b):
                 x = self.coords[n][0]
@@ -277,7 +285,7 @@ class _Builder:
                           m=py.mass_per_length, J1=py.polar_inertia_per_length)
         # e2 = up normal to the pylon axis: EI_vertical resists bending in the
         # vertical plane through the axis.
-        for a, b in zip(nodes, nodes[1:]):
+        for a, b in itertools.pairwise(nodes):
             self.elements.append((a, b, comp, "", UP, sec, sec))
         self.links.append((nodes[0], wn))
         self.attach_node[e.name] = nodes[-1]
@@ -428,8 +436,8 @@ def _assemble(bld: _Builder, coords: np.ndarray, T) -> dict:
     for A in (K, M, C, *K_cat.values()):
         A += A.T
         A *= 0.5  # remove round-off asymmetry
-    return dict(K=K, M=M, C=C, K_cat=K_cat, M_air=M_air, elements=tuple(elements),
-                element_mass=tuple(element_mass), node_mass=node_mass)
+    return {"K": K, "M": M, "C": C, "K_cat": K_cat, "M_air": M_air, "elements": tuple(elements),
+                "element_mass": tuple(element_mass), "node_mass": node_mass}
 
 
 def _sections(bld: _Builder, ac: Aircraft, coords: np.ndarray, elements, wing_nodes) -> dict:

@@ -22,7 +22,7 @@ import scipy.linalg as la
 
 from .model import Structure
 
-__all__ = ["BasicForms", "basic_forms", "RigidModeCountError", "ModeCountError"]
+__all__ = ["BasicForms", "ModeCountError", "RigidModeCountError", "basic_forms"]
 
 RIGID_FREQ_TOL_HZ = 0.05  # round-off puts the rigid modes at a few mHz
 
@@ -189,9 +189,9 @@ def basic_forms(st: Structure, n_modes: int | None = None) -> BasicForms:
     if st.case == "flight" and free:
         K_hh[:2, :] = 0.0
         K_hh[:, :2] = 0.0
-        for c in K_cat:
-            K_cat[c][:2, :] = 0.0
-            K_cat[c][:, :2] = 0.0
+        for K_c in K_cat.values():
+            K_c[:2, :] = 0.0
+            K_c[:, :2] = 0.0
     omega = np.sqrt(np.clip(np.diag(K_hh) / np.diag(M_hh), 0.0, None))
     zeta = np.array([0.0 if k != "elastic" else ac.modal_damping for k in kinds])
     D_hh = np.diag(2.0 * zeta * omega * np.diag(M_hh)) + phi.T @ st.C @ phi
