@@ -161,7 +161,8 @@ def test_readme_variable_table_is_the_built_fmus(fmu_path):
     """The README's variable table, line by line, is the one generated from
     the built FMU (regenerate with ``python build_fmu.py --variables-md``)."""
     readme = (ROOT / "README.md").read_text(encoding="utf-8")
-    section = readme.split("### Variables", 1)[1].split("\n## ", 1)[0]
+    # from its heading to the next heading of any level
+    section = re.split(r"\n#{2,6} ", readme.split("### Variables", 1)[1], maxsplit=1)[0]
     table = [ln for ln in section.splitlines() if ln.startswith("|")]
     assert table == build_fmu.variables_markdown(fmu_path).splitlines()
 
