@@ -199,9 +199,12 @@ def test_the_shipped_package_is_what_runs(fmu_path):
 @pytest.mark.parametrize("batch", range(4))
 def test_twenty_instances_in_a_process(fmu_path, batch):
     """20 instances created, stepped and freed, in 20 processes in all (this
-    test is run 4 times; each run starts 5 processes): no abort at exit."""
+    test is run 4 times; each run starts 5 processes): no abort at exit.
+    One BLAS thread: what is tested is the instances' life cycle, and with
+    OpenBLAS's default two threads 20 initialisations slow down 50-100x
+    when the other core is busy (README, "What a host needs")."""
     for _ in range(5):
-        r = run_scenario(fmu_path, "many_instances", n=20)
+        r = run_scenario(fmu_path, "many_instances", n=20, env=SAME_BLAS)
         assert set(r["statuses"]) == {OK}
         assert all(math.isfinite(v) for v in r["values"])
 
