@@ -504,9 +504,11 @@ SCENARIOS = {f.__name__: f for f in (simulate_repeatedly, where_the_package_is, 
                                      statuses, small_steps)}
 
 
-def main():
+def main(scenarios=None):
+    """Run scenario argv[2] on FMU argv[1] with the JSON keyword arguments
+    argv[3]; print its JSON result after MARK (also the native driver's)."""
     fmu, name, args = sys.argv[1], sys.argv[2], json.loads(sys.argv[3])
-    result = SCENARIOS[name](fmu, **args)
+    result = (SCENARIOS if scenarios is None else scenarios)[name](fmu, **args)
     sys.stdout.write("\n" + MARK + "\n" + json.dumps(result, default=float) + "\n")
     sys.stdout.flush()
 

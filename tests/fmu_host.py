@@ -18,17 +18,21 @@ DRIVER = Path(__file__).resolve().parent / "fmu_driver.py"
 MARK = "@@EPW-RESULT@@"
 
 
+BLAS_THREADS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")
+
+
 def run_scenario(fmu: str | Path, name: str, timeout: float = 300.0, env: dict | None = None,
-                 **args):
-    """The JSON result of scenario ``name`` with keyword ``args``."""
+                 driver: Path = DRIVER, **args):
+    """The JSON result of scenario ``name`` of ``driver`` (default
+    ``tests/fmu_driver.py``) with keyword ``args``."""
     with tempfile.TemporaryDirectory(prefix="epw_host_") as cwd:
         # a host's environment: no PYTHONPATH, and BLAS threading left at the
         # libraries' default (tests/conftest.py pins it to 1 for this process)
-        e = {k: v for k, v in os.environ.items()
-             if k not in ("PYTHONPATH", "OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")}
+        e = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", *BLAS_THREADS)}
         if env:
             e.update(env)
-        r = subprocess.run([sys.executable, "-I", str(DRIVER), str(fmu), name, json.dumps(args)],
+        r = subprocess.run([sys.executable, "-I", str(driver), str(Path(fmu).resolve()), name,
+                            json.dumps(args)],
                            cwd=cwd, capture_output=True, text=True, timeout=timeout, env=e)
     if r.returncode != 0 or MARK not in r.stdout:
         raise AssertionError(f"scenario {name} exited with {r.returncode}\n--- stderr ---\n"

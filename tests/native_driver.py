@@ -14,21 +14,17 @@ is the one of ``tests/fmu_driver.py``, loaded from its file.
 from __future__ import annotations
 
 import importlib.util
-import json
-import sys
 from pathlib import Path
 
 import numpy as np
 from fmpy import extract, read_model_description
-
-MARK = "@@EPW-RESULT@@"
-OK, WARNING, DISCARD, ERROR = 0, 1, 2, 3
 
 _spec = importlib.util.spec_from_file_location(
     "_epw_fmu_driver", Path(__file__).resolve().parent / "fmu_driver.py")
 _fd = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(_fd)
 Instance = _fd.Instance
+OK, WARNING, DISCARD, ERROR = _fd.OK, _fd.WARNING, _fd.DISCARD, _fd.ERROR
 
 
 def _open(fmu):
@@ -346,12 +342,5 @@ SCENARIOS = {f.__name__: f for f in (run, states, bad_calls, guid_mismatch, mode
                                      many_instances, simulate)}
 
 
-def main():
-    fmu, name, args = sys.argv[1], sys.argv[2], json.loads(sys.argv[3])
-    result = SCENARIOS[name](fmu, **args)
-    sys.stdout.write("\n" + MARK + "\n" + json.dumps(result, default=float) + "\n")
-    sys.stdout.flush()
-
-
 if __name__ == "__main__":
-    main()
+    _fd.main(SCENARIOS)

@@ -29,10 +29,10 @@ import re
 import shutil
 import subprocess
 import sys
-import tempfile
 import zipfile
 from pathlib import Path
 
+import fmu_host
 import numpy as np
 import pytest
 
@@ -40,7 +40,6 @@ ROOT = Path(__file__).resolve().parents[1]
 TESTS = ROOT / "tests"
 DRIVER = TESTS / "native_driver.py"
 HOST = TESTS / "native_host.c"
-MARK = "@@EPW-RESULT@@"
 CC = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
 MODEL_ID = "EnginePylonWingNative"
 REL_TOL_PYTHON = 1e-9       # native against the Python FMU, of each output's peak
@@ -53,21 +52,12 @@ pytestmark = pytest.mark.skipif(CC is None, reason="no C compiler")
 # helpers
 # --------------------------------------------------------------------------
 
-def _clean_env():
-    # a host's environment: no PYTHONPATH; BLAS threads left as conftest pins them
-    return {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
-
-
 def driver(fmu, scenario, timeout=600, **args):
-    """The JSON result of a native_driver scenario, run in a fresh ``python -I``."""
-    with tempfile.TemporaryDirectory(prefix="epw_native_drv_") as cwd:
-        r = subprocess.run([sys.executable, "-I", str(DRIVER), str(Path(fmu).resolve()), scenario,
-                            json.dumps(args)], cwd=cwd, capture_output=True, text=True,
-                           timeout=timeout, env=_clean_env())
-    if r.returncode != 0 or MARK not in r.stdout:
-        raise AssertionError(f"scenario {scenario} exited with {r.returncode}\n--- stderr ---\n"
-                             f"{r.stderr[-4000:]}\n--- stdout ---\n{r.stdout[-2000:]}")
-    return json.loads(r.stdout.split(MARK, 1)[1])
+    """The JSON result of a native_driver scenario, run in a fresh ``python -I``
+    (BLAS threads as conftest pins them: the native FMU uses no BLAS)."""
+    pinned = {k: os.environ[k] for k in fmu_host.BLAS_THREADS if k in os.environ}
+    return fmu_host.run_scenario(fmu, scenario, timeout=timeout, env=pinned, driver=DRIVER,
+                                 **args)
 
 
 def export(dest, *options, name=None):
