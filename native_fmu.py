@@ -253,7 +253,8 @@ def build_export(cfg: Config) -> Export:
     try:
         built = component.configure(fixed, p, tuple(variables))
     except component.ConfigurationError as exc:
-        raise ExportError([m.replace(f"aircraft {path!r}", f"--aircraft {path!r}", 1)
+        # configure names the file as it was given to it (resolved); the user gave --aircraft
+        raise ExportError([m.replace(f"aircraft {fixed['aircraft']!r}", f"--aircraft {path!r}", 1)
                            for m in exc.problems]) from None
     ac = aircraft.with_overrides(ac, fuel_fraction=fuel, n_modes=n_modes, engines=offsets)
     model, system, terms = built.model, built.system, built.terms
