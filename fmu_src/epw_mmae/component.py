@@ -113,6 +113,15 @@ def _range_text(var) -> str:
     return rng + (f" {var.unit}" if var.unit and var.unit != "1" else "")
 
 
+def _mount_out_of_range(variables, mount: Sequence[float]) -> list[str]:
+    """``"<name> = <value> is out of range (allowed: ...)"`` for each mount
+    input (``mount_parameter_names(interface.ENGINES)`` order) outside its range."""
+    by_name = {v.name: v for v in variables}
+    return [f"{name} = {v!r} is out of range (allowed: {_range_text(by_name[name])})"
+            for name, v in zip(ss.mount_parameter_names(iface.ENGINES), mount)
+            if not (by_name[name].min <= v <= by_name[name].max)]
+
+
 def check_parameters(params: Mapping, mount: Sequence[float], variables) -> list[str]:
     """Problems with the FMU's parameters and start mount (one line each)."""
     by_name = {v.name: v for v in variables}
@@ -126,11 +135,7 @@ def check_parameters(params: Mapping, mount: Sequence[float], variables) -> list
               and var.min <= v and (var.max is None or v <= var.max))
         if not ok:
             problems.append(f"{name}: {v!r} is out of range (allowed: {_range_text(var)})")
-    for name, v in zip(ss.mount_parameter_names(iface.ENGINES), mount):
-        var = by_name[name]
-        if not (var.min <= v <= var.max):
-            problems.append(f"mount input {name} = {v!r} is out of range (allowed: "
-                            f"{_range_text(var)})")
+    problems += ["mount input " + m for m in _mount_out_of_range(variables, mount)]
     return problems
 
 
@@ -515,11 +520,8 @@ class Component:
         pm, lo, hi = self._pm, self._pm_lo, self._pm_hi
         for j in self._pm_dirty:
             if not (lo[j] <= pm[j] <= hi[j]):
-                bad = [f"{self.variables[vr].name} = {v!r} is out of range (allowed: "
-                       f"{_range_text(self.variables[vr])})"
-                       for vr, v in zip(self._mount_vr, pm.tolist())
-                       if not (self.variables[vr].min <= v <= self.variables[vr].max)]
-                return "mount input " + "; ".join(bad)
+                return "mount input " + "; ".join(_mount_out_of_range(self.variables,
+                                                                      pm.tolist()))
         self.stepper.set_parameters(pm)
         self._pm_dirty.clear()
         self._ydirty = True
