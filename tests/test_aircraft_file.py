@@ -16,6 +16,7 @@
 from __future__ import annotations
 
 import copy
+import dataclasses
 import json
 import math
 import os
@@ -38,7 +39,9 @@ from epw_mmae import (
 )
 from epw_mmae.aircraft import B_D_MIN, AircraftModelError, example_path, with_overrides
 from epw_mmae.statespace import build_model
-from epw_mmae.structure.modes import ModeCountError, RigidModeCountError
+from epw_mmae.structural import _flexibility
+from epw_mmae.structure.model import build_structure
+from epw_mmae.structure.modes import FlexibilityError, ModeCountError, basic_forms
 from test_aircraft_fuzz import to_toml
 
 try:
@@ -389,20 +392,49 @@ def test_singular_mass_matrix_is_named(tmp_path):
     assert isinstance(err, AircraftError) and isinstance(err, ValueError)
 
 
-def test_disconnected_part_is_named(tmp_path):
-    err = _model_error(tmp_path, _floppy_outer_pylon)
-    msg = err.problems[0]
-    assert "rigid-body modes instead of 3" in msg and "a part is not connected" in msg
-    assert "check pylon attach points and links" in msg and "pylon.outer" in msg
-    assert isinstance(err.__cause__, RigidModeCountError)
+def test_disconnected_part_is_named(example):
+    """A mechanism: the outer pylon's elements carry no stiffness, so its
+    nodes and the engine float free.  Refused with the place, whatever the
+    CPU (the Cholesky pivot of the scaled stiffness, not a frequency)."""
+    st = build_structure(example)
+    K = sum(A for c, A in st.K_cat.items() if not c.startswith("pylon.outer"))
+    loose = dataclasses.replace(st, K=K)
+    with pytest.raises(FlexibilityError) as info:
+        basic_forms(loose)
+    msg = _flexibility(loose, info.value)
+    assert "rigid-body motions (surge, plunge and pitch) held" in msg and "is not stiff" in msg
+    assert "a part is not connected" in msg and "check pylon attach points and links" in msg
+    assert "pylon.outer" in msg
 
 
-def test_too_fine_mesh_is_named(tmp_path):
-    # 200 tail elements of about 8 cm: round-off hides the rigid-body modes
-    err = _model_error(tmp_path, lambda d: d["tail"].update(n_elements=200))
-    msg = err.problems[0]
-    assert "too stiff for double precision" in msg and "the tail node at" in msg
-    assert isinstance(err.__cause__, RigidModeCountError)
+def test_soft_pylon_is_a_low_mode_not_a_mechanism(tmp_path):
+    """Pylon stiffnesses of 1e-6 (N m^2, N): once refused by a 0.05 Hz
+    threshold, now a connected part with its own (very low) modes, the
+    engine and pylon swinging below 1e-5 Hz, each moving the outer pylon
+    most."""
+    d = _data()
+    _floppy_outer_pylon(d)
+    forms = build_structural_model(load_aircraft(_write(tmp_path, d))).forms
+    st = forms.structure
+    f = forms.f_hz[2:]
+    assert np.all(f[:4] < 1e-5) and np.all(f[:4] > 0)
+    u = np.abs(forms.phi_gh[:, 2:6]).reshape(st.n_nodes, 6, 4)[:, :3].max(axis=1)
+    assert {st.component[i] for i in np.argmax(u, axis=0)} == {"pylon.outer"}
+
+
+def test_fine_mesh_is_no_longer_refused(tmp_path):
+    """200 tail elements of about 8 cm: the stiffest DOF is 1e6 times stiffer
+    than with the default mesh, which once hid the rigid-body modes in
+    round-off (the modes were solved on the whole structure).  Solved in the
+    rigid motions' complement, the fine tail converges to the coarse one."""
+    d = _data()
+    coarse = build_structural_model(load_aircraft(_write(tmp_path, d)))
+    d["tail"]["n_elements"] = 200
+    fine = build_structural_model(load_aircraft(_write(tmp_path, d)))
+    f_c, f_f = coarse.forms.f_hz[2:8], fine.forms.f_hz[2:8]
+    # the lowest modes of the aircraft barely involve the tail's mesh
+    np.testing.assert_allclose(f_f, f_c, rtol=2e-3)
+    assert fine.forms.kind[:2] == ("plunge", "pitch")
 
 
 def test_rotation_without_translation_is_named(tmp_path):

@@ -7,8 +7,7 @@ depends on the mount parameters is then cheap (:meth:`StructuralModel.modes`,
 
 A validated aircraft can still describe a structure without a sound model: a
 mass or inertia of zero leaves the mass matrix singular, a stiffness many
-orders of magnitude too small turns a part into a mechanism, one far too
-large swamps the rigid-body modes in round-off.  Every such failure leaves
+orders of magnitude too small turns a part into a mechanism.  Every such failure leaves
 :func:`build_structural_model` (and :func:`epw_mmae.statespace.build_model`,
 through :func:`model_errors`) as one
 :class:`~epw_mmae.aircraft.AircraftModelError` naming the likely cause in
@@ -30,10 +29,10 @@ from .engines import BOND_NAMES, EngineInputs, preset_inputs
 from .loads import SectionLoads, section_loads, static_1g
 from .structure.model import Structure, build_structure
 from .structure.modes import (
-    RIGID_FREQ_TOL_HZ,
+    RCOND_MIN,
     BasicForms,
+    FlexibilityError,
     ModeCountError,
-    RigidModeCountError,
     basic_forms,
 )
 
@@ -150,86 +149,19 @@ def _singular_mass(st: Structure) -> str | None:
             f"of that part)")
 
 
-def _rigid_motion_basis(st: Structure) -> np.ndarray:
-    """The rigid-body motions the support allows, on the reduced DOFs
-    (columns): surge, plunge, pitch in flight; surge on the gear; none
-    clamped."""
-    if st.aircraft.support != "free":
-        return np.zeros((len(st.full_index), 0))
-    n = st.n_nodes
-    xyz = st.coords
-    surge, plunge, pitch = np.zeros((n, 6)), np.zeros((n, 6)), np.zeros((n, 6))
-    surge[:, 0] = 1.0
-    plunge[:, 1] = 1.0
-    pitch[:, 0], pitch[:, 1], pitch[:, 5] = -xyz[:, 1], xyz[:, 0], 1.0
-    vecs = (surge, plunge, pitch) if st.case == "flight" else (surge,)
-    return np.column_stack([v.ravel()[st.full_index] for v in vecs])
-
-
-def _mechanism_part(st: Structure, shapes: np.ndarray) -> str | None:
-    """The component that moves most in the near-zero modes once the allowed
-    rigid-body motions are taken out of them (None if nothing is left)."""
-    R = _rigid_motion_basis(st)
-    V = np.asarray(shapes, float)
-    M = st.M
-    if R.shape[1]:
-        V = V - R @ la.lstsq(R.T @ M @ R, R.T @ M @ V)[0]
-    if not V.size:
-        return None
-    norms = np.sqrt(np.abs(np.einsum("ij,ij->j", V, M @ V)))
-    if not norms.size or norms.max() == 0.0:
-        return None
-    v = V[:, int(np.argmax(norms))]
-    u = np.abs(np.asarray(st.T @ v)).reshape(-1, 6)
-    amp = u.max(axis=1)
-    return st.component[int(np.argmax(amp))]
-
-
-def _round_off(st: Structure) -> tuple[float, str]:
-    """The round-off level of the base structure's eigen-analysis: the
-    frequency [Hz] below which double precision cannot tell a mode from a
-    rigid-body one, about sqrt(eps max K_ii/M_ii) / 2 pi (max K_ii/M_ii is a
-    lower bound of the largest eigenvalue), and where that stiffest DOF is,
-    in words, with the shortest element there."""
-    dK, dM = np.diag(st.K), np.diag(st.M)
-    with np.errstate(all="ignore"):
-        r = np.where(dM > 0, dK / dM, 0.0)
-    if not r.size:
-        return float("inf"), "nowhere: the structure has no DOF"
-    if not np.all(np.isfinite(r)):
-        j = int(np.argmin(np.where(np.isfinite(r), np.inf, dM)))
-        return float("inf"), f"{_where(st, j)}, with a mass of {dM[j]:.3g} (almost none)"
-    j = int(np.argmax(r))
-    node = int(st.full_index[j]) // 6
-    lengths = [float(np.linalg.norm(st.coords[el.a] - st.coords[el.b]))
-               for el in st.elements if node in (el.a, el.b)]
-    short = f", where the elements are {min(lengths):.3g} m long" if lengths else ""
-    return float(np.sqrt(np.finfo(float).eps * r[j]) / (2 * np.pi)), _where(st, j) + short
-
-
-def _rigid_count(st: Structure, exc: RigidModeCountError) -> str:
-    """Too many or too few rigid-body modes, in words: round-off when the
-    eigen-analysis is too stiff, else a mechanism (the part it moves) or a
-    restrained rigid-body motion."""
+def _flexibility(st: Structure, exc: FlexibilityError) -> str:
+    """A structure that is not stiff once its rigid-body motions are held, in
+    words: where, and the likely causes."""
     what = {"flight": "surge, plunge and pitch", "ground": "surge on the landing gear"}
-    allowed = what[exc.case] if st.aircraft.support == "free" else "none: the fuselage is clamped"
-    f = ", ".join(f"{x:.3g}" for x in exc.f_hz[:max(exc.expected, exc.n_rigid) + 1])
-    head = (f"the base structure has {exc.n_rigid} rigid-body modes instead of {exc.expected} "
-            f"({allowed}; lowest natural frequencies {f} Hz, rigid below {RIGID_FREQ_TOL_HZ} Hz)")
-    f_round, where = _round_off(st)
-    if f_round > 0.2 * RIGID_FREQ_TOL_HZ:
-        return (f"{head}: the eigen-analysis is too stiff for double precision, its round-off "
-                f"reaches about {f_round:.2g} Hz: the stiffest point is {where} (check for "
-                "elements too short for their stiffness (fewer n_elements, or a station "
-                "almost on another: a gear leg, point mass or table station close to a node), "
-                "a stiffness far too large, or a mass or inertia far too small)")
-    if exc.n_rigid > exc.expected:
-        part = _mechanism_part(st, exc.shapes)
-        moved = f"; the extra mode moves the {part} most" if part else ""
-        return (f"{head}: a part is not connected or far too flexible (check pylon attach "
-                f"points and links, and stiffnesses far too small){moved}")
-    return (f"{head}: a rigid-body motion is restrained (check the support and the landing "
-            "gear)")
+    held = (f"its rigid-body motions ({what[exc.case]}) held at one fuselage node"
+            if st.aircraft.support == "free" else "clamped at the fuselage")
+    how = ("is not positive definite" if exc.rcond == 0.0 else
+           f"is nearly singular (reciprocal condition number {exc.rcond:.2g} of the scaled "
+           f"stiffness, allowed: down to {RCOND_MIN:g})")
+    return (f"the base structure, {held}, is not stiff: its stiffness {how}, softest at "
+            f"{_where(st, exc.dof)}: a part is not connected or far too flexible for its "
+            "neighbours (check pylon attach points and links, stiffnesses far too small, or "
+            "masses and stiffnesses spanning too many orders of magnitude)")
 
 
 #: the coupled mass matrix must have a condition number below this [1] (the
@@ -387,8 +319,8 @@ def build_structural_model(ac: Aircraft, case: str = "flight",
         raise fail(f"the base structure cannot be assembled: {_explain(exc)}") from exc
     try:
         forms = basic_forms(st, n_modes)
-    except RigidModeCountError as exc:
-        raise fail(_rigid_count(st, exc)) from exc
+    except FlexibilityError as exc:
+        raise fail(_flexibility(st, exc)) from exc
     except ModeCountError as exc:
         key = "n_modes" if n_modes is not None else "settings.n_modes"
         raise fail(f"{key}: {exc.n_modes} is out of range (allowed: 1 .. {exc.available} for "

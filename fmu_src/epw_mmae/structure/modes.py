@@ -8,9 +8,36 @@ first; the rigid surge mode of the symmetric half aircraft carries no
 vertical dynamics and is left out.  On the ground the aircraft stands on its
 gear, so heave and pitch are ordinary (low-frequency) modes.
 
+How the elastic modes are solved, and why.  The rigid-body motions the
+support allows are known exactly from the geometry
+(:func:`rigid_body_modes`: surge, plunge and pitch in flight, surge on the
+gear, none clamped), so their number is never read off the spectrum.  The
+elastic modes are the solutions of ``K phi = lambda M phi`` that are
+M-orthogonal to them.  With a statically determinate support ``s`` (one
+DOF per rigid motion, at one fuselage node, :func:`support_dofs`) every
+such mode is ``phi = P phi_s``, where ``phi_s`` is zero on ``s`` and
+``P = I - R (R^T M R)^-1 R^T M`` is the M-orthogonal projector off the rigid
+motions ``R``; on the remaining DOFs ``f`` this is the positive definite
+problem (inertia relief, as behind MSC Nastran's SUPORT)
+
+    K_ff y = lambda Mt_ff y,   Mt = P^T M P = M - M R (R^T M R)^-1 R^T M.
+
+It is solved in its flexibility form ``Mt_ff y = mu K_ff y``,
+``mu = 1/lambda``, after a diagonal scaling of ``K_ff``: the retained (lowest)
+modes are then the largest ``mu``, computed to round-off relative to
+themselves, whereas ``eigh(K, M)`` on the whole structure computes them to
+round-off relative to the stiffest mode (errors of ``eps lambda_max /
+lambda``: 4e-6 in the first wing-bending shape of the example, different on
+every BLAS kernel and thread count).  Nothing here depends on a frequency
+threshold.
+
 Normalisation: each elastic mode has its largest translation equal to 1 m,
 the plunge mode 1 m, the pitch mode 1 rad, so ``q_h`` is in metres (radians
-for pitch) and the generalised masses ``M_hh`` are in kg (kg m^2).
+for pitch) and the generalised masses ``M_hh`` are in kg (kg m^2).  Sign: the
+sum of the cubed translations is positive (a continuous rule, so round-off
+cannot flip a mode unless that sum is itself round-off).  ``M_hh`` and
+``K_hh`` are diagonal by construction (the exact modes are M- and
+K-orthogonal).
 """
 
 from __future__ import annotations
@@ -19,38 +46,44 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg as la
+from scipy.linalg import lapack
 
 from .model import Structure
 
-__all__ = ["BasicForms", "ModeCountError", "RigidModeCountError", "basic_forms"]
+__all__ = ["BasicForms", "FlexibilityError", "ModeCountError", "basic_forms",
+           "rigid_body_modes", "support_dofs"]
 
-RIGID_FREQ_TOL_HZ = 0.05  # round-off puts the rigid modes at a few mHz
+#: smallest reciprocal condition number [1] of the diagonally scaled elastic
+#: stiffness ``K_ff`` (LAPACK's estimate): below it the stiffness is singular
+#: in double precision (a mechanism).  The example's is 2.3e-8, an airframe
+#: 1e6 times stiffer (engines' and axial stiffnesses unchanged) 3.6e-13; a
+#: part that is connected, however softly, keeps the scaled matrix well
+#: conditioned (a soft part is a low mode, not a mechanism).
+RCOND_MIN = 1.0e-15
 
 
-class RigidModeCountError(RuntimeError):
-    """The base structure has more or fewer rigid-body modes than its support
-    allows (a part not connected, or round-off swamping the lowest modes).
+class FlexibilityError(RuntimeError):
+    """The base structure, its allowed rigid-body motions held by the
+    statically determinate support, is not stiff: a part is not connected,
+    or far too flexible for its neighbours in double precision.
 
     Attributes
     ----------
     case : str
         ``flight`` or ``ground``.
-    n_rigid, expected : int
-        Modes found below ``RIGID_FREQ_TOL_HZ`` and the number the support
-        allows (3 free in flight: surge, plunge, pitch; 1 on the gear: surge;
-        0 clamped).
-    f_hz : ndarray
-        The lowest natural frequencies [Hz] (up to 8).
-    shapes : ndarray (n_dof, n_rigid)
-        The modes found below ``RIGID_FREQ_TOL_HZ`` (reduced DOFs).
+    dof : int
+        The reduced DOF where the stiffness fails (the Cholesky pivot, or
+        the largest entry of the softest direction).
+    rcond : float
+        Reciprocal condition number of the scaled stiffness [1] (0 when it
+        is not positive definite).
     """
 
-    def __init__(self, case: str, n_rigid: int, expected: int, f_hz, shapes):
-        self.case, self.n_rigid, self.expected = case, n_rigid, expected
-        self.f_hz = np.asarray(f_hz)
-        self.shapes = shapes
-        super().__init__(f"base structure ({case}) has {n_rigid} rigid-body modes, "
-                         f"expected {expected}: a part is not connected or over-constrained")
+    def __init__(self, case: str, dof: int, rcond: float):
+        self.case, self.dof, self.rcond = case, int(dof), float(rcond)
+        what = ("is not positive definite" if rcond == 0.0 else
+                f"is nearly singular (reciprocal condition number {rcond:.2g})")
+        super().__init__(f"base structure ({case}): the elastic stiffness {what}")
 
 
 class ModeCountError(ValueError):
@@ -110,20 +143,144 @@ class BasicForms:
         return self.phi.shape[1]
 
 
-def _rigid_vectors(st: Structure, full_index: np.ndarray):
-    """Surge, plunge and pitch-about-origin vectors on the full DOFs."""
+def rigid_body_modes(st: Structure) -> tuple[np.ndarray, tuple[str, ...]]:
+    """The rigid-body motions the support allows, exactly, from the geometry.
+
+    Parameters
+    ----------
+    st : Structure
+
+    Returns
+    -------
+    R : ndarray (n_dof, n_r)
+        The motions on the reduced DOFs (columns): surge (1 m along x),
+        plunge (1 m along y) and pitch about the origin (1 rad about z) in
+        flight; surge on the landing gear; none when the fuselage is
+        clamped.
+    names : tuple of str
+        ``surge``, ``plunge``, ``pitch0`` for the columns.
+
+    Notes
+    -----
+    The reduced DOFs are a subset of the full ones (``st.full_index``);
+    rigid links carry a rigid motion exactly (:func:`~.fe.rigid_transport`),
+    and the DOFs the symmetry plane and the gear legs fix are ones these
+    motions do not move (or, the unsprung masses' surge, move no spring), so
+    ``K R = 0`` holds to round-off.
+    """
     n = st.n_nodes
+    if st.aircraft.support != "free":
+        return np.zeros((len(st.full_index), 0)), ()
     xyz = st.coords
-    surge = np.zeros((n, 6))
-    plunge = np.zeros((n, 6))
-    pitch0 = np.zeros((n, 6))
+    surge, plunge, pitch0 = np.zeros((n, 6)), np.zeros((n, 6)), np.zeros((n, 6))
     surge[:, 0] = 1.0
     plunge[:, 1] = 1.0
     # rotation theta about z through the origin: u = theta e_z x r
-    pitch0[:, 0] = -xyz[:, 1]
-    pitch0[:, 1] = xyz[:, 0]
-    pitch0[:, 5] = 1.0
-    return surge.ravel(), plunge.ravel(), pitch0.ravel()
+    pitch0[:, 0], pitch0[:, 1], pitch0[:, 5] = -xyz[:, 1], xyz[:, 0], 1.0
+    vecs = {"surge": surge, "plunge": plunge, "pitch0": pitch0}
+    names = ("surge", "plunge", "pitch0") if st.case == "flight" else ("surge",)
+    R = np.column_stack([vecs[k].ravel()[st.full_index] for k in names])
+    return R, names
+
+
+def support_dofs(st: Structure, names: tuple[str, ...]) -> np.ndarray:
+    """A statically determinate support for the rigid motions ``names``.
+
+    One reduced DOF per rigid motion, all at one fuselage node: the one
+    nearest the wing root (stiff, near the centre of mass), x for surge, y
+    for plunge, theta_z for pitch.  Holding them removes exactly the rigid
+    motions (the rows of ``R`` there form a unit triangular matrix) and
+    restrains no elastic deformation.
+
+    Returns
+    -------
+    ndarray of int
+        Reduced DOF indices, in the order of ``names``.
+    """
+    if not names:
+        return np.zeros(0, int)
+    dof = {"surge": 0, "plunge": 1, "pitch0": 5}
+    where = {int(g): j for j, g in enumerate(st.full_index)}
+    x_root = float(st.aircraft.wing.root[0])
+    fus = sorted(st.fuselage_nodes, key=lambda i: (abs(st.coords[i, 0] - x_root), i))
+    for node in fus:
+        keys = [6 * int(node) + dof[k] for k in names]
+        if all(k in where for k in keys):
+            return np.array([where[k] for k in keys])
+    raise RuntimeError("no fuselage node has the DOFs of the rigid-body motions "
+                       f"{', '.join(names)}")   # the constraints of model.py never do this
+
+
+def _elastic_modes(st: Structure, R: np.ndarray, support: np.ndarray, n_modes: int):
+    """The ``n_modes`` lowest elastic modes (see the module docstring).
+
+    Returns
+    -------
+    mu : ndarray (n_modes,)
+        ``1 / omega^2`` [s^2], decreasing.
+    phi : ndarray (n_dof, n_modes)
+        Shapes with ``phi_j^T K phi_j = 1`` and ``R^T M phi = 0``.
+    """
+    K, M = st.K, st.M
+    n = K.shape[0]
+    # every DOF of the beam model carries inertia: a mass matrix that is not
+    # positive definite is a mass or inertia left out (LinAlgError, named by
+    # the caller), not a massless DOF to condense
+    la.cholesky(M)
+    f = np.setdiff1d(np.arange(n), support)
+    if n_modes > len(f):
+        raise ModeCountError(n_modes, len(f))
+    Kff = K[np.ix_(f, f)]
+    if R.shape[1]:
+        MR = M @ R
+        Mrr = R.T @ MR
+        Mt = M[np.ix_(f, f)] - MR[f] @ la.solve(Mrr, MR[f].T, assume_a="pos")
+    else:
+        Mt = M
+    kd = np.diag(Kff)
+    bad = np.nonzero(~(kd > 0.0))[0]
+    if bad.size:
+        raise FlexibilityError(st.case, f[bad[0]], 0.0)
+    d = 1.0 / np.sqrt(kd)
+    Ks = Kff * d[:, None] * d[None, :]
+    # upper Cholesky factor of the scaled stiffness: Ks = U^T U
+    U, info = lapack.dpotrf(Ks, lower=0, clean=1)
+    if info > 0:
+        raise FlexibilityError(st.case, f[info - 1], 0.0)
+    rcond, _ = lapack.dpocon(U, float(np.abs(Ks).sum(axis=0).max()))
+    if not rcond >= RCOND_MIN:
+        # the softest direction: the deflection under a uniform load
+        z = la.cho_solve((U, False), np.ones(len(f)))
+        raise FlexibilityError(st.case, f[int(np.argmax(np.abs(z)))], float(rcond))
+    # C = U^-T (D Mt D) U^-1, whose eigenvalues are mu = 1 / omega^2
+    X = la.solve_triangular(U, Mt * d[:, None] * d[None, :], trans="T")
+    C = la.solve_triangular(U, X.T, trans="T").T
+    C = 0.5 * (C + C.T)
+    m = len(f)
+    mu, Z = la.eigh(C, subset_by_index=[m - n_modes, m - 1])
+    mu, Z = mu[::-1], Z[:, ::-1]
+    phi_s = np.zeros((n, n_modes))
+    phi_s[f] = d[:, None] * la.solve_triangular(U, Z)
+    if R.shape[1]:
+        # phi = P phi_s: the M-orthogonal projection off the rigid motions
+        phi = phi_s - R @ la.solve(Mrr, MR.T @ phi_s, assume_a="pos")
+    else:
+        phi = phi_s
+    return mu, phi
+
+
+def _orient(st: Structure, phi: np.ndarray) -> np.ndarray:
+    """Per mode: the factor that makes its largest translation 1 m and the
+    sum of its cubed translations positive (the largest translation
+    positive where that sum vanishes: an antisymmetric shape)."""
+    u = np.asarray(st.T @ phi).reshape(st.n_nodes, 6, -1)[:, :3, :].reshape(-1, phi.shape[1])
+    scale = np.abs(u).max(axis=0)
+    un = u / scale
+    c3 = (un ** 3).sum(axis=0)
+    biggest = un[np.argmax(np.abs(un), axis=0), np.arange(un.shape[1])]
+    sign = np.where(np.abs(c3) > 1e-8 * np.abs(un ** 3).sum(axis=0), np.sign(c3),
+                    np.sign(biggest))
+    return sign / scale
 
 
 def basic_forms(st: Structure, n_modes: int | None = None) -> BasicForms:
@@ -138,65 +295,43 @@ def basic_forms(st: Structure, n_modes: int | None = None) -> BasicForms:
     Returns
     -------
     BasicForms
+
+    Raises
+    ------
+    ModeCountError
+        More modes asked for than the structure has elastic DOFs.
+    FlexibilityError
+        The structure, its rigid motions held, is not stiff (a part not
+        connected or far too flexible).
     """
     ac = st.aircraft
     n_modes = ac.n_modes if n_modes is None else int(n_modes)
     T = st.T
-    K, M = st.K, st.M
-    w2, V = la.eigh(K, M)
-    f = np.sqrt(np.clip(w2, 0.0, None)) / (2 * np.pi)
-    rigid = f < RIGID_FREQ_TOL_HZ
-    n_rigid = int(rigid.sum())
-    free = st.aircraft.support == "free"
-    expected = (3 if st.case == "flight" else 1) if free else 0
-    if n_rigid != expected:
-        raise RigidModeCountError(st.case, n_rigid, expected, f[:8], V[:, rigid])
-    elastic = np.where(~rigid)[0][:n_modes]
-    if len(elastic) < n_modes:
-        raise ModeCountError(n_modes, int((~rigid).sum()))
-    phis, kinds = [], []
-    # independent-DOF representation of full-DOF rigid vectors: the reduced
-    # coordinates are a subset of the full ones, T selects them back.
+    M = st.M
+    R, names = rigid_body_modes(st)
+    mu, phi_el = _elastic_modes(st, R, support_dofs(st, names), n_modes)
+    factor = _orient(st, phi_el)
+    phi_el = phi_el * factor
+    # phi_j^T K phi_j = 1 before scaling, phi_j^T M phi_j = mu_j
+    k_el = factor ** 2
+    m_el = mu * factor ** 2
     full_index = st.full_index
-    mass_total = cg = None
+    free = ac.support == "free"
     if st.case == "flight" and free:
-        s_full, p_full, r0_full = _rigid_vectors(st, full_index)
-        s, p, r0 = (v[full_index] for v in (s_full, p_full, r0_full))
+        s, p, r0 = (R[:, names.index(k)] for k in ("surge", "plunge", "pitch0"))
         mass_total = float(p @ M @ p)
         x_cg = float(p @ M @ r0) / mass_total
         y_cg = -float(s @ M @ r0) / float(s @ M @ s)
         pitch = r0 - x_cg * p + y_cg * s
-        phis += [p, pitch]
-        kinds += ["plunge", "pitch"]
+        phi = np.column_stack([p, pitch, phi_el])
+        kinds = ("plunge", "pitch") + ("elastic",) * n_modes
+        m_diag = np.concatenate([[mass_total, float(pitch @ M @ pitch)], m_el])
+        k_diag = np.concatenate([[0.0, 0.0], k_el])
         cg = np.array([x_cg, y_cg, 0.0])
-    for j in elastic:
-        v = V[:, j]
-        u = (T @ v).reshape(-1, 6)[:, :3]
-        v = v / np.abs(u).max()
-        # a sign convention so that shapes are reproducible: the largest
-        # translation positive
-        if u.ravel()[np.argmax(np.abs(u))] < 0:
-            v = -v
-        phis.append(v)
-        kinds.append("elastic")
-    phi = np.column_stack(phis)
-    M_hh = phi.T @ M @ phi
-    K_hh = phi.T @ K @ phi
-    K_cat = {c: phi.T @ A @ phi for c, A in st.K_cat.items()}
-    # cleanup of round-off: the modes are M- and K-orthogonal
-    M_hh = np.diag(np.diag(M_hh)) if _nearly_diag(M_hh) else 0.5 * (M_hh + M_hh.T)
-    K_hh = np.diag(np.diag(K_hh)) if _nearly_diag(K_hh) else 0.5 * (K_hh + K_hh.T)
-    if st.case == "flight" and free:
-        K_hh[:2, :] = 0.0
-        K_hh[:, :2] = 0.0
-        for K_c in K_cat.values():
-            K_c[:2, :] = 0.0
-            K_c[:, :2] = 0.0
-    omega = np.sqrt(np.clip(np.diag(K_hh) / np.diag(M_hh), 0.0, None))
-    zeta = np.array([0.0 if k != "elastic" else ac.modal_damping for k in kinds])
-    D_hh = np.diag(2.0 * zeta * omega * np.diag(M_hh)) + phi.T @ st.C @ phi
-    D_hh = 0.5 * (D_hh + D_hh.T)
-    if mass_total is None:
+    else:
+        phi = phi_el
+        kinds = ("elastic",) * n_modes
+        m_diag, k_diag = m_el, k_el
         p = np.zeros(st.n_nodes * 6)
         p[1::6] = 1.0
         p = p[full_index]
@@ -205,14 +340,23 @@ def basic_forms(st: Structure, n_modes: int | None = None) -> BasicForms:
         r0[:, 1] = st.coords[:, 0]
         x_cg = float(p @ M @ r0.ravel()[full_index]) / mass_total
         cg = np.array([x_cg, np.nan, 0.0])
+    # the exact modes are M- and K-orthogonal (and the rigid ones carry no
+    # strain energy): the diagonal is the model, not a round-off clean-up
+    M_hh, K_hh = np.diag(m_diag), np.diag(k_diag)
+    rigid = [j for j, k in enumerate(kinds) if k != "elastic"]
+    K_cat = {}
+    for c, A in st.K_cat.items():
+        K_c = phi.T @ A @ phi
+        K_c = 0.5 * (K_c + K_c.T)
+        K_c[rigid, :] = 0.0
+        K_c[:, rigid] = 0.0
+        K_cat[c] = K_c
+    omega = np.sqrt(k_diag / m_diag)
+    zeta = np.array([0.0 if k != "elastic" else ac.modal_damping for k in kinds])
+    D_hh = np.diag(2.0 * zeta * omega * m_diag) + phi.T @ st.C @ phi
+    D_hh = 0.5 * (D_hh + D_hh.T)
     return BasicForms(
-        structure=st, phi=phi, phi_gh=np.asarray(T @ phi), kind=tuple(kinds),
+        structure=st, phi=phi, phi_gh=np.asarray(T @ phi), kind=kinds,
         f_hz=omega / (2 * np.pi), M_hh=M_hh, K_hh=K_hh, D_hh=D_hh, K_cat_hh=K_cat,
         cg=cg, mass=mass_total,
     )
-
-
-def _nearly_diag(A: np.ndarray, tol: float = 1e-8) -> bool:
-    d = np.sqrt(np.abs(np.outer(np.diag(A), np.diag(A)))) + 1e-300
-    off = A - np.diag(np.diag(A))
-    return bool(np.all(np.abs(off) <= tol * d + 1e-12 * np.abs(A).max()))
