@@ -60,7 +60,6 @@ from xml.etree import ElementTree as ET
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-import numpy as np
 
 ROOT = Path(__file__).resolve().parent
 # a checkout: fmu_src/ beside this file; an installed wheel: this file is a
@@ -207,6 +206,7 @@ class Export:
     modes: list                 # [(f [Hz], zeta [1])] * N_MODES_OUT (0, 0 where none)
     growth: float               # largest Re(lambda) [1/s]; > 0: unstable at V
     aircraft_sha256: str
+    model_fingerprint: str      # epw_mmae.component.model_fingerprint of the configuration
     description: str            # one line (the blob's)
     md_description: str         # the modelDescription's
 
@@ -299,7 +299,7 @@ def build_export(cfg: Config) -> Export:
                f"modes[k].f / modes[k].zeta are computed at export for the start mount; {stab}.")
     return Export(config=cfg, aircraft=ac, model=model, system=system, terms=terms,
                   variables=variables, modes=mode_values, growth=growth, aircraft_sha256=sha,
-                  description=conf, md_description=md_desc)
+                  model_fingerprint=built.fingerprint, description=conf, md_description=md_desc)
 
 
 def native_variables(ex: Export):
@@ -342,18 +342,23 @@ def units_text(ex: Export) -> str:
 
 
 def fingerprint(ex: Export, variables) -> str:
-    """SHA-256 of what the FMU computes with: the matrices, the mount terms,
-    the variable table and the configuration (the GUID is made from it)."""
+    """SHA-256 of what defines the FMU (the GUID is made from it): the
+    model's configuration (:func:`epw_mmae.component.model_fingerprint`: the
+    version, every aircraft value, case, V, rho, start mount, outputs), the
+    blob's variable table and the description.
+
+    Nothing computed goes in (the matrices, the mode table of the calculated
+    parameters): those agree across CPUs and BLAS kernels to round-off, not
+    to the bit, and the same configuration must give the same GUID on every
+    machine.
+    """
     h = hashlib.sha256()
-    s, t = ex.system, ex.terms
-    for a in (s.A, s.B, s.C, s.D, s.input_delays, t.p_ref, t.column_param, t.order, t.E, t.F,
-              t.Ec, t.floor):
-        a = np.ascontiguousarray(a)
-        h.update(str((a.dtype.str, a.shape)).encode())
-        h.update(a.tobytes())
-    h.update(json.dumps([list(s.input_source), list(t.names)]).encode())
+    h.update(ex.model_fingerprint.encode())
+    from epw_mmae import native_blob
+    fixed = [dataclasses.replace(v, start=0.0) if v.kind == native_blob.VAR_CALCULATED else v
+             for v in variables]
     h.update(json.dumps([dataclasses.astuple(v) if dataclasses.is_dataclass(v) else repr(v)
-                         for v in variables], default=repr).encode())
+                         for v in fixed], default=repr).encode())
     h.update(ex.description.encode())
     h.update(_version().encode())
     return h.hexdigest()

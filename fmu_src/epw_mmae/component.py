@@ -23,6 +23,7 @@ Phases: ``instantiated`` → (``enter_initialization``) ``initialisation``
 from __future__ import annotations
 
 import hashlib
+import json
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
@@ -77,7 +78,8 @@ class Configuration:
         Warnings for the user (parameters that override the aircraft file, a
         mount that differs from the file's).
     fingerprint : str
-        SHA-256 (hex) of A, B, C, D: which model a saved state belongs to.
+        :func:`model_fingerprint` of the configuration: which model a saved
+        state belongs to (the same on every machine).
     modes : tuple of (float, float)
         ``(f [Hz], zeta [1])`` of the first :data:`interface.N_MODES_OUT`
         coupled modes at the start mount, (0, 0) past the last.
@@ -194,9 +196,7 @@ def configure(params: Mapping, mount: Sequence[float], variables=None) -> Config
         raise ConfigurationError([f"the model has {exc.args[0]}"]) from None
     rows = [full.output_names.index(n) for n in names]
     terms = model.mount_terms(start).select(rows, ss.mount_parameter_names(iface.ENGINES))
-    h = hashlib.sha256()
-    for a in (system.A, system.B, system.C, system.D):
-        h.update(np.ascontiguousarray(a).tobytes())
+    fingerprint = model_fingerprint(ac, case, float(params["V"]), float(params["rho"]), p, names)
     modes = model.modes(start, f_max_hz=None)
     table = tuple((float(modes[k].f_hz), float(modes[k].zeta)) if k < len(modes) else (0.0, 0.0)
                   for k in range(iface.N_MODES_OUT))
@@ -208,8 +208,29 @@ def configure(params: Mapping, mount: Sequence[float], variables=None) -> Config
         unstable = (f"unstable at V = {params['V']!r} m/s: an eigenvalue has Re = {growth:.4g} "
                     f"1/s > 0 ({which}); the response grows without bound (flutter or "
                     "divergence)")
-    return Configuration(model, system, terms, tuple(notes), h.hexdigest(), table, growth,
+    return Configuration(model, system, terms, tuple(notes), fingerprint, table, growth,
                          unstable)
+
+
+def model_fingerprint(ac, case: str, V: float, rho: float, mount: Sequence[float],
+                      outputs: Sequence[str]) -> str:
+    """SHA-256 (hex) of what defines the FMU's model: the model package's
+    version, every value of the aircraft (after the parameter overrides), the
+    case, ``V`` [m/s], ``rho`` [kg/m^3], the start mount and the outputs.
+
+    Made from the inputs, not from the matrices: the matrices of one
+    configuration agree across CPUs, BLAS kernels and thread counts to
+    round-off (``tests/test_determinism.py``), not to the bit, so a
+    fingerprint of their bytes would tell one model apart from itself on
+    another machine.  ``repr`` of the frozen aircraft dataclass and of floats
+    is the same on every platform.
+    """
+    from . import __version__
+
+    h = hashlib.sha256()
+    h.update(json.dumps([__version__, repr(ac), case, repr(float(V)), repr(float(rho)),
+                         [repr(float(x)) for x in mount], list(outputs)]).encode())
+    return h.hexdigest()
 
 
 def _file_notes(params, p, ac, path) -> list[str]:

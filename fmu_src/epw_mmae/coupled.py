@@ -56,20 +56,17 @@ from .structure.model import engine_mass_at_cm
 from .structure.modes import BasicForms
 
 __all__ = [
-    "RIGID_TOL_HZ",
     "CoupledModel",
     "Mode",
     "build_coupled",
     "coupled_modes",
     "engine_participation",
+    "free_body_reduction",
     "label_modes",
     "mac_matrix",
     "matrices",
     "track",
 ]
-
-RIGID_TOL_HZ = 0.02  # modes below this in vacuo are rigid-body modes
-
 
 @dataclass(frozen=True)
 class CoupledModel:
@@ -243,19 +240,82 @@ def first_order(M, D, K):
 
 def eigen(A: np.ndarray, n_q: int):
     """Eigenvalues with Im λ ≥ 0 (one of each conjugate pair; real ones kept)
-    and their q-part of the eigenvectors, sorted by |λ|."""
+    and their q-part of the eigenvectors, sorted by |λ|.
+
+    LAPACK returns the eigenvalues of a real matrix as exact conjugate pairs
+    and exactly real ones, so the sign of Im λ splits them without a
+    tolerance."""
     lam, X = la.eig(A)
-    keep = lam.imag > -1e-9 * np.maximum(1.0, np.abs(lam))
+    keep = lam.imag >= 0.0
     lam, X = lam[keep], X[:, keep]
-    # real eigenvalues come in no pairs; rigid-body zero pairs collapse
-    order = np.argsort(np.abs(lam))
+    order = np.argsort(np.abs(lam), kind="stable")
     return lam[order], X[:n_q, order]
+
+
+def free_body_reduction(M, D, K, rigid):
+    """The in-vacuo system without its rigid-body roots, exactly.
+
+    The rigid base coordinates ``r`` carry no stiffness and no damping of
+    their own (``K`` has zero rows and columns there, ``D_rr = 0``; the
+    gyroscopic terms may couple them to the rest), so their momentum
+    ``M_r. q̇ + D_r. q`` is conserved.  On its zero level set, and with the
+    rigid positions (which nothing depends on) left out, the remaining
+    coordinates ``e`` obey
+
+        M̄ q̈_e + D̄ q̇_e + K̄ q_e = 0,
+        M̄ = M_ee − M_er M_rr⁻¹ M_re,
+        D̄ = D_ee − D_er M_rr⁻¹ M_re − M_er M_rr⁻¹ D_re,
+        K̄ = K_ee − D_er M_rr⁻¹ D_re,
+
+    whose 2 n_e roots are the full system's roots other than its 2 n_r zero
+    ones (one position and one momentum each).  No root is told apart from
+    zero by its size.
+
+    Parameters
+    ----------
+    M, D, K : ndarray (n, n)
+        Mass, damping with gyroscopic terms, stiffness.
+    rigid : sequence of int
+        The rigid coordinates.
+
+    Returns
+    -------
+    Mb, Db, Kb : ndarray (n_e, n_e)
+    back : callable
+        ``back(lam, Q_e) -> Q``: the full coordinates of roots ``lam`` with
+        shapes ``Q_e`` (columns), ``q_r = −M_rr⁻¹ (λ M_re + D_re) q_e / λ``.
+    """
+    n = M.shape[0]
+    r = np.asarray(rigid, int)
+    e = np.setdiff1d(np.arange(n), r)
+    if not r.size:
+        return M, D, K, lambda lam, Q: Q
+    Mrr, Mre, Mer, Mee = M[np.ix_(r, r)], M[np.ix_(r, e)], M[np.ix_(e, r)], M[np.ix_(e, e)]
+    Dre, Der, Dee = D[np.ix_(r, e)], D[np.ix_(e, r)], D[np.ix_(e, e)]
+    XM = la.solve(Mrr, Mre, assume_a="pos")          # M_rr⁻¹ M_re
+    XD = la.solve(Mrr, Dre, assume_a="pos")          # M_rr⁻¹ D_re
+    Mb = Mee - Mer @ XM
+    Db = Dee - Der @ XM - Mer @ XD
+    Kb = K[np.ix_(e, e)] - Der @ XD
+    Mb = 0.5 * (Mb + Mb.T)
+
+    def back(lam, Q_e):
+        Q = np.zeros((n, Q_e.shape[1]), dtype=complex)
+        Q[e] = Q_e
+        Q[r] = -(XM @ Q_e) - (XD @ Q_e) / lam[None, :]
+        return Q
+
+    return Mb, Db, Kb, back
 
 
 def coupled_modes(cm: CoupledModel, inputs: dict[str, EngineInputs], f_max_hz: float | None = None,
                   A: np.ndarray | None = None, n_q: int | None = None) -> list[Mode]:
     """Coupled modes of the structure (or of a given state matrix ``A`` whose
     first ``n_q`` states are q), named after their energy.
+
+    In vacuo the rigid-body roots are taken out exactly
+    (:func:`free_body_reduction`) and reported once per rigid base
+    coordinate with f = 0.
 
     Parameters
     ----------
@@ -266,11 +326,15 @@ def coupled_modes(cm: CoupledModel, inputs: dict[str, EngineInputs], f_max_hz: f
         State matrix to use instead of the in-vacuo one (e.g. with
         aerodynamic states); its first n states must be q, the next n q̇.
     """
-    M, D, K, _ = matrices(cm, inputs)
     if A is None:
-        A = first_order(M, D, K)
-    lam, Q = eigen(A, cm.n)
-    modes = label_modes(cm, inputs, lam, Q)
+        M, D, K, _ = matrices(cm, inputs)
+        rigid = [i for i, k in enumerate(cm.forms.kind) if k != "elastic"]
+        Mb, Db, Kb, back = free_body_reduction(M, D, K, rigid)
+        lam, Q_e = eigen(first_order(Mb, Db, Kb), Mb.shape[0])
+        modes = label_modes(cm, inputs, lam, back(lam, Q_e), rigid_modes=True)
+    else:
+        lam, Q = eigen(A, cm.n)
+        modes = label_modes(cm, inputs, lam, Q)
     if f_max_hz is not None:
         modes = [m for m in modes if m.f_hz <= f_max_hz]
     return modes
@@ -359,25 +423,24 @@ NUMBERED_FROM_ONE = ("SI", "SK", "SG1", "SIGO", "GEAR")
 ENGINE_TONES = ("SDV", "SB", "SPR")
 
 
-def label_modes(cm: CoupledModel, inputs, lam: np.ndarray, Q: np.ndarray) -> list[Mode]:
+def label_modes(cm: CoupledModel, inputs, lam: np.ndarray, Q: np.ndarray,
+                rigid_modes: bool = False) -> list[Mode]:
     """Name modes (eigenvalues ``lam``, shapes ``Q`` columns) by energy.
 
-    In vacuo the rigid-body modes have λ = 0 (a double root each, which
-    round-off splits into tiny real pairs); they are reported once per rigid
-    base coordinate with f = 0, ζ = 0.
+    ``rigid_modes``: put first one mode with f = 0, ζ = 0 per rigid base
+    coordinate (in vacuo, where the rigid roots are λ = 0 and were taken out
+    of ``lam``, see :func:`free_body_reduction`).
     """
     modes = []
     counts: dict[str, int] = {}
     kinds = cm.forms.kind
     rigid = [i for i, k in enumerate(kinds) if k != "elastic"]
-    tiny = np.abs(lam) < 2 * np.pi * RIGID_TOL_HZ
-    if rigid and tiny.any():
+    if rigid_modes:
         for i in rigid:
             q = np.zeros(cm.n, complex)
             q[i] = 1.0
             modes.append(Mode(label=kinds[i], f_hz=0.0, zeta=0.0, eigenvalue=0j, q=q,
                               energy={c: 0.0 for c in cm.categories}))
-        lam, Q = lam[~tiny], Q[:, ~tiny]
     M = cm.M
     for j in range(len(lam)):
         lj = complex(lam[j])
@@ -454,7 +517,7 @@ def track(reference: list[Mode], modes: list[Mode], W: np.ndarray | None = None,
     f2 = np.array([max(m.f_hz, 1e-3) for m in modes])
     df = np.abs(np.log(f2[None, :] / f1[:, None]))
     # a rigid-body reference (f = 0 in vacuo) has no frequency to compare
-    df[f1 < RIGID_TOL_HZ, :] = 0.0
+    df[np.array([m.f_hz == 0.0 for m in reference]), :] = 0.0
     cost = (1.0 - mac) + freq_weight * df
     r, c = linear_sum_assignment(cost)
     out = list(modes)
