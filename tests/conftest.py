@@ -28,6 +28,26 @@ def fmu(tmp_path_factory):
 
 
 @pytest.fixture(scope="session")
+def native_fmu(tmp_path_factory):
+    """The native FMU of the current sources (the example in flight, the
+    exporter's defaults), exported once for this session by the users'
+    command into a temporary folder."""
+    import shutil
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    if not (os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")):
+        pytest.skip("no C compiler")
+    d = tmp_path_factory.mktemp("native_fmu")
+    root = Path(__file__).resolve().parents[1]
+    r = subprocess.run([sys.executable, str(root / "build_fmu.py"), "--native", "--dest", str(d)],
+                       cwd=root, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    return d / "EnginePylonWingNative.fmu"
+
+
+@pytest.fixture(scope="session")
 def tuned(fmu, tmp_path_factory):
     """Quick tunings of fig1, fig2 and fig2t into one folder, through the
     session's FMU: (folder, {scheme: tune result})."""

@@ -82,10 +82,12 @@ def test_rigid_rotor_whirl_frequencies_closed_form():
         assert (Kt - I * om**2) * (Kp - I * om**2) == pytest.approx(H**2 * om**2, rel=1e-8)
 
 
-def test_engine_whirl_in_the_full_model(ac):
-    """The outer engine on a rigid-ish airframe, CM at O_d, soft isotropic
-    yaw/pitch bonds: its two tones follow the whirl formula."""
-    big = 1e3
+@pytest.mark.parametrize("big", [1e3, 1e6])
+def test_engine_whirl_in_the_full_model(ac, big):
+    """The outer engine on a rigid-ish airframe (stiffnesses x1e3, and x1e6,
+    which a rigid-mode count from the spectrum once refused depending on the
+    CPU), CM at O_d, soft isotropic yaw/pitch bonds: its two tones follow
+    the whirl formula."""
 
     def stiff(t: Table):
         return Table(t.s, tuple(v * big for v in t.values))

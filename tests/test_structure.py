@@ -12,7 +12,7 @@ from epw_mmae import AircraftError, example_aircraft, load_aircraft
 from epw_mmae.aircraft import example_path, with_overrides
 from epw_mmae.structure.fe import BeamSection, beam_element
 from epw_mmae.structure.model import build_structure
-from epw_mmae.structure.modes import basic_forms
+from epw_mmae.structure.modes import basic_forms, rigid_body_modes
 
 
 # ---------------------------------------------------------------- beam element
@@ -123,14 +123,64 @@ def test_rigid_modes_are_exact_and_mass_properties(example):
 
 
 def test_modal_matrices_diagonal(example):
-    bf = basic_forms(build_structure(example, "flight"))
-    for A in (bf.M_hh, bf.K_hh):
-        off = A - np.diag(np.diag(A))
-        assert np.abs(off).max() <= 1e-8 * np.abs(np.diag(A)).max()
+    """M_hh and K_hh are diagonal by construction; the modes themselves must
+    earn it: their mass products, computed here from the shapes, are
+    diagonal to round-off and equal M_hh, and K_hh = omega^2 M_hh."""
+    st = build_structure(example, "flight")
+    bf = basic_forms(st)
+    assert np.count_nonzero(bf.M_hh - np.diag(np.diag(bf.M_hh))) == 0
+    P = bf.phi.T @ st.M @ bf.phi
+    m = np.sqrt(np.outer(np.diag(P), np.diag(P)))
+    off = (P - np.diag(np.diag(P))) / m
+    assert np.abs(off).max() < 1e-11
+    np.testing.assert_allclose(np.diag(P), np.diag(bf.M_hh), rtol=1e-12)
     el = [i for i, k in enumerate(bf.kind) if k == "elastic"]
     w = np.sqrt(np.diag(bf.K_hh)[el] / np.diag(bf.M_hh)[el])
+    np.testing.assert_allclose(w, 2 * np.pi * bf.f_hz[el], rtol=1e-14)
     np.testing.assert_allclose(np.diag(bf.D_hh)[el],
                                2 * example.modal_damping * w * np.diag(bf.M_hh)[el], rtol=1e-12)
+
+
+@pytest.mark.parametrize("case", ["flight", "ground"])
+def test_basic_forms_are_natural_modes(example, case):
+    """Each elastic mode solves K phi = omega^2 M phi (residual at round-off
+    of |K| |phi|), is M-orthogonal to the rigid-body motions the support
+    allows (built from the geometry, and in K's null space), and has the
+    frequency of the plain generalized eigenproblem eigh(K, M) on the whole
+    structure, whose eigenvalues are accurate (its eigenvectors are not)."""
+    st = build_structure(example, case)
+    bf = basic_forms(st)
+    R, names = rigid_body_modes(st)
+    assert names == (("surge", "plunge", "pitch0") if case == "flight" else ("surge",))
+    assert np.abs(st.K @ R).max() <= 1e-12 * (np.abs(st.K) @ np.abs(R)).max()
+    el = [i for i, k in enumerate(bf.kind) if k == "elastic"]
+    phi = bf.phi[:, el]
+    w2 = (2 * np.pi * bf.f_hz[el]) ** 2
+    res = st.K @ phi - (st.M @ phi) * w2
+    scale = (np.abs(st.K) @ np.abs(phi)).max(axis=0)
+    assert (np.abs(res).max(axis=0) / scale).max() < 1e-12
+    RM = R.T @ st.M @ phi
+    assert np.abs(RM).max() <= 1e-12 * (np.abs(R.T) @ np.abs(st.M) @ np.abs(phi)).max()
+    # eigh(K, M) on the whole structure: eigenvalues to eps lambda_max absolute
+    # (3e-7 relative for the heave on the gear), eigenvectors far worse
+    lam = la.eigh(st.K, st.M, eigvals_only=True)
+    ref = np.sqrt(lam[len(names):len(names) + len(el)]) / (2 * np.pi)
+    np.testing.assert_allclose(bf.f_hz[el], ref, rtol=1e-6)
+    # the Rayleigh quotient of each shape in extended precision (80-bit on
+    # x86-64 Linux): second order in the shape's error, so the exact
+    # eigenvalue of K, M for practical purposes.  Measured: 2.7e-10 (first
+    # wing bending in flight), 7.4e-9 (heave on the gear: an almost rigid
+    # motion on soft springs, the hardest case for any factorisation of K)
+    if np.finfo(np.longdouble).eps < 1e-18:
+        Kl, Ml = st.K.astype(np.longdouble), st.M.astype(np.longdouble)
+        p = phi.astype(np.longdouble)
+        rq = np.einsum("ij,ij->j", p, Kl @ p) / np.einsum("ij,ij->j", p, Ml @ p)
+        f_rq = np.sqrt(rq.astype(float)) / (2 * np.pi)
+        np.testing.assert_allclose(bf.f_hz[el], f_rq, rtol=2e-8)
+    # the sign rule: the sum of the cubed translations is positive
+    u = np.asarray(st.T @ phi).reshape(st.n_nodes, 6, -1)[:, :3, :]
+    assert np.all((u ** 3).sum(axis=(0, 1)) > 0)
+    assert np.allclose(np.abs(u).max(axis=(0, 1)), 1.0, rtol=1e-14)
 
 
 def test_ground_case_stands_on_the_gear(example):

@@ -46,7 +46,9 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg as la
+import scipy.sparse as sp
 from scipy.linalg import lapack
+from scipy.sparse.csgraph import reverse_cuthill_mckee, shortest_path
 
 from .model import Structure
 
@@ -219,7 +221,7 @@ def _elastic_modes(st: Structure, R: np.ndarray, support: np.ndarray, n_modes: i
     mu : ndarray (n_modes,)
         ``1 / omega^2`` [s^2], decreasing.
     phi : ndarray (n_dof, n_modes)
-        Shapes with ``phi_j^T K phi_j = 1`` and ``R^T M phi = 0``.
+        Shapes with ``R^T M phi = 0`` (``phi_j^T K phi_j = 1`` to round-off).
     """
     K, M = st.K, st.M
     n = K.shape[0]
@@ -241,8 +243,18 @@ def _elastic_modes(st: Structure, R: np.ndarray, support: np.ndarray, n_modes: i
     bad = np.nonzero(~(kd > 0.0))[0]
     if bad.size:
         raise FlexibilityError(st.case, f[bad[0]], 0.0)
+    # eliminate the DOFs leaves first (_elimination_order): the factor of the
+    # tree-like airframe then has almost no fill, each of its entries is a
+    # sum of few terms, and the round-off of the factorisation is both small
+    # and nearly independent of how the BLAS blocks and threads its sums
+    # (the example's gust response: 6e-12 of each output's peak between 1
+    # and 2 OpenBLAS threads, against 4e-11 in the assembly's order)
+    order = _elimination_order(K, f, support)
+    f = f[order]
+    Kff, Mt, kd = Kff[np.ix_(order, order)], Mt[np.ix_(order, order)], kd[order]
     d = 1.0 / np.sqrt(kd)
     Ks = Kff * d[:, None] * d[None, :]
+    m = len(f)
     # upper Cholesky factor of the scaled stiffness: Ks = U^T U
     U, info = lapack.dpotrf(Ks, lower=0, clean=1)
     if info > 0:
@@ -250,23 +262,42 @@ def _elastic_modes(st: Structure, R: np.ndarray, support: np.ndarray, n_modes: i
     rcond, _ = lapack.dpocon(U, float(np.abs(Ks).sum(axis=0).max()))
     if not rcond >= RCOND_MIN:
         # the softest direction: the deflection under a uniform load
-        z = la.cho_solve((U, False), np.ones(len(f)))
+        z = la.cho_solve((U, False), np.ones(m))
         raise FlexibilityError(st.case, f[int(np.argmax(np.abs(z)))], float(rcond))
     # C = U^-T (D Mt D) U^-1, whose eigenvalues are mu = 1 / omega^2
     X = la.solve_triangular(U, Mt * d[:, None] * d[None, :], trans="T")
-    C = la.solve_triangular(U, X.T, trans="T").T
+    C = la.solve_triangular(U, np.ascontiguousarray(X.T), trans="T")
     C = 0.5 * (C + C.T)
-    m = len(f)
     mu, Z = la.eigh(C, subset_by_index=[m - n_modes, m - 1])
     mu, Z = mu[::-1], Z[:, ::-1]
+    y = la.solve_triangular(U, Z)
     phi_s = np.zeros((n, n_modes))
-    phi_s[f] = d[:, None] * la.solve_triangular(U, Z)
+    phi_s[f] = d[:, None] * y
     if R.shape[1]:
         # phi = P phi_s: the M-orthogonal projection off the rigid motions
         phi = phi_s - R @ la.solve(Mrr, MR.T @ phi_s, assume_a="pos")
     else:
         phi = phi_s
     return mu, phi
+
+
+def _elimination_order(K, f, support):
+    """The order in which to factor the DOFs ``f``: by decreasing distance
+    from the support in the graph of K's non-zeros, ties by index (integers
+    only: the same order on every machine).
+
+    For the airframe's tree of beams (fuselage, wing, tail, pylons) this
+    eliminates the tips first and the support last, an almost perfect
+    elimination ordering.  Without a support (clamped), or when a part is
+    not reached from it (a mechanism, refused by the factorisation), the
+    reverse Cuthill-McKee order of ``K_ff``.
+    """
+    if len(support):
+        graph = sp.csr_matrix(K != 0.0)
+        dist = shortest_path(graph, indices=np.asarray(support), unweighted=True).min(axis=0)[f]
+        if np.all(np.isfinite(dist)):
+            return np.lexsort((np.arange(len(f)), -dist))
+    return reverse_cuthill_mckee(sp.csr_matrix(K[np.ix_(f, f)] != 0.0), symmetric_mode=True)
 
 
 def _orient(st: Structure, phi: np.ndarray) -> np.ndarray:
@@ -310,11 +341,12 @@ def basic_forms(st: Structure, n_modes: int | None = None) -> BasicForms:
     M = st.M
     R, names = rigid_body_modes(st)
     mu, phi_el = _elastic_modes(st, R, support_dofs(st, names), n_modes)
-    factor = _orient(st, phi_el)
-    phi_el = phi_el * factor
-    # phi_j^T K phi_j = 1 before scaling, phi_j^T M phi_j = mu_j
-    k_el = factor ** 2
-    m_el = mu * factor ** 2
+    phi_el = phi_el * _orient(st, phi_el)
+    # the generalised masses from M (well conditioned: round-off relative to
+    # each mass), the stiffnesses from them and the eigenvalues; not
+    # phi^T K phi, whose round-off is eps lambda_max / lambda relative
+    m_el = np.einsum("ij,ij->j", phi_el, M @ phi_el)
+    k_el = m_el / mu
     full_index = st.full_index
     free = ac.support == "free"
     if st.case == "flight" and free:
