@@ -27,8 +27,10 @@ def _load(name):
     return mod
 
 
-main = _load("fmu_driver").main
+_fd = _load("fmu_driver")
+main, Instance, OK = _fd.main, _fd.Instance, _fd.OK
 run = _load("native_driver").run
+OUTPUTS = ("wing_root.M_x", "outer.pylon_root.M_x", "inner.wing_section.M_y", "outer.q_d4")
 
 
 def blas():
@@ -93,5 +95,46 @@ def model_run(_fmu, npz_in, npz_out):
     return {"blas": blas(), "fingerprint": cfg.fingerprint}
 
 
+def _gust_steps(inst, k0, n, h=0.005):
+    """n steps of a 1-cos gust (0.3 s, 10 m/s) from step k0; the outputs after each."""
+    out = []
+    for k in range(k0, k0 + n):
+        s = (k * h - 0.05) / 0.3
+        inst.set(gust__w_y=float(5.0 * (1 - np.cos(2 * np.pi * s))) if 0 <= s <= 1 else 0.0)
+        assert inst.step(h) == OK
+        out.append(inst.get(*OUTPUTS)[1])
+    return out
+
+
+def state_save(fmu, path, n_before=40, n_after=60):
+    """Step into the gust, serialise the FMU state to ``path``, step on."""
+    unzipdir, md = _fd._open(fmu)
+    inst = Instance(fmu, unzipdir, md)
+    assert inst.init() == OK
+    _gust_steps(inst, 0, n_before)
+    st, s = inst.call("getFMUstate")
+    _, blob = inst.call("serializeFMUstate", s)
+    Path(path).write_bytes(bytes(blob))
+    y = _gust_steps(inst, n_before, n_after)
+    inst.free()
+    return {"get": st, "y": y, "blas": blas()}
+
+
+def state_restore(fmu, path, n_before=40, n_after=60):
+    """A fresh instance takes the state of ``path`` (saved by another
+    process, maybe on another kernel) and steps on as ``state_save`` did."""
+    unzipdir, md = _fd._open(fmu)
+    inst = Instance(fmu, unzipdir, md)
+    assert inst.init() == OK
+    st_de, s = inst.call("deSerializeFMUstate", Path(path).read_bytes())
+    st_set, _ = inst.call("setFMUstate", s)
+    inst.t = n_before * 0.005           # the state's time: the wrapper steps from there
+    y = _gust_steps(inst, n_before, n_after)
+    messages = inst.messages
+    inst.free()
+    return {"deser": st_de, "set": st_set, "y": y, "blas": blas(), "messages": messages}
+
+
 if __name__ == "__main__":
-    sys.exit(main({"fmu_run": fmu_run, "model_run": model_run}))
+    sys.exit(main({"fmu_run": fmu_run, "model_run": model_run, "state_save": state_save,
+                   "state_restore": state_restore}))

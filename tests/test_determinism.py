@@ -133,3 +133,27 @@ def test_native_fmu_equals_python_fmu_with_default_threads(runs):
     rel = _rel(y_nat, y_py)
     print(f"native vs python (default threads): {rel.max():.2e}")
     assert rel.max() <= REL_TOL, (float(rel.max()), int(rel.argmax()))
+
+
+@pytest.mark.parametrize("which", ["python", "native"])
+def test_state_saved_on_one_kernel_restores_on_another(fmu, native_fmu, tmp_path, which):
+    """A serialised FMU state from a process on one OpenBLAS kernel and
+    thread count restores in a process on another (the fingerprint is the
+    configuration's, the modal basis canonical) and steps on as the saving
+    process did, to REL_TOL of each output's peak."""
+    path = {"python": fmu, "native": native_fmu}[which]
+    wide, narrow = _kernels()
+    blob = tmp_path / "state.bin"
+    saved = fmu_host.run_scenario(path, "state_save", driver=DRIVER, path=str(blob),
+                                  env={"OPENBLAS_CORETYPE": wide, "OPENBLAS_NUM_THREADS": "2"})
+    restored = fmu_host.run_scenario(path, "state_restore", driver=DRIVER, path=str(blob),
+                                     env={"OPENBLAS_CORETYPE": narrow,
+                                          "OPENBLAS_NUM_THREADS": "1"})
+    if which == "python":
+        _check_blas(saved, "2", wide)
+        _check_blas(restored, "1", narrow)
+    assert saved["get"] == 0 and restored["deser"] == 0 and restored["set"] == 0, restored
+    y0, y1 = np.array(saved["y"]), np.array(restored["y"])
+    rel = _rel(y1, y0)
+    print(f"{which}: state of {wide}/2 threads restored on {narrow}/1 thread: {rel.max():.2e}")
+    assert rel.max() <= REL_TOL
