@@ -12,7 +12,7 @@ from epw_mmae import AircraftError, example_aircraft, load_aircraft
 from epw_mmae.aircraft import example_path, with_overrides
 from epw_mmae.structure.fe import BeamSection, beam_element
 from epw_mmae.structure.model import build_structure
-from epw_mmae.structure.modes import basic_forms, rigid_body_modes
+from epw_mmae.structure.modes import basic_forms, canonical_clusters, rigid_body_modes
 
 
 # ---------------------------------------------------------------- beam element
@@ -255,3 +255,29 @@ def test_unreadable_file_and_overrides(tmp_path, example):
     e = ac.engine("outer")
     np.testing.assert_allclose(e.cm - np.asarray(e.attach), [1.0, -2.0, 0.0])
     assert dataclasses.replace(example) == example
+
+
+def test_repeated_frequencies_get_one_basis_whatever_round_off_hands_over():
+    """A cluster of (nearly) repeated eigenvalues: any rotation of its
+    eigenvectors within their subspace (what another BLAS kernel or thread
+    count gives) comes out as the same canonical basis, up to signs; the
+    other modes are left as they are."""
+    rng = np.random.default_rng(7)
+    n = 24
+    Y, _ = np.linalg.qr(rng.normal(size=(n, 6)))
+    mu = np.array([5.0, 3.0 * (1 + 4e-9), 3.0 * (1 + 2e-9), 3.0, 2.0, 2.0 * (1 - 1e-3)])
+    w = 1.0 + np.arange(n) / n
+    Q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+    Y2 = Y.copy()
+    Y2[:, 1:4] = Y[:, 1:4] @ Q
+    mu_a, Y_a = canonical_clusters(mu, Y, w)
+    mu_b, Y_b = canonical_clusters(mu, Y2, w)
+    signs = np.sign(np.einsum("ij,ij->j", Y_a, Y_b))
+    np.testing.assert_allclose(Y_a, Y_b * signs, atol=1e-12)
+    np.testing.assert_array_equal(mu_a, mu)
+    np.testing.assert_array_equal(mu_b, mu)
+    # the cluster's subspace is kept, the rest untouched
+    np.testing.assert_allclose(Y_a[:, 1:4] @ Y_a[:, 1:4].T, Y[:, 1:4] @ Y[:, 1:4].T, atol=1e-12)
+    np.testing.assert_array_equal(Y_a[:, [0, 4, 5]], Y[:, [0, 4, 5]])
+    A = Y_a[:, 1:4].T @ (w[:, None] * Y_a[:, 1:4])
+    assert np.abs(A - np.diag(np.diag(A))).max() < 1e-12

@@ -53,7 +53,7 @@ from scipy.sparse.csgraph import reverse_cuthill_mckee, shortest_path
 from .model import Structure
 
 __all__ = ["BasicForms", "FlexibilityError", "ModeCountError", "basic_forms",
-           "rigid_body_modes", "support_dofs"]
+           "canonical_clusters", "rigid_body_modes", "support_dofs"]
 
 #: smallest reciprocal condition number [1] of the diagonally scaled elastic
 #: stiffness ``K_ff`` (LAPACK's estimate): below it the stiffness is singular
@@ -62,6 +62,12 @@ __all__ = ["BasicForms", "FlexibilityError", "ModeCountError", "basic_forms",
 #: part that is connected, however softly, keeps the scaled matrix well
 #: conditioned (a soft part is a low mode, not a mechanism).
 RCOND_MIN = 1.0e-15
+
+#: relative gap [1] below which eigenvalues form a cluster whose basis is
+#: made canonical (:func:`canonical_clusters`): about sqrt(eps), where the
+#: round-off of an eigenvector, eps / gap, reaches the gap itself.  The
+#: example's closest pair (10.45 and 10.51 Hz) is 1e-2 apart.
+CLUSTER_RTOL = 1.0e-8
 
 
 class FlexibilityError(RuntimeError):
@@ -268,17 +274,78 @@ def _elastic_modes(st: Structure, R: np.ndarray, support: np.ndarray, n_modes: i
     X = la.solve_triangular(U, Mt * d[:, None] * d[None, :], trans="T")
     C = la.solve_triangular(U, np.ascontiguousarray(X.T), trans="T")
     C = 0.5 * (C + C.T)
-    mu, Z = la.eigh(C, subset_by_index=[m - n_modes, m - 1])
-    mu, Z = mu[::-1], Z[:, ::-1]
-    y = la.solve_triangular(U, Z)
+    # one mode more than retained, more while the last ones are a cluster:
+    # a cluster cut by the retained count is made canonical as a whole
+    extra = 1
+    while True:
+        k = min(n_modes + extra, m)
+        mu, Z = la.eigh(C, subset_by_index=[m - k, m - 1])
+        mu, Z = mu[::-1], Z[:, ::-1]
+        if k == m or mu[k - 2] - mu[k - 1] > CLUSTER_RTOL * mu[n_modes - 1]:
+            break
+        extra *= 2
+    y = d[:, None] * la.solve_triangular(U, Z)
+    # a generic weight per DOF, increasing with its index in the full model
+    w = 1.0 + st.full_index[f] / (6.0 * st.n_nodes)
+    mu, y = canonical_clusters(mu, y, w)
+    mu, y = mu[:n_modes], y[:, :n_modes]
     phi_s = np.zeros((n, n_modes))
-    phi_s[f] = d[:, None] * y
+    phi_s[f] = y
     if R.shape[1]:
         # phi = P phi_s: the M-orthogonal projection off the rigid motions
         phi = phi_s - R @ la.solve(Mrr, MR.T @ phi_s, assume_a="pos")
     else:
         phi = phi_s
     return mu, phi
+
+
+def canonical_clusters(mu: np.ndarray, Y: np.ndarray, w: np.ndarray,
+                       rtol: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """One basis for each cluster of (nearly) repeated eigenvalues, whatever
+    basis round-off handed over.
+
+    Within eigenvalues closer than ``rtol`` (relative), the eigenvectors are
+    determined only as a subspace: round-off of order eps / gap turns them
+    in it, differently on every BLAS kernel and thread count.  The subspace
+    is well determined, and in it the basis that diagonalises the fixed
+    weight ``Y_c^T diag(w) Y_c`` is unique (up to signs, which the caller
+    fixes) for a generic ``w``; it is ordered by that weight.  The
+    eigenvalues stay as they are (well determined, decreasing): in a
+    cluster the canonical vector j carries the j-th of them, a model
+    error below ``rtol`` relative, the same on every machine (the Rayleigh
+    quotients of the vectors would mix the eigenvalues by the round-off
+    rotation).
+
+    Parameters
+    ----------
+    mu : ndarray (k,)
+        Eigenvalues, decreasing [s^2].
+    Y : ndarray (n, k)
+        Their eigenvectors (columns), orthonormal in the metric of the
+        problem (a cluster's rotation must keep that: it is orthogonal).
+    w : ndarray (n,)
+        Positive weights, all different [1].
+    rtol : float, optional
+        Default :data:`CLUSTER_RTOL`.
+
+    Returns
+    -------
+    mu, Y : the eigenvalues and the canonical vectors (new arrays).
+    """
+    rtol = CLUSTER_RTOL if rtol is None else rtol
+    mu, Y = np.array(mu, float), np.array(Y, float)
+    j = 0
+    while j < len(mu):
+        e = j + 1
+        while e < len(mu) and mu[e - 1] - mu[e] <= rtol * mu[j]:
+            e += 1
+        if e - j > 1:
+            Yc = Y[:, j:e]
+            A = Yc.T @ (w[:, None] * Yc)
+            _, Q = la.eigh(0.5 * (A + A.T))
+            Y[:, j:e] = Yc @ Q
+        j = e
+    return mu, Y
 
 
 def _elimination_order(K, f, support):
