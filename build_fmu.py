@@ -32,7 +32,11 @@ and the model package ``fmu_src/epw_mmae`` (with its data, without
   logs (pythonfmu cannot return fmi2Error), checks pointers and buffers, and
   never calls an instance again after a fatal error.  Without the cross
   compiler the win64 binary is pythonfmu's own, unguarded (the build says
-  so);
+  so).  The guard's messages name the oldest Python the package supports,
+  passed to its compile (``-DEPW_PYTHON_MIN_MAJOR/MINOR``) from the
+  distribution's ``requires-python`` (:func:`python_minimum`: pyproject.toml
+  in a checkout, the installed distribution's metadata from a wheel), the one
+  place that number is written;
 
 and the result is validated with ``fmpy.validation.validate_fmu``: any
 problem fails the build.  The output names and units are also checked
@@ -71,6 +75,7 @@ FMU_NAME = "EnginePylonWing.fmu"
 MODEL_IDENTIFIER = "EnginePylonWing"
 INNER_NAME = "EnginePylonWing_pythonfmu"   # pythonfmu's library behind the guard
 MINGW_CC = "x86_64-w64-mingw32-gcc"
+DISTRIBUTION = "enginepylonwing"       # pyproject.toml's [project] name
 
 DEFAULT_EXPERIMENT = {"startTime": "0.0", "stopTime": "10.0", "stepSize": "0.01"}
 
@@ -319,9 +324,69 @@ def fmi_include_dir() -> Path:
     return d
 
 
-def compile_guard(platform: str, out: Path, guid: str) -> bool:
+_REQUIRES_MIN = re.compile(r"^\s*>=\s*(\d+)\.(\d+)(?:\.\d+)*\s*$")
+
+
+def python_minimum(requires_python: str | None = None) -> tuple[int, int]:
+    """The oldest Python the package supports, (major, minor).
+
+    Parameters
+    ----------
+    requires_python : str, optional
+        A ``requires-python`` specifier such as ``">=3.10"`` (or
+        ``">=3.10, <4"``).  By default the distribution's own, the one place
+        the number is written: ``requires-python`` of ``pyproject.toml`` in a
+        checkout, the ``Requires-Python`` of the installed distribution's
+        metadata when this module comes from the wheel.
+
+    Returns
+    -------
+    tuple of int
+        ``(3, 10)`` for ``">=3.10"``.
+
+    Raises
+    ------
+    BuildError
+        When the specifier cannot be found, or has no ``>=X.Y`` clause.
+    """
+    where = "the argument"
+    if requires_python is None:
+        if IN_CHECKOUT:
+            where = str(ROOT / "pyproject.toml")
+            try:
+                import tomllib
+            except ModuleNotFoundError:     # Python 3.10: the backport (a dependency there)
+                import tomli as tomllib
+            try:
+                project = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))
+            except (OSError, ValueError) as exc:
+                raise BuildError([f"{where}: cannot be read ({exc})"]) from None
+            requires_python = project.get("project", {}).get("requires-python")
+        else:
+            from importlib import metadata
+            where = f"the metadata of the installed distribution {DISTRIBUTION!r}"
+            try:
+                requires_python = metadata.metadata(DISTRIBUTION).get("Requires-Python")
+            except metadata.PackageNotFoundError:
+                raise BuildError([(f"{where}: not installed (reinstall the wheel: pip install "
+                                   f"{DISTRIBUTION})")]) from None
+        if not requires_python:
+            raise BuildError([f"{where}: no requires-python (allowed: \">=X.Y\")"])
+    for clause in str(requires_python).split(","):
+        m = _REQUIRES_MIN.match(clause)
+        if m:
+            return int(m.group(1)), int(m.group(2))
+    raise BuildError([(f"{where}: requires-python {requires_python!r} has no \">=X.Y\" clause "
+                       "(the guard's messages name the oldest Python from it)")])
+
+
+def compile_guard(platform: str, out: Path, guid: str,
+                  python_min: tuple[int, int] | None = None) -> bool:
     """Compile the guard for ``platform`` ("linux64" or "win64") into ``out``;
-    False when the compiler for it is not installed (win64 only)."""
+    False when the compiler for it is not installed (win64 only).
+    ``python_min``: the oldest Python its messages name (default
+    :func:`python_minimum`)."""
+    major, minor = python_min or python_minimum()
     if platform == "linux64":
         cc = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
         if not cc:
@@ -337,6 +402,7 @@ def compile_guard(platform: str, out: Path, guid: str) -> bool:
                "-static-libgcc"]
         tail = []
     cmd += [f"-I{fmi_include_dir()}", f'-DEPW_GUID="{guid}"', f'-DEPW_INNER_NAME="{INNER_NAME}"',
+            f"-DEPW_PYTHON_MIN_MAJOR={major}", f"-DEPW_PYTHON_MIN_MINOR={minor}",
             str(GUARD_SOURCE), "-o", str(out)] + tail
     r = subprocess.run(cmd, capture_output=True, text=True)
     if r.returncode != 0:
@@ -393,12 +459,13 @@ def build(dest_dir: str | Path = DIST, *, check_model: bool = True, quiet: bool 
         guid = _guid(md)
         binaries = {}          # zip name -> file to put there (replacing pythonfmu's)
         renames = {}           # pythonfmu's binary -> its new name behind the guard
+        python_min = python_minimum()
         for platform, ext in (("linux64", ".so"), ("win64", ".dll")):
             original = f"binaries/{platform}/{MODEL_IDENTIFIER}{ext}"
             if original not in names:
                 continue
             out = tmp / f"guard_{platform}{ext}"
-            if compile_guard(platform, out, guid):
+            if compile_guard(platform, out, guid, python_min):
                 binaries[original] = out
                 renames[original] = f"binaries/{platform}/{INNER_NAME}{ext}"
             elif not quiet:

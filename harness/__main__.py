@@ -72,6 +72,9 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--json", action="store_true", help="print the results as JSON")
     f.add_argument("--plot", default="", help="write V-g/V-f diagrams to this PNG")
     f.set_defaults(func=_cmd_flutter)
+    # runs no FMU: registered here, without --fmu
+    from . import host_env
+    host_env.register(sub)
     for name in STUDY_MODULES:
         try:
             mod = importlib.import_module(f"harness.{name}")

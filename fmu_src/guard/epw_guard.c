@@ -22,7 +22,12 @@
  *     state pointers (each instance knows the states it made), the size of
  *     a serialisation buffer, the GUID and the FMU type at instantiation;
  *   - passes message text to the host's logger as "%s" (pythonfmu passes it
- *     as the format string).
+ *     as the format string);
+ *   - says what a host that cannot run the embedded Python is missing, each
+ *     case by name (see "the Python in the process" below): no Python
+ *     library loaded (LD_PRELOAD), a Python older than the package supports,
+ *     a Python that did not find its own standard library (PYTHONHOME), or
+ *     numpy / scipy not importable (PYTHONPATH).
  *
  * C99, libc (and libdl / kernel32) only.  It holds no model data.
  */
@@ -40,6 +45,7 @@
 #else
 #include <dlfcn.h>
 #include <pthread.h>
+#include <unistd.h>     /* access */
 #endif
 
 #include "fmi2Functions.h"
@@ -50,6 +56,18 @@
 #ifndef EPW_GUID
 #define EPW_GUID ""
 #endif
+/* The oldest Python the package supports: build_fmu.py passes it from the
+ * distribution's requires-python (pyproject.toml), the one place it is
+ * written. */
+#if !defined(EPW_PYTHON_MIN_MAJOR) || !defined(EPW_PYTHON_MIN_MINOR)
+#error "EPW_PYTHON_MIN_MAJOR/MINOR undefined: build_fmu.py sets them from requires-python"
+#endif
+#define EPW_STR_(x) #x
+#define EPW_STR(x) EPW_STR_(x)
+#define EPW_PYTHON_MIN EPW_STR(EPW_PYTHON_MIN_MAJOR) "." EPW_STR(EPW_PYTHON_MIN_MINOR)
+/* the end of every message about the host's Python */
+#define HOST_ENV_HINT "run `python -m harness host-env` in the venv that has the FMU's " \
+                      "dependencies"
 
 #define GUARD_MAGIC 0x45505747u       /* "EPWG" */
 #define MAX_STATE_BYTES ((size_t)64 << 20)
@@ -124,6 +142,365 @@ static void guard_finalize_inner(void)
 }
 #endif
 
+/* ------------------------------------------------------------------------ */
+/* the Python in the process                                                 */
+/* ------------------------------------------------------------------------ */
+/*
+ * pythonfmu's library embeds Python without linking it: a C host loads the
+ * Python library first (Linux: LD_PRELOAD); Python then takes its standard
+ * library from PYTHONHOME or, without it, from beside the first `python3` on
+ * PATH (pythonfmu sets no program name), and the packages from PYTHONPATH.
+ * What a C host meets (pythonfmu 0.7.0; CPython 3.10, 3.11, 3.13; tests/test_host_env.py):
+ *
+ *   - no Python library: dlopen of pythonfmu's library fails, "undefined
+ *     symbol: _Py_NoneStruct";
+ *   - PYTHONHOME not set and the first python3 on PATH of another
+ *     installation of the same version (e.g. /usr/bin/python3 with a pyenv
+ *     or python.org libpython): Python starts with that installation's
+ *     standard library and the slave's import fails, "No module named
+ *     '_struct'"; pythonfmu's fmi2Instantiate logs it as fatal, returns NULL;
+ *   - no standard library of that version where Python looks: "Fatal Python
+ *     error: init_fs_encoding ... No module named 'encodings'", and Python
+ *     exits the process (status 1) inside fmi2Instantiate;
+ *   - numpy or scipy not on PYTHONPATH: "No module named 'numpy'" from the
+ *     slave, fmi2Instantiate returns NULL.
+ *
+ * The guard checks what it can before Python starts (a Python library in the
+ * process, its version, a PYTHONHOME with its standard library), names the
+ * missing piece when the slave's import fails, and, if Python exits the
+ * process while starting, says why on stderr from an exit handler.
+ */
+
+/* a message built in parts, truncated at the buffer's end */
+typedef struct {
+    char *buf;
+    size_t cap, len;
+} Text;
+
+static void add(Text *t, const char *fmt, ...)
+{
+    va_list ap;
+    int n;
+    if (t->len + 1 >= t->cap) return;
+    va_start(ap, fmt);
+    n = vsnprintf(t->buf + t->len, t->cap - t->len, fmt, ap);
+    va_end(ap);
+    if (n > 0) t->len = (size_t)n >= t->cap - t->len ? t->cap - 1 : t->len + (size_t)n;
+}
+
+static void add_home(Text *t)
+{
+    const char *home = getenv("PYTHONHOME");
+    if (home && home[0])
+        add(t, "PYTHONHOME is '%s'", home);
+    else
+        add(t, "PYTHONHOME is not set");
+}
+
+static void add_pythonpath(Text *t)
+{
+    const char *path = getenv("PYTHONPATH");
+    if (path && path[0])
+        add(t, "PYTHONPATH is '%s'", path);
+    else
+        add(t, "PYTHONPATH is not set");
+}
+
+/* The top-level module of the first "No module named 'x.y'" in text into
+ * out ("" if there is none). */
+static void missing_module(const char *text, char *out, size_t n)
+{
+    static const char key[] = "No module named '";
+    const char *k = text ? strstr(text, key) : NULL;
+    size_t i = 0;
+    out[0] = '\0';
+    if (!k) return;
+    k += sizeof key - 1;
+    while (k[i] && k[i] != '\'' && k[i] != '.' && i + 1 < n) {
+        out[i] = k[i];
+        i++;
+    }
+    out[i] = '\0';
+}
+
+/* numpy and scipy (and on Python 3.10 tomli): what the host's environment
+ * must provide; the FMU brings pythonfmu and the model package itself. */
+static int dependency_module(const char *m)
+{
+    return strcmp(m, "numpy") == 0 || strcmp(m, "scipy") == 0 || strcmp(m, "tomli") == 0;
+}
+
+/* modules the FMU ships in resources/: their absence is not the host's */
+static int own_module(const char *m)
+{
+    return strcmp(m, "pythonfmu") == 0 || strncmp(m, "epw_", 4) == 0 ||
+           strncmp(m, "EnginePylonWing", 15) == 0;
+}
+
+#ifndef _WIN32
+typedef struct {
+    int loaded;              /* the Python C API is in the process */
+    int initialized;         /* Python runs already (the host's, or an earlier instance's) */
+    int major, minor;        /* its version (0: unknown) */
+    char version[64];        /* e.g. "3.11.7" */
+    char file[4096];         /* the file that holds it: libpython3.X.so.1.0, or the host */
+    char prefix[4096];       /* the installation of that file (its standard library), or "" */
+    char path_python[4096];  /* the first python3 on PATH, or "" */
+} PyInfo;
+
+static void *py_sym(const char *name) { return dlsym(RTLD_DEFAULT, name); }
+
+/* Does prefix[0..len) hold the standard library of Python major.minor?  The
+ * landmark Python looks for: lib/pythonX.Y/os.py (lib64/ where that is the
+ * platform's library folder), or the zipped lib/pythonXY.zip. */
+static int has_stdlib(const char *prefix, size_t len, int major, int minor)
+{
+    char p[4200];
+    if (len == 0 || len > 4000) return 0;
+    snprintf(p, sizeof p, "%.*s/lib/python%d.%d/os.py", (int)len, prefix, major, minor);
+    if (access(p, F_OK) == 0) return 1;
+    snprintf(p, sizeof p, "%.*s/lib64/python%d.%d/os.py", (int)len, prefix, major, minor);
+    if (access(p, F_OK) == 0) return 1;
+    snprintf(p, sizeof p, "%.*s/lib/python%d%d.zip", (int)len, prefix, major, minor);
+    return access(p, F_OK) == 0;
+}
+
+static void python_info(PyInfo *p)
+{
+    int (*is_init)(void);
+    const char *(*get_version)(void);
+    Dl_info di;
+    memset(p, 0, sizeof *p);
+    *(void **)(&is_init) = py_sym("Py_IsInitialized");
+    *(void **)(&get_version) = py_sym("Py_GetVersion");
+    {   /* the first python3 on PATH: where Python looks without PYTHONHOME */
+        const char *path = getenv("PATH");
+        while (path && *path) {
+            size_t n = strcspn(path, ":");
+            if (n > 0 && n < 4000) {
+                snprintf(p->path_python, sizeof p->path_python, "%.*s/python3", (int)n, path);
+                if (access(p->path_python, X_OK) == 0) break;
+            }
+            p->path_python[0] = '\0';
+            path += n;
+            if (*path == ':') path++;
+        }
+    }
+    if (!is_init) return;
+    p->loaded = 1;
+    p->initialized = is_init() != 0;
+    if (get_version) {
+        const char *v = get_version();
+        size_t k = 0;
+        while (v && v[k] && v[k] != ' ' && k + 1 < sizeof p->version) {
+            p->version[k] = v[k];
+            k++;
+        }
+        p->version[k] = '\0';
+        if (sscanf(p->version, "%d.%d", &p->major, &p->minor) != 2) p->major = p->minor = 0;
+    }
+    if (dladdr(*(void **)(&is_init), &di) && di.dli_fname && di.dli_fname[0]) {
+        char dir[4096];
+        int level;
+        if (!realpath(di.dli_fname, p->file))
+            snprintf(p->file, sizeof p->file, "%s", di.dli_fname);
+        /* its installation: the nearest folder above it with its standard
+         * library (prefix/lib/libpython3.X.so, or /usr/lib/<multiarch>/) */
+        memcpy(dir, p->file, sizeof dir);
+        for (level = 0; p->major && level < 4; level++) {
+            char *slash = strrchr(dir, '/');
+            if (!slash || slash == dir) break;
+            *slash = '\0';
+            if (has_stdlib(dir, strlen(dir), p->major, p->minor)) {
+                memcpy(p->prefix, dir, sizeof p->prefix);
+                break;
+            }
+        }
+    }
+}
+
+static void add_python(Text *t, const PyInfo *p)
+{
+    add(t, "the Python in this process (Python %s, %s)", p->version[0] ? p->version : "?",
+        p->file[0] ? p->file : "file unknown");
+}
+
+/* sys.base_prefix of the running Python into out: where it took its standard
+ * library from (0 if Python is not running). */
+static int python_base_prefix(char *out, size_t n)
+{
+    int (*is_init)(void);
+    int (*ensure)(void);
+    void (*release)(int);
+    void *(*sys_get)(const char *);
+    const char *(*as_utf8)(void *);
+    void (*clear)(void);
+    const char *s = NULL;
+    void *o;
+    int st;
+    *(void **)(&is_init) = py_sym("Py_IsInitialized");
+    *(void **)(&ensure) = py_sym("PyGILState_Ensure");
+    *(void **)(&release) = py_sym("PyGILState_Release");
+    *(void **)(&sys_get) = py_sym("PySys_GetObject");
+    *(void **)(&as_utf8) = py_sym("PyUnicode_AsUTF8");
+    *(void **)(&clear) = py_sym("PyErr_Clear");
+    out[0] = '\0';
+    if (!is_init || !ensure || !release || !sys_get || !as_utf8 || !clear || !is_init())
+        return 0;
+    st = ensure();
+    o = sys_get("base_prefix");
+    if (o) s = as_utf8(o);
+    if (s)
+        snprintf(out, n, "%s", s);
+    else
+        clear();
+    release(st);
+    return s != NULL;
+}
+
+/* Before Python starts: a version the package supports, and a PYTHONHOME,
+ * if set, that has the standard library (else Python exits the process). */
+static int python_ready(const PyInfo *p, Text *t)
+{
+    const char *home = getenv("PYTHONHOME");
+    if (p->major && (p->major < EPW_PYTHON_MIN_MAJOR ||
+                     (p->major == EPW_PYTHON_MIN_MAJOR && p->minor < EPW_PYTHON_MIN_MINOR))) {
+        add_python(t, p);
+        add(t, " is older than the Python " EPW_PYTHON_MIN "+ this FMU needs: preload the "
+            "library of a Python " EPW_PYTHON_MIN "+ that has numpy and scipy (LD_PRELOAD), "
+            "with PYTHONHOME and PYTHONPATH for it; " HOST_ENV_HINT);
+        return 0;
+    }
+    if (!p->initialized && p->major && home && home[0] &&
+        !has_stdlib(home, strcspn(home, ":"), p->major, p->minor)) {
+        add(t, "PYTHONHOME is '%s', which has no standard library of Python %d.%d (no "
+            "lib/python%d.%d/os.py there): Python would exit the process at start (\"No module "
+            "named 'encodings'\"). Set PYTHONHOME to the installation of ", home, p->major,
+            p->minor, p->major, p->minor);
+        add_python(t, p);
+        if (p->prefix[0]) add(t, ": PYTHONHOME=%s", p->prefix);
+        add(t, "; " HOST_ENV_HINT);
+        return 0;
+    }
+    return 1;
+}
+
+/* Python exiting the process while it starts (inside pythonfmu's
+ * fmi2Instantiate): the reason, written at exit on stderr. */
+static volatile int python_starting = 0;
+static char start_failure[8192];
+static int start_hook_registered = 0;
+
+static void guard_python_start_exit(void)
+{
+    if (python_starting) {
+        fputs(start_failure, stderr);
+        fflush(stderr);
+    }
+}
+
+static void watch_python_start(const PyInfo *p)
+{
+    Text t = {start_failure, sizeof start_failure, 0};
+    add(&t, "EnginePylonWing FMU: fmi2Instantiate: ");
+    add_python(&t, p);
+    add(&t, " exited the process while starting: it did not find its standard library (the "
+        "\"Fatal Python error\" above). ");
+    add_home(&t);
+    if (!getenv("PYTHONHOME") || !getenv("PYTHONHOME")[0]) {
+        if (p->path_python[0])
+            add(&t, ": without it Python looks beside the first python3 on PATH (%s), then "
+                "where it was built for", p->path_python);
+        else
+            add(&t, ": without it, and with no python3 on PATH, Python looks where it was built "
+                "for");
+    }
+    if (p->prefix[0])
+        add(&t, "; set PYTHONHOME=%s, the installation of that library", p->prefix);
+    else
+        add(&t, "; set PYTHONHOME to the installation of that library");
+    add(&t, "; " HOST_ENV_HINT "\n");
+    if (!start_hook_registered) {
+        atexit(guard_python_start_exit);
+        start_hook_registered = 1;
+    }
+    python_starting = 1;
+}
+#endif
+
+/* After pythonfmu's fmi2Instantiate failed: what the slave's Python error
+ * (err, the last error it logged) says the host is missing, into t; 0 when
+ * it is not a missing piece of the host's (the error reached the host
+ * already). */
+static int explain_failure(const char *err, Text *t)
+{
+    char mod[128];
+    int deps;
+#ifndef _WIN32
+    PyInfo p;
+    char base[4096];
+    python_info(&p);
+#endif
+    missing_module(err, mod, sizeof mod);
+    deps = mod[0] ? dependency_module(mod)
+                  : (err && strstr(err, "ImportError") &&
+                     (strstr(err, "numpy") || strstr(err, "scipy")));
+    if (deps) {
+#ifndef _WIN32
+        add_python(t, &p);
+        add(t, " started, but ");
+#else
+        add(t, "Python started, but ");
+#endif
+        if (mod[0])
+            add(t, "%s is not importable (No module named '%s')", mod, mod);
+        else
+            add(t, "numpy or scipy cannot be imported (the ImportError above)");
+        add(t, ": the FMU needs numpy and scipy");
+#ifndef _WIN32
+        if (p.major) add(t, " built for Python %d.%d", p.major, p.minor);
+        add(t, ". ");
+        add_pythonpath(t);
+        add(t, ": set it to the site-packages folder that has them; " HOST_ENV_HINT);
+#else
+        add(t, ". ");
+        add_pythonpath(t);
+        add(t, ": set it to the Lib\\site-packages folder that has them; " HOST_ENV_HINT);
+#endif
+        return 1;
+    }
+    if (!mod[0] || own_module(mod)) return 0;
+    /* a standard-library module (_struct, encodings, ...) */
+#ifndef _WIN32
+    add_python(t, &p);
+    add(t, " did not find its own standard library (No module named '%s')", mod);
+    if (python_base_prefix(base, sizeof base)) {
+        add(t, ": it took the one of %s (sys.base_prefix)", base);
+        if (p.prefix[0] && strcmp(p.prefix, base) != 0)
+            add(t, ", not of %s, the installation of that library", p.prefix);
+    }
+    add(t, ". ");
+    add_home(t);
+    if (!getenv("PYTHONHOME") || !getenv("PYTHONHOME")[0]) {
+        if (p.path_python[0])
+            add(t, ": without it Python takes the standard library beside the first python3 on "
+                "PATH (%s)", p.path_python);
+        else
+            add(t, ": without it Python takes the standard library it was built for");
+    }
+    if (p.prefix[0])
+        add(t, "; set PYTHONHOME=%s; " HOST_ENV_HINT, p.prefix);
+    else
+        add(t, "; set PYTHONHOME to the installation of that library; " HOST_ENV_HINT);
+#else
+    add(t, "Python did not find its own standard library (No module named '%s'). ", mod);
+    add_home(t);
+    add(t, ": set it to the Python installation whose python3.dll the host loads, or unset "
+        "it; " HOST_ENV_HINT);
+#endif
+    return 1;
+}
+
 /* Load the library behind from the folder of this one (called locked). */
 static int load_inner(void)
 {
@@ -151,9 +528,15 @@ static int load_inner(void)
     swprintf(slash + 1, 4096 - (size_t)(slash + 1 - path), L"%hs.dll", EPW_INNER_NAME);
     inner_handle = LoadLibraryExW(path, NULL, LOAD_WITH_ALTERED_SEARCH_PATH);
     if (!inner_handle) {
-        snprintf(inner_error, sizeof inner_error,
-                 "cannot load pythonfmu's library %s.dll (error %lu): the host needs Python "
-                 "3.11+ with numpy and scipy", EPW_INNER_NAME, (unsigned long)GetLastError());
+        DWORD e = GetLastError();
+        Text t = {inner_error, sizeof inner_error, 0};
+        add(&t, "cannot load pythonfmu's library %s.dll (error %lu", EPW_INNER_NAME,
+            (unsigned long)e);
+        if (e == ERROR_MOD_NOT_FOUND)
+            add(&t, ": a DLL it needs was not found, python3.dll or the Visual C++ runtime");
+        add(&t, "): a host needs Python " EPW_PYTHON_MIN "+ with numpy and scipy: the folder "
+            "of its python3.dll on PATH and PYTHONPATH naming the Lib\\site-packages folder "
+            "that has numpy and scipy; " HOST_ENV_HINT);
         return 0;
     }
 #else
@@ -174,10 +557,22 @@ static int load_inner(void)
     inner_handle = dlopen(path, RTLD_NOW | RTLD_LOCAL);
     if (!inner_handle) {
         const char *e = dlerror();
-        snprintf(inner_error, sizeof inner_error,
-                 "cannot load pythonfmu's library %s (%s): a C host needs the Python library "
-                 "loaded (e.g. LD_PRELOAD=libpython3.11.so.1.0) and numpy and scipy on "
-                 "PYTHONPATH", path, e ? e : "unknown error");
+        char why[2048];
+        Text t = {inner_error, sizeof inner_error, 0};
+        PyInfo py;
+        snprintf(why, sizeof why, "%s", e ? e : "unknown error");  /* dlsym resets it */
+        python_info(&py);
+        add(&t, "cannot load pythonfmu's library %s (%s): ", path, why);
+        if (!py.loaded) {
+            add(&t, "no Python library is loaded in this process. A C host needs the shared "
+                "library of a Python " EPW_PYTHON_MIN "+ preloaded (LD_PRELOAD=.../"
+                "libpython3.X.so.1.0), PYTHONHOME set to that Python's installation and "
+                "PYTHONPATH to the site-packages folder that has numpy and scipy; ");
+        } else {
+            add_python(&t, &py);
+            add(&t, " is loaded; ");
+        }
+        add(&t, HOST_ENV_HINT);
         return 0;
     }
 #endif
@@ -265,6 +660,7 @@ typedef struct Guard {
     fmi2Status worst;                /* worst status logged during the current call */
     fmi2FMUstate *states;            /* the states this instance made */
     size_t nstates, capstates;
+    char last_error[2048];           /* the last error or fatal message the library logged */
     struct Guard *next;
 } Guard;
 
@@ -320,6 +716,8 @@ static void guard_logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Stat
     (void)name;
     if (!g || g->magic != GUARD_MAGIC) return;
     if (status > g->worst && status != fmi2Pending) g->worst = status;
+    if (status >= fmi2Error && status != fmi2Pending)
+        snprintf(g->last_error, sizeof g->last_error, "%s", message ? message : "");
     if (forward(g, status, category) && g->host.logger)
         g->host.logger(g->host.componentEnvironment, g->name, status,
                        category ? category : status_category(status), "%s",
@@ -329,7 +727,7 @@ static void guard_logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Stat
 /* A message of the wrapper's own. */
 static void glog(Guard *g, fmi2Status status, const char *fmt, ...)
 {
-    char buf[1024];
+    char buf[4096];
     va_list ap;
     va_start(ap, fmt);
     vsnprintf(buf, sizeof buf, fmt, ap);
@@ -425,6 +823,9 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
 {
     Guard tmp, *g;
     int ok;
+#ifndef _WIN32
+    PyInfo py;
+#endif
     if (!functions || !functions->logger) return NULL;
     memset(&tmp, 0, sizeof tmp);
     tmp.magic = GUARD_MAGIC;
@@ -447,6 +848,13 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     }
     lock();
     ok = load_inner();
+#ifndef _WIN32
+    if (ok) {
+        Text t = {inner_error, sizeof inner_error, 0};
+        python_info(&py);
+        ok = python_ready(&py, &t);
+    }
+#endif
     unlock();
     if (!ok) {
         glog(&tmp, fmi2Error, "fmi2Instantiate: %s", inner_error);
@@ -466,9 +874,22 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         return NULL;
     }
     /* the library logs everything to us; we filter for the host */
+#ifndef _WIN32
+    if (!py.initialized) {
+        lock();
+        watch_python_start(&py);
+        unlock();
+    }
+#endif
     g->c = inner.instantiate(instanceName, fmuType, fmuGUID, fmuResourceLocation, &g->mine,
                              visible, fmi2True);
+#ifndef _WIN32
+    python_starting = 0;
+#endif
     if (!g->c) {
+        char why[4096];
+        Text t = {why, sizeof why, 0};
+        if (explain_failure(g->last_error, &t)) glog(g, fmi2Error, "fmi2Instantiate: %s", why);
         free(g->name);
         free(g);
         return NULL;
