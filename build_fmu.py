@@ -77,26 +77,6 @@ INNER_NAME = "EnginePylonWing_pythonfmu"   # pythonfmu's library behind the guar
 MINGW_CC = "x86_64-w64-mingw32-gcc"
 DISTRIBUTION = "enginepylonwing"       # pyproject.toml's [project] name
 
-DEFAULT_EXPERIMENT = {"startTime": "0.0", "stopTime": "10.0", "stepSize": "0.01"}
-
-# unit -> exponents of the SI base units (FMI 2.0 BaseUnit attributes)
-UNIT_DEFINITIONS = {
-    "m": {"m": 1},
-    "m/s": {"m": 1, "s": -1},
-    "m/s2": {"m": 1, "s": -2},
-    "kg/m3": {"kg": 1, "m": -3},
-    "N": {"kg": 1, "m": 1, "s": -2},
-    "N.m": {"kg": 1, "m": 2, "s": -2},
-    "N/m": {"kg": 1, "s": -2},
-    "N.m/rad": {"kg": 1, "m": 2, "s": -2, "rad": -1},
-    "N.s/m": {"kg": 1, "s": -1},
-    "N.m.s/rad": {"kg": 1, "m": 2, "s": -1, "rad": -1},
-    "N.m.s": {"kg": 1, "m": 2, "s": -1},
-    "Hz": {"s": -1},
-    "rad": {"rad": 1},
-    "1": {},
-}
-
 # FMI 2.0 order of the children of fmiModelDescription
 _ORDER = ("ModelExchange", "CoSimulation", "UnitDefinitions", "TypeDefinitions", "LogCategories",
           "DefaultExperiment", "VendorAnnotations", "ModelVariables", "ModelStructure")
@@ -200,6 +180,7 @@ def postprocess_model_description(xml_bytes: bytes, variables,
     ``variables``: the interface's table, in value-reference order; the
     modelDescription must list exactly these.
     """
+    interface, _ = _model_modules()
     root = ET.fromstring(xml_bytes)
     if version is not None:
         root.set("version", version)
@@ -228,8 +209,9 @@ def postprocess_model_description(xml_bytes: bytes, variables,
         if var.type == "Real":
             if var.unit is None:
                 problems.append(f"{name}: no unit in epw_mmae.interface")
-            elif var.unit not in UNIT_DEFINITIONS:
-                problems.append(f"{name}: unit {var.unit!r} has no definition in build_fmu.py")
+            elif var.unit not in interface.UNIT_DEFINITIONS:
+                problems.append(f"{name}: unit {var.unit!r} has no definition in "
+                                "epw_mmae.interface.UNIT_DEFINITIONS")
             else:
                 el.set("unit", var.unit)
                 used.add(var.unit)
@@ -248,10 +230,10 @@ def postprocess_model_description(xml_bytes: bytes, variables,
         for old in root.findall(tag):
             root.remove(old)
     ud = ET.Element("UnitDefinitions")
-    for name, exps in UNIT_DEFINITIONS.items():
+    for name, exps in interface.UNIT_DEFINITIONS.items():
         u = ET.SubElement(ud, "Unit", {"name": name})
         ET.SubElement(u, "BaseUnit", {k: str(e) for k, e in exps.items()})
-    de = ET.Element("DefaultExperiment", DEFAULT_EXPERIMENT)
+    de = ET.Element("DefaultExperiment", interface.DEFAULT_EXPERIMENT)
 
     ms = root.find("ModelStructure")
     for old in ms.findall("InitialUnknowns"):

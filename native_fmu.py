@@ -384,8 +384,8 @@ def _num(v) -> str:
 
 def model_description(ex: Export, guid: str) -> bytes:
     """modelDescription.xml of the native FMU."""
-    import build_fmu
-    units, default_experiment = build_fmu.UNIT_DEFINITIONS, build_fmu.DEFAULT_EXPERIMENT
+    _, interface, _, _ = _model_api()
+    units, default_experiment = interface.UNIT_DEFINITIONS, interface.DEFAULT_EXPERIMENT
     now = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
     root = ET.Element("fmiModelDescription", {
         "fmiVersion": "2.0", "modelName": MODEL_IDENTIFIER, "guid": guid,
@@ -406,7 +406,7 @@ def model_description(ex: Export, guid: str) -> bytes:
     used = {v.unit for v in ex.variables if v.type == "Real"}
     missing = sorted(u for u in used if u is None or u not in units)
     if missing:
-        raise ExportError([f"units without a definition in build_fmu.UNIT_DEFINITIONS: {missing}"])
+        raise ExportError([f"units without a definition in epw_mmae.interface.UNIT_DEFINITIONS: {missing}"])
     ud = ET.SubElement(root, "UnitDefinitions")
     for name, exps in units.items():
         u = ET.SubElement(ud, "Unit", {"name": name})

@@ -30,10 +30,12 @@ from . import limits
 __all__ = [
     "BOND_TEXT",
     "COMPONENTS",
+    "DEFAULT_EXPERIMENT",
     "ENGINES",
     "MOUNT_UNITS",
     "N_MODES_OUT",
     "PHYSICAL_INPUTS",
+    "UNIT_DEFINITIONS",
     "Channel",
     "Variable",
     "bond_units",
@@ -55,6 +57,28 @@ N_MODES_OUT = 20
 BOND_TEXT = ("translation along Ox1 (up)", "translation along Ox2 (forward, rotor axis)",
              "translation along Ox3", "rotation about Ox1",
              "rotation about the axis a-a (parallel to Ox2 through O_d)", "rotation about Ox3")
+
+#: the FMUs' DefaultExperiment (both modelDescriptions) [s]
+DEFAULT_EXPERIMENT = {"startTime": "0.0", "stopTime": "10.0", "stepSize": "0.01"}
+
+#: every unit of the FMUs' variables -> exponents of the SI base units (the
+#: FMI 2.0 BaseUnit attributes of both modelDescriptions' UnitDefinitions)
+UNIT_DEFINITIONS = {
+    "m": {"m": 1},
+    "m/s": {"m": 1, "s": -1},
+    "m/s2": {"m": 1, "s": -2},
+    "kg/m3": {"kg": 1, "m": -3},
+    "N": {"kg": 1, "m": 1, "s": -2},
+    "N.m": {"kg": 1, "m": 2, "s": -2},
+    "N/m": {"kg": 1, "s": -2},
+    "N.m/rad": {"kg": 1, "m": 2, "s": -2, "rad": -1},
+    "N.s/m": {"kg": 1, "s": -1},
+    "N.m.s/rad": {"kg": 1, "m": 2, "s": -1, "rad": -1},
+    "N.m.s": {"kg": 1, "m": 2, "s": -1},
+    "Hz": {"s": -1},
+    "rad": {"rad": 1},
+    "1": {},
+}
 
 #: units of the mount inputs: bond k = 1..3 (translations), 4..6 (rotations); the rotors
 MOUNT_UNITS = {"b_d": ("N/m", "N.m/rad"), "d_d": ("N.s/m", "N.m.s/rad"), "H_p": "N.m.s"}
