@@ -65,19 +65,20 @@ def fmu_run(fmu, npz_in, npz_out, params=None):
     return res
 
 
-def model_run(_fmu, npz_in, npz_out):
+def model_run(_fmu, npz_in, npz_out, params=None):
     """The same plan through the pure model, as the Python FMU builds it
-    (``component.configure`` with the FMU's start values) and steps it
-    (``DiscreteStepper``); the outputs at t0 and after each step."""
+    (``component.configure`` with the FMU's start values, ``params`` over
+    them) and steps it (``DiscreteStepper``); the outputs at t0 and after
+    each step."""
     from epw_mmae import component
     from epw_mmae import interface as iface
     from epw_mmae import statespace as ss
 
     comp = component.Component(lambda level, msg: None)
     vs = comp.variables
-    params = {v.name: v.start for v in vs if v.causality == "parameter"}
+    start = {v.name: v.start for v in vs if v.causality == "parameter"}
     mount = [vs[comp.index[n]].start for n in ss.mount_parameter_names(iface.ENGINES)]
-    cfg = component.configure(params, mount, vs)
+    cfg = component.configure({**start, **(params or {})}, mount, vs)
     plan = np.load(npz_in)
     names = [str(s) for s in plan["names"]]
     phys = list(iface.PHYSICAL_INPUTS)
@@ -92,7 +93,7 @@ def model_run(_fmu, npz_in, npz_out):
         y.append(stp.outputs(u).copy())
     np.savez(npz_out, y=np.array(y), outputs=np.array([c.name for c in iface.fmu_outputs()]),
              fingerprint=np.array(cfg.fingerprint))
-    return {"blas": blas(), "fingerprint": cfg.fingerprint}
+    return {"blas": blas(), "fingerprint": cfg.fingerprint, "kind": stp._base.kind}
 
 
 def _gust_steps(inst, k0, n, h=0.005):

@@ -61,6 +61,19 @@ def gust_plan():
     return {"h": np.full(n, H), "names": np.array(["gust.w_y"]), "values": w[:, None]}
 
 
+def taxi_plan():
+    """Taxiing at 10 m/s: a 3 cm 1-cos bump (0.4 s) under the nose gear, then
+    under the main gear, 3 s at 5 ms (the model steps in modal form here)."""
+    n = round(T_END / H)
+    t = np.arange(n) * H
+
+    def bump(t0):
+        s = (t - t0) / 0.4
+        return np.where((s >= 0) & (s <= 1), 0.015 * (1 - np.cos(2 * np.pi * s)), 0.0)
+    return {"h": np.full(n, H), "names": np.array(["runway.h_nose", "runway.h_main"]),
+            "values": np.column_stack([bump(0.1), bump(1.1)])}
+
+
 def _rel(y, ref):
     peak = np.abs(ref).max(axis=0)
     assert np.all(peak > 0)
@@ -157,3 +170,32 @@ def test_state_saved_on_one_kernel_restores_on_another(fmu, native_fmu, tmp_path
     rel = _rel(y1, y0)
     print(f"{which}: state of {wide}/2 threads restored on {narrow}/1 thread: {rel.max():.2e}")
     assert rel.max() <= REL_TOL
+
+
+def test_taxi_response_is_the_same_on_every_kernel_and_thread_count(tmp_path):
+    """On the gear the model steps in its modal form (eigenvectors of A):
+    that path too agrees to REL_TOL across threads and kernels."""
+    plan = tmp_path / "taxi.npz"
+    np.savez(plan, **taxi_plan())
+    wide, narrow = _kernels()
+
+    def one(case):
+        threads, kernel = case
+        out = tmp_path / f"taxi_{threads}_{kernel}.npz"
+        rep = fmu_host.run_scenario("-", "model_run", driver=DRIVER, npz_in=str(plan),
+                                    npz_out=str(out), params={"on_ground": True, "V": 10.0},
+                                    env={"OPENBLAS_NUM_THREADS": threads,
+                                         "OMP_NUM_THREADS": threads,
+                                         "OPENBLAS_CORETYPE": kernel})
+        _check_blas(rep, threads, kernel)
+        return np.load(out)["y"], rep
+
+    cases = [("1", wide), ("2", wide), ("1", narrow)]
+    with ThreadPoolExecutor(2) as pool:
+        (ref, rep0), *others = list(pool.map(one, cases))
+    assert rep0["kind"] == "modal"
+    for (threads, kernel), (y, rep) in zip(cases[1:], others):
+        assert rep["kind"] == "modal"
+        rel = _rel(y, ref)
+        print(f"taxi: {threads} thread(s), {kernel} vs 1, {wide}: {rel.max():.2e}")
+        assert rel.max() <= REL_TOL, (threads, kernel, float(rel.max()), int(rel.argmax()))
