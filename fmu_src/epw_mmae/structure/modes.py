@@ -253,8 +253,8 @@ def _elastic_modes(st: Structure, R: np.ndarray, support: np.ndarray, n_modes: i
     # tree-like airframe then has almost no fill, each of its entries is a
     # sum of few terms, and the round-off of the factorisation is both small
     # and nearly independent of how the BLAS blocks and threads its sums
-    # (the example's gust response: 6e-12 of each output's peak between 1
-    # and 2 OpenBLAS threads, against 4e-11 in the assembly's order)
+    # (the example's gust response: about 1e-11 of each output's peak between
+    # 1 and 2 OpenBLAS threads, against 4e-11 in the assembly's order)
     order = _elimination_order(K, f, support)
     f = f[order]
     Kff, Mt, kd = Kff[np.ix_(order, order)], Mt[np.ix_(order, order)], kd[order]
