@@ -5,7 +5,7 @@ l̄ = l_x1/l_x2 (figure 7 of the paper).
 
 ``python -m harness fatigue [--out DIR] [--quick] [--aircraft FILE] [--processes N]
 [--mount tuned|default|FILE] [--tuned-dir DIR] [--schemes fig1,fig2] [--l-bars 0.2,0.4,...]
-[--histories DIR] [--quick-tuning]``
+[--histories DIR] [--check-duration S] [--quick-tuning]``
 
 Method (the aircraft file's ``[fatigue]`` table gives every number):
 
@@ -722,6 +722,7 @@ def _cmd(args) -> int:
     l_bars = [float(v) for v in args.l_bars.split(",")] if args.l_bars else None
     res = fatigue_study(**study_kwargs(args), l_bars=l_bars, schemes=args.schemes,
                         histories_dir=args.histories or None,
+                        check_duration=args.check_duration,
                         tune_quick=True if args.quick_tuning else None, progress=False)
     return print_summary(summary(res))
 
@@ -743,6 +744,9 @@ def register(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--l-bars", default="", help="comma-separated l-bar points")
     p.add_argument("--histories", default="",
                    help="folder with taxi/ and turbulence/ histories (default OUT/..)")
+    p.add_argument("--check-duration", type=float, default=None,
+                   help="seconds of data of the check runs made here when no history fits "
+                        "(default 600, quick 150)")
     p.add_argument("--quick-tuning", action="store_true",
                    help="quick (7 x 7) tuning at every l-bar point (default: as --quick)")
     p.set_defaults(func=_cmd)

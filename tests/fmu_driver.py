@@ -504,6 +504,16 @@ SCENARIOS = {f.__name__: f for f in (simulate_repeatedly, where_the_package_is, 
                                      statuses, small_steps)}
 
 
+def several(fmu, runs):
+    """Scenarios one after another in this process: ``runs`` = [[name,
+    kwargs], ...], the results in that order (for tests whose point is not a
+    process of their own)."""
+    return [SCENARIOS[name](fmu, **kw) for name, kw in runs]
+
+
+SCENARIOS["several"] = several
+
+
 def main(scenarios=None):
     """Run scenario argv[2] on FMU argv[1] with the JSON keyword arguments
     argv[3]; print its JSON result after MARK (also the native driver's)."""

@@ -119,8 +119,10 @@ def test_turbulence_cli_mount_file(capsys, tmp_path, tuned, dist_fmu):
 
 def test_fatigue_cli(capsys, tmp_path, tuned, dist_fmu):
     tune_dir, _ = tuned
+    # 40 s check runs (quick: 150 s), as the taxi and turbulence commands' tests: what
+    # is tested is the flags and the summary, not the rainflow statistics
     s = _run(capsys, "fatigue", "--quick", "--l-bars", "0.8", "--tuned-dir", str(tune_dir),
-             "--out", str(tmp_path / "fatigue"))
+             "--check-duration", "40", "--out", str(tmp_path / "fatigue"))
     r = _json(tmp_path / "fatigue" / "fatigue.json")
     for k in ("resource_gain_lower_fig1", "resource_gain_upper_fig2"):
         assert s[k] == r[k] and s[k] > 0.0
@@ -130,6 +132,8 @@ def test_fatigue_cli(capsys, tmp_path, tuned, dist_fmu):
     assert set(s["rainflow_check"]) == {f"{c['regime']}/{c['scheme']}/{c['panel']}"
                                         for c in r["rainflow_check"]}
     assert r["rainflow_histories"]["taxi"].startswith(str(tmp_path / "fatigue" / "check"))
+    assert all(c["record_s"] == pytest.approx(40.0, abs=0.1)          # --check-duration
+               for c in r["rainflow_check"])
 
 
 def test_report_cli(capsys, tmp_path, report, monkeypatch):

@@ -43,6 +43,13 @@ PHYS = interface.PHYSICAL_INPUTS
 # order of floating-point sums at ~5e-6 of the peak of the smallest load
 # components, so one thread on both sides
 SAME_BLAS = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
+# the hosts of the behaviour tests (statuses, messages, states, life cycle) set
+# one BLAS thread too, as the README tells a host whose other cores are busy:
+# the suite runs on every core (pytest-xdist), and OpenBLAS's default two
+# threads then slow each initialisation 10-50x (the state workflows: 54 s
+# instead of 2.4 s), without changing what these tests check.  The FMU in a host
+# with the libraries' default threads, and with 1 and 2: test_determinism.py
+BUSY_HOST = SAME_BLAS
 OUTPUTS = tuple(c.name for c in interface.fmu_outputs())
 
 
@@ -57,8 +64,9 @@ build_fmu = _load("build_fmu", ROOT / "build_fmu.py")
 
 
 @pytest.fixture(scope="session")
-def fmu_path(tmp_path_factory):
-    return str(build_fmu.build(tmp_path_factory.mktemp("fmu"), quiet=True))
+def fmu_path(fmu):
+    """The session's FMU (tests/conftest.py: built once per test run)."""
+    return str(fmu)
 
 
 @pytest.fixture(scope="session")
@@ -175,7 +183,7 @@ def test_readme_variable_table_is_the_built_fmus(fmu_path):
 def test_five_simulate_fmu_calls_in_a_fresh_process(fmu_path):
     """What scripted regression tests do: simulate_fmu again and again (each
     a fresh extraction, deleted afterwards) in one process."""
-    r = run_scenario(fmu_path, "simulate_repeatedly", n=5)
+    r = run_scenario(fmu_path, "simulate_repeatedly", n=5, env=BUSY_HOST)
     runs = r["runs"]
     assert len(runs) == 5
     peak = max(abs(v) for v in runs[0]["wing_root.M_x"])
@@ -190,7 +198,7 @@ def test_five_simulate_fmu_calls_in_a_fresh_process(fmu_path):
 
 
 def test_the_shipped_package_is_what_runs(fmu_path):
-    r = run_scenario(fmu_path, "where_the_package_is")
+    r = run_scenario(fmu_path, "where_the_package_is", env=BUSY_HOST)
     assert r["status"] == OK
     assert r["files"] and all(f.startswith(r["unzipdir"] + os.sep) for f in r["files"])
     assert not r["epw_mmae_imported"]
@@ -271,7 +279,7 @@ def test_mount_change_mid_run_follows_the_exact_system(fmu_path, flight_model):
 
 
 def test_state_round_trips(fmu_path):
-    r = run_scenario(fmu_path, "state_workflows")
+    r = run_scenario(fmu_path, "state_workflows", env=BUSY_HOST)
     assert r["get"] == OK
     assert r["y1"] == r["y2"]                  # get / run / set / run: identical
     assert r["deser"] == OK and r["set"] == OK
@@ -283,7 +291,7 @@ def test_state_round_trips(fmu_path):
 
 
 def test_state_bytes_cannot_run_code_and_bad_bytes_are_refused(fmu_path, tmp_path):
-    r = run_scenario(fmu_path, "state_refusals", tmpdir=str(tmp_path))
+    r = run_scenario(fmu_path, "state_refusals", tmpdir=str(tmp_path), env=BUSY_HOST)
     assert r["get"] == OK and r["serialize"] == OK and r["size"] > 100
     assert not r["marker_exists"]              # the pickle payload did not run
     for kind, res in r["refused"].items():
@@ -294,7 +302,7 @@ def test_state_bytes_cannot_run_code_and_bad_bytes_are_refused(fmu_path, tmp_pat
 
 
 def test_parameters_are_fixed_after_initialisation(fmu_path):
-    r = run_scenario(fmu_path, "parameters_after_init")
+    r = run_scenario(fmu_path, "parameters_after_init", env=BUSY_HOST)
     assert r["status"] == ERROR
     assert any("V is a fixed parameter" in m for m in r["messages"])
     assert r["V"] == 100.0
@@ -307,7 +315,7 @@ def test_parameters_are_fixed_after_initialisation(fmu_path):
 
 
 def test_hundred_bad_calls_of_each_kind(fmu_path):
-    r = run_scenario(fmu_path, "bad_calls", n=100)
+    r = run_scenario(fmu_path, "bad_calls", n=100, env=BUSY_HOST)
     for kind in ("get_out_of_range", "get_2_31", "get_wrong_type", "set_out_of_range",
                  "set_output", "set_wrong_type", "bad_state"):
         assert r[kind] == [ERROR] * 100, kind
@@ -315,7 +323,7 @@ def test_hundred_bad_calls_of_each_kind(fmu_path):
 
 
 def test_huge_inputs_are_discarded_and_the_run_recovers(fmu_path):
-    r = run_scenario(fmu_path, "huge_then_good")
+    r = run_scenario(fmu_path, "huge_then_good", env=BUSY_HOST)
     for key, res in r["huge"].items():
         name = key.split("=")[0]
         assert res["status"] == DISCARD, (key, res)
@@ -324,7 +332,7 @@ def test_huge_inputs_are_discarded_and_the_run_recovers(fmu_path):
     assert np.isfinite(np.array(r["ya"])).all()
 
 
-@pytest.mark.parametrize("params,words", [
+INVALID_PARAMETERS = [
     ({"outer.b_d4": -1.0e6}, ["outer.b_d4", "-1000000.0", "allowed"]),
     ({"inner.d_d2": 1e300}, ["inner.d_d2", "1e+300", "allowed"]),
     ({"fuel_fraction": 1.5}, ["fuel_fraction", "1.5", "0 .. 1"]),
@@ -332,9 +340,40 @@ def test_huge_inputs_are_discarded_and_the_run_recovers(fmu_path):
     ({"V": 400.0}, ["V", "400.0", "V <"]),
     ({"V": 1e-6}, ["V", "1e-06", "10 <= V"]),
     ({"n_modes": 0}, ["n_modes", "0", "1 .. 500"]),
-])
-def test_invalid_parameter_is_an_error_at_initialisation(fmu_path, params, words):
-    r = run_scenario(fmu_path, "statuses", params=params)
+]
+
+
+@pytest.fixture(scope="module")
+def init_statuses(fmu_path, tmp_path_factory):
+    """The initialisations of the parameter tests below ({case: fmu_driver's
+    ``statuses`` result}), one after another in one host process (the
+    driver's ``several``): each is an instance of its own, created,
+    initialised, stepped and freed; what the tests check is its status and
+    messages, not a process of its own (one process instead of nine).  The
+    tests are one xdist group (tests/conftest.py), so this runs once."""
+    d = tmp_path_factory.mktemp("init_statuses")
+    text = (ROOT / "fmu_src/epw_mmae/data/an124.toml").read_text()
+    gj = re.search(r"^GJ = \[([^\]]*)\]", text, flags=re.MULTILINE)
+    soft = ", ".join(f"{0.05 * float(x):g}" for x in gj.group(1).split(","))
+    soft_wing = d / "soft_wing.toml"
+    soft_wing.write_text(text[:gj.start()] + f"GJ = [{soft}]" + text[gj.end():])
+    half_fuel = d / "half_fuel.toml"
+    half_fuel.write_text(re.sub(r"^fuel_fraction = 0\.0", "fuel_fraction = 0.5", text, count=1,
+                                flags=re.MULTILINE))
+    cases = {i: params for i, (params, _) in enumerate(INVALID_PARAMETERS)}
+    cases["unstable"] = {"aircraft": str(soft_wing), "V": 150.0}
+    cases["overriding"] = {"aircraft": str(half_fuel), "outer.b_d4": 2e8}
+    res = run_scenario(fmu_path, "several", env=BUSY_HOST,
+                       runs=[["statuses", {"params": p}] for p in cases.values()])
+    return dict(zip(cases, res))
+
+
+@pytest.mark.parametrize("case", range(len(INVALID_PARAMETERS)),
+                         ids=[",".join(f"{k}={v}" for k, v in p.items())
+                              for p, _ in INVALID_PARAMETERS])
+def test_invalid_parameter_is_an_error_at_initialisation(init_statuses, case):
+    _params, words = INVALID_PARAMETERS[case]
+    r = init_statuses[case]
     assert r["init"] == ERROR
     errors = [m for s, m in r["messages"] if s == ERROR]
     assert any(all(w in m for w in words) for m in errors), r["messages"]
@@ -349,7 +388,8 @@ def test_aircraft_special_files_give_a_clear_error_quickly(fmu_path, tmp_path):
     nested = tmp_path / "nested.toml"
     nested.write_text("a = " + "[" * 10000 + "]" * 10000 + "\n")
     paths = [str(fifo), "/dev/zero", str(tmp_path), str(binary), str(nested)]
-    r = run_scenario(fmu_path, "aircraft_files", paths=paths, timeout=120)
+    r = run_scenario(fmu_path, "aircraft_files", paths=paths, timeout=120,
+                     env=BUSY_HOST)
     for p in paths:
         res = r[p]
         assert res["status"] == ERROR, (p, res)
@@ -358,24 +398,17 @@ def test_aircraft_special_files_give_a_clear_error_quickly(fmu_path, tmp_path):
         assert res["step"] == ERROR
 
 
-def test_unstable_configuration_warns(fmu_path, tmp_path):
-    text = (ROOT / "fmu_src/epw_mmae/data/an124.toml").read_text()
-    gj = re.search(r"^GJ = \[([^\]]*)\]", text, flags=re.MULTILINE)
-    soft = ", ".join(f"{0.05 * float(x):g}" for x in gj.group(1).split(","))
-    path = tmp_path / "soft_wing.toml"
-    path.write_text(text[:gj.start()] + f"GJ = [{soft}]" + text[gj.end():])
-    r = run_scenario(fmu_path, "statuses", params={"aircraft": str(path), "V": 150.0})
+def test_unstable_configuration_warns(init_statuses):
+    """GJ of the wing x 0.05 at V = 150 m/s."""
+    r = init_statuses["unstable"]
     assert r["init"] == WARNING
     assert any(s == WARNING and "unstable" in m and "Re =" in m for s, m in r["messages"])
     assert r["step"] in (OK, DISCARD)          # a warning, not a refusal
 
 
-def test_parameters_overriding_a_user_file_are_logged(fmu_path, tmp_path):
-    text = (ROOT / "fmu_src/epw_mmae/data/an124.toml").read_text()
-    path = tmp_path / "half_fuel.toml"
-    path.write_text(re.sub(r"^fuel_fraction = 0\.0", "fuel_fraction = 0.5", text, count=1,
-                           flags=re.MULTILINE))
-    r = run_scenario(fmu_path, "statuses", params={"aircraft": str(path), "outer.b_d4": 2e8})
+def test_parameters_overriding_a_user_file_are_logged(init_statuses):
+    """A user file with fuel_fraction = 0.5, and outer.b_d4 = 2e8 set."""
+    r = init_statuses["overriding"]
     warnings = [m for s, m in r["messages"] if s == WARNING]
     assert r["init"] == WARNING
     assert any("fuel_fraction = 0.0 overrides 0.5" in m for m in warnings), r["messages"]
@@ -389,7 +422,7 @@ def test_tiny_steps_keep_memory_bounded(fmu_path):
     is bounded (it merges rows instead of growing; see test_stepping for the
     row count)."""
     r = run_scenario(fmu_path, "small_steps", h_first=1e-9, n_first=3, h_then=1e-5,
-                     n_then=4000)
+                     n_then=4000, env=BUSY_HOST)
     assert r["statuses"] == [OK]
     assert r["rss_growth_kb"] < 200_000, r
     assert math.isfinite(r["y"])

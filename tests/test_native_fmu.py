@@ -4,8 +4,9 @@ Every FMU run happens in a process of its own (``tests/native_driver.py``
 under ``python -I``, or the C host ``tests/native_host.c``), so a crash is a
 failed test and this process never loads an FMU.  The FMUs are exported
 into a temporary folder by the command users run
-(``python build_fmu.py --native ...``); the Python FMU they are compared with
-is built the same way (``python build_fmu.py --dest ...``).
+(``python build_fmu.py --native ...``; the example in flight is the session's
+``native_fmu``, tests/conftest.py); the Python FMU they are compared with is
+the session's ``fmu`` (``build_fmu.build``, what ``python build_fmu.py`` runs).
 
 What is compared with what:
 
@@ -146,15 +147,14 @@ def _set_mount_changes(plan, fmu, changes):
 # --------------------------------------------------------------------------
 
 @pytest.fixture(scope="module")
-def fmus(tmp_path_factory):
+def fmus(native_fmu, fmu, tmp_path_factory):
+    """The FMUs of these tests: the session's native and Python FMUs (made once
+    per test run) and a taxi FMU exported here; ``dir`` is this module's
+    folder for the files the tests leave."""
     d = tmp_path_factory.mktemp("native_fmus")
-    flight, r = export(d)
-    taxi, _ = export(d, "--on-ground", "--V", "10", name="Taxi.fmu")
-    py = d / "EnginePylonWing.fmu"
-    rp = subprocess.run([sys.executable, str(ROOT / "build_fmu.py"), "--dest", str(d)],
-                        cwd=ROOT, capture_output=True, text=True, timeout=600)
-    assert rp.returncode == 0, rp.stderr
-    return {"flight": flight, "taxi": taxi, "python": py, "dir": d, "export_log": r.stdout}
+    taxi, r = export(d, "--on-ground", "--V", "10", name="Taxi.fmu")
+    return {"flight": Path(native_fmu), "taxi": taxi, "python": Path(fmu), "dir": d,
+            "export_log": r.stdout}
 
 
 @pytest.fixture(scope="module")

@@ -132,10 +132,9 @@ def _set_md_version(v):
 
 
 @pytest.fixture(scope="module")
-def built(tmp_path_factory):
-    pytest.importorskip("pythonfmu")
-    pytest.importorskip("fmpy")
-    return Path(build_fmu.build(tmp_path_factory.mktemp("fmu"), quiet=True))
+def built(fmu):
+    """The session's FMU (tests/conftest.py: built once per test run)."""
+    return Path(fmu)
 
 
 def test_the_fmu_records_the_package_version(built):
@@ -153,13 +152,16 @@ def test_the_fmu_records_the_package_version(built):
 def test_the_slave_warns_when_its_package_is_another_version(built, tmp_path):
     from fmu_host import run_scenario
 
-    good = run_scenario(built, "statuses", params={})
+    # one BLAS thread in the host, as the README tells a host whose other cores are
+    # busy (the suite runs on every core): the version check is what is tested
+    one = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
+    good = run_scenario(built, "statuses", params={}, env=one)
     assert good["init"] == 0, good["messages"]
     assert not [m for _, m in good["messages"] if "built with version" in m]
     bad = _rewrite(built, tmp_path / "tampered.fmu", {
         "resources/epw_mmae/__init__.py":
             lambda t: t.replace(f'__version__ = "{VERSION}"', '__version__ = "9.9.9"')})
-    r = run_scenario(bad, "statuses", params={})
+    r = run_scenario(bad, "statuses", params={}, env=one)
     assert r["init"] == 1, r["messages"]          # fmi2Warning, and the run goes on
     assert r["step"] == 0
     warned = [m for st, m in r["messages"] if st == 1 and "built with version" in m]
@@ -264,7 +266,9 @@ def test_the_wheel_on_python_310_builds_and_runs_the_fmu(wheel, tmp_path):
     venv = tmp_path / "venv310"
     subprocess.run([py310, "-m", "venv", str(venv)], check=True, timeout=300)
     py = str(venv / "bin" / "python")
-    r = subprocess.run([py, "-m", "pip", "install", "-q", f"{path}[fmu,harness]"],
+    # --no-compile: no bytecode written at install (half of pip's time, ~10 s of CPU);
+    # the runs below import the same sources (compiled as they are imported)
+    r = subprocess.run([py, "-m", "pip", "install", "-q", "--no-compile", f"{path}[fmu,harness]"],
                        capture_output=True, text=True, timeout=1200)
     assert r.returncode == 0, (r.stdout + r.stderr)[-4000:]
     work = tmp_path / "work"
