@@ -19,12 +19,12 @@ from epw_mmae.aircraft import AircraftError
 from .cli import add_aircraft_argument
 
 # study modules with a register(subparsers) function, in the order of --help
-STUDY_MODULES = ("tune", "gust", "afc", "taxi", "turbulence", "fatigue_study", "report",
-                 "campaign")
+STUDY_MODULES = ("studies.tune", "studies.gust", "studies.afc", "studies.taxi",
+                 "studies.turbulence", "studies.fatigue", "studies.report", "campaign")
 
 
 def _cmd_modes(args) -> int:
-    from .modes import format_table, mode_table
+    from .studies.modes import format_table, mode_table
 
     rows = mode_table(args.aircraft or None, f_max_hz=args.f_max, case=args.case)
     if args.json:
@@ -36,7 +36,7 @@ def _cmd_modes(args) -> int:
 
 
 def _cmd_flutter(args) -> int:
-    from .flutter import flutter_study, format_summary, plot_vg
+    from .studies.flutter import flutter_study, format_summary, plot_vg
 
     res = flutter_study(args.aircraft or None, v_max=args.v_max, dv=args.dv, rho=args.rho,
                         f_max_hz=args.f_max, progress=not args.json,

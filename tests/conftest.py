@@ -51,7 +51,7 @@ def native_fmu(tmp_path_factory):
 def tuned(fmu, tmp_path_factory):
     """Quick tunings of fig1, fig2 and fig2t into one folder, through the
     session's FMU: (folder, {scheme: tune result})."""
-    from harness.tune import tune
+    from harness.studies.tune import tune
 
     out = tmp_path_factory.mktemp("tune")
     return out, {s: tune(s, quick=True, out=out, fmu=fmu) for s in ("fig1", "fig2", "fig2t")}
@@ -63,7 +63,7 @@ def report(tmp_path_factory):
     l-bar point): (folder, summary)."""
     pytest.importorskip("fmpy")
     pytest.importorskip("pythonfmu")
-    from harness.report import run_report
+    from harness.studies.report import run_report
 
     out = tmp_path_factory.mktemp("report")
     summary = run_report(None, out=out, quick=True, progress=False, study_options={

@@ -29,15 +29,15 @@ from epw_mmae import inputs as epw_inputs
 from epw_mmae.frequency import runway_response, turbulence_response
 
 from harness import campaign as cmp
-from harness.campaign_cases import (
+from harness.campaign.cases import (
     _system,
     convex_hull,
     design_ellipse,
     gust_history,
     run_case,
 )
-from harness.campaign_post import critical_cases, envelope
-from harness.campaign_spec import (
+from harness.campaign.post import critical_cases, envelope
+from harness.campaign.spec import (
     COMPONENTS,
     CampaignError,
     Case,

@@ -26,7 +26,7 @@ pytest.importorskip("distributed")
 from campaign_helpers import n_tiny_cases, tiny_campaign
 
 from harness import campaign as cmp
-from harness.campaign_spec import expand_cases, load_campaign
+from harness.campaign.spec import expand_cases, load_campaign
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 

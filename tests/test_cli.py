@@ -36,7 +36,7 @@ def dist_fmu(fmu, monkeypatch):
     """The studies' default FMU is the session's (not a rebuild of dist/)."""
     from harness import fmu_run
     monkeypatch.setattr(fmu_run, "fmu_path", lambda build=True: Path(fmu))
-    for mod in ("harness.taxi", "harness.turbulence", "harness.report"):
+    for mod in ("harness.studies.taxi", "harness.studies.turbulence", "harness.studies.report"):
         monkeypatch.setattr(f"{mod}.fmu_path", lambda build=True: Path(fmu))
     return fmu
 
@@ -143,7 +143,7 @@ def test_report_cli(capsys, tmp_path, report, monkeypatch):
         calls.append((aircraft, kw))
         return summary
 
-    monkeypatch.setattr("harness.report.run_report", fake_run_report)
+    monkeypatch.setattr("harness.studies.report.run_report", fake_run_report)
     s = _run(capsys, "report", "--quick", "--processes", "1", "--out", str(tmp_path))
     assert calls == [(None, {"out": str(tmp_path), "quick": True, "processes": 1})]
     assert s["damping_gain_fig1"] == summary["damping_gain_fig1"]

@@ -1,7 +1,8 @@
-"""The model package's layers run one way: no module imports from a layer
-above its own (read from the import statements, so it cannot drift from the
-code), and the model package imports nothing outside numpy, scipy and the
-standard library (it ships inside the FMU)."""
+"""The layers run one way: no module imports from a layer above its own
+(read from the import statements, so it cannot drift from the code) in the
+model package, in the harness, and between the two FMU builders; the model
+package imports nothing outside numpy, scipy and the standard library (it
+ships inside the FMU)."""
 
 from __future__ import annotations
 
@@ -9,7 +10,9 @@ import ast
 import sys
 from pathlib import Path
 
-PKG = Path(__file__).resolve().parents[1] / "fmu_src" / "epw_mmae"
+ROOT = Path(__file__).resolve().parents[1]
+PKG = ROOT / "fmu_src" / "epw_mmae"
+HARNESS = ROOT / "harness"
 
 #: the layers, bottom first; a module may import only from its own layer or below
 LAYERS = [
@@ -28,16 +31,36 @@ LAYERS = [
 ]
 ALLOWED_OUTSIDE = {"numpy", "scipy", "tomllib", "tomli"}
 
+#: the harness's layers, bottom first: the FMU runner and the file tools,
+#: the shared command line, the tuning (which the mount policy may run), the
+#: mount policy, the studies, the campaign, the report of every study, the
+#: command line of them all
+HARNESS_LAYERS = [
+    {"fmu_run", "welch", "host_env"},
+    {"toolkit"},
+    {"cli"},
+    {"studies.tune", "studies.modes", "studies.flutter", "campaign.spec"},
+    {"mounts", "campaign.cases"},
+    {"studies.gust", "studies.afc", "studies.taxi", "studies.turbulence", "campaign.post"},
+    {"studies.fatigue", "campaign.run"},
+    {"studies.report"},
+    {"__main__"},
+]
 
-def _modules():
-    for f in sorted(PKG.rglob("*.py")):
-        rel = f.relative_to(PKG).with_suffix("")
+
+def _modules(pkg_dir: Path = PKG):
+    for f in sorted(pkg_dir.rglob("*.py")):
+        if "__pycache__" in f.parts:
+            continue
+        rel = f.relative_to(pkg_dir).with_suffix("")
         parts = rel.parts[:-1] if rel.name == "__init__" else rel.parts
         yield ".".join(parts), f, f.name == "__init__.py"
 
 
-def _imports(name: str, f: Path, is_pkg: bool):
-    """(model modules imported, top-level outside modules imported)."""
+def _imports(name: str, f: Path, is_pkg: bool, absolute: str | None = None):
+    """(modules of the package imported, top-level outside modules imported);
+    ``absolute``: the package's own name, whose absolute imports count as
+    inside."""
     pkg = name.split(".") if is_pkg else name.split(".")[:-1]
     inside, outside = set(), set()
     for node in ast.walk(ast.parse(f.read_text(encoding="utf-8"))):
@@ -48,6 +71,9 @@ def _imports(name: str, f: Path, is_pkg: bool):
                 inside |= {f"{target}.{a.name}".strip(".") for a in node.names}
             else:
                 inside.add(target)
+        elif isinstance(node, ast.ImportFrom) and absolute and (
+                node.module == absolute or node.module.startswith(absolute + ".")):
+            inside.add(node.module[len(absolute) + 1:])
         elif isinstance(node, ast.ImportFrom):
             outside.add(node.module.split(".")[0])
         elif isinstance(node, ast.Import):
@@ -55,8 +81,8 @@ def _imports(name: str, f: Path, is_pkg: bool):
     return inside, outside
 
 
-def _layer(mod: str) -> int | None:
-    for k, layer in enumerate(LAYERS):
+def _layer(mod: str, layers=LAYERS) -> int | None:
+    for k, layer in enumerate(layers):
         if mod in layer:
             return k
     return None
@@ -92,3 +118,39 @@ def test_the_model_package_needs_only_numpy_and_scipy():
         if extra:
             bad[mod] = sorted(extra)
     assert not bad, bad
+
+
+def test_every_harness_module_has_a_layer():
+    missing = [m for m, _, is_pkg in _modules(HARNESS)
+               if not is_pkg and _layer(m, HARNESS_LAYERS) is None]
+    assert not missing, f"harness modules without a layer in tests/test_layering.py: {missing}"
+
+
+def test_no_harness_module_imports_from_a_layer_above():
+    """The command-line helpers import no study, the mount policy no study
+    but the tuning, no study the command line of them all."""
+    bad = []
+    for mod, f, is_pkg in _modules(HARNESS):
+        if is_pkg:
+            continue
+        inside, _ = _imports(mod, f, is_pkg, absolute="harness")
+        for dep in inside:
+            k_dep = _layer(dep, HARNESS_LAYERS)
+            if k_dep is None:          # a package's face (its __init__ re-exports only)
+                continue
+            if k_dep > _layer(mod, HARNESS_LAYERS):
+                bad.append(f"harness.{mod} (layer {_layer(mod, HARNESS_LAYERS)}) imports "
+                           f"harness.{dep} (layer {k_dep})")
+    assert not bad, "\n".join(bad)
+
+
+def test_the_builders_run_one_way():
+    """build_fmu.py may call the native exporter; the exporter never imports
+    the builder, and neither imports the harness (both ship in the wheel
+    beside the model package)."""
+    found = {}
+    for name in ("build_fmu", "native_fmu"):
+        _, outside = _imports(name, ROOT / f"{name}.py", False)
+        found[name] = outside
+    assert "build_fmu" not in found["native_fmu"]
+    assert not {"harness"} & (found["build_fmu"] | found["native_fmu"])

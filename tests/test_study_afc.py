@@ -15,7 +15,7 @@ import pytest
 pytest.importorskip("fmpy")
 pytest.importorskip("pythonfmu")
 
-from harness.afc import afc
+from harness.studies.afc import afc
 
 
 def test_afc_quick(fmu, tuned, tmp_path):

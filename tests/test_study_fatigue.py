@@ -14,7 +14,7 @@ import pytest
 from epw_mmae import example_aircraft, spectral, with_overrides
 from epw_mmae.spectral import SpectralMoments
 
-from harness import fatigue_study as fs_mod
+from harness.studies import fatigue as fs_mod
 
 
 def _json(path):

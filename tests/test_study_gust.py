@@ -17,7 +17,7 @@ import pytest
 pytest.importorskip("fmpy")
 pytest.importorskip("pythonfmu")
 
-from harness.gust import decay_metrics, gust
+from harness.studies.gust import decay_metrics, gust
 
 
 def test_gust_quick(fmu, tuned, tmp_path):

@@ -11,7 +11,7 @@ import math
 
 import pytest
 
-from harness.report import REQUIRED_KEYS, TONE_KEYS, results_table
+from harness.studies.report import REQUIRED_KEYS, TONE_KEYS, results_table
 
 
 def _json(path):

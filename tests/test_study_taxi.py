@@ -18,7 +18,7 @@ import pytest
 from epw_mmae import example_aircraft
 from epw_mmae import inputs as epw_inputs
 
-from harness.taxi import load_profile, runway_spec, taxi_study
+from harness.studies.taxi import load_profile, runway_spec, taxi_study
 
 
 def _json(path):

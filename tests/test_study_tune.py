@@ -21,8 +21,8 @@ pytest.importorskip("pythonfmu")
 from epw_mmae import build_structural_model, example_aircraft
 
 from harness import fmu_run
+from harness.studies.tune import result_mount, scheme_inputs, tune
 from harness.toolkit import prepare_aircraft
-from harness.tune import result_mount, scheme_inputs, tune
 
 
 @pytest.fixture(scope="module")

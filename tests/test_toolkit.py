@@ -18,13 +18,8 @@ from epw_mmae import example_aircraft
 from epw_mmae.engines import preset_inputs
 
 from harness import fmu_run
-from harness.toolkit import (
-    prepare_aircraft,
-    resolve_mount,
-    resolve_mounts,
-    tuned_mount_file,
-    write_csv,
-)
+from harness.mounts import resolve_mount, resolve_mounts
+from harness.toolkit import prepare_aircraft, tuned_mount_file, write_csv
 
 
 @pytest.fixture(scope="module")
@@ -89,7 +84,7 @@ def test_quick_tuning_is_not_good_enough_for_a_full_study(ac, tuned, monkeypatch
         calls.append((scheme, kw))
         raise RuntimeError("stop")
 
-    monkeypatch.setattr("harness.tune.tune", fake_tune)
+    monkeypatch.setattr("harness.studies.tune.tune", fake_tune)
     with pytest.raises(RuntimeError, match="stop"):
         resolve_mount(ac, "fig1", "tuned", tune_dir, quick=False)
     assert "a quick tuning (wanted a full one)" in capsys.readouterr().err

@@ -1,7 +1,7 @@
 """Load-case campaigns, part 3: envelopes, correlated loads, critical cases,
 potato plots and the report.
 
-Everything here works on the case results of :func:`harness.campaign_cases.run_case`
+Everything here works on the case results of :func:`harness.campaign.cases.run_case`
 (plain dicts, as read back from ``DIR/cases/<id>.json``), one mount variant
 at a time: a mount is a design alternative, so each has its own envelope.
 
@@ -29,8 +29,8 @@ from typing import Any
 
 import numpy as np
 
-from .campaign_cases import convex_hull, design_ellipse
-from .campaign_spec import COMPONENT_UNITS, COMPONENTS, Campaign, Case
+from .cases import convex_hull, design_ellipse
+from .spec import COMPONENT_UNITS, COMPONENTS, Campaign, Case
 
 __all__ = [
     "Accumulator",

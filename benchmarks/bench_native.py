@@ -1,7 +1,7 @@
 """Benchmark of the native FMU against the Python FMU and a trivial C FMU
 (prints figures; not a test).
 
-    python -m harness.bench_native [--steps N] [--rounds R] [--native FMU] [--python FMU]
+    python -m benchmarks.bench_native [--steps N] [--rounds R] [--native FMU] [--python FMU]
 
 Measured in one run, rounds interleaved so that every loop sees the same
 machine load (medians over the rounds), each loop an fmpy ``FMU2Slave`` loop
@@ -244,7 +244,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     from fmpy import read_model_description
 
-    from harness.bench_fmu import Loop, per_step
+    from benchmarks.bench_fmu import Loop, per_step
     load = os.getloadavg()
     with tempfile.TemporaryDirectory(prefix="epw_bench_native_") as tmp:
         tmp = Path(tmp)

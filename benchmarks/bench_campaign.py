@@ -1,7 +1,7 @@
 """Campaign throughput: cases per second, serial against a local Dask cluster,
 and the projected wall time of a large campaign.
 
-``python -m harness.bench_campaign [--gust N] [--turbulence N] [--workers N] [--batch B]
+``python -m benchmarks.bench_campaign [--gust N] [--turbulence N] [--workers N] [--batch B]
 [--project N] [--json FILE]``
 
 Cases are taken from the built-in default campaign (the first ``--gust``
@@ -48,9 +48,9 @@ import tempfile
 import time
 from pathlib import Path
 
-from .campaign import THREAD_ENV, execute_cases
-from .campaign_cases import clear_caches
-from .campaign_spec import expand_cases, load_campaign
+from harness.campaign import THREAD_ENV, execute_cases
+from harness.campaign.cases import clear_caches
+from harness.campaign.spec import expand_cases, load_campaign
 
 __all__ = ["bench", "main"]
 
@@ -151,7 +151,7 @@ def bench(n_gust: int = 80, n_turbulence: int = 12, workers: int = 2,
                                env=THREAD_ENV)
         client = Client(cluster)
         client.wait_for_workers(workers)
-        client.run(lambda: __import__("harness.campaign_cases"))   # imports, as a first task does
+        client.run(lambda: __import__("harness.campaign.cases"))   # imports, as a first task does
         res["cluster_start_s"] = time.perf_counter() - t0
         try:
             on_cluster(client, "gust_cold", gust, True)
@@ -226,7 +226,7 @@ def _print(res: dict) -> None:
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(prog="python -m harness.bench_campaign",
+    p = argparse.ArgumentParser(prog="python -m benchmarks.bench_campaign",
                                 description="campaign throughput: serial vs local Dask cluster")
     p.add_argument("--gust", type=int, default=80, help="gust cases measured")
     p.add_argument("--turbulence", type=int, default=12, help="turbulence cases measured")

@@ -41,7 +41,7 @@ Method (the aircraft file's ``[fatigue]`` table gives every number):
    λ(α₂, k) (J. Struct. Div. ASCE 106, 1980) for these broad-band spectra.
 6. Figure 7.  For each l̄ (l_x1 = l̄·l_x2 of the outer engine, l_x2 kept, as
    ``tune`` varies it) both schemes are tuned afresh with
-   :func:`harness.tune.tune` at that l̄, each engine's bond for its own tones
+   :func:`harness.studies.tune.tune` at that l̄, each engine's bond for its own tones
    (an 11 × 11 map per engine and the full refinement, or the quick 7 × 7
    maps with ``--quick``; flutter margin checked) and T̄_N, T̄_V computed
    against the original mount at the same l̄; the points run in parallel.
@@ -77,23 +77,22 @@ from epw_mmae.engines import EngineInputs, preset_inputs
 from epw_mmae.frequency import runway_psd_freq, runway_transfer, transfer
 from epw_mmae.statespace import build_model
 
-from .cli import add_study_arguments, print_summary, scheme_list, study_kwargs
-from .fmu_run import run_parallel, save_mount
-from .taxi import F_MAX as TAXI_F_MAX
-from .taxi import F_MIN as TAXI_F_MIN
-from .taxi import V_TAXI
-from .toolkit import (
+from ..cli import add_study_arguments, print_summary, scheme_list, study_kwargs
+from ..fmu_run import run_parallel, save_mount
+from ..mounts import mounts_as_dict, resolve_mounts
+from ..toolkit import (
     aircraft_key,
     mount_from_json,
     mount_to_json,
-    mounts_as_dict,
     prepare_aircraft,
-    resolve_mounts,
     write_csv,
     write_json,
 )
+from ..welch import input_hold
+from .taxi import F_MAX as TAXI_F_MAX
+from .taxi import F_MIN as TAXI_F_MIN
+from .taxi import V_TAXI
 from .turbulence import V_FLIGHT, gust_psd
-from .welch import input_hold
 
 # units of the rainflow-check columns (the others are names or [1])
 RAINFLOW_UNITS = {"k": "1", "record_s": "s", "alpha2": "1", "rainflow_per_hour": "1/h",
@@ -410,7 +409,7 @@ def _sweep(aircraft, fuel_fraction, l_bars, engines, schemes, tune_quick, proces
                 mount_from_json(pt["mounts"][s]),
                 {"scheme": s, "l_bar": pt["l_bar"], "l_bar_engines": list(engines),
                  "engines": pt["tuned"][s]["engines"], "quick": tune_quick,
-                 "study": "harness.fatigue_study", "aircraft": aircraft_key(aircraft),
+                 "study": "harness.studies.fatigue", "aircraft": aircraft_key(aircraft),
                  "fuel_fraction": fuel_fraction}))
     return sweep, files
 
@@ -548,7 +547,7 @@ def fatigue_study(aircraft: str | Path | None = None, *, out: str | Path = "resu
         The mounts of the headline at the production l̄ (and of the check
         runs made here): ``tuned``, ``default`` or a mount file (one
         released scheme); the tune study's folder (default ``out/../tune``),
-        see :func:`harness.toolkit.resolve_mount`.
+        see :func:`harness.mounts.resolve_mount`.
     histories_dir : path, optional
         Folder holding ``taxi/taxi_history.npz`` and
         ``turbulence/turbulence_history.npz`` (default ``out/..``).

@@ -49,9 +49,10 @@ from epw_mmae.inputs import (
 )
 from epw_mmae.statespace import build_model
 
-from . import fmu_run
-from .cli import add_study_arguments, print_summary, study_kwargs
-from .toolkit import case_parameters, mounts_as_dict, study_setup, write_csv, write_json
+from .. import fmu_run
+from ..cli import add_study_arguments, print_summary, study_kwargs
+from ..mounts import mounts_as_dict, study_setup
+from ..toolkit import case_parameters, write_csv, write_json
 
 __all__ = ["OUTPUTS", "decay_metrics", "gust", "register"]
 
@@ -203,7 +204,7 @@ def gust(*, quick: bool = False, out="results/gust", aircraft=None, mount="tuned
     aircraft : path, optional
         Aircraft file (default: built-in example).
     mount, tuned_dir : the fig1 mount (``tuned``, ``default`` or a file) and the tune
-        study's folder (default ``out/../tune``), :func:`harness.toolkit.resolve_mount`.
+        study's folder (default ``out/../tune``), :func:`harness.mounts.resolve_mount`.
     scheme : str
         Released scheme of the tuned mount.
     V, rho : float

@@ -34,7 +34,7 @@ def flutter_study(aircraft: str | None = None, schemes=SCHEMES, v_max: float = 2
     f_max_hz : float
         Tones tracked: those up to this frequency at the first speed [Hz].
     """
-    from .fmu_run import single_blas_thread
+    from ..fmu_run import single_blas_thread
 
     ac = load_aircraft(aircraft)
     sm = build_structural_model(ac, "flight")

@@ -1,6 +1,6 @@
 """Benchmark of the EnginePylonWing FMU (prints figures; not a test).
 
-    python -m harness.bench_fmu [--steps N] [--rounds R] [--fmu PATH] [--long N]
+    python -m benchmarks.bench_fmu [--steps N] [--rounds R] [--fmu PATH] [--long N]
 
 Measured in one run, on this machine, rounds interleaved so that every loop
 sees the same machine load (the figures are medians over the rounds):

@@ -71,20 +71,19 @@ from epw_mmae.aircraft import Aircraft
 from epw_mmae.frequency import runway_psd_freq, runway_transfer
 from epw_mmae.statespace import LinearSystem, build_model
 
-from .cli import add_record_arguments, add_study_arguments, print_summary, record_kwargs
-from .fmu_run import fmu_path, run_parallel
-from .toolkit import (
+from ..cli import add_record_arguments, add_study_arguments, print_summary, record_kwargs
+from ..fmu_run import fmu_path, run_parallel
+from ..mounts import mounts_as_dict, study_setup
+from ..toolkit import (
     case_parameters,
     json_default,
     mount_to_json,
-    mounts_as_dict,
     prepare_aircraft,
     run_fmu_case,
-    study_setup,
     write_csv,
     write_json,
 )
-from .welch import (
+from ..welch import (
     WelchExpectation,
     input_hold,
     periodic_at,
@@ -409,7 +408,7 @@ def taxi_study(aircraft: str | Path | None = None, *, out: str | Path = "results
     mount, tuned_dir :
         The released schemes' mounts: ``tuned``, ``default`` or a mount file;
         the tune study's folder (default ``out/../tune``), see
-        :func:`harness.toolkit.resolve_mount`.
+        :func:`harness.mounts.resolve_mount`.
     duration : float, optional
         Seconds of data after the transient (default 1800, quick 150).
     step : float

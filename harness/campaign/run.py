@@ -7,10 +7,10 @@ and turbulence envelopes, taxi, correlated loads and potato plots, resumable.
 
 The parts:
 
-- :mod:`harness.campaign_spec`   the campaign file, validated, and its cases with stable ids;
-- :mod:`harness.campaign_cases`  one case (gust in the time domain, turbulence and taxi in
+- :mod:`harness.campaign.spec`   the campaign file, validated, and its cases with stable ids;
+- :mod:`harness.campaign.cases`  one case (gust in the time domain, turbulence and taxi in
   the frequency domain): what a worker runs;
-- :mod:`harness.campaign_post`   envelopes, correlated loads, critical cases, potato plots;
+- :mod:`harness.campaign.post`   envelopes, correlated loads, critical cases, potato plots;
 - here: running the cases (Dask or serially), resuming, the FMU spot-check and the report.
 
 Execution
@@ -62,9 +62,12 @@ from pathlib import Path
 
 import numpy as np
 
-from .campaign_cases import gust_history, run_case, run_cases
-from .campaign_post import postprocess, write_csv
-from .campaign_spec import (
+from ..cli import add_study_arguments
+from ..fmu_run import single_blas_thread
+from ..toolkit import json_default as _jsonable
+from .cases import gust_history, run_case, run_cases
+from .post import postprocess, write_csv
+from .spec import (
     CASE_FORMAT,
     COMPONENT_UNITS,
     COMPONENTS,
@@ -77,9 +80,6 @@ from .campaign_spec import (
     load_campaign,
     mount_from_json,
 )
-from .cli import add_study_arguments
-from .fmu_run import single_blas_thread
-from .toolkit import json_default as _jsonable
 
 __all__ = [
     "THREAD_ENV",
@@ -180,7 +180,7 @@ def _start_client(scheduler: str | None, workers: int | None):
 
     from distributed import Client, LocalCluster
 
-    from .fmu_run import available_cpus
+    from ..fmu_run import available_cpus
 
     if scheduler:
         return Client(scheduler, timeout="30s"), None
@@ -343,7 +343,7 @@ def execute_cases(todo: Sequence[Case], out: Path, aircraft_text: str | None, *,
 def fmu_spot_check(camp: Campaign, cases: Sequence[Case], fmu=None) -> list[dict]:
     """Re-run gust cases through the FMU (fmpy) and compare with the model.
 
-    For each case: the model's history (:func:`harness.campaign_cases.gust_history`)
+    For each case: the model's history (:func:`harness.campaign.cases.gust_history`)
     and the FMU's, driven with the same held gust samples, for every load
     output the FMU exports (``stations × components`` ∩ the FMU's outputs);
     per output max|y_FMU − y_model| / max|y_model|.
@@ -358,8 +358,8 @@ def fmu_spot_check(camp: Campaign, cases: Sequence[Case], fmu=None) -> list[dict
     from epw_mmae.aircraft import example_aircraft, parse_aircraft, with_overrides
     from fmpy import read_model_description
 
-    from . import fmu_run
-    from .campaign_spec import tomllib  # tomllib, or tomli on Python 3.10
+    from .. import fmu_run
+    from .spec import tomllib  # tomllib, or tomli on Python 3.10
 
     fmu = Path(fmu) if fmu is not None else fmu_run.fmu_path()
     md = read_model_description(str(fmu))

@@ -53,7 +53,7 @@ try:
     import tomllib
 except ModuleNotFoundError:     # Python 3.10: the backport
     import tomli as tomllib
-from .toolkit import mount_from_json, mount_to_json
+from ..toolkit import mount_from_json, mount_to_json
 
 __all__ = [
     "CASE_FORMAT",
@@ -602,7 +602,7 @@ def _read_aircraft(r: _Reader, path_value: str, base: Path | None, override: str
 
 def _read_mount(r: _Reader, m: Mapping, i: int, ac, base: Path | None,
                 tuned_dir: Path | None) -> MountVariant | None:
-    from .fmu_run import load_mount
+    from ..fmu_run import load_mount
 
     path = f"mounts[{i}]."
     n0 = len(r.problems)

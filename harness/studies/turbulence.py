@@ -64,19 +64,18 @@ from epw_mmae.frequency import transfer
 from epw_mmae.statespace import LinearSystem, build_model
 from epw_mmae.stepping import discretise_zoh
 
-from .cli import add_record_arguments, add_study_arguments, print_summary, record_kwargs
-from .fmu_run import fmu_path, run_parallel
-from .toolkit import (
+from ..cli import add_record_arguments, add_study_arguments, print_summary, record_kwargs
+from ..fmu_run import fmu_path, run_parallel
+from ..mounts import mounts_as_dict, study_setup
+from ..toolkit import (
     case_parameters,
     json_default,
     mount_to_json,
-    mounts_as_dict,
     run_fmu_case,
-    study_setup,
     write_csv,
     write_json,
 )
-from .welch import (
+from ..welch import (
     WelchExpectation,
     input_hold,
     periodic_at,
@@ -355,7 +354,7 @@ def turbulence_study(aircraft: str | Path | None = None, *, out: str | Path = "r
     mount, tuned_dir :
         The released schemes' mounts: ``tuned``, ``default`` or a mount file
         (one released scheme); the tune study's folder (default
-        ``out/../tune``), see :func:`harness.toolkit.resolve_mount`.
+        ``out/../tune``), see :func:`harness.mounts.resolve_mount`.
     duration : float, optional
         Seconds of data after the transient (default 1800, quick 150).
     step : float

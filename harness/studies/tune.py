@@ -85,9 +85,9 @@ from epw_mmae.engines import EngineInputs, mount_preset
 from epw_mmae.flutter import first_unstable_speed
 from epw_mmae.statespace import NEUTRAL_ROOT_TOL, build_model
 
-from . import fmu_run
-from .cli import add_study_arguments, print_summary
-from .toolkit import (
+from .. import fmu_run
+from ..cli import add_study_arguments, print_summary
+from ..toolkit import (
     aircraft_key,
     case_parameters,
     mount_from_start_values,
@@ -823,7 +823,8 @@ def tune(scheme: str = "fig1", *, quick: bool = False, out="results/tune", aircr
         meta = {"scheme": scheme, "bond": bond,
                 "engines": {e: {"b": opt[e][0], "d": opt[e][1]} for e in engines},
                 "b_unit": "N.m/rad", "d_unit": "N.m.s/rad",
-                "study": "harness.tune", "quick": quick, "V": V, "rho": rho, "case": "flight",
+                "study": "harness.studies.tune", "quick": quick, "V": V, "rho": rho,
+                "case": "flight",
                 "fuel_fraction": fuel_fraction, "aircraft": key.aircraft,
                 "l_bar": l_bar, "l_bar_engines": list(l_bar_engines),
                 "fmu_parameters": fmu_run.fmu_parameters(ac, key.aircraft or None),
@@ -921,7 +922,7 @@ def _checked_record(checked) -> dict:
 
 def _mount_record(scheme: str, bond: int, opt, path, quick: bool) -> dict:
     """``mounts`` of a tune result, in the form of
-    :meth:`harness.toolkit.Mount.as_dict`: the mount this run tuned."""
+    :meth:`harness.mounts.Mount.as_dict`: the mount this run tuned."""
     b_unit, d_unit = fmu_run.mount_units(bond)
     d = {"scheme": scheme, "kind": "tuned",
          "source": f"tuned by this run{f', written to {path}' if path else ''}",

@@ -1,7 +1,7 @@
 """Load-case campaigns, part 2: the case runners (what a Dask worker executes).
 
 :func:`run_case` takes one case definition (a plain dict, see
-:func:`harness.campaign_spec.expand_cases`) and the aircraft file's text and
+:func:`harness.campaign.spec.expand_cases`) and the aircraft file's text and
 returns a JSON-able result; it keeps no state between calls except caches
 of the models it built (per process, bounded), so any worker can run any
 case and the same case gives the same numbers everywhere.
@@ -55,7 +55,7 @@ from epw_mmae.aircraft import example_aircraft, parse_aircraft, with_overrides
 from epw_mmae.frequency import runway_psd_freq, runway_transfer, transfer
 from epw_mmae.stepping import DiscreteStepper
 
-from .campaign_spec import (
+from .spec import (
     CASE_FORMAT,
     COMPONENTS,
     canonical_json,
@@ -105,7 +105,7 @@ def clear_caches() -> None:
 
 def _single_thread_blas() -> None:
     if not _BLAS["done"]:
-        from .fmu_run import limit_blas_threads
+        from ..fmu_run import limit_blas_threads
         limit_blas_threads(1)
         _BLAS["done"] = True
 
@@ -384,7 +384,7 @@ def run_case(definition: Mapping[str, Any], aircraft_text: str | None = None) ->
     Parameters
     ----------
     definition : mapping
-        A case definition of :func:`harness.campaign_spec.expand_cases`.
+        A case definition of :func:`harness.campaign.spec.expand_cases`.
     aircraft_text : str, optional
         The aircraft file's TOML text (None or "": the built-in example); its
         SHA-256 must be the definition's ``aircraft_sha256``.

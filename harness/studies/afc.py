@@ -58,9 +58,10 @@ from epw_mmae.coupled import engine_participation
 from epw_mmae.frequency import transfer
 from epw_mmae.statespace import build_model
 
-from . import fmu_run
-from .cli import add_study_arguments, print_summary, study_kwargs
-from .toolkit import case_parameters, mounts_as_dict, study_setup, write_csv, write_json
+from .. import fmu_run
+from ..cli import add_study_arguments, print_summary, study_kwargs
+from ..mounts import mounts_as_dict, study_setup
+from ..toolkit import case_parameters, write_csv, write_json
 from .tune import ENGINE_PARTICIPATION
 
 __all__ = ["OUTPUT", "afc", "multisine", "register"]
@@ -184,7 +185,7 @@ def afc(*, quick: bool = False, out="results/afc", aircraft=None, mount="tuned",
     aircraft : path, optional
         Aircraft file (default: built-in example).
     mount, tuned_dir : the fig2 mount (``tuned``, ``default`` or a file) and the tune
-        study's folder (default ``out/../tune``), :func:`harness.toolkit.resolve_mount`.
+        study's folder (default ``out/../tune``), :func:`harness.mounts.resolve_mount`.
     band : (float, float)
         Analysis band [Hz].
     df, step, settle : float, optional

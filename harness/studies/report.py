@@ -54,9 +54,9 @@ import time
 from collections.abc import Mapping
 from pathlib import Path
 
-from .cli import add_study_arguments, print_summary
-from .fmu_run import available_cpus, fmu_path
-from .toolkit import write_json
+from ..cli import add_study_arguments, print_summary
+from ..fmu_run import available_cpus, fmu_path
+from ..toolkit import write_json
 
 __all__ = ["REQUIRED_KEYS", "TONE_KEYS", "register", "results_table", "run_report", "summary"]
 
@@ -119,7 +119,7 @@ def run_report(aircraft: str | Path | None = None, *, out: str | Path = "results
         The summary (also ``out/summary.json``).
     """
     from .afc import afc
-    from .fatigue_study import fatigue_study
+    from .fatigue import fatigue_study
     from .gust import gust
     from .taxi import taxi_study
     from .tune import tune

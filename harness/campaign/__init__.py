@@ -1,0 +1,17 @@
+"""CS-25 load-case campaigns on Dask: the campaign file (:mod:`.spec`), one
+case (:mod:`.cases`), the run (:mod:`.run`) and the envelopes
+(:mod:`.post`); ``python -m harness campaign`` is :func:`.run.register`."""
+
+from .run import (
+    LOG_NAME,
+    THREAD_ENV,
+    execute_cases,
+    finished_cases,
+    fmu_spot_check,
+    read_result,
+    register,
+    run_campaign,
+)
+
+__all__ = ["LOG_NAME", "THREAD_ENV", "execute_cases", "finished_cases", "fmu_spot_check",
+           "read_result", "register", "run_campaign"]
