@@ -59,15 +59,16 @@ IMPORT_TIMEOUT_S = 120.0  # a loaded machine can be slow to import numpy and sci
 _CHILD = textwrap.dedent("""
     import json, os, stat, sys
     from epw_mmae import AircraftError, aircraft
+    from epw_mmae.aircraft import files as aircraft_files
     path, swap = sys.argv[1], sys.argv[2] == "swap"
     if swap:
         real_stat = os.stat
         def fake_stat(p, *a, **k):
             s = real_stat(p, *a, **k)
             return os.stat_result((stat.S_IFREG | 0o644,) + tuple(s)[1:6] + (10,) + tuple(s)[7:])
-        aircraft.os = type(os)("os_with_fake_stat")
-        aircraft.os.__dict__.update(os.__dict__)
-        aircraft.os.stat = fake_stat
+        aircraft_files.os = type(os)("os_with_fake_stat")
+        aircraft_files.os.__dict__.update(os.__dict__)
+        aircraft_files.os.stat = fake_stat
     print("ready", flush=True)
     try:
         aircraft.load_aircraft(path)

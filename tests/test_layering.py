@@ -18,7 +18,8 @@ HARNESS = ROOT / "harness"
 LAYERS = [
     {"limits", "inputs", "spectral", "stepping", "fmu_state", "structure.fe",
      "aero.unsteady", "aero.strips", "aero.typical_section"},
-    {"interface", "aircraft", "fatigue"},
+    {"interface", "aircraft.schema", "aircraft.reader", "aircraft.checks", "aircraft.files",
+     "fatigue"},
     {"structure.model", "structure.modes"},
     {"engines"},
     {"coupled"},
