@@ -16,8 +16,10 @@ HARNESS = ROOT / "harness"
 
 #: the layers, bottom first; a module may import only from its own layer or below
 LAYERS = [
-    {"limits", "inputs", "spectral", "stepping", "fmu_state", "structure.fe",
+    {"limits", "inputs", "spectral", "discretise", "fmu_state", "structure.fe",
      "aero.unsteady", "aero.strips", "aero.typical_section"},
+    {"input_history"},
+    {"stepping"},
     {"interface", "aircraft.schema", "aircraft.reader", "aircraft.checks", "aircraft.files",
      "fatigue"},
     {"structure.model", "structure.modes"},

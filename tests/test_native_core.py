@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from epw_mmae import component, interface, native_blob, stepping
+from epw_mmae import component, discretise, interface, native_blob, stepping
 from epw_mmae import statespace as ss
 from epw_mmae.aircraft import example_aircraft
 
@@ -725,7 +725,7 @@ def test_singular_correction_rediscretises(lib):
     rng = np.random.default_rng(12)
     E, F = rng.normal(size=(n, 1)), rng.normal(size=(n, 1))
     h = 0.01
-    _, _, _, P1 = stepping._hold_integrals(s.A, np.zeros((n, 0)), E, h)
+    _, _, _, P1 = discretise._hold_integrals(s.A, np.zeros((n, 0)), E, h)
     N0 = float(F[:, 0] @ P1[:, 0])
     p_ref = np.array([100.0 / N0])
     terms = ss.MountTerms(names=("k",), p_ref=p_ref, column_param=np.array([0]),
