@@ -160,3 +160,26 @@ def test_failed_initialisation_is_an_error_phase():
     assert c.phase == "error" and component.ERROR in log.levels()
     assert not c.do_step(0.0, 0.01)
     assert "cannot step" in log[-1][1] and "/nonexistent/file.toml" in log[-1][1]
+
+
+def test_a_state_before_initialisation_round_trips_and_a_running_one_stays_strict(running):
+    """The calculated parameters (the modes) have no value before
+    exitInitializationMode: a state of an instantiated or initialising
+    component restores; a running state without them is refused."""
+    log = Log()
+    c = component.Component(log)
+    s0 = decode_state(encode_state(c.state()))
+    c.enter_initialization()
+    s1 = decode_state(encode_state(c.state()))
+    c.restore(s0)
+    assert c.phase == "instantiated" and not log
+    c.restore(s1)
+    assert c.phase == "initialisation" and not log
+    rc, _ = running
+    tree = rc.state()
+    bad = dict(tree, values=list(tree["values"]))
+    bad["values"][rc._calc_vr[0]] = None
+    assert rc.check_state(bad) == [f"{rc.variables[rc._calc_vr[0]].name}: None is not a Real"]
+    half = dict(s0, values=list(s0["values"]))
+    half["values"][c._calc_vr[0]] = 1.0
+    assert len(c.check_state(half)) == len(c._calc_vr) - 1

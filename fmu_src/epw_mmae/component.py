@@ -264,6 +264,7 @@ class Component:
         self.variables = vs = iface.fmu_variables(aircraft_mod.example_aircraft())
         self.index = {v.name: i for i, v in enumerate(vs)}
         self._param_vr = [i for i, v in enumerate(vs) if v.causality == "parameter"]
+        self._calc_vr = [i for i, v in enumerate(vs) if v.causality == "calculatedParameter"]
         self._phys_vr = [self.index[n] for n in iface.PHYSICAL_INPUTS]
         self._mount_vr = [self.index[n] for n in ss.mount_parameter_names(iface.ENGINES)]
         self.out_vr0 = self.index[iface.fmu_outputs()[0].name]
@@ -572,10 +573,16 @@ class Component:
             return problems + [(f"{len(vals) if isinstance(vals, list) else '?'} variable values, "
                                f"this FMU has {len(self.variables)}")]
         types = {"Real": (float, int), "Integer": (int,), "Boolean": (bool,), "String": (str,)}
+        # the calculated parameters (the modes) have a value once the model is
+        # built (exitInitializationMode): before that, and in a state whose
+        # initialisation failed, they are all None; with a stepper, all values
+        unset = tree.get("stepper") is None and all(vals[i] is None for i in self._calc_vr)
         for i, (v, var) in enumerate(zip(vals, self.variables)):
             if self.out_vr0 <= i < self._mode_vr0:
                 if v is not None:
                     problems.append(f"{var.name}: an output value in the state")
+                continue
+            if unset and var.causality == "calculatedParameter":
                 continue
             ok = isinstance(v, types[var.type]) and not (var.type in ("Real", "Integer")
                                                          and isinstance(v, bool))
