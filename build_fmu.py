@@ -67,6 +67,8 @@ SCRIPT = SRC / "EnginePylonWing.py"
 PACKAGE = SRC / "epw_mmae" if IN_CHECKOUT else ROOT / "epw_mmae"
 GUARD_SOURCE = SRC / "guard" / "epw_guard.c"
 NATIVE_SOURCES = SRC / "native"
+# the rules for fmi2Instantiate's arguments, one header compiled into both FMUs
+INSTANTIATE_RULES = NATIVE_SOURCES / "epw_fmi_args.h"
 # the root modules of the build (a checkout's root, an install's site-packages)
 BUILD_MODULES = ("build_fmu.py", "native_fmu.py")
 # installed, the default destination is ./dist of the working directory
@@ -109,7 +111,7 @@ def check_sources() -> list[str]:
              "the installed packages epw_fmu_src and epw_mmae (reinstall the wheel)")
     return [f"{p} is missing (looked in {where})"
             for p in (SCRIPT, PACKAGE / "__init__.py", PACKAGE / "data" / "an124.toml",
-                      GUARD_SOURCE) if not p.is_file()]
+                      GUARD_SOURCE, INSTANTIATE_RULES) if not p.is_file()]
 
 
 def package_version(package: Path = PACKAGE) -> str:
@@ -383,7 +385,11 @@ def compile_guard(platform: str, out: Path, guid: str,
         cmd = [cc, "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-shared",
                "-static-libgcc"]
         tail = []
-    cmd += [f"-I{fmi_include_dir()}", f'-DEPW_GUID="{guid}"', f'-DEPW_INNER_NAME="{INNER_NAME}"',
+    # -I native/: the shared rules for fmi2Instantiate's arguments (epw_fmi_args.h);
+    # the names of what resources/ holds, which the guard checks before pythonfmu runs
+    cmd += [f"-I{fmi_include_dir()}", f"-I{NATIVE_SOURCES}", f'-DEPW_GUID="{guid}"',
+            f'-DEPW_INNER_NAME="{INNER_NAME}"', f'-DEPW_SLAVE_SCRIPT="{SCRIPT.name}"',
+            f'-DEPW_MODEL_PACKAGE="{PACKAGE.name}"',
             f"-DEPW_PYTHON_MIN_MAJOR={major}", f"-DEPW_PYTHON_MIN_MINOR={minor}",
             str(GUARD_SOURCE), "-o", str(out)] + tail
     r = subprocess.run(cmd, capture_output=True, text=True)

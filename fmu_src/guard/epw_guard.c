@@ -20,7 +20,12 @@
  *     instance pointer (instances live in a registry: an unknown or freed
  *     pointer is an error, a second free is ignored), null arrays, the FMU
  *     state pointers (each instance knows the states it made), the size of
- *     a serialisation buffer, the GUID and the FMU type at instantiation;
+ *     a serialisation buffer, the GUID at instantiation and, with the
+ *     native FMU's rules and messages (fmu_src/native/epw_fmi_args.h), the
+ *     other arguments of fmi2Instantiate: pythonfmu aborts on a NULL
+ *     instance name and crashes on a location that is not a folder of
+ *     this FMU, so those never reach it (it gets the decoded folder as a
+ *     file:// URI);
  *   - passes message text to the host's logger as "%s" (pythonfmu passes it
  *     as the format string);
  *   - says what a host that cannot run the embedded Python is missing, each
@@ -49,12 +54,20 @@
 #endif
 
 #include "fmi2Functions.h"
+#include "epw_fmi_args.h"   /* fmu_src/native/: the rules for fmi2Instantiate's arguments, shared */
 
 #ifndef EPW_INNER_NAME
 #define EPW_INNER_NAME "EnginePylonWing_pythonfmu"
 #endif
 #ifndef EPW_GUID
 #define EPW_GUID ""
+#endif
+/* what resources/ holds (build_fmu.py passes the names it builds with) */
+#ifndef EPW_SLAVE_SCRIPT
+#define EPW_SLAVE_SCRIPT "EnginePylonWing.py"
+#endif
+#ifndef EPW_MODEL_PACKAGE
+#define EPW_MODEL_PACKAGE "epw_mmae"
 #endif
 /* The oldest Python the package supports: build_fmu.py passes it from the
  * distribution's requires-python (pyproject.toml), the one place it is
@@ -821,20 +834,34 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
                               const fmi2CallbackFunctions *functions, fmi2Boolean visible,
                               fmi2Boolean loggingOn)
 {
+    static const epw_resource need[] = {{EPW_SLAVE_SCRIPT, 0}, {EPW_MODEL_PACKAGE, 1}};
+    epw_instantiate_args args;
+    char uri[EPW_ARGS_PATH_MAX + 16];
     Guard tmp, *g;
     int ok;
 #ifndef _WIN32
     PyInfo py;
 #endif
-    if (!functions || !functions->logger) return NULL;
+    /* the same rules as the native FMU's: what pythonfmu would crash on
+     * (a NULL name, a location that is not a folder of this FMU) never
+     * reaches it */
+    memset(&args, 0, sizeof args);
+    args.name = instanceName;
+    args.type = fmuType;
+    args.location = fmuResourceLocation;
+    args.functions = functions;
+    args.need = need;
+    args.n_need = sizeof need / sizeof need[0];
+    args.uses_memory_callbacks = 0;          /* canNotUseMemoryManagementFunctions */
+    ok = epw_check_instantiate(&args);
+    if (ok == EPW_ARGS_SILENT) return NULL;  /* not even a logger to say why */
     memset(&tmp, 0, sizeof tmp);
     tmp.magic = GUARD_MAGIC;
     tmp.host = *functions;
     tmp.logging = loggingOn ? 1 : 0;
-    tmp.name = (char *)(instanceName ? instanceName : "");
-    if (fmuType != fmi2CoSimulation) {
-        glog(&tmp, fmi2Error, "fmi2Instantiate: this FMU is for co-simulation only "
-             "(fmuType = %d)", (int)fmuType);
+    tmp.name = (char *)epw_log_name(instanceName);
+    if (ok != EPW_ARGS_OK) {
+        glog(&tmp, fmi2Error, "%s", args.msg);
         return NULL;
     }
     if (EPW_GUID[0] && (!fmuGUID || strcmp(fmuGUID, EPW_GUID) != 0)) {
@@ -842,10 +869,18 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
              "modelDescription.xml of another build?)", fmuGUID ? fmuGUID : "(null)", EPW_GUID);
         return NULL;
     }
-    if (!fmuResourceLocation || !fmuResourceLocation[0]) {
-        glog(&tmp, fmi2Error, "fmi2Instantiate: no fmuResourceLocation");
-        return NULL;
-    }
+    /* pythonfmu strips "file://" and decodes nothing: it gets the folder the
+     * rules found, as the URI of a plain (decoded) path */
+#ifdef _WIN32
+    if (args.dir[0] && args.dir[1] == ':')
+        snprintf(uri, sizeof uri, "file:///%s", args.dir);
+    else if (args.dir[0] == '/' && args.dir[1] == '/')
+        snprintf(uri, sizeof uri, "file:%s", args.dir);
+    else
+        snprintf(uri, sizeof uri, "file://%s", args.dir);
+#else
+    snprintf(uri, sizeof uri, "file://%s", args.dir);
+#endif
     lock();
     ok = load_inner();
 #ifndef _WIN32
@@ -863,7 +898,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     g = (Guard *)calloc(1, sizeof *g);
     if (!g) return NULL;
     *g = tmp;
-    g->name = dup_str(instanceName ? instanceName : "");
+    g->name = dup_str(instanceName);
     g->logging = loggingOn ? 1 : 0;
     g->mine = *functions;
     g->mine.logger = guard_logger;
@@ -881,7 +916,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         unlock();
     }
 #endif
-    g->c = inner.instantiate(instanceName, fmuType, fmuGUID, fmuResourceLocation, &g->mine,
+    g->c = inner.instantiate(instanceName, fmuType, fmuGUID, uri, &g->mine,
                              visible, fmi2True);
 #ifndef _WIN32
     python_starting = 0;

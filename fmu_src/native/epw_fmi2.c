@@ -45,6 +45,7 @@
 
 #include "fmi2Functions.h"
 #include "epw_core.h"
+#include "epw_fmi_args.h"          /* the rules for fmi2Instantiate's arguments, shared */
 
 #define INSTANCE_MAGIC 0x45504e49u     /* "EPNI" */
 #define SNAP_MAGIC 0x45504e53u         /* "EPNS" */
@@ -314,106 +315,6 @@ static Instance *as_instance(fmi2Component c)
 /* the model file                                                            */
 /* ------------------------------------------------------------------------ */
 
-static int hexval(int ch)
-{
-    if (ch >= '0' && ch <= '9') return ch - '0';
-    if (ch >= 'a' && ch <= 'f') return ch - 'a' + 10;
-    if (ch >= 'A' && ch <= 'F') return ch - 'A' + 10;
-    return -1;
-}
-
-static int starts_nocase(const char *s, const char *prefix)
-{
-    for (; *prefix; s++, prefix++) {
-        int a = *s, b = *prefix;
-        if (a >= 'A' && a <= 'Z') a += 'a' - 'A';
-        if (a != b) return 0;
-    }
-    return 1;
-}
-
-/* The path of resources/<file> from fmuResourceLocation: a file URI
- * (file:///p, file:/p, file://localhost/p; percent-encoded bytes decoded;
- * on Windows file:///C:/p and UNC file://host/share/p) or, as some hosts
- * pass it, a plain path.  Returns 0 and a message when it cannot be used. */
-static int resource_path(const char *loc, const char *file, char *out, size_t outlen, char *msg,
-                         size_t msglen)
-{
-    const char *s = loc;
-    size_t n = 0;
-    if (!loc || !loc[0]) {
-        snprintf(msg, msglen, "no fmuResourceLocation (the FMU needs its resources folder)");
-        return 0;
-    }
-    if (starts_nocase(s, "file:")) {
-        s += 5;
-        if (s[0] == '/' && s[1] == '/') {            /* an authority follows */
-            const char *auth = s + 2, *end = strchr(auth, '/');
-            size_t alen = end ? (size_t)(end - auth) : strlen(auth);
-            if (alen == 0 || (alen == 9 && starts_nocase(auth, "localhost"))) {
-                s = auth + alen;
-            } else {
-#ifdef _WIN32
-                /* UNC: keep //host/share/... as the path */
-#else
-                snprintf(msg, msglen, "fmuResourceLocation %s names the host %.*s: only local "
-                         "files are supported", loc, (int)(alen > 200 ? 200 : alen), auth);
-                return 0;
-#endif
-            }
-        }
-    } else if (strstr(s, "://")) {
-        snprintf(msg, msglen, "fmuResourceLocation %s is not a file URI (file:///...)", loc);
-        return 0;
-    }
-    /* percent-decoding */
-    for (; *s; s++) {
-        int ch = (unsigned char)*s;
-        if (ch == '%') {
-            int hi = hexval((unsigned char)s[1]), lo = hi >= 0 ? hexval((unsigned char)s[2]) : -1;
-            if (hi < 0 || lo < 0) {
-                snprintf(msg, msglen, "fmuResourceLocation %s has a bad percent-escape", loc);
-                return 0;
-            }
-            ch = hi * 16 + lo;
-            if (ch == 0) {
-                snprintf(msg, msglen, "fmuResourceLocation %s contains %%00", loc);
-                return 0;
-            }
-            s += 2;
-        } else if (ch == '?' || ch == '#') {
-            break;                                  /* a query or fragment is not part of the path */
-        }
-        if (n + 1 >= outlen) {
-            snprintf(msg, msglen, "fmuResourceLocation is too long");
-            return 0;
-        }
-        out[n++] = (char)ch;
-    }
-    out[n] = 0;
-#ifdef _WIN32
-    /* /C:/dir or /C|/dir -> C:/dir */
-    if (out[0] == '/' && ((out[1] >= 'A' && out[1] <= 'Z') || (out[1] >= 'a' && out[1] <= 'z')) &&
-        (out[2] == ':' || out[2] == '|') && (out[3] == '/' || out[3] == 0)) {
-        memmove(out, out + 1, n);
-        n--;
-        out[1] = ':';
-    }
-#endif
-    while (n > 1 && (out[n - 1] == '/' || out[n - 1] == '\\')) out[--n] = 0;
-    if (n + 1 + strlen(file) + 1 > outlen) {
-        snprintf(msg, msglen, "fmuResourceLocation is too long");
-        return 0;
-    }
-    if (n == 0) {
-        snprintf(msg, msglen, "fmuResourceLocation %s has no path", loc);
-        return 0;
-    }
-    out[n++] = '/';
-    strcpy(out + n, file);
-    return 1;
-}
-
 static FILE *open_read(const char *path)
 {
 #ifdef _WIN32
@@ -487,7 +388,7 @@ static int guid_of(const char *fp, char *out, size_t len)
         if (g) out[o++] = '-';
         for (j = 0; j < groups[g]; j++, k++) {
             int ch = (unsigned char)fp[k];
-            if (hexval(ch) < 0) return 0;
+            if (epw_hexval(ch) < 0) return 0;
             out[o++] = (char)((ch >= 'A' && ch <= 'F') ? ch - 'A' + 'a' : ch);
         }
     }
@@ -541,12 +442,12 @@ static const char *unit_of(const Instance *in, const epw_var *v)
 /* resources/units.txt: "vr unit" lines (Real variables), for the messages
  * only.  Anything unexpected leaves the units out; it never fails the
  * instantiation. */
-static void load_units(Instance *in, const char *loc)
+static void load_units(Instance *in, const char *dir)
 {
-    char path[4096], msg[256];
+    char path[EPW_ARGS_PATH_MAX], msg[256];
     size_t len = 0, i = 0;
     char *t;
-    if (!resource_path(loc, UNITS_FILE, path, sizeof path, msg, sizeof msg)) return;
+    if (!epw_join(dir, UNITS_FILE, path, sizeof path)) return;
     t = (char *)read_file(path, UNITS_MAX_BYTES, &len, msg, sizeof msg);
     if (!t) return;
     in->unit_of = (const char **)calloc(in->n_by_vr[EPW_TYPE_REAL] ? in->n_by_vr[EPW_TYPE_REAL]
@@ -731,20 +632,31 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
                               const fmi2CallbackFunctions *functions, fmi2Boolean visible,
                               fmi2Boolean loggingOn)
 {
-    char msg[MSG_LEN], path[4096], guid[40];
-    const char *name = instanceName ? instanceName : "";
+    static const epw_resource need[] = {{MODEL_FILE, 0}};
+    epw_instantiate_args args;
+    char msg[MSG_LEN], path[EPW_ARGS_PATH_MAX], guid[40];
+    const char *name = epw_log_name(instanceName);
     unsigned char *blob;
     size_t len = 0;
     Instance *in;
     (void)visible;
-    if (!functions) return NULL;             /* not even a logger to say why */
-    if (fmuType != fmi2CoSimulation) {
-        say_cb(functions, name, fmi2Error, "fmi2Instantiate: this FMU is for co-simulation "
-               "only (fmuType = %d; fmi2CoSimulation = %d)", (int)fmuType, (int)fmi2CoSimulation);
+    memset(&args, 0, sizeof args);
+    args.name = instanceName;
+    args.type = fmuType;
+    args.location = fmuResourceLocation;
+    args.functions = functions;
+    args.need = need;
+    args.n_need = sizeof need / sizeof need[0];
+    args.uses_memory_callbacks = 0;          /* canNotUseMemoryManagementFunctions */
+    switch (epw_check_instantiate(&args)) {
+    case EPW_ARGS_OK: break;
+    case EPW_ARGS_SILENT: return NULL;       /* not even a logger to say why */
+    default:
+        say_cb(functions, name, fmi2Error, "%s", args.msg);
         return NULL;
     }
-    if (!resource_path(fmuResourceLocation, MODEL_FILE, path, sizeof path, msg, sizeof msg)) {
-        say_cb(functions, name, fmi2Error, "fmi2Instantiate: %s", msg);
+    if (!epw_join(args.dir, MODEL_FILE, path, sizeof path)) {
+        say_cb(functions, name, fmi2Error, "fmi2Instantiate: fmuResourceLocation is too long");
         return NULL;
     }
     blob = read_file(path, MODEL_MAX_BYTES, &len, msg, sizeof msg);
@@ -804,7 +716,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         free_instance(in);
         return NULL;
     }
-    load_units(in, fmuResourceLocation);
+    load_units(in, args.dir);
     in->core = epw_core_new(in->model, 0.0);
     if (!in->core) {
         say_cb(functions, name, fmi2Error, "fmi2Instantiate: out of memory for the model's "
