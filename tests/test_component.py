@@ -183,3 +183,41 @@ def test_a_state_before_initialisation_round_trips_and_a_running_one_stays_stric
     half = dict(s0, values=list(s0["values"]))
     half["values"][c._calc_vr[0]] = 1.0
     assert len(c.check_state(half)) == len(c._calc_vr) - 1
+
+
+def test_a_running_state_restores_exactly_into_a_fresh_component(running):
+    """At h = 0.02 s the example's stepper leaves the modal form (dense
+    fallback); a fresh component (initialised or not) restoring that state
+    must leave it too, not carry the state through the modal basis and back:
+    the continuation is bitwise the same."""
+    def make(init):
+        c = component.Component(Log())
+        if init:
+            c.enter_initialization()
+            c.exit_initialization()
+        return c
+
+    def run(c, t, n=30):
+        ys = []
+        for k in range(n):
+            c.set([vr(c, "gust.w_y")], [float(k % 3) - 1.0], "Real")
+            assert c.do_step(t, 0.02)
+            t += 0.02
+            ys.append(c.get(out, "Real"))
+        return ys
+
+    a = make(True)
+    out = list(range(a.out_vr0, a.out_vr0 + a.n_out))
+    t = 0.0
+    for k in range(25):
+        a.set([vr(a, "gust.w_y")], [0.5 * (k % 4)], "Real")
+        assert a.do_step(t, 0.02)
+        t += 0.02
+    saved = decode_state(encode_state(a.state()))
+    assert saved["stepper"]["kind"] == "dense"
+    y = run(a, t)
+    assert max(abs(v) for row in y for v in row) > 0.0
+    for init in (False, True):
+        b = make(init)
+        b.restore(saved)
+        assert run(b, t) == y, init

@@ -466,6 +466,17 @@ class DiscreteStepper:
                 self._p_ref = p_ref
                 self._p_scale = np.maximum(np.abs(p_ref), self._floor)
                 self.set_system(self._rebuild(p_ref), token=("p", tuple(p_ref.tolist())))
+        if state["kind"] == "dense" and self._base.kind == "modal":
+            # the state's stepper had left the modal form (a step size where it is
+            # not exact): leave it here too, as discretisation() does, rather than
+            # carry the state through the modal basis and back (round-off)
+            base = self._base
+            base.dense_fallback()
+            for k in [k for k, v in self._cache.items() if v.base is base]:
+                del self._cache[k]
+            self._exact = {}
+            self._out_cache = None
+        if self._terms is not None:
             self._p[:] = state["p"]
             self._dp_changed()
             self._settle = int(state["settle"])
