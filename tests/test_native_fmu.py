@@ -508,7 +508,7 @@ def test_resource_locations(fmus, host_exe, tmp_path):
         assert np.array_equal(y, ref), tag
     for tag, loc, words in (("http", "http://example.com/resources", "not a file URI"),
                             ("host", "file://otherhost/resources", "only local files"),
-                            ("missing", (tmp_path / "nowhere").as_uri(), "cannot open")):
+                            ("missing", (tmp_path / "nowhere").as_uri(), "does not exist")):
         pf = tmp_path / f"plan_{tag}.txt"
         write_host_plan(pf, lib, plain, md, plan, ["wing_root.M_x"], tmp_path / f"loc_{tag}")
         text = pf.read_text().splitlines()
