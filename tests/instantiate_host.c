@@ -9,7 +9,8 @@
  *
  *   instantiate_host LIBRARY GUID CASE LOCATION
  *   CASE: good, null_name, empty_name, blank_name, null_functions,
- *         null_logger, model_exchange (LOCATION is passed as is, except
+ *         null_logger, model_exchange, null_memory (no allocateMemory and
+ *         freeMemory: both FMUs declare canNotUseMemoryManagementFunctions) (LOCATION is passed as is, except
  *         "-": NULL)
  */
 
@@ -73,6 +74,7 @@ int main(int argc, char **argv)
     else if (strcmp(which, "null_functions") == 0) functions = NULL;
     else if (strcmp(which, "null_logger") == 0) cb.logger = NULL;
     else if (strcmp(which, "model_exchange") == 0) type = fmi2ModelExchange;
+    else if (strcmp(which, "null_memory") == 0) cb.allocateMemory = NULL, cb.freeMemory = NULL;
     else if (strcmp(which, "good") != 0) {
         fprintf(stderr, "unknown case %s\n", which);
         return 2;

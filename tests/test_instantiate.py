@@ -158,7 +158,7 @@ def test_bad_arguments_give_null_and_the_same_message_from_both_fmus(hosts):
 
 def test_the_locations_hosts_pass_still_instantiate(hosts):
     """A good instantiate: file:///, file:/, file://localhost/, percent-encoded,
-    a trailing slash, a plain path (the Python FMU with the host variables
+    a trailing slash, a plain path, no memory callbacks (the Python FMU with the host variables
     of ``python -m harness host-env``; the native one with nothing)."""
     from harness import host_env as he
 
@@ -181,6 +181,9 @@ def test_the_locations_hosts_pass_still_instantiate(hosts):
         # without one, and the non-ASCII folder would fail in Python, not in the guard
         env = ({**py_env, "OPENBLAS_NUM_THREADS": "1", "LC_ALL": "C.UTF-8"}
                if kind == "python" else {})
+        # no allocateMemory / freeMemory: neither FMU uses them
+        rc, logs, result, err = call(hosts, kind, "null_memory", res.as_uri(), env)
+        assert rc == 0 and result == "INSTANCE", (kind, rc, logs, err)
         for loc, where in ((res.as_uri(), lib), ("file:" + str(res), lib),
                            ("file://localhost" + str(res), lib), (res.as_uri() + "/", lib),
                            (str(res), lib), ((odd / "resources").resolve().as_uri(), odd_lib)):

@@ -852,7 +852,6 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     args.functions = functions;
     args.need = need;
     args.n_need = sizeof need / sizeof need[0];
-    args.uses_memory_callbacks = 0;          /* canNotUseMemoryManagementFunctions */
     ok = epw_check_instantiate(&args);
     if (ok == EPW_ARGS_SILENT) return NULL;  /* not even a logger to say why */
     memset(&tmp, 0, sizeof tmp);

@@ -647,7 +647,6 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     args.functions = functions;
     args.need = need;
     args.n_need = sizeof need / sizeof need[0];
-    args.uses_memory_callbacks = 0;          /* canNotUseMemoryManagementFunctions */
     switch (epw_check_instantiate(&args)) {
     case EPW_ARGS_OK: break;
     case EPW_ARGS_SILENT: return NULL;       /* not even a logger to say why */

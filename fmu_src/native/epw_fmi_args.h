@@ -6,9 +6,8 @@
  * before anything is read or any Python runs:
  *
  *   - functions or functions->logger NULL: nothing can be said, NULL silently
- *     (EPW_ARGS_SILENT);
- *   - allocateMemory / freeMemory NULL, for an FMU that uses them (FMI 2.0:
- *     the host must give them unless canNotUseMemoryManagementFunctions);
+ *     (EPW_ARGS_SILENT); allocateMemory and freeMemory may be NULL (both
+ *     FMUs declare canNotUseMemoryManagementFunctions and never call them);
  *   - instanceName NULL, empty or blank (FMI 2.0 requires a name);
  *   - fmuType not fmi2CoSimulation;
  *   - fmuResourceLocation not a local file URI (file:///p, file:/p,
@@ -52,7 +51,6 @@ typedef struct {
     const fmi2CallbackFunctions *functions;
     const epw_resource *need;           /* what the resources folder must hold */
     size_t n_need;
-    int uses_memory_callbacks;          /* the FMU calls allocateMemory / freeMemory */
     /* out */
     char dir[EPW_ARGS_PATH_MAX];        /* the resources folder, decoded, no trailing '/' */
     char msg[EPW_ARGS_MSG_MAX];         /* why not, when a rule refuses */
@@ -196,18 +194,6 @@ static int epw_path_kind(const char *path)
 /* the rules, in the order they are applied                                  */
 /* ------------------------------------------------------------------------ */
 
-static int epw_rule_callbacks(epw_instantiate_args *a)
-{
-    const fmi2CallbackFunctions *f = a->functions;
-    if (a->uses_memory_callbacks && (!f->allocateMemory || !f->freeMemory)) {
-        snprintf(a->msg, sizeof a->msg, "fmi2Instantiate: functions->%s is NULL (FMI 2.0: the "
-                 "host gives allocateMemory and freeMemory; this FMU uses them)",
-                 !f->allocateMemory ? "allocateMemory" : "freeMemory");
-        return 0;
-    }
-    return 1;
-}
-
 static int epw_rule_name(epw_instantiate_args *a)
 {
     const char *s = a->name;
@@ -280,11 +266,11 @@ static int epw_rule_contents(epw_instantiate_args *a)
 typedef int (*epw_rule)(epw_instantiate_args *a);
 
 static const epw_rule EPW_INSTANTIATE_RULES[] = {
-    epw_rule_callbacks, epw_rule_name, epw_rule_type, epw_rule_location, epw_rule_folder,
-    epw_rule_contents,
+    epw_rule_name, epw_rule_type, epw_rule_location, epw_rule_folder, epw_rule_contents,
 };
 
-/* Applies the rules: EPW_ARGS_OK (a->dir is the resources folder),
+/* Applies the rules (no logger: nothing can be said, so that comes first
+ * and silently): EPW_ARGS_OK (a->dir is the resources folder),
  * EPW_ARGS_REFUSED (a->msg says why: log it as an error, return NULL) or
  * EPW_ARGS_SILENT (no logger: return NULL). */
 static int epw_check_instantiate(epw_instantiate_args *a)
