@@ -194,8 +194,11 @@ def test_the_locations_hosts_pass_still_instantiate(hosts):
 
 @pytest.mark.parametrize("kind", ["python", "native"])
 def test_a_state_from_any_point_of_the_life_cycle_restores(kind, fmu, native_fmu):
+    # one BLAS thread: quick on a loaded machine (the results are compared
+    # within the process only)
     r = run_scenario(fmu if kind == "python" else native_fmu, "life_cycle_states",
-                     driver=DRIVER, timeout=300)
+                     driver=DRIVER, timeout=300,
+                     env={"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"})
     assert set(r) == {"instantiated", "initialisation", "stepped"}
     for point, res in r.items():
         calls = {k: res[k] for k in ("get", "serialize", "set", "deserialize", "set_b")}
