@@ -110,8 +110,8 @@ def report_run(fmu, tmp_path_factory):
     where each number comes from and that every file is written, not the
     statistics of the records; the command-line tests use 40 s too).
     """
-    from harness import tune as tune_module
-    from harness.report import run_report
+    from harness.studies import tune as tune_module
+    from harness.studies.report import run_report
 
     def make(out):
         tunings = {}
