@@ -37,6 +37,7 @@ from .files import (
     example_aircraft,
     example_path,
     load_aircraft,
+    tomllib,  # the TOML reader: tomllib, or its backport tomli on Python 3.10
     with_overrides,
 )
 from .reader import (
@@ -69,7 +70,6 @@ from .schema import (
     ReleasedScheme,
     Table,
 )
-
 __all__ = [
     "B_D_MIN",
     "ENGINES_MAX",
@@ -104,6 +104,7 @@ __all__ = [
     "example_aircraft",
     "example_path",
     "load_aircraft",
+    "tomllib",
     "node_estimate",
     "parse_aircraft",
     "validate",
