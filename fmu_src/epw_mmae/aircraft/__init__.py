@@ -70,6 +70,7 @@ from .schema import (
     ReleasedScheme,
     Table,
 )
+
 __all__ = [
     "B_D_MIN",
     "ENGINES_MAX",
@@ -104,9 +105,9 @@ __all__ = [
     "example_aircraft",
     "example_path",
     "load_aircraft",
-    "tomllib",
     "node_estimate",
     "parse_aircraft",
+    "tomllib",
     "validate",
     "with_overrides",
 ]
