@@ -39,7 +39,6 @@ import atexit
 import contextlib
 import ctypes
 import importlib.util
-import json
 import math
 import os
 import shutil
@@ -56,8 +55,16 @@ from xml.etree import ElementTree as ET
 
 import numpy as np
 from epw_mmae import __version__ as PACKAGE_VERSION
-from epw_mmae import interface
 from epw_mmae.engines import EngineInputs
+
+from .mount_file import (  # the mount file, read and written where it is defined
+    MOUNT_FORMAT,
+    load_mount,
+    mount_header,
+    mount_start_values,
+    mount_units,
+    save_mount,
+)
 
 __all__ = [
     "FMU_ENV",
@@ -84,8 +91,6 @@ __all__ = [
 ROOT = Path(__file__).resolve().parent.parent
 FMU_NAME = "EnginePylonWing.fmu"
 FMU_ENV = "EPW_FMU"    # the FMU to run instead of building one (``--fmu PATH`` sets it)
-MOUNT_FORMAT = "EnginePylonWing FMU mount inputs"
-_MOUNT_VERSION = 1
 N_MODES_FMU = 20   # calculated parameters modes[1..20].f / .zeta of the FMU
 
 
@@ -254,33 +259,6 @@ def _extracted(path: Path):
 # --------------------------------------------------------------------------
 # mount inputs and parameters <-> FMU variables
 # --------------------------------------------------------------------------
-
-def mount_units(k: int) -> tuple[str, str]:
-    """Units of bond ``k`` (1..6): stiffness, damping (``epw_mmae.interface.bond_units``)."""
-    return interface.bond_units(k)
-
-
-def mount_start_values(mount: Mapping[str, EngineInputs]) -> dict[str, float]:
-    """FMU variable name -> value of the 13 mount inputs of each engine
-    (``outer.b_d1`` .. ``outer.d_d6``, ``outer.H_p``, ...)."""
-    out = {}
-    for e, inp in mount.items():
-        for k in range(6):
-            out[f"{e}.b_d{k + 1}"] = float(inp.b_d[k])
-        for k in range(6):
-            out[f"{e}.d_d{k + 1}"] = float(inp.d_d[k])
-        out[f"{e}.H_p"] = float(inp.H_p)
-    return out
-
-
-def _mount_unit_table(engines: Iterable[str]) -> dict[str, str]:
-    u = {}
-    for e in engines:
-        for k in range(1, 7):
-            u[f"{e}.b_d{k}"], u[f"{e}.d_d{k}"] = interface.bond_units(k)
-        u[f"{e}.H_p"] = interface.MOUNT_UNITS["H_p"]
-    return u
-
 
 def fmu_parameters(ac, aircraft: str | os.PathLike | None = None) -> dict[str, Any]:
     """The FMU parameters that reproduce aircraft ``ac`` (read from the file
@@ -550,111 +528,3 @@ def run_parallel(fn: Callable[[Any], Any], cases: Iterable[Any], processes: int 
         raise
     ex.shutdown(wait=True)
     return results
-
-
-# --------------------------------------------------------------------------
-# the mount parameter file
-# --------------------------------------------------------------------------
-
-def _jsonable(x):
-    if isinstance(x, (np.floating, np.integer)):
-        return x.item()
-    if isinstance(x, np.ndarray):
-        return x.tolist()
-    if isinstance(x, Path):
-        return str(x)
-    raise TypeError(f"{type(x).__name__} is not JSON serialisable")
-
-
-def save_mount(path: str | os.PathLike, mount: Mapping[str, EngineInputs],
-               meta: Mapping[str, Any] | None = None) -> Path:
-    """Write the FMU mount inputs of ``mount`` as a JSON parameter file.
-
-    Layout::
-
-        {"header": {"format": "EnginePylonWing FMU mount inputs", "version": 1,
-                    "units": {"outer.b_d1": "N/m", ...}, "meta": {...}},
-         "start_values": {"outer.b_d1": 5e8, ..., "outer.H_p": 1.1e5, "inner.b_d1": ...}}
-
-    ``start_values`` is keyed by the FMU's variable names and can be passed
-    as it is as start values of the FMU's inputs (e.g.
-    ``fmpy.simulate_fmu(..., start_values=doc["start_values"])``).  The file
-    is written atomically.
-    """
-    path = Path(path)
-    values = mount_start_values(mount)
-    doc = {"header": {"format": MOUNT_FORMAT, "version": _MOUNT_VERSION,
-                      "fmu": FMU_NAME + " (FMI 2.0 co-simulation): start values of its inputs",
-                      "units": _mount_unit_table(mount),
-                      "meta": dict(meta or {})},
-           "start_values": values}
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + f".tmp{os.getpid()}")
-    tmp.write_text(json.dumps(doc, indent=1, default=_jsonable) + "\n", encoding="utf-8")
-    os.replace(tmp, path)
-    return path
-
-
-def _read_mount_doc(path: Path) -> dict:
-    try:
-        doc = json.loads(Path(path).read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise ValueError(f"mount file {str(path)!r} cannot be read ({exc.strerror or exc})") \
-            from None
-    except json.JSONDecodeError as exc:
-        raise ValueError(f"mount file {str(path)!r} is not valid JSON ({exc})") from None
-    if not isinstance(doc, dict):   # the file's content is wrong, not a caller's argument
-        raise ValueError(f"mount file {str(path)!r}: expected a JSON object")  # noqa: TRY004
-    return doc
-
-
-def mount_header(path: str | os.PathLike) -> dict:
-    """The ``header`` of a mount file (format, units, meta); {} if none."""
-    h = _read_mount_doc(Path(path)).get("header", {})
-    return h if isinstance(h, dict) else {}
-
-
-def load_mount(path: str | os.PathLike) -> dict[str, EngineInputs]:
-    """Read a mount file written by :func:`save_mount` (or a flat JSON object
-    of FMU variable names -> values): engine name -> EngineInputs.
-
-    Every engine needs all 13 inputs; stiffness and damping finite and
-    >= 0; units, when the header gives them, as the FMU's.  All problems
-    are collected and raised as one ValueError.
-    """
-    path = Path(path)
-    doc = _read_mount_doc(path)
-    values = doc.get("start_values", doc if "header" not in doc else None)
-    if not isinstance(values, dict):   # the file's content is wrong, not a caller's argument
-        raise ValueError(f"mount file {str(path)!r}: no 'start_values' object")  # noqa: TRY004
-    units = doc.get("header", {}).get("units", {}) if isinstance(doc.get("header"), dict) else {}
-    problems = []
-    engines: dict[str, dict] = {}
-    keys = ([f"b_d{k}" for k in range(1, 7)] + [f"d_d{k}" for k in range(1, 7)] + ["H_p"])
-    for name, v in values.items():
-        e, _, key = str(name).rpartition(".")
-        if not e or key not in keys:
-            problems.append(f"{name!r}: not a mount input (expected <engine>.b_d1..6, "
-                            "<engine>.d_d1..6, <engine>.H_p)")
-            continue
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            problems.append(f"{name}: {v!r} is not a finite number")
-            continue
-        if key != "H_p" and v < 0.0:
-            problems.append(f"{name}: {v!r} < 0 (stiffness and damping must be >= 0)")
-        engines.setdefault(e, {})[key] = float(v)
-    expected_units = _mount_unit_table(engines)
-    for name, u in units.items():
-        if name in expected_units and u != expected_units[name]:
-            problems.append(f"{name}: unit {u!r}, the FMU's is {expected_units[name]!r}")
-    for e, d in engines.items():
-        missing = [k for k in keys if k not in d]
-        if missing:
-            problems.append(f"engine {e!r}: missing {', '.join(f'{e}.{k}' for k in missing)}")
-    if not engines and not problems:
-        problems.append("no mount inputs")
-    if problems:
-        raise ValueError(f"mount file {str(path)!r}:\n  - " + "\n  - ".join(problems))
-    return {e: EngineInputs(b_d=tuple(d[f"b_d{k}"] for k in range(1, 7)),
-                            d_d=tuple(d[f"d_d{k}"] for k in range(1, 7)), H_p=d["H_p"])
-            for e, d in engines.items()}

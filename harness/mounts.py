@@ -16,8 +16,8 @@ scheme's mount comes from is one choice, ``--mount`` on the command line
 ``default``
     the scheme's defaults of the aircraft file (``[schemes.<scheme>]`` b, d).
 any other value
-    a mount file (:func:`harness.fmu_run.save_mount`'s format, or a flat
-    JSON object of the FMU's mount inputs) for the study's one released
+    a mount file (:mod:`harness.mount_file`: what its ``save_mount``
+    writes, or a flat JSON object of the FMU's mount inputs) for the study's one released
     scheme; it must name exactly the aircraft's engines, and when its header
     names a scheme, the study's.
 
@@ -44,6 +44,7 @@ from epw_mmae.aircraft import Aircraft
 from epw_mmae.engines import preset_inputs
 
 from . import fmu_run
+from .mount_file import MountFileError, read_mount_file
 from .toolkit import TUNING_RHO, TUNING_V, aircraft_key, prepare_aircraft, tuned_mount_file
 
 __all__ = ["MOUNT_KINDS", "Mount", "mounts_as_dict", "resolve_mount", "resolve_mounts",
@@ -110,8 +111,9 @@ def _meta_mismatch(meta: Mapping, want: Mapping, quick: bool) -> list[str]:
 
 def _check_engines(ac: Aircraft, mount: Mapping, path: Path) -> None:
     if set(mount) != set(ac.engine_names):
-        raise ValueError(f"mount file {str(path)!r}: engines {sorted(mount)} but the aircraft "
-                         f"has {sorted(ac.engine_names)}")
+        raise MountFileError([(f"start_values: engines {sorted(mount)}, but the aircraft has "
+                              f"{sorted(ac.engine_names)} (allowed: exactly the aircraft's "
+                              "engines)")], f"mount file {str(path)!r}")
 
 
 def _bd_text(meta: Mapping) -> str:
@@ -163,18 +165,14 @@ def resolve_mount(ac: Aircraft, scheme: str, mount: str | os.PathLike = "tuned",
                      f"scheme default of the aircraft file (bond {s.bond}: b = {s.b:g}, "
                      f"d = {s.d:g})", bond=bond)
     if mount != "tuned":
-        path = Path(mount)
-        if not path.is_file():
-            raise FileNotFoundError(f"mount file {str(path)!r} does not exist")
-        inputs = fmu_run.load_mount(path)
-        _check_engines(ac, inputs, path)
-        meta = fmu_run.mount_header(path).get("meta", {})
-        meta = meta if isinstance(meta, dict) else {}
-        if meta.get("scheme") not in (None, scheme):
-            raise ValueError(f"mount file {str(path)!r} holds a {meta['scheme']} mount, "
-                             f"not {scheme}")
-        return Mount(scheme, inputs, "file", f"mount file {path}{_bd_text(meta)}", path, meta,
-                     bond)
+        mf = read_mount_file(mount)
+        _check_engines(ac, mf.inputs, mf.path)
+        if mf.meta.get("scheme") not in (None, scheme):
+            raise MountFileError([(f"header.meta.scheme: the file holds a {mf.meta['scheme']} "
+                                   f"mount, not {scheme} (allowed: a {scheme} mount file)")],
+                                 f"mount file {str(mf.path)!r}")
+        return Mount(scheme, mf.inputs, "file", f"mount file {mf.path}{_bd_text(mf.meta)}",
+                     mf.path, mf.meta, bond)
     if tuned_dir is None:
         raise ValueError("resolve_mount: mount 'tuned' needs the tune study's folder "
                          "(tuned_dir)")
@@ -184,16 +182,14 @@ def resolve_mount(ac: Aircraft, scheme: str, mount: str | os.PathLike = "tuned",
     why = f"no {path}"
     if path.is_file():
         try:
-            meta = fmu_run.mount_header(path).get("meta", {})
-            meta = meta if isinstance(meta, dict) else {}
-            bad = _meta_mismatch(meta, want, quick)
+            mf = read_mount_file(path)
+            bad = _meta_mismatch(mf.meta, want, quick)
             if not bad:
-                inputs = fmu_run.load_mount(path)
-                _check_engines(ac, inputs, path)
-                return Mount(scheme, inputs, "tuned", f"tuned mount file {path}{_bd_text(meta)}",
-                             path, meta, bond)
+                _check_engines(ac, mf.inputs, path)
+                return Mount(scheme, mf.inputs, "tuned",
+                             f"tuned mount file {path}{_bd_text(mf.meta)}", path, mf.meta, bond)
             why = f"{path} was tuned for other settings: {', '.join(bad)}"
-        except ValueError as exc:
+        except MountFileError as exc:
             why = f"{path} cannot be used ({exc})"
     from .studies.tune import tune
 
@@ -204,9 +200,10 @@ def resolve_mount(ac: Aircraft, scheme: str, mount: str | os.PathLike = "tuned",
     print(f"tuning {scheme} first: {why}{command}", file=sys.stderr, flush=True)
     tune(scheme, quick=quick, out=tuned_dir, aircraft=aircraft, fuel_fraction=fuel_fraction,
          V=V, rho=rho, fmu=fmu, processes=processes, verify_fmu=False)
-    meta = fmu_run.mount_header(path).get("meta", {})
-    return Mount(scheme, fmu_run.load_mount(path), "tuned",
-                 f"tuned mount file {path}{_bd_text(meta)}, tuned by this run", path, meta, bond)
+    mf = read_mount_file(path)
+    return Mount(scheme, mf.inputs, "tuned",
+                 f"tuned mount file {path}{_bd_text(mf.meta)}, tuned by this run", path, mf.meta,
+                 bond)
 
 
 def resolve_mounts(ac: Aircraft, schemes: Sequence[str], mount: str | os.PathLike = "tuned",

@@ -25,7 +25,7 @@ from epw_mmae.aircraft import Aircraft
 from epw_mmae.engines import EngineInputs
 
 from . import fmu_run
-from .fmu_run import _jsonable as json_default
+from .mount_file import _jsonable as json_default
 
 __all__ = [
     "TUNING_RHO",

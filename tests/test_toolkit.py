@@ -18,6 +18,7 @@ from epw_mmae import example_aircraft
 from epw_mmae.engines import preset_inputs
 
 from harness import fmu_run
+from harness.mount_file import MountFileError
 from harness.mounts import resolve_mount, resolve_mounts
 from harness.toolkit import prepare_aircraft, tuned_mount_file, write_csv
 
@@ -105,7 +106,7 @@ def test_mount_file_checks(ac, tuned, tmp_path):
     fmu_run.save_mount(one, {"outer": fmu_run.load_mount(f1)["outer"]})
     with pytest.raises(ValueError, match="engines"):
         resolve_mount(ac, "fig1", str(one))
-    with pytest.raises(FileNotFoundError):
+    with pytest.raises(MountFileError, match="missing.json' cannot be read"):
         resolve_mount(ac, "fig1", str(tmp_path / "missing.json"))
     # a mount file is for one released scheme
     with pytest.raises(ValueError, match="one released scheme"):

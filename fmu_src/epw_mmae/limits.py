@@ -15,9 +15,12 @@ from __future__ import annotations
 __all__ = [
     "AIRCRAFT_FILE_MAX_BYTES",
     "B_D_MAX",
+    "CAMPAIGN_FILE_MAX_BYTES",
     "D_D_MAX",
     "GUST_MAX",
     "H_P_MAX",
+    "JSON_MAX_DEPTH",
+    "MOUNT_FILE_MAX_BYTES",
     "N_MODES_MAX",
     "RHO_MAX",
     "RUNWAY_MAX",
@@ -54,6 +57,13 @@ N_MODES_MAX = 500
 AIRCRAFT_FILE_MAX_BYTES = 1_000_000
 #: deepest nesting of tables and arrays accepted in an aircraft file
 TOML_MAX_DEPTH = 8
+#: [bytes] largest mount file read (one is about 2 kB)
+MOUNT_FILE_MAX_BYTES = 1_000_000
+#: [bytes] largest campaign file read (the default campaign is about 5 kB)
+CAMPAIGN_FILE_MAX_BYTES = 1_000_000
+#: deepest nesting of objects and arrays accepted in a JSON data file (a
+#: mount file is 3 deep: header, meta, engines, then b and d)
+JSON_MAX_DEPTH = 8
 
 
 def check_flight_condition(case: str, V: float, rho: float,

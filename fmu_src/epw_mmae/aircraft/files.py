@@ -4,184 +4,32 @@ file, the built-in example, and overrides of a validated aircraft."""
 from __future__ import annotations
 
 import dataclasses
-import os
-import stat
-import sys
 from collections.abc import Mapping
 from pathlib import Path
 
 from .. import limits
+from ..datafile import parse_toml, read_text, tomllib
 from .checks import _problem_key, check, parse_aircraft
-from .reader import _nesting_depth, _show
+from .reader import _show
 from .schema import Aircraft, AircraftError
 
-try:
-    import tomllib
-except ModuleNotFoundError:     # Python 3.10: the backport (a dependency there)
-    try:
-        import tomli as tomllib
-    except ModuleNotFoundError:
-        raise ModuleNotFoundError(
-            f"epw_mmae reads TOML with tomllib (Python 3.11+) or, on Python "
-            f"{sys.version_info[0]}.{sys.version_info[1]}, its backport tomli, which is not "
-            "installed: pip install tomli", name="tomli") from None
 
-
-# --------------------------------------------------------------------------
-# reading the file: a bounded, non-blocking read of a regular UTF-8 file
-# --------------------------------------------------------------------------
-
-_FILE_KINDS = ((stat.S_ISDIR, "a directory"), (stat.S_ISFIFO, "a FIFO"),
-               (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"),
-               (stat.S_ISSOCK, "a socket"))
-
-
-def _file_kind(mode: int) -> str:
-    """What a non-regular file is, in words (``a FIFO``, ``a directory``, ...)."""
-    for test, name in _FILE_KINDS:
-        if test(mode):
-            return name
-    return "a special file"
-
-
-def _size_words(n_bytes: int) -> str:
-    """A size in words: ``5 MB``, ``20 kB``, ``312 bytes`` (decimal units)."""
-    if n_bytes >= 1_000_000:
-        return f"{n_bytes / 1e6:.3g} MB"
-    if n_bytes >= 1000:
-        return f"{n_bytes / 1e3:.3g} kB"
-    return f"{n_bytes} bytes"
-
-
-def _too_large(n_bytes: int | None) -> str:
-    lim = limits.AIRCRAFT_FILE_MAX_BYTES
-    size = (f"is {_size_words(n_bytes)} ({n_bytes} bytes)" if n_bytes is not None
-            else f"is more than {lim} bytes")
-    return f"{size}, larger than the {_size_words(lim)} limit ({lim} bytes)"
+def _fail(name: str):
+    """``fail(cause)`` of the data-file door: one problem naming the file."""
+    def fail(cause: str) -> AircraftError:
+        return AircraftError([f"aircraft: {name!r} {cause}"], name)
+    return fail
 
 
 def _read_text(path: Path) -> str:
-    """The text of an aircraft file, read safely.
-
-    Only a regular file is opened (checked with ``stat`` before opening, and
-    on the open descriptor, opened non-blocking so that a FIFO swapped in
-    between cannot block); at most ``limits.AIRCRAFT_FILE_MAX_BYTES`` + 1
-    bytes are read; the bytes must be UTF-8 text without NUL characters.
-
-    Raises
-    ------
-    AircraftError
-        One problem naming the file and the cause.
-    """
-    name = str(path)
-    lim = limits.AIRCRAFT_FILE_MAX_BYTES
-
-    def fail(cause: str) -> AircraftError:
-        return AircraftError([f"aircraft: {name!r} {cause}"], name)
-
-    try:
-        st = os.stat(path)
-    except (OSError, ValueError) as exc:      # ValueError: a NUL character in the path
-        raise fail(f"cannot be read ({getattr(exc, 'strerror', None) or exc})") from None
-    if not stat.S_ISREG(st.st_mode):
-        raise fail(f"is {_file_kind(st.st_mode)}, not a regular file")
-    if st.st_size > lim:
-        raise fail(_too_large(st.st_size))
-    flags = (os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_NOCTTY", 0)
-             | getattr(os, "O_CLOEXEC", 0) | getattr(os, "O_BINARY", 0))
-    try:
-        fd = os.open(path, flags)
-    except OSError as exc:
-        raise fail(f"cannot be read ({exc.strerror or exc})") from None
-    chunks = []
-    try:
-        st = os.fstat(fd)     # the file opened, which may not be the one checked above
-        if not stat.S_ISREG(st.st_mode):
-            raise fail(f"is {_file_kind(st.st_mode)}, not a regular file")
-        if st.st_size > lim:
-            raise fail(_too_large(st.st_size))
-        remaining = lim + 1
-        while remaining > 0:
-            chunk = os.read(fd, min(remaining, 1 << 16))
-            if not chunk:
-                break
-            chunks.append(chunk)
-            remaining -= len(chunk)
-    except OSError as exc:
-        raise fail(f"cannot be read ({exc.strerror or exc})") from None
-    finally:
-        os.close(fd)
-    raw = b"".join(chunks)
-    if len(raw) > lim:
-        raise fail(_too_large(None))
-    nul = raw.find(b"\0")
-    if nul >= 0:
-        raise fail(f"is not UTF-8 text (binary?): a NUL byte at offset {nul}")
-    try:
-        return raw.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise fail(f"is not UTF-8 text (binary?): byte 0x{raw[exc.start]:02x} at offset "
-                   f"{exc.start} is not valid UTF-8") from None
-
-
-def _bracket_depth(text: str) -> int:
-    """Deepest nesting of ``[`` and ``{`` in TOML text, outside strings and
-    comments (used to put a number on a file too deep for the parser)."""
-    depth = deepest = 0
-    i, n = 0, len(text)
-    while i < n:
-        c = text[i]
-        if c == "#":
-            j = text.find("\n", i)
-            i = n if j < 0 else j
-        elif c in "\"'":
-            quote = c * 3 if text.startswith(c * 3, i) else c
-            i += len(quote)
-            while i < n and not text.startswith(quote, i):
-                if c == '"' and text[i] == "\\":
-                    i += 1              # an escape in a basic string
-                elif len(quote) == 1 and text[i] == "\n":
-                    break               # an unterminated one-line string
-                i += 1
-            i += len(quote) - 1
-        elif c in "[{":
-            depth += 1
-            deepest = max(deepest, depth)
-        elif c in "]}":
-            depth = max(depth - 1, 0)
-        i += 1
-    return deepest
+    """The text of an aircraft file, read safely (:func:`epw_mmae.datafile.read_text`:
+    a regular UTF-8 file of at most ``limits.AIRCRAFT_FILE_MAX_BYTES``)."""
+    return read_text(path, limits.AIRCRAFT_FILE_MAX_BYTES, _fail(str(path)))
 
 
 def _parse_toml(text: str, name: str) -> dict:
-    """Parse TOML text, its nesting at most ``limits.TOML_MAX_DEPTH`` levels.
-
-    Raises
-    ------
-    AircraftError
-        One problem naming the file and the cause.
-    """
-    lim = limits.TOML_MAX_DEPTH
-
-    def fail(cause: str) -> AircraftError:
-        return AircraftError([f"aircraft: {name!r} {cause}"], name)
-
-    try:
-        data = tomllib.loads(text)
-    except RecursionError:
-        depth = _bracket_depth(text)
-        raise fail(f"nests {depth} levels deep (allowed: {lim})" if depth > lim else
-                   f"nests too deeply for the TOML reader (allowed: {lim} levels)") from None
-    except MemoryError:
-        raise fail("is too large or too deeply nested to read (out of memory)") from None
-    except ValueError as exc:     # TOMLDecodeError, or an integer of more than 4300 digits
-        bom = (": it starts with a byte-order mark (save it as UTF-8 without BOM)"
-               if text.startswith("\ufeff") else "")
-        raise fail(f"is not valid TOML ({exc}){bom}") from None
-    depth = _nesting_depth(data)
-    if depth > lim:
-        raise fail(f"nests {depth} levels deep (allowed: {lim})")
-    return data
+    """Parse TOML text, its nesting at most ``limits.TOML_MAX_DEPTH`` levels."""
+    return parse_toml(text, limits.TOML_MAX_DEPTH, _fail(name))
 
 
 def load_aircraft(path: str | Path | None = None) -> Aircraft:

@@ -10,6 +10,7 @@ from collections.abc import Iterable, Mapping
 from typing import Any
 
 from .. import limits
+from ..datafile import nesting_depth
 from .schema import (
     Aircraft,
     Engine,
@@ -517,15 +518,6 @@ def _parse(data: Mapping[str, Any]) -> tuple[Aircraft, list[str], bool]:
 
 
 def _nesting_depth(data: Any) -> int:
-    """Deepest nesting of tables and arrays in parsed TOML (the document
-    itself is level 0, ``a = [[1]]`` is 2), with an explicit stack: any depth
-    is measured without recursion."""
-    deepest = 0
-    stack = [(data, 0)]
-    while stack:
-        v, d = stack.pop()
-        deepest = max(deepest, d)
-        for x in (v.values() if isinstance(v, dict) else v):
-            if isinstance(x, (dict, list)):
-                stack.append((x, d + 1))
-    return deepest
+    """Deepest nesting of tables and arrays in parsed TOML
+    (:func:`epw_mmae.datafile.nesting_depth`)."""
+    return nesting_depth(data)

@@ -9,8 +9,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..datafile import InputError
 
-class AircraftError(ValueError):
+
+class AircraftError(InputError):
     """Every problem found in an aircraft description, raised together.
 
     Attributes
@@ -18,25 +20,12 @@ class AircraftError(ValueError):
     problems : list of str
         One line per problem, each naming the key, its value and what is
         allowed.
+    source : str
+        The file (its path) or the description, in words.
     """
 
-    #: at most this many problems are kept; the rest are counted in one last line
-    MAX_PROBLEMS = 100
-
     def __init__(self, problems: Iterable[str], source: str = "aircraft description"):
-        problems = list(problems)
-        n = len(problems)
-        if n > self.MAX_PROBLEMS:
-            problems = problems[:self.MAX_PROBLEMS] + [
-                f"... and {n - self.MAX_PROBLEMS} more problem(s), not listed"]
-        self.problems = problems
-        self.source = source
-        lines = "\n  - ".join(self.problems)
-        super().__init__(f"{n} problem(s) in {source}:\n  - {lines}")
-
-    def __reduce__(self):
-        # pickled whole (e.g. from a worker process), not rebuilt from the message
-        return type(self), (self.problems, self.source)
+        super().__init__(problems, source)
 
 
 class AircraftModelError(AircraftError):

@@ -1,0 +1,305 @@
+"""The mount file: the FMU's mount inputs as a JSON parameter file, written
+and read here, validated against the FMU's own input ranges.
+
+What ``tune`` writes and ``--mount FILE``, the campaign's ``[[mounts]] file``
+and users' simulators read.  Layout (version 1)::
+
+    {"header": {"format": "EnginePylonWing FMU mount inputs", "version": 1,
+                "fmu": "EnginePylonWing.fmu (FMI 2.0 co-simulation): start values of its inputs",
+                "units": {"outer.b_d1": "N/m", ...},
+                "meta": {"scheme": "fig2", "quick": false, ...}},
+     "start_values": {"outer.b_d1": 5e8, ..., "outer.H_p": 1.1e5, "inner.b_d1": ...}}
+
+or a flat JSON object of the FMU's mount inputs (``{"outer.b_d1": 5e8, ...}``).
+``start_values`` is keyed by the FMU's variable names and can be given as it
+is as start values of the FMU's inputs.
+
+Reading (:func:`read_mount_file`) goes through the data-file door
+(:mod:`epw_mmae.datafile`: a regular UTF-8 file of at most
+``limits.MOUNT_FILE_MAX_BYTES``, nested at most ``limits.JSON_MAX_DEPTH``
+deep, no key twice) and then checks every entry, collecting every problem
+into one :class:`MountFileError` naming the file, the key, the value and the
+allowed range.  The ranges are the FMU inputs' (:func:`epw_mmae.interface.mount_bounds`,
+from :mod:`epw_mmae.limits`), so a file that reads here is one the FMU accepts.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from epw_mmae import interface, limits
+from epw_mmae.aircraft import ENGINES_MAX
+from epw_mmae.datafile import InputError, file_failer, parse_json, read_text
+from epw_mmae.engines import EngineInputs
+
+__all__ = ["MOUNT_FORMAT", "MOUNT_KEYS", "MOUNT_VERSION", "MountFile", "MountFileError",
+           "load_mount", "mount_header", "mount_start_values", "mount_units", "parse_mount",
+           "read_mount_file", "save_mount"]
+
+MOUNT_FORMAT = "EnginePylonWing FMU mount inputs"
+MOUNT_VERSION = 1
+#: the 13 mount inputs of an engine, as the FMU names them after ``<engine>.``
+MOUNT_KEYS = tuple([f"b_d{k}" for k in range(1, 7)] + [f"d_d{k}" for k in range(1, 7)]
+                   + ["H_p"])
+_HEADER_KEYS = ("format", "version", "fmu", "units", "meta")
+_ENGINE_NAME_MAX = 64
+
+
+class MountFileError(InputError):
+    """Every problem found in a mount file, raised together (``problems``:
+    one line each, naming the key, its value and what is allowed)."""
+
+
+@dataclass(frozen=True)
+class MountFile:
+    """A mount file, read and validated.
+
+    Attributes
+    ----------
+    path : Path
+    inputs : dict
+        Engine name -> EngineInputs: ``b_d`` [N/m (1..3), N m/rad (4..6)],
+        ``d_d`` [N s/m, N m s/rad], ``H_p`` [N m s].
+    header : dict
+        The file's ``header`` ({} for a flat file).
+    """
+
+    path: Path
+    inputs: dict
+    header: dict = field(default_factory=dict)
+
+    @property
+    def meta(self) -> dict:
+        """The header's ``meta`` object ({} without one)."""
+        return self.header.get("meta", {})
+
+
+def mount_units(k: int) -> tuple[str, str]:
+    """Units of bond ``k`` (1..6): stiffness, damping (``epw_mmae.interface.bond_units``)."""
+    return interface.bond_units(k)
+
+
+def mount_start_values(mount: Mapping[str, EngineInputs]) -> dict[str, float]:
+    """FMU variable name -> value of the 13 mount inputs of each engine
+    (``outer.b_d1`` .. ``outer.d_d6``, ``outer.H_p``, ...)."""
+    out = {}
+    for e, inp in mount.items():
+        for k in range(6):
+            out[f"{e}.b_d{k + 1}"] = float(inp.b_d[k])
+        for k in range(6):
+            out[f"{e}.d_d{k + 1}"] = float(inp.d_d[k])
+        out[f"{e}.H_p"] = float(inp.H_p)
+    return out
+
+
+def _unit_table(engines: Iterable[str]) -> dict[str, str]:
+    u = {}
+    for e in engines:
+        for k in range(1, 7):
+            u[f"{e}.b_d{k}"], u[f"{e}.d_d{k}"] = interface.bond_units(k)
+        u[f"{e}.H_p"] = interface.MOUNT_UNITS["H_p"]
+    return u
+
+
+def _jsonable(x):
+    if isinstance(x, (np.floating, np.integer)):
+        return x.item()
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    if isinstance(x, Path):
+        return str(x)
+    raise TypeError(f"{type(x).__name__} is not JSON serialisable")
+
+
+def save_mount(path: str | os.PathLike, mount: Mapping[str, EngineInputs],
+               meta: Mapping[str, Any] | None = None) -> Path:
+    """Write the FMU mount inputs of ``mount`` as a mount file (module
+    notes), atomically; ``meta`` goes into ``header.meta``."""
+    path = Path(path)
+    doc = {"header": {"format": MOUNT_FORMAT, "version": MOUNT_VERSION,
+                      "fmu": "EnginePylonWing.fmu (FMI 2.0 co-simulation): start values of "
+                             "its inputs",
+                      "units": _unit_table(mount),
+                      "meta": dict(meta or {})},
+           "start_values": mount_start_values(mount)}
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + f".tmp{os.getpid()}")
+    tmp.write_text(json.dumps(doc, indent=1, default=_jsonable) + "\n", encoding="utf-8")
+    os.replace(tmp, path)
+    return path
+
+
+# --------------------------------------------------------------------------
+# reading
+# --------------------------------------------------------------------------
+
+def _show(v: Any, limit: int = 60) -> str:
+    r = json.dumps(v) if isinstance(v, (str, bool)) or v is None else repr(v)
+    return r if len(r) <= limit else f"{r[:limit - 20]}... ({len(r)} characters)"
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _check_header(h: Any, problems: list[str]) -> dict:
+    if not isinstance(h, dict):
+        problems.append(f"header: {_show(h)} is not an object")
+        return {}
+    for k in h:
+        if k not in _HEADER_KEYS:
+            problems.append(f"header.{k}: unknown key (allowed: {', '.join(_HEADER_KEYS)})")
+    if "format" in h and h["format"] != MOUNT_FORMAT:
+        problems.append(f"header.format: {_show(h['format'])} is not this format (allowed: "
+                        f"{MOUNT_FORMAT!r})")
+    v = h.get("version", MOUNT_VERSION)
+    if isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= MOUNT_VERSION:
+        problems.append(f"header.version: {_show(v)} is not a version this reader knows "
+                        f"(allowed: 1 .. {MOUNT_VERSION})")
+    if "fmu" in h and not isinstance(h["fmu"], str):
+        problems.append(f"header.fmu: {_show(h['fmu'])} is not a string")
+    units = h.get("units", {})
+    if not isinstance(units, dict) or not all(isinstance(u, str) for u in units.values()):
+        problems.append(f"header.units: {_show(units)} is not an object of unit strings "
+                        "(variable name -> unit)")
+    meta = h.get("meta", {})
+    if not isinstance(meta, dict):
+        problems.append(f"header.meta: {_show(meta)} is not an object")
+    else:
+        # the keys the harness reads out of meta (the tune study writes them)
+        if meta.get("scheme") is not None and not isinstance(meta["scheme"], str):
+            problems.append(f"header.meta.scheme: {_show(meta['scheme'])} is not a string")
+        if "quick" in meta and not isinstance(meta["quick"], bool):
+            problems.append(f"header.meta.quick: {_show(meta['quick'])} is not a boolean "
+                            "(allowed: true, false)")
+        eng = meta.get("engines", {})
+        if not isinstance(eng, dict) or not all(
+                isinstance(x, dict) and all(_is_number(x.get(k, 0.0)) for k in ("b", "d"))
+                for x in eng.values()):
+            problems.append(f"header.meta.engines: {_show(eng)} is not an object of "
+                            "{\"b\": number, \"d\": number} per engine")
+    return h
+
+
+def _check_value(name: str, key: str, v: Any, problems: list[str]) -> float | None:
+    lo, hi = interface.mount_bounds(key)
+    k = int(key[3]) if key != "H_p" else 0
+    unit = (interface.MOUNT_UNITS["H_p"] if key == "H_p"
+            else interface.bond_units(k)[key.startswith("d_d")])
+    allowed = f"(allowed: {lo:g} <= {name} <= {hi:g} {unit}, the FMU input's range)"
+    if not _is_number(v):
+        problems.append(f"{name}: {_show(v)} is not a number {allowed}")
+        return None
+    try:
+        x = float(v)
+    except OverflowError:           # an integer beyond any float
+        x = math.inf
+    if not (math.isfinite(x) and lo <= x <= hi):
+        problems.append(f"{name}: {_show(v)} {unit} is out of range {allowed}")
+        return None
+    return x
+
+
+def parse_mount(doc: Any, source: str = "mount file") -> tuple[dict[str, EngineInputs], dict]:
+    """(inputs, header) of a parsed mount file (module notes), every entry
+    checked.
+
+    Raises
+    ------
+    MountFileError
+        Every problem found.
+    """
+    problems: list[str] = []
+    if not isinstance(doc, dict):
+        raise MountFileError([(f"{_show(doc)} is not a JSON object (allowed: a mount file "
+                               "with header and start_values, or an object of the FMU's "
+                               "mount inputs)")], source)
+    header: dict = {}
+    if "header" in doc or "start_values" in doc:
+        for k in doc:
+            if k not in ("header", "start_values"):
+                problems.append(f"{k}: unknown key (allowed: header, start_values)")
+        header = _check_header(doc.get("header", {}), problems)
+        values = doc.get("start_values")
+        if not isinstance(values, dict):
+            problems.append(f"start_values: {_show(values)} is not an object of the FMU's "
+                            "mount inputs (<engine>.b_d1 .. <engine>.H_p -> number)")
+            values = {}
+    else:
+        values = doc
+    engines: dict[str, dict[str, float]] = {}
+    for name, v in values.items():
+        e, _, key = name.rpartition(".")
+        if not e or key not in MOUNT_KEYS:
+            problems.append(f"{_show(name)}: not a mount input (allowed: <engine>.b_d1..6, "
+                            "<engine>.d_d1..6, <engine>.H_p)")
+            continue
+        if not (len(e) <= _ENGINE_NAME_MAX and e.isascii() and e.isidentifier()):
+            problems.append(f"{_show(name)}: {_show(e)} is not an engine name (allowed: an "
+                            f"identifier of at most {_ENGINE_NAME_MAX} characters)")
+            continue
+        if e not in engines and len(engines) >= ENGINES_MAX:
+            problems.append(f"{name}: more than {ENGINES_MAX} engines (allowed: up to "
+                            f"{ENGINES_MAX}, as in an aircraft file)")
+            continue
+        x = _check_value(name, key, v, problems)
+        d = engines.setdefault(e, {})
+        if x is not None:
+            d[key] = x
+    units = header.get("units", {})
+    if isinstance(units, dict):
+        expected = _unit_table(engines)
+        for name, u in units.items():
+            if name in expected and u != expected[name]:
+                problems.append(f"header.units.{name}: {_show(u)}, the FMU's unit is "
+                                f"{expected[name]!r}")
+    reported = {p.split(":", 1)[0] for p in problems}
+    for e, d in engines.items():
+        missing = [f"{e}.{k}" for k in MOUNT_KEYS if k not in d and f"{e}.{k}" not in reported]
+        if missing:
+            problems.append(f"engine {e!r}: missing {', '.join(missing)} (a mount file gives "
+                            "all 13 inputs of each engine)")
+    if not values and not problems:
+        problems.append("no mount inputs (allowed: <engine>.b_d1 .. <engine>.H_p of each "
+                        "engine)")
+    if problems:
+        raise MountFileError(problems, source)
+    inputs = {e: EngineInputs(b_d=tuple(d[f"b_d{k}"] for k in range(1, 7)),
+                              d_d=tuple(d[f"d_d{k}"] for k in range(1, 7)), H_p=d["H_p"])
+              for e, d in engines.items()}
+    return inputs, header
+
+
+def read_mount_file(path: str | os.PathLike) -> MountFile:
+    """Read and validate a mount file (module notes).
+
+    Raises
+    ------
+    MountFileError
+        Every problem found, each naming the file, the key, the value and the
+        allowed range; an unreadable, oversized, binary or too deeply nested
+        file, or invalid JSON, as its one problem.
+    """
+    p = Path(path)
+    fail = file_failer("mount file", p, MountFileError)
+    doc = parse_json(read_text(p, limits.MOUNT_FILE_MAX_BYTES, fail), limits.JSON_MAX_DEPTH,
+                     fail)
+    inputs, header = parse_mount(doc, f"mount file {str(p)!r}")
+    return MountFile(p, inputs, header)
+
+
+def load_mount(path: str | os.PathLike) -> dict[str, EngineInputs]:
+    """The inputs of a mount file (:func:`read_mount_file`): engine name -> EngineInputs."""
+    return read_mount_file(path).inputs
+
+
+def mount_header(path: str | os.PathLike) -> dict:
+    """The ``header`` of a mount file (:func:`read_mount_file`; {} for a flat file)."""
+    return read_mount_file(path).header
