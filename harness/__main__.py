@@ -12,9 +12,10 @@ import importlib
 import json
 import os
 import sys
+import traceback
 from pathlib import Path
 
-from epw_mmae.aircraft import AircraftError
+from epw_mmae.datafile import InputError
 
 from .cli import add_aircraft_argument
 
@@ -54,6 +55,7 @@ def _cmd_flutter(args) -> int:
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m harness",
                                 description="EnginePylonWing studies and tools")
+    _add_debug_argument(p, top=True)
     sub = p.add_subparsers(dest="command", required=True)
     m = sub.add_parser("modes", help="coupled-mode table: original mount and the released schemes")
     add_aircraft_argument(m)
@@ -86,6 +88,8 @@ def build_parser() -> argparse.ArgumentParser:
         mod.register(sub)
         for cmd in set(sub.choices) - before:
             _add_fmu_argument(sub.choices[cmd])
+    for cmd in sub.choices.values():
+        _add_debug_argument(cmd)
     return p
 
 
@@ -99,10 +103,48 @@ def _add_fmu_argument(p: argparse.ArgumentParser) -> None:
         pass
 
 
+#: exit statuses: bad input (an argument, a file, a value the FMU refuses) and a bug
+EXIT_BAD_INPUT = 2
+EXIT_INTERNAL = 1
+DEBUG_ENV = "EPW_DEBUG"   # EPW_DEBUG=1: as --debug
+
+
+def _add_debug_argument(p: argparse.ArgumentParser, top: bool = False) -> None:
+    # on the top parser and on every command, so it may come before or after
+    # the command's name; SUPPRESS keeps a command's default from hiding the top's
+    p.add_argument("--debug", action="store_true",
+                   default=False if top else argparse.SUPPRESS,
+                   help="show the traceback of an error (default: one message)")
+
+
+def _report(exc: BaseException, debug: bool) -> int:
+    """One message on stderr for an exception that ends a command, and the
+    exit status: 2 for bad input (a file or an argument refused, a run the
+    FMU refused), 1 for anything else (a bug)."""
+    from .fmu_run import FmuRunError
+
+    if debug:
+        traceback.print_exception(exc)
+    bad_input = isinstance(exc, (InputError, FmuRunError, ValueError, OSError))
+    if bad_input:
+        text = str(exc) or type(exc).__name__
+        if isinstance(exc, OSError) and not isinstance(exc, FileNotFoundError) \
+                and exc.filename is not None:
+            text = f"{exc.filename}: {exc.strerror or exc}"
+        print(f"error: {text}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    print(f"internal error: {type(exc).__name__}: {exc} (a bug: please report it with the "
+          f"command; --debug or {DEBUG_ENV}=1 shows the traceback)", file=sys.stderr)
+    return EXIT_INTERNAL
+
+
 def main(argv=None) -> int:
+    """Run one command; returns its exit status (0, 1 internal error, 2 bad
+    input: one message on stderr, never a traceback unless ``--debug``)."""
     from .fmu_run import FMU_ENV
 
     args = build_parser().parse_args(argv)
+    debug = bool(getattr(args, "debug", False)) or os.environ.get(DEBUG_ENV, "") not in ("", "0")
     before = os.environ.get(FMU_ENV)
     if getattr(args, "fmu", None):
         # the FMU of every run of this command, inherited by worker processes
@@ -110,15 +152,17 @@ def main(argv=None) -> int:
         if not fmu.is_file():
             print(f"error: --fmu {args.fmu}: no such file (allowed: an FMU file built by "
                   "build_fmu.py; without --fmu the FMU is built into dist/)", file=sys.stderr)
-            return 2
+            return EXIT_BAD_INPUT
         os.environ[FMU_ENV] = str(fmu)
     try:
         return args.func(args)
-    except AircraftError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
     except BrokenPipeError:
         return 0
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:    # the command line's boundary: one message, an exit status
+        return _report(exc, debug)
     finally:
         if before is None:
             os.environ.pop(FMU_ENV, None)

@@ -71,6 +71,7 @@ __all__ = [
     "FMU_NAME",
     "MOUNT_FORMAT",
     "ROOT",
+    "FmuRunError",
     "FmuVersionWarning",
     "available_cpus",
     "fmu_parameters",
@@ -381,10 +382,68 @@ def simulate(stop_time: float, step: float, outputs: Sequence[str],
         raise ValueError(f"simulate: mount inputs {bad_m!r} are not inputs of the FMU")
     start_values = {**params, **mount_sv}
     arr = _input_array(md, n, step, inputs, mount_sv) if inputs else None
-    res = simulate_fmu(str(unzipdir), model_description=md, fmi_type="CoSimulation",
-                       start_time=0.0, stop_time=n * step, output_interval=step,
-                       start_values=start_values, input=arr, output=outputs)
-    return np.asarray(res)
+    log = _FmuLog(path)
+    try:
+        res = simulate_fmu(str(unzipdir), model_description=md, fmi_type="CoSimulation",
+                           start_time=0.0, stop_time=n * step, output_interval=step,
+                           start_values=start_values, input=arr, output=outputs,
+                           logger=log)
+    except Exception as exc:
+        if type(exc).__name__ != "FMICallException":
+            raise
+        raise FmuRunError(str(exc), path, log.lines) from None
+    res = np.asarray(res)
+    if len(res) < n + 1:
+        # fmpy ends the run quietly when a step returns fmi2Discard
+        t_end = float(res["time"][-1]) if len(res) else 0.0
+        raise FmuRunError(f"the FMU stopped at t = {t_end:g} s of {n * step:g} s (a step "
+                          "returned fmi2Discard)", path, log.lines)
+    return res
+
+
+class FmuRunError(RuntimeError):
+    """The FMU refused a run: an FMI call returned an error (or a step was
+    discarded), with the FMU's own log lines.
+
+    Attributes
+    ----------
+    reason : str
+        The FMI call and its status, in words.
+    fmu : Path
+    log : list of str
+        The FMU's log messages of the run, ``[STATUS] message``.
+    """
+
+    def __init__(self, reason: str, fmu, log=()):
+        self.reason, self.fmu, self.log = reason, Path(fmu), list(log)
+        text = f"the FMU {self.fmu.name} refused the run: {reason}"
+        if self.log:
+            text += "\n  FMU log:\n    " + "\n    ".join(self.log[-20:])
+        super().__init__(text)
+
+    def __reduce__(self):
+        return type(self), (self.reason, str(self.fmu), self.log)
+
+
+class _FmuLog:
+    """The logger given to the FMU: keeps its messages (the last 200) and
+    shows warnings on stderr as they come (fmpy's own logger prints to stdout,
+    where a study writes its JSON summary); errors and discards end the run
+    and come with :class:`FmuRunError`."""
+
+    _LABELS = ("OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING")
+
+    def __init__(self, fmu: Path):
+        self.fmu = fmu
+        self.lines: list[str] = []
+
+    def __call__(self, component, instance_name, status, category, message):
+        label = self._LABELS[status] if 0 <= status < len(self._LABELS) else str(status)
+        text = message.decode("utf-8", "replace") if isinstance(message, bytes) else str(message)
+        line = f"[{label}] {text}"
+        self.lines = (self.lines + [line])[-200:]
+        if status == 1:
+            print(f"{self.fmu.name}: {line}", file=sys.stderr, flush=True)
 
 
 def read_modes(parameters: Mapping[str, Any] | None = None,

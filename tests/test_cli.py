@@ -112,9 +112,11 @@ def test_turbulence_cli_mount_file(capsys, tmp_path, tuned, dist_fmu):
     assert s["schemes"]["fig1"][o]["A_bar"] == r["schemes"]["fig1"]["outputs"][o]["A_bar"]
     assert s["A_bar_ratio"]["fig1"][o] == r["ratios_to_original"]["fig1"][o]["A_bar"]
     assert s["mounts"]["fig1"]["kind"] == "file"
-    # a mount file is for one released scheme: with two, the command fails
-    with pytest.raises(ValueError, match="one released scheme"):
-        main(["turbulence", "--quick", "--mount", str(f), "--out", str(tmp_path / "t2")])
+    # a mount file is for one released scheme: with two, the command ends with one
+    # message and exit status 2
+    assert main(["turbulence", "--quick", "--mount", str(f), "--out", str(tmp_path / "t2")]) == 2
+    err = capsys.readouterr().err
+    assert "one released scheme" in err and "Traceback" not in err
 
 
 def test_fatigue_cli(capsys, tmp_path, tuned, dist_fmu):

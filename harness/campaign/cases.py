@@ -52,6 +52,7 @@ from typing import Any
 import numpy as np
 from epw_mmae import inputs as epw_inputs
 from epw_mmae.aircraft import example_aircraft, parse_aircraft, with_overrides
+from epw_mmae.datafile import tomllib
 from epw_mmae.frequency import runway_psd_freq, runway_transfer, transfer
 from epw_mmae.stepping import DiscreteStepper
 
@@ -62,11 +63,6 @@ from .spec import (
     case_id,
     mount_from_json,
 )
-
-try:
-    import tomllib
-except ModuleNotFoundError:     # Python 3.10: the backport
-    import tomli as tomllib
 
 __all__ = ["clear_caches", "convex_hull", "design_ellipse", "gust_history", "run_case", "run_cases"]
 

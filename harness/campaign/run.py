@@ -356,10 +356,10 @@ def fmu_spot_check(camp: Campaign, cases: Sequence[Case], fmu=None) -> list[dict
         tolerance), ``fmu`` path, ``seconds``.
     """
     from epw_mmae.aircraft import example_aircraft, parse_aircraft, with_overrides
+    from epw_mmae.datafile import tomllib  # tomllib, or tomli on Python 3.10
     from fmpy import read_model_description
 
     from .. import fmu_run
-    from .spec import tomllib  # tomllib, or tomli on Python 3.10
 
     fmu = Path(fmu) if fmu is not None else fmu_run.fmu_path()
     md = read_model_description(str(fmu))

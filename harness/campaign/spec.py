@@ -47,12 +47,10 @@ from typing import Any
 from epw_mmae import inputs as epw_inputs
 from epw_mmae import limits
 from epw_mmae.aircraft import AircraftError, example_path, parse_aircraft
+from epw_mmae.datafile import InputError, file_failer, parse_toml, read_text
 from epw_mmae.engines import EngineInputs, preset_inputs
 
-try:
-    import tomllib
-except ModuleNotFoundError:     # Python 3.10: the backport
-    import tomli as tomllib
+from ..mount_file import MountFileError, read_mount_file
 from ..toolkit import mount_from_json, mount_to_json
 
 __all__ = [
@@ -88,8 +86,8 @@ CASE_FORMAT = 1
 #: the six section-load components, in the order of the stored vectors
 COMPONENTS = ("F_x", "F_y", "F_z", "M_x", "M_y", "M_z")
 COMPONENT_UNITS = {"F_x": "N", "F_y": "N", "F_z": "N", "M_x": "N.m", "M_y": "N.m", "M_z": "N.m"}
-#: largest campaign file read [bytes] and largest number of cases expanded
-CAMPAIGN_FILE_MAX_BYTES = 1_000_000
+#: largest campaign file read [bytes] (``epw_mmae.limits``) and largest number of cases expanded
+CAMPAIGN_FILE_MAX_BYTES = limits.CAMPAIGN_FILE_MAX_BYTES
 MAX_CASES = 1_000_000
 
 # ISA (ICAO Doc 7488) constants
@@ -104,19 +102,19 @@ ALT_MAX = 18288.0     # [m] top of the CS-25.341(a)(5) gust table (60,000 ft)
 _DEFAULT_PAIRS = (("M_x", "M_z"), ("M_x", "F_y"))
 
 
-class CampaignError(ValueError):
+class CampaignError(InputError):
     """Every problem found in a campaign file, raised together.
 
     Attributes
     ----------
     problems : list of str
         One line per problem, each naming the key, its value and what is allowed.
+    source : str
+        The campaign file, in words.
     """
 
     def __init__(self, problems: Iterable[str], source: str = "campaign"):
-        self.problems = list(problems)
-        lines = "\n  - ".join(self.problems)
-        super().__init__(f"{len(self.problems)} problem(s) in {source}:\n  - {lines}")
+        super().__init__(problems, source)
 
 
 # --------------------------------------------------------------------------
@@ -404,6 +402,12 @@ def _is_number(v) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool)
 
 
+def _short(v: Any, limit: int = 60) -> str:
+    """``repr(v)`` cut to about ``limit`` characters for a message."""
+    r = repr(v)
+    return r if len(r) <= limit else f"{r[:limit - 20]}... ({len(r)} characters)"
+
+
 class _Reader:
     """Typed values out of nested tables, problems recorded by key path."""
 
@@ -414,10 +418,13 @@ class _Reader:
         self.problems.append(msg)
 
     def unknown(self, d: Mapping, allowed: Iterable[str], path: str) -> None:
+        """Unknown keys of ``d``; a ``note`` (free text) must be text."""
         allowed = sorted(set(allowed))
         for k in d:
             if k not in allowed:
                 self.add(f"{path}{k}: unknown key (allowed: {', '.join(allowed)})")
+            elif k == "note" and not isinstance(d[k], str):
+                self.add(f"{path}{k}: {_short(d[k])} is not a string (a note is text)")
 
     def table(self, d: Mapping, key: str, path: str, required: bool = False) -> dict:
         if key not in d:
@@ -578,32 +585,27 @@ def _read_aircraft(r: _Reader, path_value: str, base: Path | None, override: str
         if not p.is_absolute() and base is not None and not override:
             p = base / p
         shown = str(p.resolve())
+    def fail(cause: str) -> AircraftError:
+        return AircraftError([f"campaign.aircraft: {chosen!r} {cause}"], "campaign.aircraft")
+
     try:
-        raw = p.read_bytes()
-    except OSError as exc:
-        r.add(f"campaign.aircraft: {chosen!r} cannot be read ({exc.strerror or exc})")
-        return shown, "", None
-    if len(raw) > limits.AIRCRAFT_FILE_MAX_BYTES:
-        r.add(f"campaign.aircraft: {chosen!r} is {len(raw)} bytes (allowed: <= "
-              f"{limits.AIRCRAFT_FILE_MAX_BYTES})")
-        return shown, "", None
-    text = raw.decode("utf-8", errors="replace")
-    try:
-        ac = parse_aircraft(tomllib.loads(text), shown or "built-in example an124.toml")
-    except tomllib.TOMLDecodeError as exc:
-        r.add(f"campaign.aircraft: {chosen!r} is not valid TOML ({exc})")
-        return shown, text, None
+        # the aircraft file's own door: a bounded read of a regular UTF-8 file,
+        # the TOML nesting bounded, then every key checked
+        text = read_text(p, limits.AIRCRAFT_FILE_MAX_BYTES, fail)
+        ac = parse_aircraft(parse_toml(text, limits.TOML_MAX_DEPTH, fail),
+                            shown or "built-in example an124.toml")
     except AircraftError as exc:
-        r.add(f"campaign.aircraft: {chosen!r} is not a valid aircraft file: "
-              + "; ".join(exc.problems))
-        return shown, text, None
+        if exc.source == "campaign.aircraft":
+            r.add(exc.problems[0])
+        else:
+            r.add(f"campaign.aircraft: {chosen!r} is not a valid aircraft file: "
+                  + "; ".join(exc.problems))
+        return shown, "", None
     return shown, text, ac
 
 
 def _read_mount(r: _Reader, m: Mapping, i: int, ac, base: Path | None,
                 tuned_dir: Path | None) -> MountVariant | None:
-    from ..fmu_run import load_mount
-
     path = f"mounts[{i}]."
     n0 = len(r.problems)
     r.unknown(m, ("name", "scheme", "b", "d", "file", "tuned", "note"), path)
@@ -629,9 +631,9 @@ def _read_mount(r: _Reader, m: Mapping, i: int, ac, base: Path | None,
         if not p.is_absolute() and base is not None:
             p = base / p
         try:
-            mount = load_mount(p)
-        except ValueError as exc:
-            r.add(f"{path}file: {file!r}: {exc}")
+            mount = read_mount_file(p).inputs
+        except MountFileError as exc:
+            r.add(f"{path}file: {file!r}: " + "; ".join(exc.problems))
             return None
         if set(mount) != set(ac.engine_names):
             r.add(f"{path}file: {file!r} has engines {sorted(mount)} (the aircraft has "
@@ -644,9 +646,9 @@ def _read_mount(r: _Reader, m: Mapping, i: int, ac, base: Path | None,
         p = (tuned_dir / f"tuned_{scheme}.json") if tuned_dir is not None else None
         if p is not None and p.is_file():
             try:
-                mount = load_mount(p)
-            except ValueError as exc:
-                r.add(f"{path}tuned: {str(p)!r}: {exc}")
+                mount = read_mount_file(p).inputs
+            except MountFileError as exc:
+                r.add(f"{path}tuned: {str(p)!r}: " + "; ".join(exc.problems))
                 return None
             if set(mount) == set(ac.engine_names):
                 return MountVariant(name, mount, f"tuned mount file {p.resolve()}")
@@ -887,9 +889,11 @@ def parse_campaign(data: Mapping[str, Any], source: str = "campaign", *,
         n0 = len(r.problems)
         mv = _read_mount(r, mm, i, ac, base, td)
         nm = mm.get("name")
-        if isinstance(nm, str) and nm in seen:
-            r.add(f"mounts[{i}].name: {nm!r} is used by another mount (allowed: unique names)")
-        seen.add(nm)
+        if isinstance(nm, str):     # any other type is reported by _read_mount
+            if nm in seen:
+                r.add(f"mounts[{i}].name: {nm!r} is used by another mount (allowed: unique "
+                      "names)")
+            seen.add(nm)
         if mv is not None and len(r.problems) == n0:
             mounts.append(mv)
     if "mounts" in q:
@@ -934,18 +938,10 @@ def load_campaign(path: str | Path | None = None, *, quick: bool = False,
     """
     p = Path(path) if path else default_campaign_path()
     source = f"campaign file {str(p)!r}" if path else "built-in default campaign"
-    try:
-        raw = p.read_bytes()
-    except OSError as exc:
-        raise CampaignError([f"{str(p)!r} cannot be read ({exc.strerror or exc})"],
-                            source) from None
-    if len(raw) > CAMPAIGN_FILE_MAX_BYTES:
-        raise CampaignError([(f"{str(p)!r} is {len(raw)} bytes (allowed: <= "
-                             f"{CAMPAIGN_FILE_MAX_BYTES})")], source)
-    try:
-        data = tomllib.loads(raw.decode("utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise CampaignError([f"not valid TOML ({exc})"], source) from None
+    fail = file_failer("campaign file", p, CampaignError) if path else (
+        lambda cause: CampaignError([f"the built-in campaign {cause}"], source))
+    data = parse_toml(read_text(p, limits.CAMPAIGN_FILE_MAX_BYTES, fail), limits.TOML_MAX_DEPTH,
+                      fail)
     return parse_campaign(data, source, base=p.resolve().parent, quick=quick, aircraft=aircraft,
                           tuned_dir=tuned_dir)
 

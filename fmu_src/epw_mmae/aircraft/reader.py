@@ -68,6 +68,26 @@ POINT_MASSES_MAX = 100
 #: 0.7 GB on the 2-core development machine
 MODEL_MAX_NODES = 400
 
+#: [N/m] least oleo and tyre stiffness of a gear leg: 1e4 N/m lets a 1 t light
+#: aircraft sink 1 m on its gear; a transport's legs are 1e6 .. 1e7 N/m
+GEAR_STIFFNESS_MIN = 1.0e4
+#: [kg] least unsprung mass of a gear leg (a wheel and its axle)
+UNSPRUNG_MASS_MIN = 1.0
+# Fatigue data (physics-data section 7): plausible bounds, not design values.
+#: [m^3] section modulus W of the fatigue section (a wing box is 1e-3 .. 1)
+SECTION_MODULUS_RANGE = (1.0e-6, 10.0)
+#: [Pa] fatigue strength amplitude S_a at N_ref (aluminium alloys about 1e8,
+#: no structural metal above the 2 GPa strength of maraging steel)
+FATIGUE_STRENGTH_RANGE = (1.0e6, 2.0e9)
+#: [1] cycles of the S-N reference point (S-N data run from 1e3 to about 1e10)
+N_REF_RANGE = (1.0e3, 1.0e12)
+#: [h] hours of a regime per design life (a transport's design service goal
+#: is 6e4 .. 1e5 flight hours; 1e6 h is 114 years without landing)
+LIFE_HOURS_MAX = 1.0e6
+#: [m] Houbolt runway roughness coefficient A (ISO 8608 class D is 6.4e-5,
+#: the campaign file's bound is the same)
+RUNWAY_ROUGHNESS_MAX = 1.0e-2
+
 _STIFF = {"lo": 0.0, "lo_open": True, "hi": STIFFNESS_MAX}
 _MPL = {"lo": 0.0, "hi": MASS_PER_LENGTH_MAX}
 _IPL = {"lo": 0.0, "hi": INERTIA_PER_LENGTH_MAX}
@@ -143,11 +163,14 @@ class _Reader:
         return v
 
     def unknown(self, d: Mapping, allowed: Iterable[str], path: str):
+        """Unknown keys of ``d``; a ``note`` (free text, never read) must be text."""
         allowed = set(allowed)
         for k in d:
             if k not in allowed:
                 self.problem(f"{path}{_key(k)}: unknown key "
                              f"(allowed: {', '.join(sorted(allowed))})")
+            elif k == "note" and not isinstance(d[k], str):
+                self.problem(f"{path}note: {_show(d[k])} is not a string (a note is text)")
 
     def number(self, d: Mapping, key: str, path: str, *, default=None, lo=None, hi=None,
                lo_open=False, required=True) -> float:
@@ -385,10 +408,10 @@ def _read_engine(r: _Reader, e, i: int) -> Engine | None:
     return Engine(
         name=name,
         attach=r.vector(e, "attach", p, 3, lo=-LENGTH_MAX, hi=LENGTH_MAX),
-        l_x1=r.number(e, "l_x1", p, lo=0.0),
-        l_x2=r.number(e, "l_x2", p, lo=0.0),
+        l_x1=r.number(e, "l_x1", p, lo=0.0, hi=LENGTH_MAX),
+        l_x2=r.number(e, "l_x2", p, lo=0.0, hi=LENGTH_MAX),
         mass=r.number(e, "mass", p, lo=0.0, lo_open=True, hi=MASS_MAX),
-        inertia=r.vector(e, "inertia", p, 3, lo=0.0, lo_open=True),
+        inertia=r.vector(e, "inertia", p, 3, lo=0.0, lo_open=True, hi=INERTIA_MAX),
         H_p=r.number(e, "H_p", p, default=0.0, lo=-limits.H_P_MAX, hi=limits.H_P_MAX),
         mount=Mount(b_d=r.vector(m, "b_d", p + "mount.", 6, lo=B_D_MIN, hi=limits.B_D_MAX),
                     d_d=r.vector(m, "d_d", p + "mount.", 6, lo=0.0, hi=limits.D_D_MAX)),
@@ -421,12 +444,12 @@ def _read_gear_leg(r: _Reader, g, i: int) -> GearLeg | None:
     return GearLeg(
         name=r.string(g, "name", p),
         x=r.number(g, "x", p, lo=-LENGTH_MAX, hi=LENGTH_MAX),
-        oleo_stiffness=r.number(g, "oleo_stiffness", p, lo=0.0, lo_open=True,
+        oleo_stiffness=r.number(g, "oleo_stiffness", p, lo=GEAR_STIFFNESS_MIN,
                                 hi=limits.B_D_MAX),
         oleo_damping=r.number(g, "oleo_damping", p, lo=0.0, hi=limits.D_D_MAX),
-        tyre_stiffness=r.number(g, "tyre_stiffness", p, lo=0.0, lo_open=True,
+        tyre_stiffness=r.number(g, "tyre_stiffness", p, lo=GEAR_STIFFNESS_MIN,
                                 hi=limits.B_D_MAX),
-        unsprung_mass=r.number(g, "unsprung_mass", p, lo=0.0, lo_open=True, hi=MASS_MAX),
+        unsprung_mass=r.number(g, "unsprung_mass", p, lo=UNSPRUNG_MASS_MIN, hi=MASS_MAX),
     )
 
 
@@ -459,20 +482,24 @@ def _read_fatigue(r: _Reader, data: Mapping) -> FatigueSection | None:
     if "fatigue" in data:
         fd = r.table(data, "fatigue", "")
         r.unknown(fd, _FATIGUE_KEYS, "fatigue.")
-        pos = {"lo": 0.0, "lo_open": True}
+        W = dict(zip(("lo", "hi"), SECTION_MODULUS_RANGE))
+        S = dict(zip(("lo", "hi"), FATIGUE_STRENGTH_RANGE))
         fatigue = FatigueSection(
             section=r.string(fd, "section", "fatigue."),
-            W_lower=r.number(fd, "W_lower", "fatigue.", **pos),
-            W_upper=r.number(fd, "W_upper", "fatigue.", **pos),
+            W_lower=r.number(fd, "W_lower", "fatigue.", **W),
+            W_upper=r.number(fd, "W_upper", "fatigue.", **W),
             k_lower=r.number(fd, "k_lower", "fatigue.", lo=1.0, hi=20.0),
             k_upper=r.number(fd, "k_upper", "fatigue.", lo=1.0, hi=20.0),
-            S_a_lower=r.number(fd, "S_a_lower", "fatigue.", **pos),
-            S_a_upper=r.number(fd, "S_a_upper", "fatigue.", **pos),
-            N_ref=r.number(fd, "N_ref", "fatigue.", **pos),
-            turbulence_hours=r.number(fd, "turbulence_hours", "fatigue.", lo=0.0),
-            taxi_hours=r.number(fd, "taxi_hours", "fatigue.", lo=0.0),
-            turbulence_sigma=r.number(fd, "turbulence_sigma", "fatigue.", **pos),
-            runway_roughness=r.number(fd, "runway_roughness", "fatigue.", **pos),
+            S_a_lower=r.number(fd, "S_a_lower", "fatigue.", **S),
+            S_a_upper=r.number(fd, "S_a_upper", "fatigue.", **S),
+            N_ref=r.number(fd, "N_ref", "fatigue.", lo=N_REF_RANGE[0], hi=N_REF_RANGE[1]),
+            turbulence_hours=r.number(fd, "turbulence_hours", "fatigue.", lo=0.0,
+                                      hi=LIFE_HOURS_MAX),
+            taxi_hours=r.number(fd, "taxi_hours", "fatigue.", lo=0.0, hi=LIFE_HOURS_MAX),
+            turbulence_sigma=r.number(fd, "turbulence_sigma", "fatigue.", lo=0.0, lo_open=True,
+                                      hi=limits.GUST_MAX),
+            runway_roughness=r.number(fd, "runway_roughness", "fatigue.", lo=0.0, lo_open=True,
+                                      hi=RUNWAY_ROUGHNESS_MAX),
         )
     return fatigue
 
