@@ -149,11 +149,14 @@ def test_no_harness_module_imports_from_a_layer_above():
 
 def test_the_builders_run_one_way():
     """build_fmu.py may call the native exporter; the exporter never imports
-    the builder, and neither imports the harness (both ship in the wheel
-    beside the model package)."""
+    the builder, the packing both share (reproducible_fmu.py) neither of
+    them, and none imports the harness (they ship in the wheel beside the
+    model package)."""
     found = {}
-    for name in ("build_fmu", "native_fmu"):
+    for name in ("build_fmu", "native_fmu", "reproducible_fmu"):
         _, outside = _imports(name, ROOT / f"{name}.py", False)
         found[name] = outside
     assert "build_fmu" not in found["native_fmu"]
-    assert not {"harness"} & (found["build_fmu"] | found["native_fmu"])
+    assert not {"build_fmu", "native_fmu", "epw_mmae"} & found["reproducible_fmu"]
+    assert not {"harness"} & (found["build_fmu"] | found["native_fmu"]
+                              | found["reproducible_fmu"])
