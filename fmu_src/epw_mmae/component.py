@@ -179,10 +179,7 @@ def configure(params: Mapping, mount: Sequence[float], variables=None) -> Config
     notes = _file_notes(params, p, ac, path) if path else []
     case = "ground" if params["on_ground"] else "flight"
     try:
-        ac = aircraft_mod.with_overrides(
-            ac, fuel_fraction=float(params["fuel_fraction"]), n_modes=int(params["n_modes"]),
-            engines={e: {k: float(params[f"{e}.{k}"]) for k in ("l_x1", "l_x2")}
-                     for e in iface.ENGINES})
+        ac = _with_parameters(ac, params)
         model = ss.build_model(ac, case=case, V=float(params["V"]), rho=float(params["rho"]))
     except aircraft_mod.AircraftError as exc:
         raise ConfigurationError([f"aircraft {path!r}: {m}" if path else m
@@ -210,6 +207,33 @@ def configure(params: Mapping, mount: Sequence[float], variables=None) -> Config
                     "divergence)")
     return Configuration(model, system, terms, tuple(notes), fingerprint, table, growth,
                          unstable)
+
+
+def _with_parameters(ac, params: Mapping):
+    """The aircraft with the FMU's parameters over its file's values."""
+    return aircraft_mod.with_overrides(
+        ac, fuel_fraction=float(params["fuel_fraction"]), n_modes=int(params["n_modes"]),
+        engines={e: {k: float(params[f"{e}.{k}"]) for k in ("l_x1", "l_x2")}
+                 for e in iface.ENGINES})
+
+
+def start_fingerprint(variables=None) -> str:
+    """:func:`model_fingerprint` of the model the FMU builds from its start
+    values (a host that changes nothing), without building it: what the
+    Python FMU's GUID is made from.
+
+    ``variables``: the FMU's variables (default those of the built-in
+    example, whose ``aircraft`` start is "": the example).
+    """
+    if variables is None:
+        variables = iface.fmu_variables(aircraft_mod.example_aircraft())
+    start = {v.name: v.start for v in variables}
+    params = {v.name: v.start for v in variables if v.causality == "parameter"}
+    mount = [float(start[n]) for n in ss.mount_parameter_names(iface.ENGINES)]
+    ac = _with_parameters(aircraft_mod.load_aircraft(params["aircraft"] or None), params)
+    case = "ground" if params["on_ground"] else "flight"
+    return model_fingerprint(ac, case, float(params["V"]), float(params["rho"]), mount,
+                             [c.name for c in iface.fmu_outputs()])
 
 
 def model_fingerprint(ac, case: str, V: float, rho: float, mount: Sequence[float],
