@@ -41,12 +41,26 @@ and the model package ``fmu_src/epw_mmae`` (with its data, without
 and the result is validated with ``fmpy.validation.validate_fmu``: any
 problem fails the build.  The output names and units are also checked
 against the model's own (``epw_mmae.statespace``).
+
+The FMU is reproducible (``reproducible_fmu``, beside this file): the same
+commit, options and toolchain give the same bytes in any folder at any
+time.  pythonfmu's GUID (a time-based UUID) and date are replaced: the GUID
+is made from the model fingerprint of the start values
+(``epw_mmae.component.start_fingerprint``), the version and the
+modelDescription without its GUID and date (:func:`python_guid`), compiled
+into the guard, which checks it at ``fmi2Instantiate`` (pythonfmu's own
+library ignores the GUID it is given, and the slave's ``guid`` attribute is
+only read by pythonfmu's builder); ``generationDateAndTime`` is
+``SOURCE_DATE_EPOCH`` (default: HEAD's commit time; left out without
+either).  Beside the FMU, ``EnginePylonWing.fmu.json`` is its manifest.
 """
 
 from __future__ import annotations
 
 import argparse
 import ast
+import hashlib
+import json
 import os
 import re
 import shutil
@@ -70,7 +84,7 @@ NATIVE_SOURCES = SRC / "native"
 # the rules for fmi2Instantiate's arguments, one header compiled into both FMUs
 INSTANTIATE_RULES = NATIVE_SOURCES / "epw_fmi_args.h"
 # the root modules of the build (a checkout's root, an install's site-packages)
-BUILD_MODULES = ("build_fmu.py", "native_fmu.py")
+BUILD_MODULES = ("build_fmu.py", "native_fmu.py", "reproducible_fmu.py")
 # installed, the default destination is ./dist of the working directory
 DIST = ROOT / "dist" if IN_CHECKOUT else Path("dist")
 FMU_NAME = "EnginePylonWing.fmu"
@@ -78,6 +92,9 @@ MODEL_IDENTIFIER = "EnginePylonWing"
 INNER_NAME = "EnginePylonWing_pythonfmu"   # pythonfmu's library behind the guard
 MINGW_CC = "x86_64-w64-mingw32-gcc"
 DISTRIBUTION = "enginepylonwing"       # pyproject.toml's [project] name
+# pythonfmu's builder options (the capability flags), recorded in the manifest
+BUILDER_OPTIONS = {"canGetAndSetFMUstate": True, "canSerializeFMUstate": True,
+                   "needsExecutionTool": False, "canHandleVariableCommunicationStepSize": True}
 
 # FMI 2.0 order of the children of fmiModelDescription
 _ORDER = ("ModelExchange", "CoSimulation", "UnitDefinitions", "TypeDefinitions", "LogCategories",
@@ -90,6 +107,14 @@ class BuildError(RuntimeError):
     def __init__(self, problems):
         self.problems = list(problems)
         super().__init__("FMU build failed:\n  - " + "\n  - ".join(self.problems))
+
+
+def _repro():
+    """``reproducible_fmu`` beside this file (the packing both FMUs share)."""
+    if str(ROOT) not in sys.path:
+        sys.path.insert(0, str(ROOT))
+    import reproducible_fmu
+    return reproducible_fmu
 
 
 def source_files() -> list[Path]:
@@ -174,18 +199,30 @@ def _fmi_number(v) -> str:
     return repr(float(v)) if not isinstance(v, int) or isinstance(v, bool) else str(v)
 
 
+_KEEP = object()
+
+
 def postprocess_model_description(xml_bytes: bytes, variables,
-                                  version: str | None = None) -> bytes:
+                                  version: str | None = None, *, guid: str | None = None,
+                                  generated=_KEEP) -> bytes:
     """Units, ranges, UnitDefinitions, InitialUnknowns and DefaultExperiment
-    (and the ``version`` attribute, when given).
+    (and the ``version`` and ``guid`` attributes, when given).
 
     ``variables``: the interface's table, in value-reference order; the
-    modelDescription must list exactly these.
+    modelDescription must list exactly these.  ``generated``: the
+    ``generationDateAndTime`` (None: the attribute left out; not given:
+    pythonfmu's kept).
     """
     interface, _ = _model_modules()
     root = ET.fromstring(xml_bytes)
     if version is not None:
         root.set("version", version)
+    if guid is not None:
+        root.set("guid", guid)
+    if generated is None:
+        root.attrib.pop("generationDateAndTime", None)
+    elif generated is not _KEEP:
+        root.set("generationDateAndTime", generated)
     for el in root.iter():      # drop pythonfmu's pretty-print whitespace before re-indenting
         if el.text is not None and not el.text.strip():
             el.text = None
@@ -255,25 +292,35 @@ def postprocess_model_description(xml_bytes: bytes, variables,
     return parseString(text).toprettyxml(indent="  ", encoding="UTF-8")
 
 
-def _rewrite_zip(src: Path, dest: Path, md: bytes, binaries=None, renames=None) -> None:
+def _rewrite_zip(src: Path, dest: Path, md: bytes, binaries=None, renames=None,
+                 epoch: int | None = None) -> None:
     """The FMU with the new modelDescription, the guard binaries in place of
-    pythonfmu's (renamed), and no caches; written atomically."""
+    pythonfmu's (renamed), and no caches or bytecode; written atomically and
+    reproducibly (``reproducible_fmu.write_zip``: sorted, entries dated
+    ``epoch``)."""
     binaries, renames = binaries or {}, renames or {}
-    tmp = dest.with_suffix(".fmu.tmp")
-    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zout:
-        for item in zin.infolist():
-            if item.filename == "modelDescription.xml":
-                continue
-            if "__pycache__" in item.filename.split("/"):
-                continue
-            data = zin.read(item.filename)
-            if item.filename in renames:
-                zout.writestr(renames[item.filename], data)
-                zout.writestr(item.filename, Path(binaries[item.filename]).read_bytes())
-                continue
-            zout.writestr(item, data)
-        zout.writestr("modelDescription.xml", md)
-    tmp.replace(dest)
+    members = {}
+    for name, data in _repro().read_members(src).items():
+        if name == "modelDescription.xml":
+            continue
+        if "__pycache__" in name.split("/") or name.endswith((".pyc", ".pyo")):
+            continue
+        if name in renames:
+            members[renames[name]] = data
+            data = Path(binaries[name]).read_bytes()
+        members[name] = data
+    members["modelDescription.xml"] = md
+    _repro().write_zip(dest, members, epoch)
+
+
+def python_guid(md_without_guid: bytes, fingerprint: str, version: str) -> str:
+    """The Python FMU's GUID: a SHA-256 of the model fingerprint of the start
+    values, the version and the modelDescription written without GUID and
+    date.  The same sources give the same GUID on every machine, at every
+    build; another model, version or variable table another."""
+    h = hashlib.sha256(json.dumps([fingerprint, version,
+                                   hashlib.sha256(md_without_guid).hexdigest()]).encode())
+    return _repro().guid_of(h.hexdigest())
 
 
 def check_against_model(variables) -> list[str]:
@@ -385,6 +432,8 @@ def compile_guard(platform: str, out: Path, guid: str,
         cmd = [cc, "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-shared",
                "-static-libgcc"]
         tail = []
+    # reproducible: no build path in the object, a deterministic build-id or PE header
+    cmd += _repro().c_flags(platform, (SRC, fmi_include_dir()))
     # -I native/: the shared rules for fmi2Instantiate's arguments (epw_fmi_args.h);
     # the names of what resources/ holds, which the guard checks before pythonfmu runs
     cmd += [f"-I{fmi_include_dir()}", f"-I{NATIVE_SOURCES}", f'-DEPW_GUID="{guid}"',
@@ -404,12 +453,28 @@ def _zip_text(fmu, name: str) -> str:
         return z.read(name).decode("utf-8")
 
 
-def _guid(md: bytes) -> str:
-    return ET.fromstring(md).get("guid")
+def build_date() -> tuple[int | None, str]:
+    """(the build date [s since 1970 UTC] or None, where from):
+    ``SOURCE_DATE_EPOCH``, else the commit time of HEAD (a checkout), else none."""
+    repro = _repro()
+    try:
+        return repro.source_date_epoch(ROOT)
+    except repro.ReproducibilityError as exc:
+        raise BuildError(exc.problems) from None
+
+
+def _sources_in_root() -> list[str]:
+    """The paths (relative to ROOT) the FMU is built from, for the manifest's dirty check."""
+    out = []
+    for p in (SRC, PACKAGE, *(ROOT / m for m in BUILD_MODULES), ROOT / "pyproject.toml"):
+        if p.is_relative_to(ROOT) and p.exists():
+            out.append(p.relative_to(ROOT).as_posix())
+    return sorted(set(out))
 
 
 def build(dest_dir: str | Path = DIST, *, check_model: bool = True, quiet: bool = False) -> Path:
-    """Build, post-process and validate the FMU; returns its path."""
+    """Build, post-process and validate the FMU; returns its path (its
+    manifest, ``<path>.json``, beside it)."""
     from fmpy.validation import validate_fmu
     from pythonfmu import FmuBuilder
 
@@ -418,6 +483,7 @@ def build(dest_dir: str | Path = DIST, *, check_model: bool = True, quiet: bool 
     if problems:
         raise BuildError(problems)
     version = package_version()
+    epoch, epoch_from = build_date()
     dest_dir.mkdir(parents=True, exist_ok=True)
     variables = fmu_variables()
     if check_model:
@@ -429,8 +495,7 @@ def build(dest_dir: str | Path = DIST, *, check_model: bool = True, quiet: bool 
         pkg = _stage_package(tmp)
         raw = FmuBuilder.build_FMU(
             _stage_slave(tmp, version), dest=tmp / "raw", project_files=[pkg],
-            canGetAndSetFMUstate=True, canSerializeFMUstate=True, needsExecutionTool=False,
-            canHandleVariableCommunicationStepSize=True)
+            **BUILDER_OPTIONS)
         with zipfile.ZipFile(raw) as z:
             md = z.read("modelDescription.xml")
             names = z.namelist()
@@ -444,7 +509,16 @@ def build(dest_dir: str | Path = DIST, *, check_model: bool = True, quiet: bool 
         if f"\nFMU_VERSION = {version!r}" not in slave:
             raise BuildError([(f"resources/{SCRIPT.name} in the FMU does not record the version "
                               f"{version!r} (FMU_VERSION)")])
-        guid = _guid(md)
+        # the GUID from what defines the FMU (not pythonfmu's time-based one), then
+        # the modelDescription with it and the build date
+        _model_modules()
+        from epw_mmae.component import start_fingerprint
+        fingerprint = start_fingerprint(variables)
+        guid = python_guid(postprocess_model_description(md, variables, version, guid="",
+                                                         generated=None),
+                           fingerprint, version)
+        md = postprocess_model_description(md, variables, version, guid=guid,
+                                           generated=_repro().fmi_date(epoch))
         binaries = {}          # zip name -> file to put there (replacing pythonfmu's)
         renames = {}           # pythonfmu's binary -> its new name behind the guard
         python_min = python_minimum()
@@ -459,12 +533,25 @@ def build(dest_dir: str | Path = DIST, *, check_model: bool = True, quiet: bool 
             elif not quiet:
                 print(f"note: {MINGW_CC} not found: the win64 binary is pythonfmu's own, without "
                       "the guard (apt-get install gcc-mingw-w64-x86-64)", file=sys.stderr)
-        md = postprocess_model_description(md, variables, version)
         out = dest_dir / FMU_NAME
-        _rewrite_zip(Path(raw), out, md, binaries, renames)
+        _repro().manifest_path(out).unlink(missing_ok=True)    # an earlier build's
+        _rewrite_zip(Path(raw), out, md, binaries, renames, epoch)
     problems = validate_fmu(str(out))
     if problems:
         raise BuildError(["validate_fmu: " + p for p in problems])
+    repro = _repro()
+    cc = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
+    guarded = sorted(p for p in ("linux64", "win64")
+                     if any(n.startswith(f"binaries/{p}/") for n in binaries))
+    repro.write_manifest(
+        out, kind="python", fmi_version="2.0", model_identifier=MODEL_IDENTIFIER,
+        version=version, **repro.git_state(ROOT, _sources_in_root()),
+        source_date_epoch=epoch, source_date_epoch_from=epoch_from,
+        generation_date_and_time=repro.fmi_date(epoch),
+        options={"builder": dict(BUILDER_OPTIONS), "guard": guarded,
+                 "python_minimum": ".".join(map(str, python_min))},
+        model_fingerprint=fingerprint, guid=guid,
+        toolchain=repro.toolchain(cc, shutil.which(MINGW_CC) if "win64" in guarded else None))
     return out
 
 

@@ -182,7 +182,8 @@ def fmu_path(build: bool = True) -> Path:
     (``build_fmu.source_files``), by ``build_fmu.build``.  A lock file in
     ``dist/`` serialises builders, and the new FMU is built in a temporary
     folder and moved into place by an atomic rename, so a concurrent reader
-    never sees a half-written file.
+    never sees a half-written file; its manifest (``EnginePylonWing.fmu.json``)
+    is moved beside it just before.
     """
     given = os.environ.get(FMU_ENV)
     if given:
@@ -201,6 +202,10 @@ def fmu_path(build: bool = True) -> Path:
             tmp = Path(tempfile.mkdtemp(prefix=".build-", dir=dist))
             try:
                 built = Path(_build_module().build(tmp))
+                # the manifest first, so that the new FMU never stands beside an old one
+                manifest = built.with_name(built.name + ".json")
+                if manifest.is_file():
+                    os.replace(manifest, fmu.with_name(fmu.name + ".json"))
                 os.replace(built, fmu)
             finally:
                 shutil.rmtree(tmp, ignore_errors=True)
