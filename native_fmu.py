@@ -31,14 +31,30 @@ What the export does:
    ``binaries/win64`` when ``x86_64-w64-mingw32-gcc`` is installed (Debian:
    ``apt-get install gcc-mingw-w64-x86-64``), and ships the C sources with the
    FMI headers in ``sources/`` (they compile alone);
-7. zips and validates with ``fmpy.validation.validate_fmu``.
+7. zips and validates with ``fmpy.validation.validate_fmu``, and writes
+   the manifest ``EnginePylonWingNative.fmu.json`` beside the FMU.
+
+The FMU is reproducible (``reproducible_fmu``, beside this file): the same
+commit, options and toolchain give the same bytes in any folder at any time
+(sorted entries dated ``SOURCE_DATE_EPOCH``, default HEAD's commit time;
+binaries without paths or time stamps).  The GUID is made from inputs only
+(:func:`fingerprint`).  The modelDescription holds no computed float: its
+start values, ``min`` and ``max`` are the configuration's and the aircraft
+file's values, written as ``repr`` (the shortest decimal that reads back to
+the same double, the same on every platform; the FMU compares a parameter a
+host sets with its export value exactly, so they must read back exactly),
+and the one computed number in it, the growth rate in the description, has
+3 significant digits (it moved by 2e-14 of itself between two BLAS kernels
+here; the modes by up to 7e-12).
+The modes and the matrices, computed, are in ``resources/model.bin`` and
+``documentation/export.json`` at full precision: those two members may
+differ in the last bits between machines.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
-import datetime
 import hashlib
 import json
 import math
@@ -48,7 +64,6 @@ import subprocess
 import sys
 import tempfile
 import time
-import zipfile
 from pathlib import Path
 from xml.dom.minidom import parseString
 from xml.etree import ElementTree as ET
@@ -105,6 +120,14 @@ __asm__(".symver log2,log2@GLIBC_2.2.5");
 __asm__(".symver memcpy,memcpy@GLIBC_2.2.5");
 #endif
 """
+
+
+def _repro():
+    """``reproducible_fmu`` beside this file (the packing both FMUs share)."""
+    if str(ROOT) not in sys.path:
+        sys.path.insert(0, str(ROOT))
+    import reproducible_fmu
+    return reproducible_fmu
 
 
 def _use_own_package():
@@ -366,8 +389,7 @@ def fingerprint(ex: Export, variables) -> str:
 
 def guid_of(fp: str) -> str:
     """The FMU's GUID from the fingerprint (epw_fmi2.c derives the same)."""
-    x = fp[:32].lower()
-    return "{" + f"{x[:8]}-{x[8:12]}-{x[12:16]}-{x[16:20]}-{x[20:32]}" + "}"
+    return _repro().guid_of(fp)
 
 
 # --------------------------------------------------------------------------
@@ -382,17 +404,18 @@ def _num(v) -> str:
     return repr(float(v))
 
 
-def model_description(ex: Export, guid: str) -> bytes:
-    """modelDescription.xml of the native FMU."""
+def model_description(ex: Export, guid: str, generated: str | None = None) -> bytes:
+    """modelDescription.xml of the native FMU; ``generated``: its
+    ``generationDateAndTime`` (``reproducible_fmu.fmi_date``; None: left out)."""
     _, interface, _, _ = _model_api()
     units, default_experiment = interface.UNIT_DEFINITIONS, interface.DEFAULT_EXPERIMENT
-    now = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
-    root = ET.Element("fmiModelDescription", {
+    attrs = {
         "fmiVersion": "2.0", "modelName": MODEL_IDENTIFIER, "guid": guid,
         "description": ex.md_description, "author": "EnginePylonWing project",
         "version": _version(), "generationTool": "EnginePylonWing native_fmu.py",
-        "generationDateAndTime": now, "variableNamingConvention": "structured",
-        "numberOfEventIndicators": "0"})
+        "generationDateAndTime": generated, "variableNamingConvention": "structured",
+        "numberOfEventIndicators": "0"}
+    root = ET.Element("fmiModelDescription", {k: v for k, v in attrs.items() if v is not None})
     cs = ET.SubElement(root, "CoSimulation", {
         "modelIdentifier": MODEL_IDENTIFIER, "needsExecutionTool": "false",
         "canHandleVariableCommunicationStepSize": "true", "canInterpolateInputs": "false",
@@ -497,24 +520,36 @@ def c_compiler() -> str:
 def compile_command(platform: str, sources_dir: Path, out: Path, *, cc: str | None = None,
                     extra=()) -> list[str] | None:
     """The compiler command line for ``platform`` (None: no compiler for it)."""
-    srcs = [str(sources_dir / f) for f in C_SOURCES]
+    srcs = [str(sources_dir / f) for f in C_SOURCES]      # a fixed order (C_SOURCES)
+    if platform not in ("linux64", "win64"):
+        raise ValueError(platform)
+    # reproducible: no build path in the objects, a deterministic build-id or PE header
+    repro = _repro().c_flags(platform, (sources_dir,))
     if platform == "linux64":
         cc = cc or c_compiler()
         # -include: old symbol versions (see _GLIBC_COMPAT_TEXT); both hash
         # tables, as a loader older than glibc 2.5 reads only the SYSV one
         return ([cc, *CFLAGS, "-shared", "-fPIC", "-include", str(sources_dir / GLIBC_COMPAT),
-                 "-Wl,--hash-style=both", f"-I{sources_dir}", *extra, *srcs, "-o", str(out),
-                 "-lm"])
-    if platform == "win64":
-        cc = cc or shutil.which(MINGW_CC)
-        if not cc:
-            return None
-        return [cc, *CFLAGS, "-shared", "-static-libgcc", f"-I{sources_dir}", *extra, *srcs,
-                "-o", str(out), "-lm"]
-    raise ValueError(platform)
+                 "-Wl,--hash-style=both", *repro, f"-I{sources_dir}", *extra, *srcs, "-o",
+                 str(out), "-lm"])
+    cc = cc or shutil.which(MINGW_CC)
+    if not cc:
+        return None
+    return [cc, *CFLAGS, "-shared", "-static-libgcc", *repro, f"-I{sources_dir}", *extra, *srcs,
+            "-o", str(out), "-lm"]
 
 
 BINARY_CACHE = (ROOT if IN_CHECKOUT else Path(".")) / "build" / "native-binaries"
+
+
+def _sources_in_root() -> list[str]:
+    """The paths (relative to ROOT) the FMU is exported from, for the manifest's dirty check."""
+    out = []
+    for p in (ROOT / "fmu_src", NATIVE_SRC, ROOT / "native_fmu.py", ROOT / "build_fmu.py",
+              ROOT / "reproducible_fmu.py", ROOT / "pyproject.toml"):
+        if p.is_relative_to(ROOT) and p.exists():
+            out.append(p.relative_to(ROOT).as_posix())
+    return sorted(set(out))
 
 
 def _cache_key(platform: str, cmd: list[str], sources_dir: Path) -> str | None:
@@ -604,14 +639,20 @@ def compile_binary(platform: str, sources_dir: Path, out: Path, cache: bool = Fa
 
 def export(cfg: Config | None = None, dest_dir: str | Path = DIST, *, name: str = FMU_NAME,
            quiet: bool = False, validate: bool = True, cache: bool = True) -> Path:
-    """Export the native FMU for ``cfg`` into ``dest_dir/name``; returns its path."""
+    """Export the native FMU for ``cfg`` into ``dest_dir/name``; returns its
+    path (its manifest, ``<path>.json``, beside it)."""
     _use_own_package()
     from epw_mmae import native_blob
+    repro = _repro()
     cfg = cfg or Config()
     t_start = time.perf_counter()
     problems = check_config(cfg)
     if problems:
         raise ExportError(problems)
+    try:
+        epoch, epoch_from = repro.source_date_epoch(ROOT)
+    except repro.ReproducibilityError as exc:
+        raise ExportError(exc.problems) from None
     dest_dir = Path(dest_dir)
     dest_dir.mkdir(parents=True, exist_ok=True)
     out = dest_dir / name
@@ -630,7 +671,7 @@ def export(cfg: Config | None = None, dest_dir: str | Path = DIST, *, name: str 
             guid = guid_of(fp)
             blob = native_blob.model_blob(ex.system, ex.terms, nvars,
                                           description=ex.description, fingerprint=fp)
-            md = model_description(ex, guid)
+            md = model_description(ex, guid, repro.fmi_date(epoch))
             built = [j.wait() for j in jobs]
             how = ", ".join(f"{j.platform} {'from the cache' if j.cached else 'compiled'}"
                             for j, b in zip(jobs, built) if b)
@@ -643,16 +684,11 @@ def export(cfg: Config | None = None, dest_dir: str | Path = DIST, *, name: str 
         else:
             notes.append(f"note: {MINGW_CC} not found: no win64 binary (Debian: apt-get install "
                          "gcc-mingw-w64-x86-64)")
-        part = out.with_name(out.name + ".part")
-        with zipfile.ZipFile(part, "w", zipfile.ZIP_DEFLATED) as z:
-            z.writestr("modelDescription.xml", md)
-            for arc, f in sorted(bins.items()):
-                z.write(f, arc)
-            for f in sorted(src.iterdir()):
-                z.write(f, "sources/" + f.name)
-            z.writestr("resources/model.bin", blob)
-            z.writestr("resources/units.txt", units_text(ex))
-            z.writestr("documentation/export.json", json.dumps({
+        members = {"modelDescription.xml": md, "resources/model.bin": blob,
+                   "resources/units.txt": units_text(ex).encode("utf-8")}
+        members.update({arc: Path(f).read_bytes() for arc, f in bins.items()})
+        members.update({"sources/" + f.name: f.read_bytes() for f in src.iterdir()})
+        members["documentation/export.json"] = json.dumps({
                 "configuration": dataclasses.asdict(cfg), "description": ex.description,
                 "fingerprint": fp, "guid": guid, "aircraft_sha256": ex.aircraft_sha256,
                 "growth_rate_per_s": ex.growth,
@@ -664,13 +700,24 @@ def export(cfg: Config | None = None, dest_dir: str | Path = DIST, *, name: str 
                                                              f"{MODEL_IDENTIFIER}.dll"),
                                                         cc="cc" if p == "linux64" else MINGW_CC))
                             for p in ("linux64", "win64")},
-            }, indent=1))
-        part.replace(out)
+            }, indent=1).encode("utf-8")
+        repro.manifest_path(out).unlink(missing_ok=True)     # an earlier export's
+        repro.write_zip(out, members, epoch)
     if validate:
         from fmpy.validation import validate_fmu
         problems = validate_fmu(str(out))
         if problems:
             raise ExportError(["validate_fmu: " + p for p in problems])
+    repro.write_manifest(
+        out, kind="native", fmi_version="2.0", model_identifier=MODEL_IDENTIFIER,
+        version=_version(), **repro.git_state(ROOT, _sources_in_root()),
+        source_date_epoch=epoch, source_date_epoch_from=epoch_from,
+        generation_date_and_time=repro.fmi_date(epoch),
+        options={"configuration": dataclasses.asdict(cfg), "name": name,
+                 "platforms": sorted(p for p, b in zip(("linux64", "win64"), built) if b)},
+        model_fingerprint=ex.model_fingerprint, fmu_fingerprint=fp, guid=guid,
+        toolchain=repro.toolchain(jobs[0].cmd[0] if jobs[0].cmd else None,
+                                  jobs[1].cmd[0] if built[1] else None))
     if ex.growth > 0.0:
         notes.append(f"warning: the configuration is unstable at V = {cfg.V:g} m/s with the "
                      f"start mount (growth rate {ex.growth:.4g} 1/s)")
