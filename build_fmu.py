@@ -102,10 +102,13 @@ _ORDER = ("ModelExchange", "CoSimulation", "UnitDefinitions", "TypeDefinitions",
 
 
 class BuildError(RuntimeError):
-    """The FMU could not be built or does not validate; ``problems`` lists why."""
+    """The FMU could not be built or does not validate; ``problems`` lists why;
+    ``bad_input``: the options or the environment given are refused (exit
+    status 2), not the sources or the toolchain (1)."""
 
-    def __init__(self, problems):
+    def __init__(self, problems, bad_input: bool = False):
         self.problems = list(problems)
+        self.bad_input = bool(bad_input)
         super().__init__("FMU build failed:\n  - " + "\n  - ".join(self.problems))
 
 
@@ -460,7 +463,7 @@ def build_date() -> tuple[int | None, str]:
     try:
         return repro.source_date_epoch(ROOT)
     except repro.ReproducibilityError as exc:
-        raise BuildError(exc.problems) from None
+        raise BuildError(exc.problems, bad_input=True) from None
 
 
 def _sources_in_root() -> list[str]:
@@ -484,7 +487,11 @@ def build(dest_dir: str | Path = DIST, *, check_model: bool = True, quiet: bool 
         raise BuildError(problems)
     version = package_version()
     epoch, epoch_from = build_date()
-    dest_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        dest_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise BuildError([(f"--dest {str(dest_dir)!r}: cannot be created "
+                          f"({exc.strerror or exc})")], bad_input=True) from None
     variables = fmu_variables()
     if check_model:
         problems = check_against_model(variables)
@@ -602,7 +609,7 @@ def main(argv=None) -> int:
         out = build(args.dest)
     except BuildError as exc:
         print(exc, file=sys.stderr)
-        return 1
+        return 2 if exc.bad_input else 1
     print(f"built and validated {out}")
     return 0
 

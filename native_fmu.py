@@ -139,10 +139,13 @@ def _use_own_package():
 
 
 class ExportError(RuntimeError):
-    """The native FMU could not be exported; ``problems`` lists why."""
+    """The native FMU could not be exported; ``problems`` lists why;
+    ``bad_input``: the options, the aircraft file or the environment given
+    are refused (exit status 2), not the toolchain (1)."""
 
-    def __init__(self, problems):
+    def __init__(self, problems, bad_input: bool = False):
         self.problems = list(problems)
+        self.bad_input = bool(bad_input)
         super().__init__("native FMU export failed:\n  - " + "\n  - ".join(self.problems))
 
 
@@ -240,15 +243,17 @@ def build_export(cfg: Config) -> Export:
     component = _component()
     problems = check_config(cfg)
     if problems:
-        raise ExportError(problems)
+        raise ExportError(problems, bad_input=True)
     path = cfg.aircraft or ""
     try:
         ac = aircraft.load_aircraft(path or None)
     except aircraft.AircraftError as exc:
-        raise ExportError([f"--aircraft {path!r}: {m}" for m in exc.problems]) from None
+        raise ExportError([f"--aircraft {path!r}: {m}" for m in exc.problems],
+                          bad_input=True) from None
     if set(ac.engine_names) != set(interface.ENGINES):
         raise ExportError([(f"--aircraft {path!r}: engines {sorted(ac.engine_names)!r} (the FMU "
-                           f"needs exactly the engines {list(interface.ENGINES)!r})")])
+                           f"needs exactly the engines {list(interface.ENGINES)!r})")],
+                          bad_input=True)
     sha = (hashlib.sha256(Path(path).read_bytes()).hexdigest() if path else
            hashlib.sha256(aircraft.example_path().read_bytes()).hexdigest())
     offsets = {e: {k: float(getattr(ac.engine(e), k)) for k in ("l_x1", "l_x2")}
@@ -278,7 +283,7 @@ def build_export(cfg: Config) -> Export:
     except component.ConfigurationError as exc:
         # configure names the file as it was given to it (resolved); the user gave --aircraft
         raise ExportError([m.replace(f"aircraft {fixed['aircraft']!r}", f"--aircraft {path!r}", 1)
-                           for m in exc.problems]) from None
+                           for m in exc.problems], bad_input=True) from None
     ac = aircraft.with_overrides(ac, fuel_fraction=fuel, n_modes=n_modes, engines=offsets)
     model, system, terms = built.model, built.system, built.terms
     mode_values, growth = list(built.modes), built.growth
@@ -648,13 +653,17 @@ def export(cfg: Config | None = None, dest_dir: str | Path = DIST, *, name: str 
     t_start = time.perf_counter()
     problems = check_config(cfg)
     if problems:
-        raise ExportError(problems)
+        raise ExportError(problems, bad_input=True)
     try:
         epoch, epoch_from = repro.source_date_epoch(ROOT)
     except repro.ReproducibilityError as exc:
-        raise ExportError(exc.problems) from None
+        raise ExportError(exc.problems, bad_input=True) from None
     dest_dir = Path(dest_dir)
-    dest_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        dest_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ExportError([(f"--dest {str(dest_dir)!r}: cannot be created "
+                           f"({exc.strerror or exc})")], bad_input=True) from None
     out = dest_dir / name
     notes = []
     with tempfile.TemporaryDirectory(prefix="epw_native_") as tmp:
@@ -778,7 +787,7 @@ def main(argv=None) -> int:
         export(config_from_args(args), args.dest, name=args.name, cache=not args.no_cache)
     except ExportError as exc:
         print(exc, file=sys.stderr)
-        return 1
+        return 2 if exc.bad_input else 1
     return 0
 
 

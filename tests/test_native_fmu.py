@@ -674,7 +674,7 @@ def test_exporter_refuses_bad_options(tmp_path, options, words):
     r = subprocess.run([sys.executable, str(ROOT / "build_fmu.py"), "--native", "--dest",
                         str(tmp_path), *options], cwd=ROOT, capture_output=True, text=True,
                        timeout=300)
-    assert r.returncode == 1, r.stdout
+    assert r.returncode == 2, r.stdout     # bad input: exit status 2
     for w in words:
         assert w in r.stderr, (w, r.stderr)
     assert not list(tmp_path.glob("*.fmu"))
