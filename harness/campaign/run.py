@@ -50,11 +50,14 @@ all six components once the FMU exports them).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import datetime as _dt
 import json
 import math
 import os
+import signal
 import sys
+import threading
 import time
 import uuid
 from collections.abc import Sequence
@@ -101,6 +104,25 @@ LOG_NAME = "campaign_log.jsonl"
 # --------------------------------------------------------------------------
 # result files
 # --------------------------------------------------------------------------
+
+@contextlib.contextmanager
+def _interrupt_deferred():
+    """Hold back Ctrl-C (SIGINT) over the block and raise it after: the
+    block runs whole.  Only in the main thread with Python's own handler
+    (elsewhere the block simply runs)."""
+    if (threading.current_thread() is not threading.main_thread()
+            or signal.getsignal(signal.SIGINT) is not signal.default_int_handler):
+        yield
+        return
+    got: list[int] = []
+    signal.signal(signal.SIGINT, lambda signum, frame: got.append(signum))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+        if got:
+            raise KeyboardInterrupt
+
 
 def _atomic_write_text(path: Path, text: str) -> None:
     """Write to a temporary name in the same folder, then rename over ``path``
@@ -237,10 +259,13 @@ def execute_cases(todo: Sequence[Case], out: Path, aircraft_text: str | None, *,
                disable=not progress or not todo, smoothing=0.05)
 
     def write(res: dict) -> None:
-        _atomic_write_text(_result_path(out, res["id"]), json.dumps(res))
-        written.append(res["id"])
-        log("written", id=res["id"], pid=res.get("pid"), host=res.get("host"),
-            elapsed_s=round(float(res.get("elapsed_s", 0.0)), 4))
+        # a case's file and its log line are written together or not at all:
+        # a Ctrl-C between them would leave a result the log does not know
+        with _interrupt_deferred():
+            _atomic_write_text(_result_path(out, res["id"]), json.dumps(res))
+            written.append(res["id"])
+            log("written", id=res["id"], pid=res.get("pid"), host=res.get("host"),
+                elapsed_s=round(float(res.get("elapsed_s", 0.0)), 4))
         bar.update()
 
     if serial:
