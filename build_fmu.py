@@ -54,6 +54,7 @@ import subprocess
 import sys
 import tempfile
 import zipfile
+from collections.abc import Sequence
 from pathlib import Path
 from xml.dom.minidom import parseString
 from xml.etree import ElementTree as ET
@@ -365,11 +366,13 @@ def python_minimum(requires_python: str | None = None) -> tuple[int, int]:
 
 
 def compile_guard(platform: str, out: Path, guid: str,
-                  python_min: tuple[int, int] | None = None) -> bool:
+                  python_min: tuple[int, int] | None = None,
+                  extra_flags: Sequence[str] = ()) -> bool:
     """Compile the guard for ``platform`` ("linux64" or "win64") into ``out``;
     False when the compiler for it is not installed (win64 only).
     ``python_min``: the oldest Python its messages name (default
-    :func:`python_minimum`)."""
+    :func:`python_minimum`); ``extra_flags``: more compiler options (the
+    fuzz test's sanitizers, tests/test_fuzz.py)."""
     major, minor = python_min or python_minimum()
     if platform == "linux64":
         cc = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
@@ -391,7 +394,7 @@ def compile_guard(platform: str, out: Path, guid: str,
             f'-DEPW_INNER_NAME="{INNER_NAME}"', f'-DEPW_SLAVE_SCRIPT="{SCRIPT.name}"',
             f'-DEPW_MODEL_PACKAGE="{PACKAGE.name}"',
             f"-DEPW_PYTHON_MIN_MAJOR={major}", f"-DEPW_PYTHON_MIN_MINOR={minor}",
-            str(GUARD_SOURCE), "-o", str(out)] + tail
+            *extra_flags, str(GUARD_SOURCE), "-o", str(out)] + tail
     r = subprocess.run(cmd, capture_output=True, text=True)
     if r.returncode != 0:
         raise BuildError([f"compiling the guard for {platform} failed:\n{r.stderr}"])

@@ -94,7 +94,74 @@ def life_cycle_states(fmu):
     return out
 
 
-SCENARIOS = {f.__name__: f for f in (life_cycle_states,)}
+def calculated_in_initialisation(fmu, n=3):
+    """The calculated parameters (modes[k].f / .zeta) read in initialization
+    mode, as FMI 2.0 allows, and after exitInitializationMode: the statuses,
+    the values and the messages.  The Python FMU gave fmi2Error ("float()
+    argument must be ... not 'NoneType'") before the model was built (found
+    by tests/fuzz_host.c, seed 1, sequence 4)."""
+    unzipdir, md = extract(fmu), read_model_description(fmu)
+    names = [f"modes[{k}].{w}" for k in range(1, n + 1) for w in ("f", "zeta")]
+    a = Instance(fmu, unzipdir, md, logging=False)
+    a.call("setupExperiment", startTime=0.0)
+    a.call("enterInitializationMode")
+    st_init, v_init = a.get(*names)
+    st_exit, _ = a.call("exitInitializationMode")
+    st_run, v_run = a.get(*names)
+    out = {"init": st_init, "exit": st_exit, "run": st_run,
+           "values_init": list(v_init) if v_init is not None else None,
+           "values_run": list(v_run) if v_run is not None else None,
+           "errors": [m for m in a.messages if m[0] >= _fd.ERROR]}
+    a.free()
+    return out
+
+
+def state_after_mount_change(fmu, factor=3.0, n=10):
+    """A state saved after a mount input changed mid-run (the model was built
+    at another mount), set after a reset and a new initialisation (at the
+    start mount), and deserialised into a fresh
+    instance: the statuses and the runs from it (each must continue as the
+    original).  The Python FMU refused it ("saved with another model": it
+    rebuilt the model for the mount inputs as they were when it was saved,
+    not the mount it was built with; found by tests/fuzz_host.c, seed 21,
+    sequence 14)."""
+    unzipdir, md = extract(fmu), read_model_description(fmu)
+    start = float(md.modelVariables[[v.name for v in md.modelVariables].index(
+        "outer.d_d4")].start)
+    a = Instance(fmu, unzipdir, md, logging=False)
+    a.init(outer__d_d4=start * 2.0)                  # built at a mount of its own
+    for k in range(n):
+        a.set(gust__w_y=0.5 * (k % 4))
+        a.step(H)
+    a.set(outer__d_d4=start * factor)
+    for k in range(n):
+        a.step(H)
+    t_saved = a.t
+    st_get, s = a.call("getFMUstate")
+    st_ser, blob = a.call("serializeFMUstate", s)
+    blob = bytes(blob) if blob is not None else b""
+    _, y1 = _finish(a, "stepped", n)
+    st_reset, _ = a.call("reset")
+    st_init = a.init()
+    st_set, _ = a.call("setFMUstate", s)
+    a.t = t_saved
+    st2, y2 = _finish(a, "stepped", n)
+    b = Instance(fmu, unzipdir, md, logging=False)
+    st_de, s_b = b.call("deSerializeFMUstate", blob)
+    st_set_b, _ = b.call("setFMUstate", s_b)
+    b.t = t_saved
+    st3, y3 = _finish(b, "stepped", n)
+    out = {"get": st_get, "serialize": st_ser, "reset": st_reset, "init": st_init,
+           "set": st_set, "deserialize": st_de, "set_b": st_set_b,
+           "statuses": [max(st2), max(st3)], "y1": y1, "y2": y2, "y3": y3,
+           "errors": [m for m in a.messages + b.messages if m[0] >= _fd.ERROR]}
+    a.free()
+    b.free()
+    return out
+
+
+SCENARIOS = {f.__name__: f for f in (life_cycle_states, calculated_in_initialisation,
+                                     state_after_mount_change)}
 
 
 if __name__ == "__main__":

@@ -10,8 +10,9 @@
  *   instantiate_host LIBRARY GUID CASE LOCATION
  *   CASE: good, null_name, empty_name, blank_name, null_functions,
  *         null_logger, model_exchange, null_memory (no allocateMemory and
- *         freeMemory: both FMUs declare canNotUseMemoryManagementFunctions) (LOCATION is passed as is, except
- *         "-": NULL)
+ *         freeMemory: both FMUs declare canNotUseMemoryManagementFunctions),
+ *         not_utf8_name (bytes that are not UTF-8), utf8_name (a UTF-8 name
+ *         with non-ASCII letters) (LOCATION is passed as is, except "-": NULL)
  */
 
 #define _GNU_SOURCE
@@ -75,6 +76,8 @@ int main(int argc, char **argv)
     else if (strcmp(which, "null_logger") == 0) cb.logger = NULL;
     else if (strcmp(which, "model_exchange") == 0) type = fmi2ModelExchange;
     else if (strcmp(which, "null_memory") == 0) cb.allocateMemory = NULL, cb.freeMemory = NULL;
+    else if (strcmp(which, "not_utf8_name") == 0) name = "epw\xff\xfe";
+    else if (strcmp(which, "utf8_name") == 0) name = "Fl\xc3\xbcgel \xe2\x9c\x88";
     else if (strcmp(which, "good") != 0) {
         fprintf(stderr, "unknown case %s\n", which);
         return 2;

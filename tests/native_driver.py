@@ -338,8 +338,55 @@ def modes(fmu, params=None):
     return {"init": st, "modes": vals}
 
 
+def huge_state(fmu, value=1.7e308, steps=5, h=0.01):
+    """A finite state too large for the outputs: a state's x set to
+    ``value`` and both CRC-32s of the bytes recomputed (fmi2Instantiate's
+    layout in epw_fmi2.c around epw_core.c's), deserialised and set.  The
+    statuses, the raw fmi2GetReal status of every output (fmpy's getReal
+    hides fmi2Warning) and how many outputs are not finite.  The case
+    tests/fuzz_host.c found (seed 7, sequence 1131 of the taxi FMU): fmi2OK
+    and -inf."""
+    import ctypes
+    import struct
+    import zlib
+
+    unzipdir, md = _open(fmu)
+    i = Instance(fmu, unzipdir, md, logging=True)      # warnings are logged with logging on
+    i.init()
+    for _ in range(steps):
+        i.step(h)
+    f = i.fmu
+    _, s = i.call("getFMUstate")
+    _, blob = i.call("serializeFMUstate", s)
+    b = bytearray(blob)
+    n_phys, n_mount = struct.unpack_from("<II", b, 20)
+    off = 104 + 8 * n_phys + 9 * n_mount
+    (core_len,) = struct.unpack_from("<Q", b, off)
+    core = off + 8
+    (n_states,) = struct.unpack_from("<I", b, core + 80)
+    for j in range(n_states):                                    # x: finite, huge
+        struct.pack_into("<d", b, core + 160 + 8 * j, value)
+    struct.pack_into("<I", b, core + core_len - 4, zlib.crc32(bytes(b[core:core + core_len - 4])))
+    struct.pack_into("<I", b, len(b) - 4, zlib.crc32(bytes(b[:-4])))
+    st_de, s2 = i.call("deSerializeFMUstate", bytes(b))
+    st_set, _ = i.call("setFMUstate", s2) if s2 is not None else (ERROR, None)
+    outs = [i.vr(n) for n in _outputs(md)]
+    vr = (ctypes.c_uint * len(outs))(*outs)
+    val = (ctypes.c_double * len(outs))()
+    k = len(i.messages)
+    try:
+        st_get = int(f.fmi2GetReal(f.component, vr, len(outs), val))
+    except Exception as exc:        # fmpy raises for fmi2Error and worse
+        st_get = int(getattr(exc, "status", ERROR))
+    n_bad = sum(1 for v in val if not np.isfinite(v))
+    msgs = [m for _, m in i.since(k)]
+    i.free()
+    return {"deserialize": st_de, "set": st_set, "get": st_get, "n_not_finite": n_bad,
+            "messages": msgs}
+
+
 SCENARIOS = {f.__name__: f for f in (run, states, bad_calls, guid_mismatch, modes,
-                                     many_instances, simulate)}
+                                     many_instances, simulate, huge_state)}
 
 
 if __name__ == "__main__":

@@ -296,6 +296,11 @@ class Component:
         self._ydirty = True
         self._get_plans: dict = {}
         self._set_plans: dict = {}
+        # the model built in initialisation for a get of a calculated parameter:
+        # (the parameters and mount it was built for, the Configuration)
+        self._early: tuple | None = None
+        # the mount the configuration was built with (the inputs may have moved on)
+        self._config_mount: list | None = None
 
     # ------------------------------------------------------------------ variables
     def bad_vr(self, vr, want: str) -> str | None:
@@ -317,7 +322,40 @@ class Component:
             if self._ydirty:
                 self._refresh_outputs()
             return float(self._ybuf[vr - self.out_vr0])
-        return self.values[vr]
+        v = self.values[vr]
+        if v is None:               # a calculated parameter before the model is built
+            return self._calculated_value(vr)
+        return v
+
+    def _config_key(self) -> tuple:
+        return tuple(sorted(self.params().items())), tuple(self._pm.tolist())
+
+    def _calculated_value(self, vr: int) -> float:
+        """A calculated parameter (modes[k].f / .zeta) before
+        exitInitializationMode.  FMI 2.0 lets a host read calculated
+        parameters in initialization mode: the model is built then for the
+        parameters and the mount set so far, and kept for
+        exitInitializationMode while they stay the same.  In another phase
+        (instantiated, or an initialisation that failed): NaN and an error."""
+        name = self.variables[vr].name
+        if self.phase != "initialisation":
+            self._log(ERROR, f"get: {name} is computed when the model is built "
+                      f"(exitInitializationMode); the instance is {self.phase}")
+            return math.nan
+        key = self._config_key()
+        if self._early is None or self._early[0] != key:
+            try:
+                cfg = configure(self.params(), self._pm.tolist(), self.variables)
+            except ConfigurationError as exc:
+                self._log(ERROR, f"get: {name} cannot be computed: " + "; ".join(exc.problems))
+                return math.nan
+            except Exception as exc:
+                self._log(ERROR, f"get: {name} cannot be computed: building the model failed: "
+                          f"{type(exc).__name__}: {exc}")
+                return math.nan
+            self._early = (key, cfg)
+        k, which = divmod(vr - self._mode_vr0, 2)
+        return float(self._early[1].modes[k][which])
 
     def _refresh_outputs(self) -> None:
         try:
@@ -456,7 +494,10 @@ class Component:
         if self._refuse("exitInitializationMode", "initialisation"):
             return
         try:
-            cfg = configure(self.params(), self._pm.tolist(), self.variables)
+            early, self._early = self._early, None
+            mount = self._pm.tolist()
+            cfg = (early[1] if early is not None and early[0] == self._config_key() else
+                   configure(self.params(), mount, self.variables))
             stepper = cfg.stepper(self.t0)
         except ConfigurationError as exc:
             return self._fail(exc.problems)
@@ -467,6 +508,7 @@ class Component:
         if cfg.unstable:
             self._log(WARNING, cfg.unstable)
         self.config, self.stepper = cfg, stepper
+        self._config_mount = mount
         for k, (f, z) in enumerate(cfg.modes):
             self.values[self._mode_vr0 + 2 * k] = f
             self.values[self._mode_vr0 + 2 * k + 1] = z
@@ -558,6 +600,8 @@ class Component:
                        for i, v in enumerate(self.values)],
             "t0": self.t0, "problems": list(self.problems), "time_warned": self._time_warned,
             "fingerprint": self.config.fingerprint if self.config is not None else None,
+            "config_mount": (list(self._config_mount) if self.config is not None and
+                             self._config_mount is not None else None),
             "stepper": self.stepper.get_state() if self.stepper is not None else None,
         }
 
@@ -605,6 +649,10 @@ class Component:
             problems.append("fingerprint is not text")
         if tree.get("phase") == "run" and (tree.get("stepper") is None or fp is None):
             problems.append("a running state without its stepper")
+        cm = tree.get("config_mount")         # absent in states saved before it was kept
+        if cm is not None and not (isinstance(cm, list) and len(cm) == len(self._mount_vr) and
+                                   all(isinstance(x, float) and math.isfinite(x) for x in cm)):
+            problems.append("config_mount is not the mount of a configuration")
         return problems
 
     def restore(self, tree) -> None:
@@ -621,7 +669,9 @@ class Component:
             cfg, stepper, sst = self.config, self.stepper, tree["stepper"]
             if sst is not None:
                 if cfg is None or params != self.params() or cfg.fingerprint != tree["fingerprint"]:
-                    mount = [values[vr] for vr in self._mount_vr]
+                    # the mount its configuration was built with, not the mount
+                    # inputs as they were when it was saved (they may have moved on)
+                    mount = tree.get("config_mount") or [values[vr] for vr in self._mount_vr]
                     try:
                         cfg = configure(params, mount, self.variables)
                     except ConfigurationError as exc:
@@ -635,19 +685,22 @@ class Component:
                 if problems:
                     raise ValueError("; ".join(problems))
                 stepper.set_state(sst)
+                config_mount = mount if cfg is not self.config else self._config_mount
             else:
-                cfg = stepper = None
+                cfg = stepper = config_mount = None
         except Exception as exc:
             self._log(ERROR, f"setFMUstate: the state is refused ({exc}); the instance is "
                       "unchanged")
             return
         self.values = values
         self.config, self.stepper = cfg, stepper
+        self._config_mount = config_mount
         self.phase, self.t0 = tree["phase"], tree["t0"]
         self.problems = list(tree["problems"])
         self._time_warned = tree["time_warned"]
         self._u = [float(self.values[vr]) for vr in self._phys_vr]
         self._pm = np.array([self.values[vr] for vr in self._mount_vr], float)
         self._pm_dirty = set()
+        self._early = None
         self._inputs_changed(self._mount_vr)
         self._get_plans.clear()

@@ -962,6 +962,18 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
                     FN, in->phys_var[k]->name, val);
                 return fmi2Warning;
             }
+        /* a finite state can still give an output past what a double holds
+           (C x overflows): never an infinite output behind fmi2OK */
+        for (k = 0; k < nvr; k++)
+            if (!isfinite(value[k])) {
+                const epw_var *v = find_var(in, EPW_TYPE_REAL, vr[k]);
+                char val[40];
+                if (v->kind != EPW_VAR_OUTPUT) continue;
+                fmt_num(val, sizeof val, value[k]);
+                say(in, fmi2Warning, "%s: the output %s = %s is not finite (the state has grown "
+                    "too large: the response grows without bound)", FN, v->name, val);
+                return fmi2Warning;
+            }
     }
     return fmi2OK;
 }

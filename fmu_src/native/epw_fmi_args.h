@@ -8,11 +8,13 @@
  *   - functions or functions->logger NULL: nothing can be said, NULL silently
  *     (EPW_ARGS_SILENT); allocateMemory and freeMemory may be NULL (both
  *     FMUs declare canNotUseMemoryManagementFunctions and never call them);
- *   - instanceName NULL, empty or blank (FMI 2.0 requires a name);
+ *   - instanceName NULL, empty or blank (FMI 2.0 requires a name), or not
+ *     valid UTF-8 (FMI 2.0 strings are UTF-8; pythonfmu crashed on one);
  *   - fmuType not fmi2CoSimulation;
  *   - fmuResourceLocation not a local file URI (file:///p, file:/p,
  *     file://localhost/p, percent-encoded; on Windows file:///C:/p and UNC
- *     file://host/share/p) or, as some hosts pass it, a plain path;
+ *     file://host/share/p) or, as some hosts pass it, a plain path, whose
+ *     decoded path is valid UTF-8;
  *   - that path not an existing folder, or a folder that does not hold what
  *     the FMU needs there (the caller's list: files and folders).
  *
@@ -66,6 +68,34 @@ static int epw_hexval(int ch)
     if (ch >= 'a' && ch <= 'f') return ch - 'a' + 10;
     if (ch >= 'A' && ch <= 'F') return ch - 'A' + 10;
     return -1;
+}
+
+/* Strict UTF-8 (as Python decodes it): no overlong forms, no surrogates,
+ * nothing past U+10FFFF. */
+static int epw_utf8_valid(const char *str)
+{
+    const unsigned char *s = (const unsigned char *)str;
+    while (*s) {
+        unsigned c = *s, extra, k;
+        unsigned long cp;
+        if (c < 0x80u) {
+            s++;
+            continue;
+        }
+        if (c >= 0xC2u && c <= 0xDFu) extra = 1, cp = c & 0x1Fu;
+        else if (c >= 0xE0u && c <= 0xEFu) extra = 2, cp = c & 0x0Fu;
+        else if (c >= 0xF0u && c <= 0xF4u) extra = 3, cp = c & 0x07u;
+        else return 0;
+        for (k = 1; k <= extra; k++) {        /* a NUL ends the string: not a continuation */
+            if ((s[k] & 0xC0u) != 0x80u) return 0;
+            cp = (cp << 6) | (s[k] & 0x3Fu);
+        }
+        if ((extra == 2 && cp < 0x800ul) || (extra == 3 && (cp < 0x10000ul || cp > 0x10FFFFul)) ||
+            (cp >= 0xD800ul && cp <= 0xDFFFul))
+            return 0;
+        s += extra + 1;
+    }
+    return 1;
 }
 
 static int epw_starts_nocase(const char *s, const char *prefix)
@@ -208,6 +238,11 @@ static int epw_rule_name(epw_instantiate_args *a)
                  "requires a non-empty instance name)", a->name, a->name[0] ? "blank" : "empty");
         return 0;
     }
+    if (!epw_utf8_valid(a->name)) {
+        snprintf(a->msg, sizeof a->msg, "fmi2Instantiate: instanceName is not valid UTF-8 "
+                 "(FMI 2.0 strings are UTF-8)");
+        return 0;
+    }
     return 1;
 }
 
@@ -226,6 +261,15 @@ static int epw_rule_location(epw_instantiate_args *a)
     char why[EPW_ARGS_MSG_MAX - 32];
     if (!epw_resource_dir(a->location, a->dir, sizeof a->dir, why, sizeof why)) {
         snprintf(a->msg, sizeof a->msg, "fmi2Instantiate: %s", why);
+        return 0;
+    }
+    if (!epw_utf8_valid(a->dir)) {
+        if (epw_utf8_valid(a->location))
+            snprintf(a->msg, sizeof a->msg, "fmi2Instantiate: fmuResourceLocation %.512s names "
+                     "a path that is not valid UTF-8", a->location);
+        else
+            snprintf(a->msg, sizeof a->msg, "fmi2Instantiate: fmuResourceLocation is not valid "
+                     "UTF-8");
         return 0;
     }
     return 1;
