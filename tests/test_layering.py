@@ -16,7 +16,7 @@ HARNESS = ROOT / "harness"
 
 #: the layers, bottom first; a module may import only from its own layer or below
 LAYERS = [
-    {"limits", "inputs", "spectral", "discretise", "fmu_state", "structure.fe",
+    {"limits", "datafile", "inputs", "spectral", "discretise", "fmu_state", "structure.fe",
      "aero.unsteady", "aero.strips", "aero.typical_section"},
     {"input_history"},
     {"stepping"},
@@ -39,6 +39,7 @@ ALLOWED_OUTSIDE = {"numpy", "scipy", "tomllib", "tomli"}
 #: mount policy, the studies, the campaign, the report of every study, the
 #: command line of them all
 HARNESS_LAYERS = [
+    {"mount_file"},
     {"fmu_run", "welch", "host_env"},
     {"toolkit"},
     {"cli"},
