@@ -21,7 +21,8 @@ from .cli import add_aircraft_argument
 
 # study modules with a register(subparsers) function, in the order of --help
 STUDY_MODULES = ("studies.tune", "studies.gust", "studies.afc", "studies.taxi",
-                 "studies.turbulence", "studies.fatigue", "studies.report", "campaign")
+                 "studies.turbulence", "studies.fatigue", "studies.report", "campaign",
+                 "regress")
 
 
 def _cmd_modes(args) -> int:
@@ -87,7 +88,8 @@ def build_parser() -> argparse.ArgumentParser:
         before = set(sub.choices)
         mod.register(sub)
         for cmd in set(sub.choices) - before:
-            _add_fmu_argument(sub.choices[cmd])
+            if not sub.choices[cmd].get_default("fmu_positional"):   # its FMU is an argument
+                _add_fmu_argument(sub.choices[cmd])
     for cmd in sub.choices.values():
         _add_debug_argument(cmd)
     return p

@@ -37,12 +37,14 @@ ALLOWED_OUTSIDE = {"numpy", "scipy", "tomllib", "tomli"}
 #: the harness's layers, bottom first: the FMU runner and the file tools,
 #: the shared command line, the tuning (which the mount policy may run), the
 #: mount policy, the studies, the campaign, the report of every study, the
-#: command line of them all
+#: command line of them all; the regression kit (tube, files, runs, reports,
+#: its command) beside the studies, over the FMU runner and the shared command line
 HARNESS_LAYERS = [
-    {"mount_file"},
-    {"fmu_run", "welch", "host_env"},
-    {"toolkit"},
-    {"cli"},
+    {"mount_file", "regress.tube"},
+    {"fmu_run", "welch", "host_env", "regress.scenario"},
+    {"toolkit", "regress.run"},
+    {"cli", "regress.report"},
+    {"regress.command"},
     {"studies.tune", "studies.modes", "studies.flutter", "campaign.spec"},
     {"mounts", "campaign.cases"},
     {"studies.gust", "studies.afc", "studies.taxi", "studies.turbulence", "campaign.post"},
