@@ -22,7 +22,7 @@ from .cli import add_aircraft_argument
 # study modules with a register(subparsers) function, in the order of --help
 STUDY_MODULES = ("studies.tune", "studies.gust", "studies.afc", "studies.taxi",
                  "studies.turbulence", "studies.fatigue", "studies.report", "campaign",
-                 "regress")
+                 "regress", "ssp")
 
 
 def _cmd_modes(args) -> int:

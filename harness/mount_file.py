@@ -10,7 +10,9 @@ and users' simulators read.  Layout (version 1)::
                 "meta": {"scheme": "fig2", "quick": false, ...}},
      "start_values": {"outer.b_d1": 5e8, ..., "outer.H_p": 1.1e5, "inner.b_d1": ...}}
 
-or a flat JSON object of the FMU's mount inputs (``{"outer.b_d1": 5e8, ...}``).
+or a flat JSON object of the FMU's mount inputs (``{"outer.b_d1": 5e8, ...}``),
+or an SSP 1.0 parameter set (``.ssv``, :func:`save_mount_ssv`): one ``Real``
+parameter per FMU input with its unit, ``meta`` in an annotation.
 ``start_values`` is keyed by the FMU's variable names and can be given as it
 is as start values of the FMU's inputs.
 
@@ -39,9 +41,9 @@ from epw_mmae.aircraft import ENGINES_MAX
 from epw_mmae.datafile import InputError, file_failer, parse_json, read_text
 from epw_mmae.engines import EngineInputs
 
-__all__ = ["MOUNT_FORMAT", "MOUNT_KEYS", "MOUNT_VERSION", "MountFile", "MountFileError",
-           "load_mount", "mount_header", "mount_start_values", "mount_units", "parse_mount",
-           "read_mount_file", "save_mount"]
+__all__ = ["MOUNT_FORMAT", "MOUNT_KEYS", "MOUNT_VERSION", "SSC_NS", "SSV_NS", "MountFile",
+           "MountFileError", "load_mount", "mount_header", "mount_start_values", "mount_units",
+           "parse_mount", "read_mount_file", "read_ssv_mount", "save_mount", "save_mount_ssv"]
 
 MOUNT_FORMAT = "EnginePylonWing FMU mount inputs"
 MOUNT_VERSION = 1
@@ -207,9 +209,11 @@ def _check_value(name: str, key: str, v: Any, problems: list[str]) -> float | No
     return x
 
 
-def parse_mount(doc: Any, source: str = "mount file") -> tuple[dict[str, EngineInputs], dict]:
+def parse_mount(doc: Any, source: str = "mount file", *,
+                units_where: str = "header.units.") -> tuple[dict[str, EngineInputs], dict]:
     """(inputs, header) of a parsed mount file (module notes), every entry
-    checked.
+    checked; ``units_where`` prefixes a variable's name in a message about
+    its unit.
 
     Raises
     ------
@@ -258,7 +262,7 @@ def parse_mount(doc: Any, source: str = "mount file") -> tuple[dict[str, EngineI
         expected = _unit_table(engines)
         for name, u in units.items():
             if name in expected and u != expected[name]:
-                problems.append(f"header.units.{name}: {_show(u)}, the FMU's unit is "
+                problems.append(f"{units_where}{name}: {_show(u)}, the FMU's unit is "
                                 f"{expected[name]!r}")
     reported = {p.split(":", 1)[0] for p in problems}
     for e, d in engines.items():
@@ -278,7 +282,8 @@ def parse_mount(doc: Any, source: str = "mount file") -> tuple[dict[str, EngineI
 
 
 def read_mount_file(path: str | os.PathLike) -> MountFile:
-    """Read and validate a mount file (module notes).
+    """Read and validate a mount file (module notes): JSON, or an SSP 1.0
+    parameter set when its name ends in ``.ssv`` (:func:`read_ssv_mount`).
 
     Raises
     ------
@@ -288,10 +293,149 @@ def read_mount_file(path: str | os.PathLike) -> MountFile:
         file, or invalid JSON, as its one problem.
     """
     p = Path(path)
+    if p.suffix.lower() == ".ssv":
+        return read_ssv_mount(p)
     fail = file_failer("mount file", p, MountFileError)
     doc = parse_json(read_text(p, limits.MOUNT_FILE_MAX_BYTES, fail), limits.JSON_MAX_DEPTH,
                      fail)
     inputs, header = parse_mount(doc, f"mount file {str(p)!r}")
+    return MountFile(p, inputs, header)
+
+
+# --------------------------------------------------------------------------
+# SSP 1.0 parameter sets (.ssv)
+# --------------------------------------------------------------------------
+
+#: the SSP 1.0 namespaces of a parameter set
+SSV_NS = "http://ssp-standard.org/SSP1/SystemStructureParameterValues"
+SSC_NS = "http://ssp-standard.org/SSP1/SystemStructureCommon"
+#: the annotation that carries the mount file's ``header.meta`` (JSON text)
+SSV_META_ANNOTATION = "org.enginepylonwing.mount-meta"
+_EPW_NS = "urn:enginepylonwing:mount-meta"
+
+
+def save_mount_ssv(path: str | os.PathLike, mount: Mapping[str, EngineInputs],
+                   meta: Mapping[str, Any] | None = None, name: str | None = None) -> Path:
+    """Write the FMU mount inputs of ``mount`` as an SSP 1.0 parameter set
+    (``.ssv``): one ``Real`` parameter per FMU input, named as the FMU's
+    input, with its unit and the unit's SI base-unit exponents; ``meta`` as
+    JSON in an annotation.  Values are written as the shortest decimal that
+    reads back to the same double.  Written atomically."""
+    import xml.etree.ElementTree as ET
+
+    path = Path(path)
+    ET.register_namespace("ssv", SSV_NS)
+    ET.register_namespace("ssc", SSC_NS)
+    ET.register_namespace("epw", _EPW_NS)
+    root = ET.Element(f"{{{SSV_NS}}}ParameterSet",
+                      {"version": "1.0", "name": name or path.stem})
+    params = ET.SubElement(root, f"{{{SSV_NS}}}Parameters")
+    units = _unit_table(mount)
+    for n, v in mount_start_values(mount).items():
+        p = ET.SubElement(params, f"{{{SSV_NS}}}Parameter", {"name": n})
+        ET.SubElement(p, f"{{{SSV_NS}}}Real", {"value": repr(float(v)), "unit": units[n]})
+    ut = ET.SubElement(root, f"{{{SSV_NS}}}Units")
+    for u in sorted(set(units.values())):
+        el = ET.SubElement(ut, f"{{{SSC_NS}}}Unit", {"name": u})
+        ET.SubElement(el, f"{{{SSC_NS}}}BaseUnit",
+                      {k: str(x) for k, x in interface.UNIT_DEFINITIONS[u].items()})
+    if meta:
+        # the container is the parameter set's element, its entries the common ones
+        ann = ET.SubElement(ET.SubElement(root, f"{{{SSV_NS}}}Annotations"),
+                            f"{{{SSC_NS}}}Annotation", {"type": SSV_META_ANNOTATION})
+        ET.SubElement(ann, f"{{{_EPW_NS}}}meta").text = json.dumps(dict(meta),
+                                                                  default=_jsonable)
+    ET.indent(root, space=" ")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + f".tmp{os.getpid()}")
+    tmp.write_bytes(ET.tostring(root, encoding="UTF-8", xml_declaration=True) + b"\n")
+    os.replace(tmp, path)
+    return path
+
+
+def read_ssv_mount(path: str | os.PathLike) -> MountFile:
+    """Read and validate an SSP 1.0 parameter set of the FMU's mount inputs.
+
+    The XML is read through the data-file door (a regular UTF-8 file of at
+    most ``limits.MOUNT_FILE_MAX_BYTES``) and must carry no document type
+    declaration (so no entity can be declared, expanded or fetched: nothing
+    outside the file is read); every parameter must be a ``Real`` named as an
+    FMU mount input, with the FMU's unit where a unit is given, and the set
+    is then checked as a JSON mount file is (ranges, all 13 inputs of each
+    engine).
+
+    Raises
+    ------
+    MountFileError
+        Every problem found, naming the file, the parameter, the value and
+        the allowed range.
+    """
+    import xml.etree.ElementTree as ET
+
+    p = Path(path)
+    source = f"mount file {str(p)!r}"
+    fail = file_failer("mount file", p, MountFileError)
+    text = read_text(p, limits.MOUNT_FILE_MAX_BYTES, fail)
+    if "<!doctype" in text.lower() or "<!entity" in text.lower():
+        raise fail("has a document type declaration (<!DOCTYPE or <!ENTITY; allowed: none, an "
+                   "SSP parameter set needs no DTD and no entities)")
+    try:
+        root = ET.fromstring(text)
+    except ET.ParseError as exc:
+        raise fail(f"is not well-formed XML ({exc})") from None
+    problems: list[str] = []
+    if root.tag != f"{{{SSV_NS}}}ParameterSet":
+        raise MountFileError([(f"root element {root.tag!r} is not an SSP 1.0 ParameterSet "
+                              f"(allowed: {{{SSV_NS}}}ParameterSet)")], source)
+    if root.get("version") != "1.0":
+        problems.append(f"ParameterSet.version: {root.get('version')!r} (allowed: '1.0')")
+    values: dict[str, Any] = {}
+    units: dict[str, str] = {}
+    params = root.findall(f"{{{SSV_NS}}}Parameters/{{{SSV_NS}}}Parameter")
+    for i, el in enumerate(params):
+        name = el.get("name")
+        where = f"Parameter[{i}]" + (f" {name!r}" if name else "")
+        if not name:
+            problems.append(f"{where}: no name (allowed: the FMU's input names, "
+                            "e.g. outer.b_d1)")
+            continue
+        if name in values:
+            problems.append(f"{where}: given twice")
+            continue
+        real = el.find(f"{{{SSV_NS}}}Real")
+        kinds = [c.tag.rpartition("}")[2] for c in el
+                 if c.tag.rpartition("}")[2] != "Annotations"]
+        if real is None or kinds != ["Real"]:
+            problems.append(f"{where}: {'/'.join(kinds) or 'no value'} (allowed: one Real, the "
+                            "FMU's mount inputs are Real)")
+            continue
+        try:
+            x = float(real.get("value", ""))
+        except ValueError:
+            problems.append(f"{where}: value {_show(real.get('value'))} is not a number")
+            continue
+        values[name] = x
+        if real.get("unit") is not None:
+            units[name] = real.get("unit")
+    if not params:
+        problems.append("no Parameters/Parameter (allowed: the FMU's mount inputs)")
+    meta: Any = {}
+    for ann in root.findall(f"{{{SSV_NS}}}Annotations/{{{SSC_NS}}}Annotation"):
+        if ann.get("type") == SSV_META_ANNOTATION:
+            el = ann.find(f"{{{_EPW_NS}}}meta")
+            try:
+                meta = parse_json((el.text or "{}") if el is not None else "{}",
+                                  limits.JSON_MAX_DEPTH, fail)
+            except MountFileError as exc:
+                problems.append(f"Annotation {SSV_META_ANNOTATION}: {exc.problems[0]}")
+    header: dict[str, Any] = {"units": units, "meta": meta}
+    try:
+        inputs, header = parse_mount({"header": header, "start_values": values}, source,
+                                     units_where="the unit of ")
+    except MountFileError as exc:
+        problems += exc.problems
+    if problems:
+        raise MountFileError(problems, source)
     return MountFile(p, inputs, header)
 
 

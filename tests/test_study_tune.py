@@ -93,6 +93,9 @@ def test_tune_quick(tuned, structural, scheme):
     m = fmu_run.load_mount(r["files"]["mount"])
     assert m == scheme_inputs(ac, scheme, {e: (opt[e]["b"], opt[e]["d"]) for e in engines})
     assert m == result_mount(r)
+    # and the same values, bit for bit, as an SSP parameter set beside it
+    assert r["files"]["mount_ssv"].endswith(f"tuned_{scheme}.ssv")
+    assert fmu_run.load_mount(r["files"]["mount_ssv"]) == m
     bond = r["bond"]
     assert bond == {"fig1": 4, "fig2": 5, "fig2t": 6}[scheme]
     for e in engines:

@@ -64,7 +64,8 @@ calculated parameters ``modes[k].f`` / ``modes[k].zeta`` at the tuned mount
 inputs against the model's modes.  The tuned mount of all engines is written
 with :func:`harness.fmu_run.save_mount` as ``tuned_<scheme>.json``, the
 FMU's start values of its mount inputs for the other studies and for users'
-simulators.
+simulators, and the same values as an SSP 1.0 parameter set,
+``tuned_<scheme>.ssv`` (:func:`harness.mount_file.save_mount_ssv`).
 """
 
 from __future__ import annotations
@@ -87,6 +88,7 @@ from epw_mmae.statespace import NEUTRAL_ROOT_TOL, build_model
 
 from .. import fmu_run
 from ..cli import add_study_arguments, print_summary
+from ..mount_file import save_mount_ssv
 from ..toolkit import (
     aircraft_key,
     case_parameters,
@@ -690,6 +692,9 @@ def _write_files(out: Path, scheme: str, bond: int, tuned, meta: dict, B, Dd, ma
     files = {}
     if save:
         files["mount"] = str(fmu_run.save_mount(tuned_mount_file(out, scheme), tuned, meta))
+        # the same values as an SSP 1.0 parameter set, for system simulators
+        files["mount_ssv"] = str(save_mount_ssv(tuned_mount_file(out, scheme).with_suffix(".ssv"),
+                                                tuned, meta, name=f"tuned_{scheme}"))
         b_unit, d_unit = fmu_run.mount_units(bond)
         rows = [(e, float(B[ii]), float(Dd[jj]), float(mp["obj"][ii, jj]),
                  float(mp["zeta"][ii, jj]), mp["least"][ii][jj], float(mp["all"][ii, jj]),
