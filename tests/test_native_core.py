@@ -571,6 +571,29 @@ def test_transition_matches_scipy_expm(flight, lib, h):
     assert rel <= REL_TOL
 
 
+def test_kernel_variants_give_the_same_bits(flight, lib, tmp_path):
+    """The products of a discretisation have an AVX2 variant chosen at load
+    time (matmul, rows_dot4): the core without the variants (EPW_NO_CLONES,
+    the baseline SSE2 code every x86-64 runs) steps to the same bits through
+    new step sizes, a mount jump (an exact re-discretisation) and a small
+    mount change (the correction's hold integrals)."""
+    plain = _load(_compile(tmp_path / "libepw_core_plain.so", [NATIVE / "epw_core.c"],
+                           extra=("-DEPW_NO_CLONES",)))
+    p0 = np.array(flight.terms.p_ref, float)
+    xs = []
+    for L in (lib, plain):
+        c = Core(Model(L, flight.blob))
+        for k in range(60):
+            if k in (20, 40):
+                p = p0.copy()
+                p[0 if k == 20 else 9] = 1e12 if k == 20 else 1.1 * p0[9]
+                c.set_mount(p)
+            assert c.step([np.sin(0.1 * k), 0.0, 0.0], (0.005, 0.0123, 0.02)[k % 3]) == EPW_OK
+        assert c.count("discretisations") > 3 and c.count("rediscretisations") >= 1
+        xs.append(c.x)
+    np.testing.assert_array_equal(xs[0], xs[1])
+
+
 # --------------------------------------------------------------------------
 # stepping against DiscreteStepper
 # --------------------------------------------------------------------------

@@ -283,14 +283,25 @@ static void axpy4(double a, const double *restrict x, double *restrict y, size_t
 /*
  * C = A B for k x k matrices with row stride ld (ld % 4 == 0, the columns
  * k .. ld-1 zero); C must not overlap A or B; idx: room for k indices.
- * Blocks of 4 x 4 of C are accumulated in 16 local sums over the inner
- * dimension (they stay in registers: 8 SSE2 registers of two doubles; about
- * 6 GMAC/s on one core of the development machine, near the SSE2 peak).
- * Inner indices l are skipped where row l of B is zero (the powers of the
- * augmented matrices have only their first n rows) or the 4 values of A are
- * (its zero rows, the zero/identity block of q' = q-dot in A): adding
+ * Blocks of 4 x 8 of C (and 4 x 4 for the last four columns where ld % 8 ==
+ * 4) are accumulated in 32 (16) local sums over the inner dimension: 8 AVX2
+ * registers of four doubles, enough independent additions to hide their
+ * latency.  Inner indices l are skipped where row l of B is zero (the powers
+ * of the augmented matrices have only their first n rows) or the 4 values of
+ * A are (its zero rows, the zero/identity block of q' = q-dot in A): adding
  * exact zeros would not change the sums.
+ * The products are most of a new discretisation (a matrix exponential: a
+ * step size or a mount not seen before, issue 19), so where rows_dot4 gets an
+ * AVX2 variant this does too.  Every sum c_ij is taken over l in the same
+ * order whatever the blocking and the variant (ISO C: no contraction), so
+ * all of them give the same bits as the 4 x 4 SSE2 kernel this replaced; the
+ * AVX2 4 x 8 one makes a new discretisation of the example about 40 % cheaper
+ * (17 against 28 ms, measured with benchmarks/bench_worst_step.py's model).
  */
+#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && defined(__linux__) \
+    && !defined(EPW_NO_CLONES)
+__attribute__((target_clones("avx2", "default")))
+#endif
 static void matmul(size_t k, size_t ld, const double *restrict A, const double *restrict B,
                    double *restrict C, size_t *restrict idx)
 {
@@ -304,7 +315,49 @@ static void matmul(size_t k, size_t ld, const double *restrict A, const double *
                 break;
             }
     }
-    for (j = 0; j < ld; j += 4) {
+    for (j = 0; j + 8 <= ld; j += 8) {      /* blocks of 4 x 8 (16 AVX2 registers) */
+        for (i = 0; i < k4; i += 4) {
+            const double *a0 = A + i * ld, *a1 = a0 + ld, *a2 = a1 + ld, *a3 = a2 + ld;
+            double s0[8] = {0}, s1[8] = {0}, s2[8] = {0}, s3[8] = {0};
+            size_t q;
+            for (t = 0; t < nl; t++) {
+                size_t l = idx[t];
+                const double *b = B + l * ld + j;
+                double x0 = a0[l], x1 = a1[l], x2 = a2[l], x3 = a3[l];
+                if (x0 == 0.0 && x1 == 0.0 && x2 == 0.0 && x3 == 0.0)
+                    continue;
+                for (q = 0; q < 8; q++) {
+                    s0[q] += x0 * b[q];
+                    s1[q] += x1 * b[q];
+                    s2[q] += x2 * b[q];
+                    s3[q] += x3 * b[q];
+                }
+            }
+            for (q = 0; q < 8; q++) {
+                C[i * ld + j + q] = s0[q];
+                C[(i + 1) * ld + j + q] = s1[q];
+                C[(i + 2) * ld + j + q] = s2[q];
+                C[(i + 3) * ld + j + q] = s3[q];
+            }
+        }
+        for (i = k4; i < k; i++) {              /* the last k % 4 rows */
+            const double *a0 = A + i * ld;
+            double s0[8] = {0};
+            size_t q;
+            for (t = 0; t < nl; t++) {
+                size_t l = idx[t];
+                const double *b = B + l * ld + j;
+                double x0 = a0[l];
+                if (x0 == 0.0)
+                    continue;
+                for (q = 0; q < 8; q++)
+                    s0[q] += x0 * b[q];
+            }
+            for (q = 0; q < 8; q++)
+                C[i * ld + j + q] = s0[q];
+        }
+    }
+    for (; j < ld; j += 4) {
         for (i = 0; i < k4; i += 4) {
             const double *a0 = A + i * ld, *a1 = a0 + ld, *a2 = a1 + ld, *a3 = a2 + ld;
             double c00 = 0.0, c01 = 0.0, c02 = 0.0, c03 = 0.0, c10 = 0.0, c11 = 0.0, c12 = 0.0;
