@@ -7,6 +7,7 @@ splits every step at each breakpoint of the delayed inputs.
 
 from __future__ import annotations
 
+import gc
 import itertools
 import pickle
 from dataclasses import dataclass
@@ -15,6 +16,7 @@ import numpy as np
 import pytest
 import scipy.linalg as la
 from epw_mmae import stepping
+from epw_mmae.discretise import _Discrete
 from epw_mmae.stepping import (
     DiscreteStepper,
     delay_split,
@@ -504,3 +506,138 @@ def test_history_merging_preserves_the_integral():
     got = float(h._integral(np.array([t]), np.array([0]))[0] - h._integral(np.array([0.0]),
                                                                           np.array([0]))[0])
     assert got == pytest.approx(total, rel=1e-12, abs=1e-12)
+
+
+# --------------------------------------------------------------------------
+# the cache and the worst step (issue 19, item 5)
+# --------------------------------------------------------------------------
+
+
+def test_cache_is_a_bounded_lru():
+    """Forty step sizes through a cache of eight: at most eight
+    discretisations are kept, a kept one is reused (no new discretisation), an
+    evicted one is computed again; the float lookup keeps no evicted one
+    alive (it names cache keys, not discretisations)."""
+    s = random_system(30)
+    st = DiscreteStepper(s, PHYS, cache_size=8)
+    sizes = [0.001 * (1 + k) for k in range(40)]
+    for h in sizes:
+        st.step([0.1, 0.0, 0.2], h)
+        assert len(st._cache) <= 8
+    assert st.n_discretisations == 40
+    for h in sizes[-8:]:                    # the last eight are kept
+        st.step([0.1, 0.0, 0.2], h)
+    assert st.n_discretisations == 40
+    st.step([0.1, 0.0, 0.2], sizes[0])       # evicted long ago: computed again
+    assert st.n_discretisations == 41
+    assert all(isinstance(k, tuple) for k in st._exact.values())
+    alive = [o for o in gc.get_referrers(_Discrete) if isinstance(o, _Discrete)]
+    assert len(alive) <= 8 + 2               # the cache, and the last step's and correction's
+
+
+def test_cache_is_bounded_in_bytes():
+    """Long delays and small steps make large window matrices: the cache
+    keeps what fits in ``cache_bytes`` (and always the current one)."""
+    s = random_system(31, delays=(0.0, 0.4, 0.9, 0.0))
+    one = DiscreteStepper(s, PHYS)
+    one.step([0.1, 0.0, 0.2], 0.001)
+    size = one.cache_nbytes
+    assert size > 50_000                     # the windows of 900 steps
+    st = DiscreteStepper(s, PHYS, cache_bytes=int(2.5 * size))
+    for k in range(10):
+        st.step([0.1, 0.0, 0.2], 0.001 * (1 + 0.01 * k))
+        assert st.cache_nbytes <= max(2.5 * size, st._cache[next(reversed(st._cache))].nbytes())
+        assert len(st._cache) <= 2
+    tiny = DiscreteStepper(s, PHYS, cache_bytes=1)
+    tiny.step([0.1, 0.0, 0.2], 0.001)
+    tiny.step([0.1, 0.0, 0.2], 0.002)
+    assert len(tiny._cache) == 1             # the newest stays whatever its size
+
+
+def test_last_work_says_what_a_step_computed():
+    from epw_mmae.aircraft import example_aircraft
+    from epw_mmae.statespace import build_model, mount_inputs
+    model = build_model(example_aircraft(), "flight", V=100.0, rho=1.225)
+    terms = model.mount_terms()
+    engines = model.aircraft.engine_names
+
+    def rebuild(p):
+        return model.system(mount_inputs(p, engines))
+    st = DiscreteStepper(model.system(), PHYS, terms=terms, rebuild=rebuild)
+    u = [1.0, 0.0, 0.0]
+
+    def work(h, p=None):
+        if p is not None:
+            st.set_parameters(p)
+        st.step(u, h)
+        w = st.last_work
+        return None if w is None else (w.step_size, w.mount, w.seconds > 0.0)
+
+    p0 = terms.p_ref.copy()
+    assert work(0.01) == (True, False, True)           # the first discretisation
+    assert work(0.01) is None
+    assert work(0.02) == (True, False, True)
+    assert work(0.01) is None                          # cached
+    jump = p0.copy()
+    jump[0] = 1e12                                     # outer.b_d1: exact re-discretisation
+    assert work(0.01, jump) == (False, True, True)
+    assert st.n_rediscretisations == 1
+    assert work(0.02) == (True, False, True)           # a step size new for this mount
+    assert work(0.02) is None
+    small = jump.copy()
+    small[9] *= 1.05                                   # outer.d_d4 +5 %: the correction
+    n_hold = st.n_hold_integrals
+    assert work(0.02, small) == (False, True, True)    # its hold integrals at 0.02 s
+    assert st.n_hold_integrals == n_hold + 1
+    assert work(0.02) is None
+    assert work(0.01, jump) is None                    # back to a kept mount and step size
+    assert st.kind == "dense"
+
+
+@pytest.mark.parametrize("case", ["flight", "ground"])
+def test_cached_and_fresh_discretisations_agree(case):
+    """The issue's worst case (four step sizes, a mount input to an extreme
+    allowed value every tenth step, small changes between) stepped with the
+    cache, and with a cache of one entry (every discretisation computed
+    afresh): the same outputs to 1e-10 of each output's peak (in fact the
+    same bits: a discretisation is a function of the system and the step)."""
+    from epw_mmae.aircraft import example_aircraft
+    from epw_mmae.statespace import build_model, mount_inputs
+    model = build_model(example_aircraft(), case, V=100.0 if case == "flight" else 10.0,
+                        rho=1.225)
+    terms = model.mount_terms()
+    engines = model.aircraft.engine_names
+
+    def rebuild(p):
+        return model.system(mount_inputs(p, engines))
+    names = list(terms.names)
+    rng = np.random.default_rng(5)
+    sizes = (0.005, 0.01, 0.0123, 0.02)
+    plan, p = [], terms.p_ref.copy()
+    for k in range(90):
+        if k % 10 == 3:
+            p = terms.p_ref.copy()
+            j = int(rng.integers(len(names)))
+            p[j] = (float(rng.choice([0.0, 1e12])) if ".b_d" in names[j] else
+                    1e10 if ".d_d" in names[j] else 1e7)
+        elif k % 10 == 7:
+            p = p.copy()
+            p[9] *= 1.05                       # a small change: the correction
+        u = [3.0 * np.sin(0.2 * k), 0.01 * np.sin(0.1 * k), 0.0]
+        plan.append((p, u, sizes[int(rng.integers(4))]))
+    ys, counts = [], []
+    for size in (16, 1):
+        st = DiscreteStepper(model.system(), PHYS, terms=terms, rebuild=rebuild,
+                             cache_size=size)
+        y = []
+        for p, u, h in plan:
+            st.set_parameters(p)
+            st.step(u, h)
+            y.append(st.outputs(u))
+        ys.append(np.array(y))
+        counts.append(st.n_discretisations)
+    print(f"discretisations: {counts[0]} cached, {counts[1]} afresh over {len(plan)} steps")
+    assert counts[1] > counts[0] + 20     # the second run really computed them again
+    assert np.isfinite(ys[0]).all()
+    peak = np.maximum(np.abs(ys[1]).max(axis=0), 1e-300)
+    assert (np.abs(ys[0] - ys[1]) / peak).max() <= 1e-10

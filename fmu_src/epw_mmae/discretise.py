@@ -269,11 +269,19 @@ class _Base:
         self._set_basis(None, None)
 
     def _set_basis(self, P, Pinv) -> None:
-        sysd, terms, n = self.sysd, self.terms, self.sysd.n
-        if self.kind == "dense":
-            P = np.eye(n)
-            Pinv = np.eye(n)
+        sysd, terms = self.sysd, self.terms
         self.P, self.Pinv = P, Pinv
+        if self.kind == "dense":
+            # ξ = x: the system's own matrices (a product with the identity
+            # would give the same values, and cost an exact re-discretisation
+            # at a new mount more than the rest of its set-up)
+            self.B = np.ascontiguousarray(sysd.B)
+            self.C = np.ascontiguousarray(sysd.C)
+            if terms is not None:
+                self.E = np.ascontiguousarray(terms.E)
+                self.F = np.ascontiguousarray(terms.F.T)           # (R, n)
+                self.Ec = np.ascontiguousarray(terms.Ec)
+            return
         self.B = np.ascontiguousarray(Pinv @ sysd.B)
         self.C = np.ascontiguousarray(sysd.C @ P)
         if terms is not None:
@@ -282,10 +290,10 @@ class _Base:
             self.Ec = np.ascontiguousarray(terms.Ec)
 
     def to_xi(self, x: np.ndarray) -> np.ndarray:
-        return self.Pinv @ x
+        return np.array(x, float) if self.Pinv is None else self.Pinv @ x
 
     def to_x(self, xi: np.ndarray) -> np.ndarray:
-        return self.P @ xi
+        return np.array(xi, float) if self.P is None else self.P @ xi
 
 
 def _modal_basis(A: np.ndarray):
@@ -461,6 +469,15 @@ class _Discrete:
         self.M = None
         if self.Phi is not None and self.windows:
             self.M = np.ascontiguousarray(np.hstack([self.Phi] + [G for _, G in self.windows]))
+
+    def nbytes(self) -> int:
+        """Memory held by this discretisation [bytes] (its arrays; the hold
+        integrals once computed): what the stepper's cache budget counts."""
+        arrays = [self.Phi, self.Gamma, self.M] + [getattr(self, k, None) for k in ("Eb", "ec", "er")]
+        arrays += [G for _, G in self.windows]
+        if self._psi is not None:
+            arrays += list(self._psi)
+        return sum(a.nbytes for a in arrays if a is not None)
 
     def propagate(self, xi: np.ndarray, out: np.ndarray) -> None:
         """out = Φ_ξ ξ."""

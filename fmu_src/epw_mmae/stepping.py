@@ -47,14 +47,40 @@ Step sizes and the cache
 Variable steps work: the history is time-stamped.  Discretisations are
 cached, keyed on the step size rounded to 1e-9 relative (fmpy's
 ``communicationStepSize`` jitters by a few ULPs from step to step) and on the
-system version; nothing is allocated per step on the uniform path.
+system version (the reference mount); nothing is allocated per step on the
+uniform path.  The cache is a bounded LRU: at most ``cache_size``
+discretisations and :data:`CACHE_BYTES` of their arrays (one with long delays
+and small steps holds large window matrices), the most recent always kept.
+
+The worst step (issue 19, item 5)
+---------------------------------
+A plain step is a product with the cached matrices.  A step costs a matrix
+exponential of the (n + n_u)-square augmented matrix, O(n³), when it needs a
+discretisation the cache does not hold: a step size not used with the
+current reference mount among the last ``cache_size``, an exact
+re-discretisation at a new mount (a change of more than
+:data:`REL_CHANGE_MAX`, or one held :data:`SETTLE_STEPS` steps), or the
+correction's hold integrals at a step size (the first corrected step there:
+one exponential of size n + 2R).  Nothing cheaper is exact: Φ = e^{A h} is a
+new n × n matrix for every h and A, and the mount's low-rank structure does
+not carry through the exponential (the rank grows with every squaring).
+For the example (180 states) that is about 10 ms with scipy against a plain
+step of about 15 µs, and at most two of them fall on one step (a new step
+size and the first correction of a mount change at it), whatever the
+allowed values: the squarings grow with log ‖A h‖ only.  A mount
+re-discretisation is stepped in the system's own coordinates (one
+exponential; the modal form would add an eigen-decomposition and its
+check).  :attr:`DiscreteStepper.last_work` says what the last step computed
+and how long it took, so that the FMUs can say once why a step was slow.
 """
 
 from __future__ import annotations
 
 import math
+import time
 from collections import OrderedDict
 from collections.abc import Callable, Hashable, Mapping, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -77,9 +103,11 @@ from .input_history import InputHistory
 
 REL_CHANGE_MAX = 0.25  # largest relative parameter change stepped by the low-rank correction
 SETTLE_STEPS = 32   # a parameter change held this many steps is discretised exactly
+CACHE_BYTES = 64 << 20   # the cached discretisations' arrays at most [bytes] (the newest kept)
 STATE_VERSION = 2
 
 __all__ = [
+    "CACHE_BYTES",
     "COND_MAX",
     "HISTORY_ROWS",
     "KEY_REL",
@@ -89,6 +117,7 @@ __all__ = [
     "DiscreteStepper",
     "InputHistory",
     "StepDiverged",
+    "StepWork",
     "delay_split",
     "discretise_zoh",
     "step_size_key",
@@ -97,6 +126,27 @@ __all__ = [
 # --------------------------------------------------------------------------
 # the stepper
 # --------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class StepWork:
+    """What a step computed beyond a plain step (a cache miss).
+
+    Attributes
+    ----------
+    step_size : bool
+        A discretisation at a step size new for the current reference mount.
+    mount : bool
+        Work caused by a mount change: an exact re-discretisation at the new
+        mount (its discretisation at this step size included), or the hold
+        integrals of the correction at this step size.
+    seconds : float
+        Wall time spent on it [s] (``time.perf_counter``).
+    """
+
+    step_size: bool
+    mount: bool
+    seconds: float
+
 
 class DiscreteStepper:
     """Exact zero-order-hold stepping of a :class:`LinearSystem` with delayed
@@ -117,7 +167,10 @@ class DiscreteStepper:
     token : hashable, optional
         Version token of ``system`` for the cache (see :meth:`set_system`).
     cache_size : int
-        Number of (system, step size) discretisations kept.
+        Number of (system, step size) discretisations kept (and of systems).
+    cache_bytes : int
+        Most memory the kept discretisations' arrays may take [bytes]; the
+        least recently used go first, the current one always stays.
     terms : MountTerms, optional
         The affine parameter structure; enables :meth:`set_parameters`.
     rebuild : callable, optional
@@ -136,16 +189,23 @@ class DiscreteStepper:
         Discretisations computed so far (cache misses).
     n_rediscretisations : int
         Exact re-discretisations caused by parameter changes.
+    n_hold_integrals : int
+        Hold integrals of the correction computed (one per reference mount
+        and step size at most).
+    last_work : StepWork or None
+        What the last step computed beyond a plain step (None: nothing).
     """
 
     def __init__(self, system, physical_inputs: Sequence[str] | None = None, *, t0: float = 0.0,
-                 token: Hashable | None = None, cache_size: int = 16, terms=None,
-                 rebuild: Callable | None = None, modal: bool = True, uniform_path: bool = True):
+                 token: Hashable | None = None, cache_size: int = 16,
+                 cache_bytes: int = CACHE_BYTES, terms=None, rebuild: Callable | None = None,
+                 modal: bool = True, uniform_path: bool = True):
         if physical_inputs is None:
             physical_inputs = tuple(dict.fromkeys(system.input_source))
         self.physical_inputs = tuple(physical_inputs)
         self.n_phys = len(self.physical_inputs)
-        self.cache_size = int(cache_size)
+        self.cache_size = max(1, int(cache_size))
+        self.cache_bytes = int(cache_bytes)
         self.modal = bool(modal)
         self.uniform_path = bool(uniform_path)
         self._terms = terms
@@ -158,6 +218,10 @@ class DiscreteStepper:
         self._next_token = 0
         self.n_discretisations = 0
         self.n_rediscretisations = 0
+        self.n_hold_integrals = 0
+        self.last_work: StepWork | None = None
+        self._work_s = 0.0             # this step's cache-miss work: seconds, and why
+        self._work_size = self._work_mount = False
         self._base = None
         self._xi = None
         self.hist = InputHistory(self.n_phys)
@@ -238,22 +302,28 @@ class DiscreteStepper:
         """The cached discretisation for the step ``h`` (computed on a miss)."""
         if h == self._last_h:
             return self._last_d
-        d = self._exact.get(h)        # the few jittered floats of one step size
-        if d is not None:
+        key = self._exact.get(h)      # the few jittered floats of one step size
+        d = self._cache.get(key) if key is not None else None
+        if d is not None and d.base is self._base:
+            self._cache.move_to_end(key)
             self._last_h, self._last_d = h, d
             return d
+        t0 = time.perf_counter()
         base = self._base
         hk = step_size_key(h)
-        if base.kind == "modal" and hk not in base.verified and not _modal_holds(base, h):
-            # the modal form is not exact to round-off at this step size
-            x = base.to_x(self._xi)
-            base.dense_fallback()
-            self._alloc_work(base.to_xi(x))
-            for k in [k for k, v in self._cache.items() if v.base is base]:
-                del self._cache[k]
-            self._exact = {}
-            if self._terms is not None:
-                self._dp_changed()
+        miss = False
+        if base.kind == "modal" and hk not in base.verified:
+            miss = True                   # the check costs a dense discretisation
+            if not _modal_holds(base, h):
+                # the modal form is not exact to round-off at this step size
+                x = base.to_x(self._xi)
+                base.dense_fallback()
+                self._alloc_work(base.to_xi(x))
+                for k in [k for k, v in self._cache.items() if v.base is base]:
+                    del self._cache[k]
+                self._exact = {}
+                if self._terms is not None:
+                    self._dp_changed()
         if self._base.kind == "modal":
             self._base.verified.add(hk)
         key = (self._base.sysd.token, hk)
@@ -261,16 +331,41 @@ class DiscreteStepper:
         if d is None or d.base is not self._base:
             d = _Discrete(self._base, float(h))
             self.n_discretisations += 1
+            miss = True
             self._cache[key] = d
-            while len(self._cache) > self.cache_size:
-                self._cache.popitem(last=False)
+            self._trim_cache()
         else:
             self._cache.move_to_end(key)
         if len(self._exact) > 64:
             self._exact.clear()
-        self._exact[h] = d
+        self._exact[h] = key
         self._last_h, self._last_d = h, d
+        if miss:
+            self._note_work(t0, mount=False)
         return d
+
+    def _trim_cache(self) -> None:
+        """Drop the least recently used discretisations beyond ``cache_size``
+        entries or ``cache_bytes`` of arrays (the newest always stays)."""
+        cache = self._cache
+        while len(cache) > 1 and (len(cache) > self.cache_size
+                                  or self.cache_nbytes > self.cache_bytes):
+            cache.popitem(last=False)
+
+    @property
+    def cache_nbytes(self) -> int:
+        """Memory of the cached discretisations' arrays [bytes]."""
+        return sum(d.nbytes() for d in self._cache.values())
+
+    def _note_work(self, t0: float, mount: bool) -> None:
+        """Add the work since ``t0`` (perf_counter) to this step's account:
+        caused by a mount change, or by the step size (unless a mount
+        re-discretisation in this step made it necessary)."""
+        self._work_s += time.perf_counter() - t0
+        if mount:
+            self._work_mount = True
+        elif not self._work_mount:
+            self._work_size = True
 
     # ------------------------------------------------------------------ parameters
     @property
@@ -319,6 +414,12 @@ class DiscreteStepper:
         c = self._corr
         if c is None or c[0] is not d:
             act = self._act
+            if d._psi is None:          # the hold integrals: an exponential of size n + 2R
+                t0 = time.perf_counter()
+                d.psi()
+                self.n_hold_integrals += 1
+                self._note_work(t0, mount=True)
+                self._trim_cache()
             P0a, P1 = d.psi()
             Fa = np.ascontiguousarray(self._base.F[act])
             Psa = np.ascontiguousarray(P0a[:, act])
@@ -351,15 +452,22 @@ class DiscreteStepper:
         return c
 
     def _rediscretise(self) -> None:
-        """Make the current parameters the exact reference."""
+        """Make the current parameters the exact reference.
+
+        In the system's own coordinates: the bounded path (one matrix
+        exponential at each step size; the modal form would add an
+        eigen-decomposition and, at every step size, its check against the
+        dense discretisation, for steps that agree to 1e-10 of each output's
+        peak either way)."""
+        t0 = time.perf_counter()
+        self._work_mount = True        # the discretisation at the new mount is its work
         p = self._p.copy()
         system = self._rebuild(p)
         self._p_ref = p
         self._p_scale = np.maximum(np.abs(p), self._floor)
         self.n_rediscretisations += 1
-        # the same model: where the modal form did not hold it will not now
-        self.set_system(system, token=("p", tuple(p.tolist())),
-                        modal=self.modal and self._base.kind == "modal")
+        self.set_system(system, token=("p", tuple(p.tolist())), modal=False)
+        self._note_work(t0, mount=True)
 
     # ------------------------------------------------------------------ state
     def reset(self, t0: float = 0.0) -> None:
@@ -511,6 +619,15 @@ class DiscreteStepper:
         StepDiverged
             The step would make the state non-finite (the state is unchanged).
         """
+        self._work_s = 0.0
+        self._work_size = self._work_mount = False
+        try:
+            self._step(u_phys, h)
+        finally:
+            self.last_work = (StepWork(self._work_size, self._work_mount, self._work_s)
+                              if self._work_size or self._work_mount else None)
+
+    def _step(self, u_phys, h: float) -> None:
         if not (h > 0.0 and math.isfinite(h)):
             raise ValueError(f"step size h: {h!r} is not allowed (allowed: finite, > 0 s)")
         for i in range(self.n_phys):
@@ -564,7 +681,7 @@ class DiscreteStepper:
             if minv is False:        # the implicit system is singular: be exact instead
                 hist.pop()
                 self._rediscretise()
-                return self.step(u_phys, h)
+                return self._step(u_phys, h)
             g, f = self._gbuf, self._fbuf
             np.dot(Fa, xi, out=g)                       # f_k = dp F_a x_k
             np.multiply(self._dp_a, g, out=f)
