@@ -37,6 +37,7 @@ ROOT = Path(__file__).resolve().parents[1]
 NATIVE = ROOT / "fmu_src" / "native"
 CFLAGS = ["-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-pedantic", "-fPIC"]
 EPW_OK, EPW_WARNING, EPW_DISCARD, EPW_ERROR = 0, 1, 2, 3
+EPW_WORK_STEP_SIZE, EPW_WORK_MOUNT = 1, 2
 REL_TOL = 1e-9
 PHYS = interface.PHYSICAL_INPUTS
 
@@ -90,6 +91,9 @@ def _load(path: Path) -> ctypes.CDLL:
         "epw_core_time": (ctypes.c_double, [vp]), "epw_core_n_steps": (sz, [vp]),
         "epw_core_n_rediscretisations": (sz, [vp]),
         "epw_core_n_discretisations": (sz, [vp]),
+        "epw_core_n_hold_integrals": (sz, [vp]),
+        "epw_core_last_work": (ctypes.c_int, [vp, dp]),
+        "epw_core_prepare": (ctypes.c_int, [vp, ctypes.c_double, cp, sz]),
         "epw_core_get_x": (None, [vp, dp]),
         "epw_core_state_size": (sz, [vp]),
         "epw_core_state_save": (ctypes.c_int, [vp, cp, sz]),
@@ -175,6 +179,17 @@ class Core:
     def set_mount(self, p) -> None:
         p = np.ascontiguousarray(p, float)
         self.L.epw_core_set_mount(self.ptr, _dptr(p))
+
+    def work(self) -> tuple[int, float]:
+        """(EPW_WORK_* bits, processor seconds) of the last step."""
+        secs = ctypes.c_double(-1.0)
+        bits = self.L.epw_core_last_work(self.ptr, ctypes.byref(secs))
+        return bits, secs.value
+
+    def prepare(self, h: float) -> int:
+        rc = self.L.epw_core_prepare(self.ptr, float(h), self._msg, 512)
+        self.message = self._msg.value.decode() if rc else ""
+        return rc
 
     def reset(self, t0: float) -> None:
         self.L.epw_core_reset(self.ptr, t0)
@@ -592,6 +607,104 @@ def test_kernel_variants_give_the_same_bits(flight, lib, tmp_path):
         assert c.count("discretisations") > 3 and c.count("rediscretisations") >= 1
         xs.append(c.x)
     np.testing.assert_array_equal(xs[0], xs[1])
+
+
+def test_cache_is_a_bounded_lru(flight, lib):
+    """Twenty step sizes through the core's EPW_CACHE_ENTRIES = 16 slots: the
+    last sixteen are kept (stepping at them computes nothing), the first was
+    evicted (computed again); the slots' arrays have a fixed size, so the
+    memory is bounded too."""
+    c = Core(Model(lib, flight.blob))
+    sizes = [0.001 * (1 + k) for k in range(20)]
+    for h in sizes:
+        assert c.step([1.0, 0.0, 0.0], h) == EPW_OK
+    assert c.count("discretisations") == 20
+    for h in sizes[-16:]:
+        assert c.step([1.0, 0.0, 0.0], h) == EPW_OK
+        assert c.work() == (0, 0.0)
+    assert c.count("discretisations") == 20
+    assert c.step([1.0, 0.0, 0.0], sizes[0]) == EPW_OK
+    assert c.count("discretisations") == 21
+    assert c.work()[0] == EPW_WORK_STEP_SIZE
+
+
+def issue19_schedule(fm, n=120, seed=19):
+    """Four step sizes, a mount input to an extreme allowed value every tenth
+    step (the previous one back), a small change between: (u, h, mount)."""
+    rng = np.random.default_rng(seed)
+    names = list(fm.mount_names)
+    p0 = np.array(fm.terms.p_ref, float)
+    sched, p = [], p0.copy()
+    for k in range(n):
+        mount = None
+        if k % 10 == 3:
+            p = p0.copy()
+            j = int(rng.integers(len(names)))
+            p[j] = (float(rng.choice([0.0, 1e12])) if ".b_d" in names[j] else
+                    1e10 if ".d_d" in names[j] else 1e7)
+            mount = p
+        elif k % 10 == 7:
+            p = p.copy()
+            p[9] *= 1.05
+            mount = p
+        h = (0.005, 0.01, 0.0123, 0.02)[int(rng.integers(4))]
+        sched.append(([3.0 * np.sin(0.2 * k), 0.0, 0.0], h, mount))
+    return sched
+
+
+def test_cached_and_fresh_discretisations_agree(flight, lib, tmp_path):
+    """The issue's worst case with the cache and with a core of one slot
+    (EPW_CACHE_ENTRIES=1: every discretisation computed afresh): the same
+    outputs to 1e-10 of each output's peak (in fact the same bits)."""
+    fresh = _load(_compile(tmp_path / "libepw_core_fresh.so", [NATIVE / "epw_core.c"],
+                           extra=("-DEPW_CACHE_ENTRIES=1",)))
+    sched = issue19_schedule(flight)
+    ys, counts = [], []
+    for L in (lib, fresh):
+        c = Core(Model(L, flight.blob))
+        y = []
+        for u, h, mount in sched:
+            if mount is not None:
+                c.set_mount(mount)
+            assert c.step(u, h) == EPW_OK, c.message
+            y.append(c.outputs(u))
+        ys.append(np.array(y))
+        counts.append(c.count("discretisations"))
+    print(f"discretisations: {counts[0]} cached, {counts[1]} afresh over {len(sched)} steps")
+    assert counts[1] > counts[0] + 20
+    assert np.isfinite(ys[0]).all()
+    peak = np.maximum(np.abs(ys[1]).max(axis=0), 1e-300)
+    rel = float((np.abs(ys[0] - ys[1]) / peak).max())
+    print(f"AGREE cached against fresh: {rel:.3g}")
+    assert rel <= 1e-10
+
+
+def test_last_work_and_prepare(flight, lib):
+    """epw_core_prepare discretises ahead (the first step at that size is a
+    plain one); epw_core_last_work names what a step computed beyond a plain
+    step, with its processor time."""
+    c = Core(Model(lib, flight.blob))
+    u = [1.0, 0.0, 0.0]
+    assert c.prepare(0.0) == EPW_ERROR and "not allowed" in c.message
+    assert c.prepare(0.01) == EPW_OK
+    assert c.count("discretisations") == 1
+    assert c.step(u, 0.01) == EPW_OK and c.work() == (0, 0.0)
+    assert c.count("discretisations") == 1
+    assert c.step(u, 0.02) == EPW_OK
+    bits, secs = c.work()
+    assert bits == EPW_WORK_STEP_SIZE and secs > 0.0
+    assert c.step(u, 0.02) == EPW_OK and c.work() == (0, 0.0)
+    p = np.array(flight.terms.p_ref, float)
+    p[0] = 1e12                                       # exact re-discretisation
+    c.set_mount(p)
+    assert c.step(u, 0.02) == EPW_OK and c.work()[0] == EPW_WORK_MOUNT
+    assert c.count("rediscretisations") == 1
+    assert c.step(u, 0.01) == EPW_OK and c.work()[0] == EPW_WORK_STEP_SIZE
+    p[9] *= 1.05                                      # the correction's hold integrals
+    c.set_mount(p)
+    assert c.step(u, 0.01) == EPW_OK and c.work()[0] == EPW_WORK_MOUNT
+    assert c.count("hold_integrals") == 1
+    assert c.step(u, 0.01) == EPW_OK and c.work() == (0, 0.0)
 
 
 # --------------------------------------------------------------------------

@@ -64,6 +64,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 
 /* the byte layouts assume IEEE 754 binary64 doubles */
 typedef char epw_check_double[(sizeof(double) == 8 && DBL_MANT_DIG == 53) ? 1 : -1];
@@ -77,7 +78,7 @@ typedef char epw_check_size_t[sizeof(size_t) <= sizeof(double) ? 1 : -1];
 #define HISTORY_CAP0 64       /* InputHistory's initial capacity (its growth policy is mirrored) */
 #define REL_CHANGE_MAX 0.25   /* largest relative mount change stepped by the correction */
 #define SETTLE_STEPS 32       /* a change held this many steps is discretised exactly */
-#define CACHE_ENTRIES 16      /* discretisations kept (DiscreteStepper's cache_size) */
+#define CACHE_ENTRIES EPW_CACHE_ENTRIES   /* discretisations kept (epw_core.h) */
 
 /* ---- limits and codes of epw_mmae.native_blob (keep in step with it) ---- */
 #define BLOB_HEADER 128u
@@ -1603,7 +1604,11 @@ struct epw_core {
     size_t n, nu, ldn, ldz;
     double t0, t;
     int started;
-    unsigned long long n_steps, n_redisc, n_disc;
+    unsigned long long n_steps, n_redisc, n_disc, n_psi;
+    /* what the last step computed beyond a plain step (EPW_WORK_* bits) and
+       the processor time it took [s] (issue 19: the FMI layer says it once) */
+    int work;
+    double work_s;
     double *zbuf[2];
     int zi;                      /* z = zbuf[zi] = [x; u-bar; 0], the next state goes to the other */
     /* the mount */
@@ -1872,6 +1877,23 @@ double epw_core_time(const epw_core *c) { return c->t; }
 size_t epw_core_n_steps(const epw_core *c) { return (size_t)c->n_steps; }
 size_t epw_core_n_rediscretisations(const epw_core *c) { return (size_t)c->n_redisc; }
 size_t epw_core_n_discretisations(const epw_core *c) { return (size_t)c->n_disc; }
+size_t epw_core_n_hold_integrals(const epw_core *c) { return (size_t)c->n_psi; }
+
+int epw_core_last_work(const epw_core *c, double *seconds)
+{
+    if (seconds)
+        *seconds = c->work ? c->work_s : 0.0;
+    return c->work;
+}
+
+/* processor time since t0 [s]; 0 where the clock is not available */
+static double seconds_since(clock_t t0)
+{
+    clock_t t1 = clock();
+    if (t0 == (clock_t)-1 || t1 == (clock_t)-1)
+        return 0.0;
+    return (double)(t1 - t0) / (double)CLOCKS_PER_SEC;
+}
 
 void epw_core_get_x(const epw_core *c, double *x)
 {
@@ -2010,9 +2032,13 @@ static disc_t *disc_get(epw_core *c, double h, const double *pref, const double 
             d->h = c->seed_h;
         c->seed_h = 0.0;
     }
-    if (disc_zoh(m, A, d->h, d->MG, c->ldz)) {
-        *oom = 1;
-        return NULL;
+    {
+        clock_t t0 = clock();
+        if (disc_zoh(m, A, d->h, d->MG, c->ldz)) {
+            *oom = 1;
+            return NULL;
+        }
+        c->work_s += seconds_since(t0);
     }
     memcpy(d->pref, pref, m->P * sizeof(double));
     d->key_e = e;
@@ -2032,6 +2058,7 @@ static int disc_psi(epw_core *c, disc_t *d)
     const epw_model *m = c->m;
     size_t n = m->n, R = m->R, k = n + 2 * R, ld = pad4(k), i, cc, ldn = c->ldn;
     double *w, *res, h = d->h;
+    clock_t t0;
     if (d->has_psi)
         return 0;
     if (!d->PsaT) {
@@ -2047,6 +2074,7 @@ static int disc_psi(epw_core *c, disc_t *d)
     w = (double *)calloc(expm_work_size(k, ld), sizeof(double));
     if (!w)
         return -1;
+    t0 = clock();
     /* expm([[A h, E h, 0], [0, 0, I], [0, 0, 0]]) = [[Phi, Psi0 E, Psi1 E], ...] */
     for (i = 0; i < n; i++) {
         for (cc = 0; cc < n; cc++)
@@ -2065,6 +2093,9 @@ static int disc_psi(epw_core *c, disc_t *d)
         }
     free(w);
     d->has_psi = 1;
+    c->n_psi++;
+    c->work |= EPW_WORK_MOUNT;        /* hold integrals are needed for a mount change only */
+    c->work_s += seconds_since(t0);
     return 0;
 }
 
@@ -2141,6 +2172,20 @@ static int correction_prepare(epw_core *c, disc_t *d)
     return 0;
 }
 
+int epw_core_prepare(epw_core *c, double h, char *msg, size_t msglen)
+{
+    int oom = 0;
+    if (!(h > 0.0) || !isfinite(h)) {
+        set_msg(msg, msglen, "step size h = %g is not allowed (allowed: finite, > 0 s)", h);
+        return EPW_ERROR;
+    }
+    if (!disc_get(c, h, c->p_ref, c->A_ref, &oom)) {
+        set_msg(msg, msglen, "out of memory for the discretisation at h = %g s", h);
+        return EPW_ERROR;
+    }
+    return EPW_OK;
+}
+
 /* the physical inputs' time average over [a, a + h) of channel j (non-uniform path) */
 static double channel_average(const epw_core *c, size_t j, double h)
 {
@@ -2159,7 +2204,10 @@ int epw_core_step(epw_core *c, const double *u_phys, double h, char *msg, size_t
     double *A_use, *z, *zn, keep_time, ss;
     size_t N, cap0 = 0, uni0 = 0, prev0 = 0;
     long long lo, settle_new = c->settle;
+    unsigned long long disc0 = c->n_disc;
 
+    c->work = 0;
+    c->work_s = 0.0;
     if (!(h > 0.0) || !isfinite(h)) {
         set_msg(msg, msglen, "step size h = %g is not allowed (allowed: finite, > 0 s)", h);
         return EPW_ERROR;
@@ -2188,6 +2236,10 @@ again:
         set_msg(msg, msglen, "out of memory for the discretisation at h = %g s", h);
         return EPW_ERROR;
     }
+    /* a discretisation computed now: for the new mount, or for a step size new
+       at this reference mount (disc_get timed it) */
+    if (c->n_disc != disc0)
+        c->work |= redisc ? EPW_WORK_MOUNT : EPW_WORK_STEP_SIZE;
     if (!c->started) {
         cap0 = c->hist.cap;
         hist_lay_zero_rows(&c->hist, c->t0, d->h, rows_needed(d, 0));

@@ -36,6 +36,15 @@ extern "C" {
 
 enum { EPW_OK = 0, EPW_WARNING = 1, EPW_DISCARD = 2, EPW_ERROR = 3 };
 
+/* Discretisations a core keeps (DiscreteStepper's cache_size): a bounded LRU
+   keyed on (reference mount, step size); each entry's arrays have a fixed
+   size for a model, about 8 (n (n + n_u) + 2 n R) bytes.  A step at a kept
+   pair is a plain step, a step at another one computes a matrix exponential.
+   A compile-time option (-DEPW_CACHE_ENTRIES=N, N >= 1; tests build N = 1). */
+#ifndef EPW_CACHE_ENTRIES
+#define EPW_CACHE_ENTRIES 16
+#endif
+
 /* kinds of FMU variables in the model's variable table */
 enum {
     EPW_VAR_INPUT_PHYS = 1,   /* input: physical input `index` (gust.w_y, runway.h_nose, ...) */
@@ -115,6 +124,22 @@ size_t epw_core_n_rediscretisations(const epw_core *c);
 size_t epw_core_n_discretisations(const epw_core *c);
 /* added by the core: the state vector x (n_states values) */
 void epw_core_get_x(const epw_core *c, double *x);
+
+/* What the last epw_core_step computed beyond a plain step (issue 19, item
+   5): 0, or bits of EPW_WORK_STEP_SIZE (a discretisation at a step size new
+   for the reference mount: a matrix exponential) and EPW_WORK_MOUNT (a mount
+   change: the exact discretisation at the new mount, or the hold integrals of
+   the mount correction at this step size).  *seconds (if not NULL): the
+   processor time that work took (C clock()), 0 for a plain step. */
+enum { EPW_WORK_STEP_SIZE = 1, EPW_WORK_MOUNT = 2 };
+int epw_core_last_work(const epw_core *c, double *seconds);
+/* hold integrals of the mount correction computed (cache misses) since creation */
+size_t epw_core_n_hold_integrals(const epw_core *c);
+/* Discretise for steps of h at the reference mount now (cached as a step
+   would): e.g. in the initialisation, so that the first step at h is a plain
+   one.  Changes nothing else; the same numbers as when the step computes it.
+   EPW_ERROR for h not finite or <= 0, or out of memory. */
+int epw_core_prepare(epw_core *c, double h, char *msg, size_t msglen);
 
 /* The complete state (time, x, mount, reference mount, history, counters)
    as bytes in a checked layout (magic, version, model fingerprint, lengths,
