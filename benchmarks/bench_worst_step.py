@@ -2,6 +2,7 @@
 against a plain step, on both FMUs (prints figures; not a test).
 
     python -m benchmarks.bench_worst_step [--steps N] [--rounds R] [--native FMU] [--python FMU]
+                                          [--extra LABEL=FMU ...]
 
 Each loop is an fmpy ``FMU2Slave`` loop of setReal (``gust.w_y``, and a
 mount input where the pattern changes one) + doStep + getReal (4 outputs),
@@ -26,6 +27,11 @@ that is costly by its work is costly in every round, a step slowed by the
 machine (preemption, another process) in one: so the cost of step k is the
 *minimum* over the rounds, and the worst step is the largest of those.  The
 plain step is the median over the steps of the ``plain`` pattern.
+
+``--extra`` adds FMUs to the same interleaved rounds (e.g. the FMUs of
+another commit: before/after figures under the same machine load).  The
+Python FMU's discretisations run on OpenBLAS: on a machine whose other core
+is busy, run with ``OPENBLAS_NUM_THREADS=1`` (the README's advice to hosts).
 
 Target (issue 19, item 5): every step <= 10 x a plain step, or the FMU says
 once through the FMI log why a step is slow and what it cost.
@@ -180,7 +186,10 @@ def main(argv=None) -> int:
     ap.add_argument("--rounds", type=int, default=3, help="interleaved rounds")
     ap.add_argument("--native", default=None, help="native FMU (default: export one now)")
     ap.add_argument("--python", default=None, help="Python FMU (default: build one now)")
+    ap.add_argument("--extra", action="append", default=[], metavar="LABEL=FMU",
+                    help="another FMU in the same rounds (repeatable)")
     args = ap.parse_args(argv)
+    extra = dict(e.split("=", 1) for e in args.extra)
     load = os.getloadavg()[0]
     with tempfile.TemporaryDirectory(prefix="epw_bench_worst_") as tmp:
         tmp = Path(tmp)
@@ -188,11 +197,16 @@ def main(argv=None) -> int:
         python = Path(args.python) if args.python else build(tmp / "python", False)
         print("EnginePylonWing worst-step benchmark")
         print(f"  native FMU {native}\n  Python FMU {python}")
+        for label, path in extra.items():
+            print(f"  {label}: {path}")
         print(f"  python {sys.version.split()[0]}, {os.cpu_count()} cores, load average "
-              f"{load:.2f}; {args.rounds} interleaved rounds of {args.steps} steps per pattern, "
-              "each step timed alone (set inputs + doStep + getReal of 4 outputs); the cost of "
-              "a step is its minimum over the rounds")
-        best = measure({"native FMU": native, "Python FMU": python}, args.steps, args.rounds)
+              f"{load:.2f}, OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS')}; "
+              f"{args.rounds} interleaved rounds of {args.steps} steps per pattern, each step "
+              "timed alone (set inputs + doStep + getReal of 4 outputs); the cost of a step is "
+              "its minimum over the rounds")
+        fmus = {"native FMU": native, "Python FMU": python}
+        fmus.update({label: Path(path) for label, path in extra.items()})
+        best = measure(fmus, args.steps, args.rounds)
     for line in report(best):
         print(line)
     print(f"\n  load average before/after {load:.2f} / {os.getloadavg()[0]:.2f}")

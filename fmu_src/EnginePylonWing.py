@@ -166,7 +166,7 @@ class EnginePylonWing(Fmi2Slave):
         component = _submodule(pkg, "component")
         # the state hooks run on the class, without an instance: they find the codec here
         type(self)._codec = _submodule(pkg, "fmu_state")
-        self._status = {component.WARNING: Fmi2Status.warning,
+        self._status = {component.INFO: Fmi2Status.ok, component.WARNING: Fmi2Status.warning,
                         component.DISCARD: Fmi2Status.discard, component.ERROR: Fmi2Status.error}
         self._c = component.Component(self._log)
         self._register()

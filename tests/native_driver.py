@@ -67,7 +67,9 @@ def run(fmu, npz_in, npz_out, params=None, outputs=None, logging=False):
     np.savez(npz_out, t=t, y=y, outputs=np.array(outs))
     bad = [(k, s) for k, s in enumerate(statuses) if s != OK]
     return {"init": st_init, "bad_steps": bad[:10], "n_bad": len(bad),
-            "messages": [m for m in inst.messages if m[0] >= WARNING][:20]}
+            "messages": [m for m in inst.messages if m[0] >= WARNING][:20],
+            # information messages (status fmi2OK) of the steps, e.g. why one was slow
+            "notes": [m[1] for m in inst.messages if m[0] == OK and "discretising" in m[1]][:20]}
 
 
 def _steps(inst, vin, u, h, n):

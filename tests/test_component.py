@@ -221,3 +221,42 @@ def test_a_running_state_restores_exactly_into_a_fresh_component(running):
         b = make(init)
         b.restore(saved)
         assert run(b, t) == y, init
+
+
+def test_slow_steps_are_said_once_per_cause():
+    """The DefaultExperiment's step size is discretised in the initialisation
+    (the first step at it is a plain one); a step size new later, and a mount
+    change that re-discretises, are each said once, as a note (the step
+    succeeds) naming the cost in ms; later ones, and the first step of a
+    run at another step size, say nothing."""
+    log = Log()
+    c = component.Component(log)
+    c.enter_initialization()
+    c.exit_initialization()
+    st = c.stepper
+    assert st.n_discretisations == 1
+    assert c.do_step(0.0, component.DEFAULT_STEP)
+    assert st.n_discretisations == 1 and st.last_work is None
+    t = component.DEFAULT_STEP
+    for h in (0.02, 0.005, 0.0123):
+        assert c.do_step(t, h)
+        t += h
+    notes = [m for lv, m in log if lv == component.INFO]
+    assert len(notes) == 1 and "step size h = 0.02 s is new" in notes[0], notes
+    assert " ms (wall time) discretising" in notes[0] and "said once" in notes[0]
+    i = vr(c, "outer.b_d1")
+    for v in (1e12, 0.0):
+        c.set([i], [v], "Real")
+        assert c.do_step(t, 0.01)
+        t += 0.01
+    notes = [m for lv, m in log if lv == component.INFO]
+    assert len(notes) == 2 and "the mount inputs changed" in notes[1], notes
+    assert component.WARNING not in log.levels() and component.ERROR not in log.levels()
+    # a new run (reset) may say it again; its first step says nothing
+    c.reset()
+    c.enter_initialization()
+    c.exit_initialization()
+    assert c.do_step(0.0, 0.005)
+    assert [m for lv, m in log if lv == component.INFO] == notes
+    assert c.do_step(0.005, 0.02)
+    assert len([m for lv, m in log if lv == component.INFO]) == 3

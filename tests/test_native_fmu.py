@@ -282,6 +282,40 @@ def test_mount_change_changes_the_response(fmus, tmp_path):
     assert np.max(np.abs(y1[k1 + 1:, i] - y0[k1 + 1:, i])) > 1e-3 * np.max(np.abs(y0[:, i]))
 
 
+def test_slow_steps_are_said_once_on_both_fmus(fmus, tmp_path):
+    """Issue 19, item 5: the step that discretises the model anew for a new
+    step size, and the one that does for a mount change, are each said once
+    through the FMI log (a note: status fmi2OK, the step's result is right),
+    with the cost in ms, on both FMUs; the first step (at the
+    DefaultExperiment's step size, discretised in the initialisation) and the
+    repeats say nothing, and every step returns fmi2OK."""
+    h = np.array([0.01] * 5 + [0.02] * 5 + [0.005] * 5 + [0.01] * 10 + [0.02] * 5)
+    names = ["gust.w_y", "outer.b_d1", "inner.d_d3"]
+    v = np.full((len(h), len(names)), np.nan)
+    v[:, 0] = 2.0
+    v[12, 1], v[18, 1], v[22, 2] = 1e12, 0.0, 1e10
+    plan = {"h": h, "names": np.array(names), "values": v}
+    for tag in ("flight", "python"):
+        pin, pout = tmp_path / f"slow_{tag}_in.npz", tmp_path / f"slow_{tag}_out.npz"
+        np.savez(pin, **plan)
+        res = driver(fmus[tag], "run", npz_in=str(pin), npz_out=str(pout), logging=True)
+        assert res["n_bad"] == 0 and not res["messages"], (tag, res)
+        notes = res["notes"]
+        assert len(notes) == 2, (tag, notes)
+        assert "step size h = 0.02 s is new" in notes[0] and "t = 0.05 s" in notes[0], notes
+        assert "the mount inputs changed" in notes[1], notes
+        assert all(re.search(r"spent \d+\.\d ms", m) and "said once" in m for m in notes), notes
+
+
+def test_default_step_is_the_default_experiments():
+    """The native FMI layer discretises its DEFAULT_STEP in the initialisation,
+    the Python FMU interface.DEFAULT_EXPERIMENT's stepSize: the same value."""
+    from epw_mmae import interface
+    text = (ROOT / "fmu_src" / "native" / "epw_fmi2.c").read_text()
+    m = re.search(r"#define DEFAULT_STEP (\S+)", text)
+    assert m and float(m.group(1)) == float(interface.DEFAULT_EXPERIMENT["stepSize"])
+
+
 # --------------------------------------------------------------------------
 # the modelDescription
 # --------------------------------------------------------------------------

@@ -8,7 +8,8 @@ initialisation (:func:`configure`), steps it and computes the outputs when
 they are read.
 
 Problems are never raised to the caller: each is reported through the
-``log(level, message)`` callback with the level it means, ``"warning"``,
+``log(level, message)`` callback with the level it means, ``"info"`` (a
+note, e.g. why a step was slow; the call succeeded), ``"warning"``,
 ``"discard"`` (the step was refused, nothing changed) or ``"error"`` (the
 call was refused, nothing changed; after a failed initialisation the
 component is in the ``error`` phase).  The FMU maps the levels to FMI
@@ -38,6 +39,7 @@ from . import statespace as ss
 __all__ = [
     "DISCARD",
     "ERROR",
+    "INFO",
     "PHASES",
     "WARNING",
     "Component",
@@ -46,11 +48,14 @@ __all__ = [
     "configure",
 ]
 
-WARNING, DISCARD, ERROR = "warning", "discard", "error"
+INFO, WARNING, DISCARD, ERROR = "info", "warning", "discard", "error"
 PHASES = ("instantiated", "initialisation", "run", "error", "terminated")
 _CONVERT = {"Real": float, "Integer": int, "Boolean": bool, "String": str}
 _PLANS_MAX = 64          # cached get/set plans (distinct value-reference lists) per instance
 _STRING_MAX = 4096       # longest String value a saved state may carry [characters]
+#: [s] the DefaultExperiment's step size: discretised during the initialisation,
+#: so that a host stepping at it has no costly first step
+DEFAULT_STEP = float(iface.DEFAULT_EXPERIMENT["stepSize"])
 
 
 class ConfigurationError(ValueError):
@@ -100,14 +105,19 @@ class Configuration:
     unstable: str | None
 
     def stepper(self, t0: float = 0.0) -> stepping.DiscreteStepper:
-        """A stepper at rest at ``t0`` [s] at the start mount, with the mount live."""
+        """A stepper at rest at ``t0`` [s] at the start mount, with the mount
+        live, its discretisation at :data:`DEFAULT_STEP` already computed."""
         model, engines, names = self.model, iface.ENGINES, self.system.output_names
 
         def rebuild(q):
             return model.system(ss.mount_inputs(q, engines)).select_outputs(names)
 
-        return stepping.DiscreteStepper(self.system, iface.PHYSICAL_INPUTS, t0=t0,
-                                        terms=self.terms, rebuild=rebuild)
+        st = stepping.DiscreteStepper(self.system, iface.PHYSICAL_INPUTS, t0=t0,
+                                      terms=self.terms, rebuild=rebuild)
+        # the matrix exponential of the first step, done here in the initialisation
+        # (the native FMU does the same): the same numbers as at the first step
+        st.discretisation(DEFAULT_STEP)
+        return st
 
 
 def _range_text(var) -> str:
@@ -256,7 +266,8 @@ class Component:
     Parameters
     ----------
     log : callable
-        ``log(level, message)``, level ``"warning"``, ``"discard"`` or ``"error"``.
+        ``log(level, message)``, level ``"info"``, ``"warning"``, ``"discard"`` or
+        ``"error"``.
     """
 
     def __init__(self, log: Callable[[str, str], None]):
@@ -290,6 +301,7 @@ class Component:
         self.stepper = None
         self.config: Configuration | None = None
         self._time_warned = False
+        self._slow_said: set[str] = set()     # why a step was slow, said once each
         self._u = [float(self.values[vr]) for vr in self._phys_vr]   # stepper order
         self._pm = np.array([self.values[vr] for vr in self._mount_vr], float)
         self._pm_dirty: set[int] = set()
@@ -517,6 +529,7 @@ class Component:
             self._time_warned = True
             self._log(WARNING, f"currentCommunicationPoint {current_time!r} s is not the end of "
                       f"the previous step ({st.t!r} s); stepping on from the FMU's own time")
+        first = st.n_steps == 0
         try:
             st.step(u, h)
         except stepping.StepDiverged as exc:
@@ -524,7 +537,39 @@ class Component:
                       "configuration is unstable at this airspeed (flutter or divergence)")
             return False
         self._ydirty = True
+        if st.last_work is not None and not first:
+            self._say_slow(st.last_work, current_time, h)
         return True
+
+    def _say_slow(self, work: stepping.StepWork, t: float, h: float) -> None:
+        """Say once per cause (a new step size, a mount change) that a step
+        discretised the model anew, what that cost and what is kept (issue 19:
+        a real-time host misses its deadline there and should know why).  A
+        note (``INFO``: the step succeeded, its result is right); the first
+        step is the start of the run and says nothing."""
+        why = "mount" if work.mount else "step size"
+        if why in self._slow_said:
+            return
+        self._slow_said.add(why)
+        st = self.stepper
+        n = st.system.A.shape[0]
+        cost = (f"a matrix exponential of the {n}-state model, O(n^3), against a product with "
+                "cached matrices in a plain step")
+        kept = (f"the last {st.cache_size} discretisations (step size and mount pairs) are kept "
+                "and a step at one of them costs a plain step again")
+        spent = f"doStep at t = {t!r} s spent {work.seconds * 1e3:.1f} ms (wall time) discretising"
+        if why == "step size":
+            text = (f"{spent}: the step size h = {h!r} s is new for the current mount, so the "
+                    f"step discretised the model for it ({cost}); {kept}; a host with a deadline "
+                    "per step should use few distinct step sizes or allow for this (said once)")
+        else:
+            text = (f"{spent}: the mount inputs changed, so the step discretised the model anew, "
+                    f"exactly at the new mount (a value more than {stepping.REL_CHANGE_MAX:.0%} "
+                    f"from the reference, or a change held {stepping.SETTLE_STEPS} steps) or, for "
+                    "a smaller change, the hold integrals of the mount correction at this step "
+                    f"size ({cost}); {kept}; a host with a deadline per step should allow for "
+                    "this after a mount change (said once)")
+        self._log(INFO, text)
 
     def _discard_input(self, t) -> bool:
         bad = []

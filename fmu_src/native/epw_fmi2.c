@@ -57,6 +57,10 @@
 #define VR_TABLE_MAX 1000000u          /* value references above this are refused at export */
 #define MSG_LEN 2048
 #define OUT_CHUNK 64                   /* output rows per core call in getReal */
+/* [s] the DefaultExperiment's stepSize (epw_mmae.interface.DEFAULT_EXPERIMENT, keep in step):
+   discretised in fmi2ExitInitializationMode, so that a host stepping at it has no costly
+   first step */
+#define DEFAULT_STEP 0.01
 
 /* the FMU state layout of this layer (the core's bytes are inside), version 1 */
 static const unsigned char STATE_MAGIC[8] = {'E', 'P', 'W', 'N', '2', 'S', 'T', 0};
@@ -97,6 +101,7 @@ typedef struct {
     unsigned char *p_dirty;          /* set since the last step took them */
     int any_dirty;
     int time_warned;
+    int slow_said;                   /* EPW_WORK_* causes of a slow step said (once each) */
     const epw_var **by_vr[4];        /* per FMI type: value reference -> variable */
     unsigned n_by_vr[4];
     const epw_var **phys_var, **mount_var;   /* the variable of physical / mount input k */
@@ -522,6 +527,7 @@ static void to_start(Instance *in)
     }
     in->any_dirty = 0;
     in->time_warned = 0;
+    in->slow_said = 0;
     in->t0 = 0.0;
     in->why[0] = 0;
     in->phase = PH_INSTANTIATED;
@@ -835,7 +841,13 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c)
     /* the matrices are exact at the export mount; another mount enters
        through the core's mount correction (re-discretised as it says) */
     if (differs) epw_core_set_mount(in->core, in->p);
+    else if (epw_core_prepare(in->core, DEFAULT_STEP, in->msg, sizeof in->msg) != EPW_OK) {
+        /* not fatal: the first step tries again (and says so if it fails) */
+        say(in, fmi2Warning, "%s: %s", FN, in->msg);
+        st = fmi2Warning;
+    }
     in->time_warned = 0;
+    in->slow_said = 0;
     in->phase = PH_STEPPING;
     if (!differs) {
         /* the export's modes say whether the configuration is stable at V */
@@ -1179,13 +1191,48 @@ fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
 /* stepping                                                                  */
 /* ------------------------------------------------------------------------ */
 
+/*
+ * Say once per cause (EPW_WORK_* of the core) that a step discretised the
+ * model anew, what it cost and what is kept (issue 19, item 5: a real-time
+ * host misses its deadline there and should know why).  An information
+ * message (status fmi2OK, category logAll): the step's result is right, and
+ * the step returns fmi2OK.
+ */
+static void say_slow(Instance *in, int work, double secs, double t, double h)
+{
+    char tt[40], hh[40], cost[200], kept[200];
+    int why = (work & EPW_WORK_MOUNT) ? EPW_WORK_MOUNT : EPW_WORK_STEP_SIZE;
+    if (in->slow_said & why) return;
+    in->slow_said |= why;
+    fmt_num(tt, sizeof tt, t);
+    fmt_num(hh, sizeof hh, h);
+    snprintf(cost, sizeof cost, "a matrix exponential of the %lu-state model, O(n^3), against a "
+             "product with cached matrices in a plain step",
+             (unsigned long)epw_model_n_states(in->model));
+    snprintf(kept, sizeof kept, "the last %d discretisations (step size and mount pairs) are "
+             "kept and a step at one of them costs a plain step again", EPW_CACHE_ENTRIES);
+    if (why == EPW_WORK_STEP_SIZE)
+        say(in, fmi2OK, "fmi2DoStep at t = %s s spent %.1f ms of processor time "
+            "discretising: the step size h = %s s is new for the current mount, so the step "
+            "discretised the model for it (%s); %s; a host with a deadline per step should use "
+            "few distinct step sizes or allow for this (said once)", tt, secs * 1e3, hh, cost,
+            kept);
+    else
+        say(in, fmi2OK, "fmi2DoStep at t = %s s spent %.1f ms of processor time "
+            "discretising: the mount inputs changed, so the step discretised the model anew, "
+            "exactly at the new mount (a value more than 25%% from the reference, or a change "
+            "held 32 steps) or, for a smaller change, the hold integrals of the mount correction "
+            "at this step size (%s); %s; a host with a deadline per step should allow for this "
+            "after a mount change (said once)", tt, secs * 1e3, cost, kept);
+}
+
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
                       fmi2Real communicationStepSize, fmi2Boolean noSetFMUStatePriorToCurrentPoint)
 {
     char tt[40], hh[40], val[40], rng[96];
     double t, h = communicationStepSize;
     size_t k;
-    int nbad = 0, rc;
+    int nbad = 0, rc, first;
     fmi2Status st = fmi2OK;
     BEGIN("fmi2DoStep");
     (void)noSetFMUStatePriorToCurrentPoint;
@@ -1249,8 +1296,16 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
         st = fmi2Warning;
     }
     in->msg[0] = 0;
+    first = epw_core_n_steps(in->core) == 0;
     rc = epw_core_step(in->core, in->u, h, in->msg, sizeof in->msg);
-    if (rc == EPW_OK) return st;
+    if (rc == EPW_OK) {
+        double secs;
+        int work = epw_core_last_work(in->core, &secs);
+        /* a step that discretised the model anew: said once per cause (the first
+           step starts the run and says nothing) */
+        if (work && !first) say_slow(in, work, secs, currentCommunicationPoint, h);
+        return st;
+    }
     TIMES_TEXT();
 #undef TIMES_TEXT
     switch (rc) {
