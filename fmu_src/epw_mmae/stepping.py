@@ -66,8 +66,11 @@ new n × n matrix for every h and A, and the mount's low-rank structure does
 not carry through the exponential (the rank grows with every squaring).
 For the example (180 states) that is about 10 ms with scipy against a plain
 step of about 15 µs, and at most two of them fall on one step (a new step
-size and the first correction of a mount change at it), whatever the
-allowed values: the squarings grow with log ‖A h‖ only.  A mount
+size and the first correction of a mount change at it; three in the rare
+step whose correction is singular and re-discretises instead).  The cost
+is bounded for any allowed values: the squarings grow only with
+log ‖A h‖ (about 2.5 times the export mount's at the stiffest allowed
+damping).  A mount
 re-discretisation is stepped in the system's own coordinates (one
 exponential; the modal form would add an eigen-decomposition and its
 check).  :attr:`DiscreteStepper.last_work` says what the last step computed

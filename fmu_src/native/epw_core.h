@@ -130,7 +130,8 @@ void epw_core_get_x(const epw_core *c, double *x);
    for the reference mount: a matrix exponential) and EPW_WORK_MOUNT (a mount
    change: the exact discretisation at the new mount, or the hold integrals of
    the mount correction at this step size).  *seconds (if not NULL): the
-   processor time that work took (C clock()), 0 for a plain step. */
+   time that work took by C clock() (processor time; the wall time on
+   Windows), 0 for a plain step. */
 enum { EPW_WORK_STEP_SIZE = 1, EPW_WORK_MOUNT = 2 };
 int epw_core_last_work(const epw_core *c, double *seconds);
 /* hold integrals of the mount correction computed (cache misses) since creation */
