@@ -69,7 +69,7 @@ step of about 15 µs, and at most two of them fall on one step (a new step
 size and the first correction of a mount change at it; three in the rare
 step whose correction is singular and re-discretises instead).  The cost
 is bounded for any allowed values: the squarings grow only with
-log ‖A h‖ (about 2.5 times the export mount's at the stiffest allowed
+log ‖A h‖ (2–3 times the export mount's cost at the stiffest allowed
 damping).  A mount
 re-discretisation is stepped in the system's own coordinates (one
 exponential; the modal form would add an eigen-decomposition and its
