@@ -64,6 +64,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 
 /* the byte layouts assume IEEE 754 binary64 doubles */
 typedef char epw_check_double[(sizeof(double) == 8 && DBL_MANT_DIG == 53) ? 1 : -1];
@@ -77,7 +78,7 @@ typedef char epw_check_size_t[sizeof(size_t) <= sizeof(double) ? 1 : -1];
 #define HISTORY_CAP0 64       /* InputHistory's initial capacity (its growth policy is mirrored) */
 #define REL_CHANGE_MAX 0.25   /* largest relative mount change stepped by the correction */
 #define SETTLE_STEPS 32       /* a change held this many steps is discretised exactly */
-#define CACHE_ENTRIES 16      /* discretisations kept (DiscreteStepper's cache_size) */
+#define CACHE_ENTRIES EPW_CACHE_ENTRIES   /* discretisations kept (epw_core.h) */
 
 /* ---- limits and codes of epw_mmae.native_blob (keep in step with it) ---- */
 #define BLOB_HEADER 128u
@@ -283,14 +284,25 @@ static void axpy4(double a, const double *restrict x, double *restrict y, size_t
 /*
  * C = A B for k x k matrices with row stride ld (ld % 4 == 0, the columns
  * k .. ld-1 zero); C must not overlap A or B; idx: room for k indices.
- * Blocks of 4 x 4 of C are accumulated in 16 local sums over the inner
- * dimension (they stay in registers: 8 SSE2 registers of two doubles; about
- * 6 GMAC/s on one core of the development machine, near the SSE2 peak).
- * Inner indices l are skipped where row l of B is zero (the powers of the
- * augmented matrices have only their first n rows) or the 4 values of A are
- * (its zero rows, the zero/identity block of q' = q-dot in A): adding
+ * Blocks of 4 x 8 of C (and 4 x 4 for the last four columns where ld % 8 ==
+ * 4) are accumulated in 32 (16) local sums over the inner dimension: 8 AVX2
+ * registers of four doubles, enough independent additions to hide their
+ * latency.  Inner indices l are skipped where row l of B is zero (the powers
+ * of the augmented matrices have only their first n rows) or the 4 values of
+ * A are (its zero rows, the zero/identity block of q' = q-dot in A): adding
  * exact zeros would not change the sums.
+ * The products are most of a new discretisation (a matrix exponential: a
+ * step size or a mount not seen before, issue 19), so where rows_dot4 gets an
+ * AVX2 variant this does too.  Every sum c_ij is taken over l in the same
+ * order whatever the blocking and the variant (ISO C: no contraction), so
+ * all of them give the same bits as the 4 x 4 SSE2 kernel this replaced; the
+ * AVX2 4 x 8 one makes a new discretisation of the example about 40 % cheaper
+ * (17 against 28 ms, measured with benchmarks/bench_worst_step.py's model).
  */
+#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && defined(__linux__) \
+    && !defined(EPW_NO_CLONES)
+__attribute__((target_clones("avx2", "default")))
+#endif
 static void matmul(size_t k, size_t ld, const double *restrict A, const double *restrict B,
                    double *restrict C, size_t *restrict idx)
 {
@@ -304,7 +316,49 @@ static void matmul(size_t k, size_t ld, const double *restrict A, const double *
                 break;
             }
     }
-    for (j = 0; j < ld; j += 4) {
+    for (j = 0; j + 8 <= ld; j += 8) {      /* blocks of 4 x 8 (16 AVX2 registers) */
+        for (i = 0; i < k4; i += 4) {
+            const double *a0 = A + i * ld, *a1 = a0 + ld, *a2 = a1 + ld, *a3 = a2 + ld;
+            double s0[8] = {0}, s1[8] = {0}, s2[8] = {0}, s3[8] = {0};
+            size_t q;
+            for (t = 0; t < nl; t++) {
+                size_t l = idx[t];
+                const double *b = B + l * ld + j;
+                double x0 = a0[l], x1 = a1[l], x2 = a2[l], x3 = a3[l];
+                if (x0 == 0.0 && x1 == 0.0 && x2 == 0.0 && x3 == 0.0)
+                    continue;
+                for (q = 0; q < 8; q++) {
+                    s0[q] += x0 * b[q];
+                    s1[q] += x1 * b[q];
+                    s2[q] += x2 * b[q];
+                    s3[q] += x3 * b[q];
+                }
+            }
+            for (q = 0; q < 8; q++) {
+                C[i * ld + j + q] = s0[q];
+                C[(i + 1) * ld + j + q] = s1[q];
+                C[(i + 2) * ld + j + q] = s2[q];
+                C[(i + 3) * ld + j + q] = s3[q];
+            }
+        }
+        for (i = k4; i < k; i++) {              /* the last k % 4 rows */
+            const double *a0 = A + i * ld;
+            double s0[8] = {0};
+            size_t q;
+            for (t = 0; t < nl; t++) {
+                size_t l = idx[t];
+                const double *b = B + l * ld + j;
+                double x0 = a0[l];
+                if (x0 == 0.0)
+                    continue;
+                for (q = 0; q < 8; q++)
+                    s0[q] += x0 * b[q];
+            }
+            for (q = 0; q < 8; q++)
+                C[i * ld + j + q] = s0[q];
+        }
+    }
+    for (; j < ld; j += 4) {
         for (i = 0; i < k4; i += 4) {
             const double *a0 = A + i * ld, *a1 = a0 + ld, *a2 = a1 + ld, *a3 = a2 + ld;
             double c00 = 0.0, c01 = 0.0, c02 = 0.0, c03 = 0.0, c10 = 0.0, c11 = 0.0, c12 = 0.0;
@@ -1550,7 +1604,11 @@ struct epw_core {
     size_t n, nu, ldn, ldz;
     double t0, t;
     int started;
-    unsigned long long n_steps, n_redisc, n_disc;
+    unsigned long long n_steps, n_redisc, n_disc, n_psi;
+    /* what the last step computed beyond a plain step (EPW_WORK_* bits) and
+       the processor time it took [s] (issue 19: the FMI layer says it once) */
+    int work;
+    double work_s;
     double *zbuf[2];
     int zi;                      /* z = zbuf[zi] = [x; u-bar; 0], the next state goes to the other */
     /* the mount */
@@ -1819,6 +1877,23 @@ double epw_core_time(const epw_core *c) { return c->t; }
 size_t epw_core_n_steps(const epw_core *c) { return (size_t)c->n_steps; }
 size_t epw_core_n_rediscretisations(const epw_core *c) { return (size_t)c->n_redisc; }
 size_t epw_core_n_discretisations(const epw_core *c) { return (size_t)c->n_disc; }
+size_t epw_core_n_hold_integrals(const epw_core *c) { return (size_t)c->n_psi; }
+
+int epw_core_last_work(const epw_core *c, double *seconds)
+{
+    if (seconds)
+        *seconds = c->work ? c->work_s : 0.0;
+    return c->work;
+}
+
+/* processor time since t0 [s]; 0 where the clock is not available */
+static double seconds_since(clock_t t0)
+{
+    clock_t t1 = clock();
+    if (t0 == (clock_t)-1 || t1 == (clock_t)-1)
+        return 0.0;
+    return (double)(t1 - t0) / (double)CLOCKS_PER_SEC;
+}
 
 void epw_core_get_x(const epw_core *c, double *x)
 {
@@ -1957,9 +2032,13 @@ static disc_t *disc_get(epw_core *c, double h, const double *pref, const double 
             d->h = c->seed_h;
         c->seed_h = 0.0;
     }
-    if (disc_zoh(m, A, d->h, d->MG, c->ldz)) {
-        *oom = 1;
-        return NULL;
+    {
+        clock_t t0 = clock();
+        if (disc_zoh(m, A, d->h, d->MG, c->ldz)) {
+            *oom = 1;
+            return NULL;
+        }
+        c->work_s += seconds_since(t0);
     }
     memcpy(d->pref, pref, m->P * sizeof(double));
     d->key_e = e;
@@ -1979,6 +2058,7 @@ static int disc_psi(epw_core *c, disc_t *d)
     const epw_model *m = c->m;
     size_t n = m->n, R = m->R, k = n + 2 * R, ld = pad4(k), i, cc, ldn = c->ldn;
     double *w, *res, h = d->h;
+    clock_t t0;
     if (d->has_psi)
         return 0;
     if (!d->PsaT) {
@@ -1994,6 +2074,7 @@ static int disc_psi(epw_core *c, disc_t *d)
     w = (double *)calloc(expm_work_size(k, ld), sizeof(double));
     if (!w)
         return -1;
+    t0 = clock();
     /* expm([[A h, E h, 0], [0, 0, I], [0, 0, 0]]) = [[Phi, Psi0 E, Psi1 E], ...] */
     for (i = 0; i < n; i++) {
         for (cc = 0; cc < n; cc++)
@@ -2012,6 +2093,9 @@ static int disc_psi(epw_core *c, disc_t *d)
         }
     free(w);
     d->has_psi = 1;
+    c->n_psi++;
+    c->work |= EPW_WORK_MOUNT;        /* hold integrals are needed for a mount change only */
+    c->work_s += seconds_since(t0);
     return 0;
 }
 
@@ -2088,6 +2172,20 @@ static int correction_prepare(epw_core *c, disc_t *d)
     return 0;
 }
 
+int epw_core_prepare(epw_core *c, double h, char *msg, size_t msglen)
+{
+    int oom = 0;
+    if (!(h > 0.0) || !isfinite(h)) {
+        set_msg(msg, msglen, "step size h = %g is not allowed (allowed: finite, > 0 s)", h);
+        return EPW_ERROR;
+    }
+    if (!disc_get(c, h, c->p_ref, c->A_ref, &oom)) {
+        set_msg(msg, msglen, "out of memory for the discretisation at h = %g s", h);
+        return EPW_ERROR;
+    }
+    return EPW_OK;
+}
+
 /* the physical inputs' time average over [a, a + h) of channel j (non-uniform path) */
 static double channel_average(const epw_core *c, size_t j, double h)
 {
@@ -2106,7 +2204,10 @@ int epw_core_step(epw_core *c, const double *u_phys, double h, char *msg, size_t
     double *A_use, *z, *zn, keep_time, ss;
     size_t N, cap0 = 0, uni0 = 0, prev0 = 0;
     long long lo, settle_new = c->settle;
+    unsigned long long disc0 = c->n_disc;
 
+    c->work = 0;
+    c->work_s = 0.0;
     if (!(h > 0.0) || !isfinite(h)) {
         set_msg(msg, msglen, "step size h = %g is not allowed (allowed: finite, > 0 s)", h);
         return EPW_ERROR;
@@ -2135,6 +2236,10 @@ again:
         set_msg(msg, msglen, "out of memory for the discretisation at h = %g s", h);
         return EPW_ERROR;
     }
+    /* a discretisation computed now: for the new mount, or for a step size new
+       at this reference mount (disc_get timed it) */
+    if (c->n_disc != disc0)
+        c->work |= redisc ? EPW_WORK_MOUNT : EPW_WORK_STEP_SIZE;
     if (!c->started) {
         cap0 = c->hist.cap;
         hist_lay_zero_rows(&c->hist, c->t0, d->h, rows_needed(d, 0));
