@@ -531,7 +531,11 @@ def test_cache_is_a_bounded_lru():
     st.step([0.1, 0.0, 0.2], sizes[0])       # evicted long ago: computed again
     assert st.n_discretisations == 41
     assert all(isinstance(k, tuple) for k in st._exact.values())
-    alive = [o for o in gc.get_referrers(_Discrete) if isinstance(o, _Discrete)]
+    # this stepper's discretisations still alive (other tests' steppers may be
+    # alive in the same process, so count only those of this stepper's base)
+    gc.collect()
+    alive = [o for o in gc.get_referrers(_Discrete)
+             if isinstance(o, _Discrete) and o.base is st._base]
     assert len(alive) <= 8 + 2               # the cache, and the last step's and correction's
 
 
