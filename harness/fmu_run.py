@@ -65,6 +65,7 @@ from .mount_file import (  # the mount file, read and written where it is define
     mount_units,
     save_mount,
 )
+from .progress import progress
 
 __all__ = [
     "FMU_ENV",
@@ -559,14 +560,12 @@ def run_parallel(fn: Callable[[Any], Any], cases: Iterable[Any], processes: int 
     processes : int, optional
         Worker processes (default: the cores available); 1 runs inline.
     desc : str
-        Label of the progress bar (tqdm on stderr, shown for more than 4
+        Label of the progress display (:func:`harness.progress.progress` on stderr, shown for more than 4
         cases).
 
     The first exception raised by a case cancels the pending ones and is
     raised here.
     """
-    from tqdm import tqdm
-
     cases = list(cases)
     if not cases:
         return []
@@ -575,15 +574,15 @@ def run_parallel(fn: Callable[[Any], Any], cases: Iterable[Any], processes: int 
     show = len(cases) > 4
     if processes == 1:
         out = []
-        for c in tqdm(cases, desc=desc, disable=not show, file=sys.stderr, leave=False):
+        for c in progress(cases, desc=desc, disable=not show, leave=False, unit="case"):
             out.append(fn(c))
         return out
     results: list = [None] * len(cases)
     ex = ProcessPoolExecutor(max_workers=processes, initializer=_worker_init)
     try:
         futs = {ex.submit(fn, c): i for i, c in enumerate(cases)}
-        with tqdm(total=len(cases), desc=desc, disable=not show, file=sys.stderr,
-                  leave=False) as bar:
+        with progress(total=len(cases), desc=desc, disable=not show, leave=False,
+                      unit="case") as bar:
             for f in as_completed(futs):
                 results[futs[f]] = f.result()
                 bar.update()

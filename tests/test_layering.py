@@ -40,7 +40,7 @@ ALLOWED_OUTSIDE = {"numpy", "scipy", "tomllib", "tomli"}
 #: command line of them all; the regression kit (tube, files, runs, reports,
 #: its command) beside the studies, over the FMU runner and the shared command line
 HARNESS_LAYERS = [
-    {"mount_file", "regress.tube"},
+    {"mount_file", "progress", "regress.tube"},
     {"fmu_run", "welch", "host_env", "regress.scenario"},
     {"toolkit", "regress.run"},
     {"cli", "regress.report"},

@@ -67,6 +67,7 @@ import numpy as np
 
 from ..cli import add_study_arguments
 from ..fmu_run import single_blas_thread
+from ..progress import progress as progress_display
 from ..toolkit import json_default as _jsonable
 from .cases import gust_history, run_case, run_cases
 from .post import postprocess, write_csv
@@ -249,14 +250,12 @@ def execute_cases(todo: Sequence[Case], out: Path, aircraft_text: str | None, *,
         ``written`` (ids in the order written), ``failed`` (id -> error
         text), ``executor`` (description), ``n_workers``, ``elapsed_s``.
     """
-    from tqdm import tqdm
-
     t0 = time.perf_counter()
     log = log or (lambda *a, **k: None)
     written: list[str] = []
     failed: dict[str, str] = {}
-    bar = tqdm(total=len(todo), desc="campaign cases", unit="case", file=sys.stderr,
-               disable=not progress or not todo, smoothing=0.05)
+    bar = progress_display(total=len(todo), desc="campaign cases", unit="case",
+                           disable=not progress or not todo, smoothing=0.05)
 
     def write(res: dict) -> None:
         # a case's file and its log line are written together or not at all:
@@ -648,7 +647,8 @@ def run_campaign(campaign: Campaign | str | Path | None = None,
     client : distributed.Client, optional
         An existing client (tests).
     progress : bool
-        tqdm progress bar on stderr.
+        progress on stderr (:func:`harness.progress.progress`: a bar on a
+        terminal, a line in a log).
     fmu_check : bool
         Run the FMU spot-check.
     plots : bool

@@ -42,8 +42,8 @@ def flutter_study(aircraft: str | None = None, schemes=SCHEMES, v_max: float = 2
     out = {}
     it = schemes
     if progress:
-        from tqdm import tqdm
-        it = tqdm(schemes, desc="flutter", unit="scheme")
+        from ..progress import progress as progress_display
+        it = progress_display(schemes, desc="flutter", unit="scheme")
     # the matrices are small: one BLAS thread is much faster than several
     # fighting over two cores
     with single_blas_thread():
