@@ -39,6 +39,8 @@ import numpy as np
 from epw_mmae import interface, limits
 from epw_mmae.aircraft import ENGINES_MAX
 from epw_mmae.datafile import InputError, file_failer, parse_json, read_text
+from epw_mmae.datafile import is_number as _is_number
+from epw_mmae.datafile import show_json as _show
 from epw_mmae.engines import EngineInputs
 
 __all__ = ["MOUNT_FORMAT", "MOUNT_KEYS", "MOUNT_VERSION", "SSC_NS", "SSV_NS", "MountFile",
@@ -141,15 +143,6 @@ def save_mount(path: str | os.PathLike, mount: Mapping[str, EngineInputs],
 # --------------------------------------------------------------------------
 # reading
 # --------------------------------------------------------------------------
-
-def _show(v: Any, limit: int = 60) -> str:
-    r = json.dumps(v) if isinstance(v, (str, bool)) or v is None else repr(v)
-    return r if len(r) <= limit else f"{r[:limit - 20]}... ({len(r)} characters)"
-
-
-def _is_number(v: Any) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool)
-
 
 def _check_header(h: Any, problems: list[str]) -> dict:
     if not isinstance(h, dict):

@@ -35,7 +35,8 @@ except ModuleNotFoundError:     # Python 3.10: the backport (a dependency there)
             f"{sys.version_info[0]}.{sys.version_info[1]}, its backport tomli, which is not "
             "installed: pip install tomli", name="tomli") from None
 
-__all__ = ["InputError", "nesting_depth", "parse_json", "parse_toml", "read_text", "tomllib"]
+__all__ = ["InputError", "is_number", "nesting_depth", "parse_json", "parse_toml", "read_text",
+           "show_json", "tomllib"]
 
 
 class InputError(ValueError):
@@ -68,6 +69,19 @@ class InputError(ValueError):
     def __reduce__(self):
         # pickled whole (e.g. from a worker process), not rebuilt from the message
         return type(self), (self.problems, self.source)
+
+
+def is_number(v: Any) -> bool:
+    """A parsed value is a number: an int or a float, not a bool."""
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def show_json(v: Any, limit: int = 60) -> str:
+    """A parsed JSON value for a message, as JSON writes strings, booleans
+    and null (``"outer.b_d1"``, ``true``, ``null``), numbers and containers as
+    Python does; cut to about ``limit`` characters."""
+    r = json.dumps(v) if isinstance(v, (str, bool)) or v is None else repr(v)
+    return r if len(r) <= limit else f"{r[:limit - 20]}... ({len(r)} characters)"
 
 
 # --------------------------------------------------------------------------

@@ -76,6 +76,8 @@ from typing import Any
 import numpy as np
 from epw_mmae import interface, limits
 from epw_mmae.datafile import InputError, file_failer, parse_json, parse_toml, read_text
+from epw_mmae.datafile import is_number as _is_number
+from epw_mmae.datafile import show_json as _show
 from epw_mmae.inputs import one_minus_cosine_gust
 
 from .tube import DEFAULT_ABS, DEFAULT_REL, DEFAULT_SAMPLES, Tolerance
@@ -172,15 +174,6 @@ def known_variables() -> dict[str, interface.Variable]:
         from epw_mmae.aircraft import example_aircraft
         _KNOWN.update({v.name: v for v in interface.fmu_variables(example_aircraft())})
     return _KNOWN
-
-
-def _show(v: Any, limit: int = 60) -> str:
-    r = json.dumps(v) if isinstance(v, (str, bool)) or v is None else repr(v)
-    return r if len(r) <= limit else f"{r[:limit - 20]}... ({len(r)} characters)"
-
-
-def _is_number(v: Any) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool)
 
 
 def _number(where: str, v: Any, problems: list[str], lo: float = -math.inf,
