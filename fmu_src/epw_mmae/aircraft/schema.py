@@ -11,6 +11,9 @@ import numpy as np
 
 from ..datafile import InputError
 
+# numpy >= 2.0 has trapezoid, numpy 1.x trapz (the Nastran environment's numpy 1.26)
+_trapezoid = getattr(np, "trapezoid", None) or np.trapz
+
 
 class AircraftError(InputError):
     """Every problem found in an aircraft description, raised together.
@@ -68,7 +71,7 @@ class Table:
         the trapezoid rule on a fine grid (the table is piecewise linear)."""
         s = np.linspace(a, b, n)
         f = self(s) if weight is None else self(s) * weight(s)
-        return float(np.trapezoid(f, s))
+        return float(_trapezoid(f, s))
 
 
 @dataclass(frozen=True)
