@@ -25,6 +25,11 @@ STUDY_MODULES = ("studies.tune", "studies.gust", "studies.afc", "studies.taxi",
 
 
 def _cmd_modes(args) -> int:
+    if args.nastran:
+        # the deck's in-vacuo modes: the Nastran environment (pyNastran), no FMU runner
+        from epw_mmae.nastran.__main__ import run
+
+        return run(args.nastran, args.json, args.modes, args.out, args.units)
     from .studies.modes import format_table, mode_table
 
     rows = mode_table(args.aircraft or None, f_max_hz=args.f_max, case=args.case)
@@ -33,6 +38,15 @@ def _cmd_modes(args) -> int:
         sys.stdout.write("\n")
     else:
         print(format_table(rows))
+    return 0
+
+
+def _cmd_export_nastran(args) -> int:
+    from epw_mmae.nastran.export import export_aircraft
+
+    path = export_aircraft(args.aircraft or None, args.out, case=args.case)
+    json.dump({"deck": str(path)}, sys.stdout)
+    sys.stdout.write("\n")
     return 0
 
 
@@ -62,7 +76,17 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--json", action="store_true", help="print a JSON list of modes")
     m.add_argument("--f-max", type=float, default=12.0, help="highest frequency listed [Hz]")
     m.add_argument("--case", choices=("flight", "ground"), default="flight")
+    m.add_argument("--nastran", default="", metavar="DECK",
+                   help="a Nastran bulk-data deck: its in-vacuo modes (pip extra [nastran])")
+    from epw_mmae.nastran.__main__ import add_arguments as nastran_arguments
+    nastran_arguments(m, deck_flag=True)
     m.set_defaults(func=_cmd_modes)
+    x = sub.add_parser("export-nastran", help="the beam builder's airframe as a Nastran stick "
+                       "deck (pip extra [nastran])")
+    add_aircraft_argument(x)
+    x.add_argument("--out", default="nastran", help="output folder (default: nastran)")
+    x.add_argument("--case", choices=("flight", "ground"), default="flight")
+    x.set_defaults(func=_cmd_export_nastran)
     f = sub.add_parser("flutter", help="V-g/V-f sweep: flutter and divergence speed per scheme")
     add_aircraft_argument(f)
     f.add_argument("--v-max", type=float, default=250.0, help="highest airspeed [m/s]")

@@ -738,36 +738,44 @@ def read_deck(path, model=None) -> Reduced:
     for eid in sorted(model.rigid_elements):
         _rigid_rows(asm, model.rigid_elements[eid], dep, problems)
     # DMIG K2GG / M2GG of the case control
-    dmig_used = {}
+    dmig_used = set()
     for key in ("K2GG", "M2GG"):
-        name = _case_value(model, key)
-        if name is None:
+        sel = _case_value(model, key)
+        if sel is None:
             continue
-        name = str(name).strip().upper()
-        if name not in model.dmig:
-            problems.append(f"case control {key} = {name}: no DMIG {name} in the deck")
-            continue
-        dmig_used[key] = name
-        d = model.dmig[name]
-        rows, cols, vals = [], [], []
-        # pyNastran: GCj, GCi, Real are per entry
-        for (gj, cj), (gi, ci), v in zip(d.GCj, d.GCi, d.Real):
-            i, j = asm.idx(gi, f"DMIG {name} field GI"), asm.idx(gj, f"DMIG {name} field GJ")
-            if i < 0 or j < 0:
-                continue
-            r, c = 6 * i + int(ci) - 1, 6 * j + int(cj) - 1
-            rows.append(r)
-            cols.append(c)
-            vals.append(float(v))
-            if d.ifo == 6 and r != c:   # symmetric: one triangle given
-                rows.append(c)
-                cols.append(r)
-                vals.append(float(v))
+        if not isinstance(sel, list):       # pyNastran: [(scale, name), ...] or a name
+            sel = [(1.0, sel)]
         trip = asm.kg if key == "K2GG" else asm.mg
-        trip[0].append(np.array(rows, int))
-        trip[1].append(np.array(cols, int))
-        trip[2].append(np.array(vals))
-    unused_dmig = sorted(set(model.dmig) - set(dmig_used.values()))
+        for scale, name in sel:
+            name = str(name).strip().upper()
+            if name not in model.dmig:
+                problems.append(f"case control {key} = {name}: no DMIG {name} in the deck")
+                continue
+            dmig_used.add(name)
+            d = model.dmig[name]
+            if int(d.matrix_form) not in (1, 6) or d.is_complex:
+                problems.append(f"DMIG {name} field IFO: {d.matrix_form} is not supported "
+                                "(allowed: 1 square, 6 symmetric; real)")
+                continue
+            rows, cols, vals = [], [], []
+            # pyNastran: GCj, GCi, Real per entry
+            for (gj, cj), (gi, ci), v in zip(d.GCj, d.GCi, d.Real):
+                i_, j_ = (asm.idx(gi, f"DMIG {name} field GI"),
+                          asm.idx(gj, f"DMIG {name} field GJ"))
+                if i_ < 0 or j_ < 0:
+                    continue
+                r, c = 6 * i_ + int(ci) - 1, 6 * j_ + int(cj) - 1
+                rows.append(r)
+                cols.append(c)
+                vals.append(float(scale) * float(v))
+                if int(d.matrix_form) == 6 and r != c:   # symmetric: one triangle given
+                    rows.append(c)
+                    cols.append(r)
+                    vals.append(float(scale) * float(v))
+            trip[0].append(np.array(rows, int))
+            trip[1].append(np.array(cols, int))
+            trip[2].append(np.array(vals))
+    unused_dmig = sorted(set(model.dmig) - dmig_used)
     if unused_dmig:
         not_used.append(f"DMIG {', '.join(unused_dmig)} (not selected by K2GG/M2GG)")
     # SPCs of the case control's set

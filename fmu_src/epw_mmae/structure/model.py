@@ -324,6 +324,25 @@ def build_structure(ac: Aircraft, case: str = "flight") -> Structure:
     if case == "ground" and ac.support == "clamped":
         raise ValueError("case: 'ground' is not allowed for a clamped structure "
                          "(allowed: 'flight')")
+    bld, wing_nodes = _builder(ac, case)
+    coords = np.array(bld.coords)
+    T, full_index = _constraints(bld, coords, ac.support)
+    asm = _assemble(bld, coords, T)
+    sections = _sections(bld, ac, coords, asm["elements"], wing_nodes)
+    return Structure(
+        aircraft=ac, case=case, coords=coords, component=tuple(bld.component),
+        elements=asm["elements"], T=T, full_index=full_index, K=asm["K"], M=asm["M"],
+        C=asm["C"], K_cat=asm["K_cat"], M_airframe_full=asm["M_air"],
+        element_mass=asm["element_mass"], node_mass=asm["node_mass"],
+        attach_node=bld.attach_node, sections=sections, spans=bld.spans,
+        fuselage_nodes=np.array(bld.fus), gear_nodes=bld.gear_nodes,
+    )
+
+
+def _builder(ac: Aircraft, case: str):
+    """The parts of the base structure (nodes, elements with their end
+    sections, lumped masses, springs, rigid links; also read by the Nastran
+    export) and the wing's nodes."""
     bld = _Builder()
     f, w, t = ac.fuselage, ac.wing, ac.tail
     bld.add_fuselage(f, [w.root[0], *([t.root[0]] if t is not None else []),
@@ -348,19 +367,7 @@ def build_structure(ac: Aircraft, case: str = "flight") -> Structure:
     if case == "ground":
         for g in ac.gear:
             bld.add_gear(g)
-
-    coords = np.array(bld.coords)
-    T, full_index = _constraints(bld, coords, ac.support)
-    asm = _assemble(bld, coords, T)
-    sections = _sections(bld, ac, coords, asm["elements"], wing_nodes)
-    return Structure(
-        aircraft=ac, case=case, coords=coords, component=tuple(bld.component),
-        elements=asm["elements"], T=T, full_index=full_index, K=asm["K"], M=asm["M"],
-        C=asm["C"], K_cat=asm["K_cat"], M_airframe_full=asm["M_air"],
-        element_mass=asm["element_mass"], node_mass=asm["node_mass"],
-        attach_node=bld.attach_node, sections=sections, spans=bld.spans,
-        fuselage_nodes=np.array(bld.fus), gear_nodes=bld.gear_nodes,
-    )
+    return bld, wing_nodes
 
 
 def _constraints(bld: _Builder, coords: np.ndarray, support: str):

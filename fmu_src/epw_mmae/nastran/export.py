@@ -1,0 +1,199 @@
+"""The beam builder's airframe as a Nastran stick deck (pyNastran's writer).
+
+The deck (SI: kg, m, s, N; ``PARAM WTMASS 1.0``) has one GRID per node
+(id = node + 1, basic frame), one CBAR/PBAR per beam element (its mean
+section: ``A = EA/E``, ``I1 = EI_2/E`` (the vertical), ``I2 = EI_3/E``,
+``J = GJ/G`` on MAT1 ``E``, ``G``, ``RHO = 0``, the mass per length as NSM,
+orientation vector the element's e2), ``PARAM COUPMASS 1``, a CONM2 per
+lumped mass (the engines rigidly attached: mass at the offset of the centre
+of mass, the inertia tensor; CONM1 where the mass is not a rigid body's),
+CELAS2 for the gear springs (ground case), RBE2 (123456) for the rigid
+links, SPC1 for the fixed DOF (the plane of symmetry, a clamped fuselage)
+and EIGRL.
+
+What the stick CBARs cannot say exactly, the beam builder's sections varying
+linearly along an element, the mass axis offset from the elastic axis, the
+sections' rotary and torsional inertia, is a DMIG correction on the
+independent DOF (``K2GG = KCORR``, ``M2GG = MCORR``), so the deck's K and M
+are the builder's to the printing precision: the round trip gives the same
+basic forms.  ``correction=False`` writes the plain stick model (a model of
+the same airframe, not the same matrices).
+"""
+
+from __future__ import annotations
+
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["E_REF", "export_aircraft", "export_structure"]
+
+E_REF = 7.0e10          # [Pa] the MAT1 the properties are expressed in (aluminium)
+G_REF = E_REF / 2.6
+
+
+def _rigid_mass(Mn):
+    """(m, offset c, inertia about the centre of mass) of a 6x6 rigid-body
+    mass matrix, or None when it is not one."""
+    m = float(Mn[0, 0])
+    if m <= 0.0 or not np.allclose(Mn[:3, :3], m * np.eye(3), rtol=1e-13, atol=0.0):
+        return None
+    Sc = -Mn[:3, 3:] / m                       # skew(c)
+    c = np.array([Sc[2, 1], Sc[0, 2], Sc[1, 0]])
+    if not np.allclose(Sc, -Sc.T, rtol=0.0, atol=1e-13 * max(1.0, np.abs(Sc).max())):
+        return None
+    Ic = Mn[3:, 3:] + m * Sc @ Sc
+    return m, c, 0.5 * (Ic + Ic.T)
+
+
+def _bdf(st, bld, n_modes):
+    from pyNastran.bdf.bdf import BDF
+
+    model = BDF(debug=None)
+    model.sol = 103
+    model.executive_control_lines = ["SOL 103", "CEND"]
+    coords = st.coords
+    n = st.n_nodes
+    for i in range(n):
+        model.add_grid(i + 1, [float(v) for v in coords[i]])
+    model.add_mat1(1, E_REF, G_REF, None, rho=0.0)
+    model.add_param("COUPMASS", [1])
+    model.add_param("WTMASS", [1.0])
+    for k, (a, b, _comp, _cat, up, sa, sb) in enumerate(bld.elements):
+        s = sa.lerp(sb, 0.5)
+        eid = k + 1
+        model.add_pbar(eid, 1, A=s.EA / E_REF, i1=s.EI_2 / E_REF, i2=s.EI_3 / E_REF,
+                       j=s.GJ / G_REF, nsm=s.m, comment="")
+        R = st.elements[k].R
+        model.add_cbar(eid, eid, [a + 1, b + 1], [float(v) for v in R[1]], None)
+    eid = len(bld.elements)
+    for nd, Mn in list(bld.lumped) + list(bld.engine_lumps):
+        eid += 1
+        rb = _rigid_mass(Mn)
+        if rb is None:
+            model.add_conm1(eid, nd + 1, np.asarray(Mn, float))
+        else:
+            m, c, Ic = rb
+            model.add_conm2(eid, nd + 1, m, cid=0, X=[float(v) for v in c],
+                            I=[float(Ic[0, 0]), float(-Ic[1, 0]), float(Ic[1, 1]),
+                               float(-Ic[2, 0]), float(-Ic[2, 1]), float(Ic[2, 2])])
+    for a, b, dof, k_, _cat in bld.springs:
+        eid += 1
+        model.add_celas2(eid, float(k_), [a + 1, 0 if b is None else b + 1], c1=dof + 1,
+                         c2=0 if b is None else dof + 1)
+    # constraints from the builder's reduction T: a node all of whose rows are
+    # zero is fixed; a node none of whose DOF is independent follows its
+    # (root) master; the zero rows of an independent node are fixed DOF
+    T = st.T.tocsr()
+    indep = set(int(d) for d in st.full_index)
+    spc: dict[str, list[int]] = {}
+    for i in range(n):
+        rows = [T.getrow(6 * i + c) for c in range(6)]
+        own = [6 * i + c in indep for c in range(6)]
+        if not any(own) and any(r.nnz for r in rows):
+            masters = {int(st.full_index[j]) // 6 for r in rows for j in r.indices}
+            (m_,) = masters
+            eid += 1
+            model.add_rbe2(eid, m_ + 1, "123456", [i + 1])
+            continue
+        fixed = "".join(str(c + 1) for c in range(6) if rows[c].nnz == 0)
+        if fixed:
+            spc.setdefault(fixed, []).append(i + 1)
+    for comps, nodes in sorted(spc.items()):
+        model.add_spc1(1, comps, nodes)
+    n_rigid = 3 if st.aircraft.support == "free" and st.case == "flight" else \
+        (1 if st.aircraft.support == "free" else 0)
+    model.add_eigrl(1, nd=n_modes + n_rigid, norm="MAX")
+    return model
+
+
+def _case_control(model, dmig: bool):
+    from pyNastran.bdf.case_control_deck import CaseControlDeck
+
+    lines = ["TITLE = EnginePylonWing airframe (epw_mmae beam builder)", "SPC = 1",
+             "METHOD = 1", "DISPLACEMENT(PLOT) = ALL"]
+    if dmig:
+        lines += ["K2GG = KCORR, KCORRL", "M2GG = MCORR, MCORRL"]
+    lines += ["SUBCASE 1", "  LABEL = normal modes", "BEGIN BULK"]
+    model.case_control_deck = CaseControlDeck(lines)
+
+
+def _write(model, path: Path):
+    model.write_bdf(str(path), size=16, is_double=False, enddata=True)
+
+
+def _printed(name, gc_j, gc_i, vals):
+    """The values of a DMIG as its large-field card prints them (read back)."""
+    from pyNastran.bdf.bdf import BDF
+
+    m = BDF(debug=None)
+    m.add_dmig(name, 6, 2, 2, 0, None, gc_j, gc_i, [float(v) for v in vals])
+    with tempfile.TemporaryDirectory() as tmp:
+        p = Path(tmp) / "dmig.bdf"
+        m.write_bdf(str(p), size=16, enddata=True)
+        back = BDF(debug=None)
+        back.read_bdf(str(p), punch=True)
+    d = back.dmig[name]
+    got = {(tuple(map(int, a)), tuple(map(int, b))): float(v)
+           for a, b, v in zip(d.GCj, d.GCi, d.Real)}
+    return np.array([got[(tuple(a), tuple(b))] for a, b in zip(gc_j, gc_i)])
+
+
+def export_structure(st, bld, out_dir, correction: bool = True, n_modes: int | None = None):
+    """Write ``airframe.bdf`` for a built structure and its builder
+    (:func:`epw_mmae.structure.model._builder`); returns its path."""
+    from .deck import read_deck
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    n_modes = st.aircraft.n_modes if n_modes is None else n_modes
+    model = _bdf(st, bld, n_modes)
+    _case_control(model, False)
+    path = out / "airframe.bdf"
+    if not correction:
+        _write(model, path)
+        return path
+    with tempfile.TemporaryDirectory() as tmp:
+        plain = Path(tmp) / "plain.bdf"
+        _write(model, plain)
+        red = read_deck(plain)
+    pos = {int(d): j for j, d in enumerate(red.f_dofs)}
+    if sorted(pos) != sorted(int(d) for d in st.full_index):
+        raise RuntimeError("export: the deck's independent DOF are not the builder's (a bug)")
+    perm = np.array([pos[int(d)] for d in st.full_index])
+    inv = np.empty_like(perm)
+    inv[perm] = np.arange(len(perm))
+    # each correction as two DMIG: the printed values (10-11 digits in the
+    # large field) and what their printing left out, summed by the case
+    # control (K2GG = KCORR, KCORRL): the deck's K and M are the builder's to
+    # round-off, not to the printing
+    for name, A, B in (("KCORR", st.K, red.K), ("MCORR", st.M, red.M)):
+        D = A[np.ix_(inv, inv)] - B.toarray()          # f-set order of the deck
+        D = 0.5 * (D + D.T)
+        r, c = np.nonzero(np.tril(D))
+        dofs = red.f_dofs
+        gc_j = [(int(dofs[j]) // 6 + 1, int(dofs[j]) % 6 + 1) for j in c]
+        gc_i = [(int(dofs[i]) // 6 + 1, int(dofs[i]) % 6 + 1) for i in r]
+        vals = D[r, c]
+        printed = _printed(name, gc_j, gc_i, vals)
+        model.add_dmig(name, 6, 2, 2, 0, None, gc_j, gc_i, [float(v) for v in printed])
+        rest = vals - printed
+        k = np.nonzero(rest)[0]
+        if k.size:
+            model.add_dmig(name + "L", 6, 2, 2, 0, None, [gc_j[q] for q in k],
+                           [gc_i[q] for q in k], [float(rest[q]) for q in k])
+    _case_control(model, True)
+    _write(model, path)
+    return path
+
+
+def export_aircraft(aircraft=None, out_dir="nastran", case="flight", correction=True):
+    """The aircraft file's (default: the built-in example's) airframe as a deck."""
+    from ..aircraft import load_aircraft
+    from ..structure.model import _builder, build_structure
+
+    ac = load_aircraft(aircraft)
+    st = build_structure(ac, case)
+    bld, _ = _builder(ac, case)
+    return export_structure(st, bld, out_dir, correction=correction)
