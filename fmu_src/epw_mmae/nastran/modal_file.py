@@ -107,7 +107,8 @@ def read_modal_file(path) -> dict:
             probs.append(f"{k}: must be finite floats")
     if d["rigid"].dtype != bool:
         probs.append("rigid: must be booleans")
-    if not probs:
+    if not any(p.split(":")[0] in ("xyz", "cd_frame", "f_hz", "gen_mass", "gen_stiffness",
+                                   "phi", "rigid", "grid_id", "wtmass") for p in probs):
         r = d["rigid"]
         if np.any(np.diff(r.astype(int)) > 0):
             probs.append("rigid: the rigid modes must come first")

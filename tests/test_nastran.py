@@ -1,0 +1,437 @@
+"""The Nastran importer and exporter (issue 21, phase A).
+
+Runs in the Nastran environment only (``pip install -e ".[nastran,test]"``,
+numpy < 2, no FMU runner: pyNastran 1.4.1 and fmpy cannot share one); the
+main environment skips the module.  Every deck is written by the tests with
+pyNastran's BDF writer.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pyNastran", reason="the Nastran extra (pip install -e '.[nastran,test]' "
+                    "in its own environment: pyNastran needs numpy<2, fmpy numpy>=2.1.3)")
+
+from pyNastran.bdf.bdf import BDF  # noqa: E402
+
+from epw_mmae.datafile import InputError  # noqa: E402
+from epw_mmae.nastran import NastranInputError  # noqa: E402
+from epw_mmae.nastran.deck import read_deck  # noqa: E402
+from epw_mmae.nastran.eigen import normal_modes  # noqa: E402
+from epw_mmae.nastran.modal_file import (  # noqa: E402
+    ModalFileError,
+    read_modal_file,
+    write_modal_file,
+)
+
+ROOT = Path(__file__).resolve().parents[1]
+E, NU, RHO = 7.0e10, 0.3, 2700.0
+G_MOD = E / (2 * (1 + NU))
+A, I1, I2, J = 1.0e-3, 2.0e-7, 5.0e-7, 3.0e-7
+L = 2.0
+BETA_CANT = (1.8751040687119611, 4.6940911329741745, 7.854757438237613)
+BETA_FREE = (4.730040744862704, 7.853204624095838)
+
+
+def _eb(beta, I_, length=L, m=RHO * A):
+    return beta ** 2 / (2 * np.pi) * np.sqrt(E * I_ / (m * length ** 4))
+
+
+def _beam(n=40, kind="CBAR", coupled=True, spc="123456", xyz0=(0.0, 0.0, 0.0),
+          axis=(1.0, 0.0, 0.0), v=(0.0, 1.0, 0.0), cp=0, cd=0, model=None, pa=0, pb_first=0):
+    """A straight beam of n elements from grid 1; returns the BDF."""
+    m = BDF(debug=None) if model is None else model
+    axis = np.asarray(axis, float)
+    for i in range(n + 1):
+        m.add_grid(i + 1, [float(c) for c in np.asarray(xyz0) + L * i / n * axis], cp=cp, cd=cd)
+    m.add_mat1(1, E, G_MOD, None, RHO)
+    if kind == "CBAR":
+        m.add_pbar(1, 1, A, I1, I2, 0.0, J)
+    else:
+        m.add_pbeam(1, 1, [0.0], ["C"], [A], [I1], [I2], [0.0], [J], k1=0.0, k2=0.0)
+    add = m.add_cbar if kind == "CBAR" else m.add_cbeam
+    for i in range(n):
+        add(i + 1, 1, [i + 1, i + 2], [float(c) for c in v], None,
+            pa=pa if i == 0 else 0, pb=pb_first if i == 0 else 0)
+    if spc:
+        m.add_spc1(1, spc, [1])
+    if coupled:
+        m.add_param("COUPMASS", [1])
+    return m
+
+
+def _modes(m, tmp_path, name="deck.bdf", n_modes=None):
+    p = tmp_path / name
+    m.write_bdf(str(p), size=16)
+    red = read_deck(p)
+    return red, normal_modes(red, n_modes)
+
+
+def _elastic(nm):
+    return nm.f_hz[nm.n_rigid:]
+
+
+@pytest.mark.parametrize("kind", ["CBAR", "CBEAM"])
+def test_cantilever_against_euler_bernoulli(kind, tmp_path):
+    _, nm = _modes(_beam(60, kind), tmp_path, n_modes=8)
+    assert nm.n_rigid == 0
+    want = sorted([_eb(b, I_) for b in BETA_CANT for I_ in (I1, I2)])
+    got = _elastic(nm)
+    # each bending tone (torsion interleaves): the nearest computed one
+    err = np.array([np.min(np.abs(got / w - 1)) for w in want])
+    print(f"{kind} cantilever, 60 elements: Euler-Bernoulli errors {err}")
+    assert err.max() < 1e-6, err
+    # torsion: f = (2k-1)/(4L) sqrt(GJ / (rho Ip)), Ip = I1 + I2 (coupled mass)
+    ft = 1 / (4 * L) * np.sqrt(G_MOD * J / (RHO * (I1 + I2)))
+    assert np.min(np.abs(_elastic(nm) / ft - 1)) < 1e-3
+
+
+def test_lumped_mass_converges(tmp_path):
+    _, nm = _modes(_beam(100, coupled=False), tmp_path, n_modes=2)
+    assert abs(_elastic(nm)[0] / _eb(BETA_CANT[0], I1) - 1) < 1e-3
+
+
+def test_free_free_six_rigid_modes_from_constraints(tmp_path):
+    red, nm = _modes(_beam(60, spc=""), tmp_path, n_modes=4)
+    assert nm.n_rigid == 6 and np.all(nm.f_hz[:6] == 0.0) and nm.rigid[:6].all()
+    el = _elastic(nm)
+    assert abs(el[0] / _eb(BETA_FREE[0], I1) - 1) < 1e-6
+    assert abs(el[1] / _eb(BETA_FREE[0], I2) - 1) < 1e-6
+    # rigid modes carry no strain energy and are M-orthogonal to the elastic ones
+    K, M = red.K, red.M
+    phi = nm.phi_f
+    assert np.abs(K @ phi[:, :6]).max() < 1e-8 * abs(K).max()
+    off = phi[:, :6].T @ (M @ phi[:, 6:])
+    assert np.abs(off).max() < 1e-10 * nm.gen_mass.max()
+
+
+def test_one_spc_component_leaves_five_rigid_modes(tmp_path):
+    m = _beam(20, spc="")
+    m.add_spc1(1, "2", [1])
+    _, nm = _modes(m, tmp_path, n_modes=2)
+    assert nm.n_rigid == 5
+
+
+def test_offsets_equal_rigid_arms(tmp_path):
+    h = np.array([0.0, 0.1, 0.05])
+    n = 20
+    a = _beam(n, xyz0=h, spc="")
+    for e in a.elements.values():
+        e.wa = -h
+        e.wb = -h
+    a.add_spc1(1, "123456", [1])
+    b = _beam(n, spc="")
+    for i in range(n + 1):
+        b.add_grid(1000 + i, [float(c) for c in np.array([L * i / n, 0, 0]) + h])
+        b.add_rbe2(2000 + i, 1000 + i, "123456", [i + 1])
+    b.add_spc1(1, "123456", [1000])
+    _, na = _modes(a, tmp_path, "a.bdf", 6)
+    _, nb = _modes(b, tmp_path, "b.bdf", 6)
+    assert np.allclose(na.f_hz, nb.f_hz, rtol=1e-10, atol=0)
+
+
+def test_pin_flags_equal_a_pinned_end(tmp_path):
+    # lumped mass: the released rotations carry none either way
+    a = _beam(40, coupled=False, pa=56)
+    b = _beam(40, coupled=False, spc="1234")
+    for m in (a, b):
+        m.add_spc1(1, "123456", [41])   # clamped at the far end
+    _, na = _modes(a, tmp_path, "a.bdf", 4)
+    _, nb = _modes(b, tmp_path, "b.bdf", 4)
+    assert np.allclose(na.f_hz, nb.f_hz, rtol=1e-9, atol=0)
+    # pinned-clamped: beta L = 3.9266
+    assert abs(_elastic(na)[0] / _eb(3.926602312047919, I1) - 1) < 2e-3
+    # pinned at grid 1 and nothing else: a mechanism the rigid motions do not
+    # describe (the beam turns about the pin, grid 1 does not)
+    with pytest.raises(NastranInputError, match="singular stiffness"):
+        _modes(_beam(10, pa=56), tmp_path, "mech.bdf", 2)
+
+
+def test_rotated_cp_cd_frames(tmp_path):
+    ref = _modes(_beam(20), tmp_path, "ref.bdf", 6)[1]
+    m = BDF(debug=None)
+    m.add_cord2r(5, [1.0, 2.0, 3.0], [1.0, 2.5, 4.0], [2.0, 3.0, 3.0])
+    m.add_cord2c(6, [0.5, -1.0, 0.0], [0.5, -1.0, 1.0], [1.5, 0.0, 0.3])
+    # grids in frame 5 (CP) along its x axis, displacements in the cylindrical frame 6;
+    # the orientation vector in GA's CD frame: v basic = frame 5's y
+    m = _beam(20, model=m, cp=5, cd=6, v=(0.0, 1.0, 0.0))
+    m.write_bdf(str(tmp_path / "tmp.bdf"), size=16)
+    probe = read_deck(tmp_path / "tmp.bdf")
+    beta5 = np.asarray(BDF(debug=None).add_cord2r(
+        5, [1.0, 2.0, 3.0], [1.0, 2.5, 4.0], [2.0, 3.0, 3.0]).beta())
+    for e in m.elements.values():
+        # the cylindrical frame turns from grid to grid: v in each GA's own CD frame
+        lam_a = probe.cd_frames[e.nodes[0] - 1]
+        e.x = [float(c) for c in lam_a.T @ beta5[1]]
+    _, nm = _modes(m, tmp_path, "rot.bdf", 6)
+    assert np.allclose(nm.f_hz, ref.f_hz, rtol=1e-10, atol=0)
+
+
+def _mass_block(red, gid):
+    i = int(np.searchsorted(red.grid_ids, gid))
+    return red.M_gg[6 * i:6 * i + 6, 6 * i:6 * i + 6].toarray()
+
+
+def test_conm2_offset_inertia_and_cid(tmp_path):
+    m = BDF(debug=None)
+    m.add_grid(1, [1.0, 2.0, 3.0])
+    m.add_grid(2, [2.0, 2.0, 3.0])
+    m.add_cord2r(7, [0.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, 1.0, 0.0])   # x'=y, y'=-x
+    mass, X = 3.0, np.array([0.2, -0.1, 0.3])
+    Iv = [2.0, 0.1, 3.0, 0.2, 0.3, 4.0]
+    m.add_conm2(10, 1, mass, cid=0, X=list(X), I=Iv)
+    m.add_conm2(11, 2, mass, cid=7, X=list(X), I=Iv)
+    m.add_celas2(20, 1.0e3, [1, 2], c1=1, c2=1)
+    m.write_bdf(str(tmp_path / "m.bdf"), size=16)
+    # the masses alone: the rest is not connected -> build the blocks directly
+    from epw_mmae.nastran.deck import read_bdf, _Assembler, _add_conm2  # noqa: PLC0415
+
+    bdf = read_bdf(tmp_path / "m.bdf")
+    Ic = np.array([[2.0, -0.1, -0.2], [-0.1, 3.0, -0.3], [-0.2, -0.3, 4.0]])
+    for eid, lam in ((10, np.eye(3)), (11, np.array([[0.0, -1, 0], [1, 0, 0], [0, 0, 1]]))):
+        asm = _Assembler(bdf, [])
+        _add_conm2(asm, bdf.masses[eid])
+        Mb = asm.csr(asm.mb).toarray()
+        i = bdf.masses[eid].nid - 1
+        B = Mb[6 * i:6 * i + 6, 6 * i:6 * i + 6]
+        c = lam @ X
+        Ib = lam @ Ic @ lam.T
+        I_grid = Ib + mass * (c @ c * np.eye(3) - np.outer(c, c))
+        assert np.allclose(B[:3, :3], mass * np.eye(3))
+        assert np.allclose(B[3:, 3:], I_grid, rtol=1e-13)
+        # first moments: M_ut = -m skew(c)
+        assert np.allclose(B[:3, 3:], -mass * np.array(
+            [[0, -c[2], c[1]], [c[2], 0, -c[0]], [-c[1], c[0], 0]]))
+
+
+def _tip_mass_models(tmp_path, chain):
+    """A cantilever with a tip mass at an offset point P: held by a chain of
+    rigid elements through massless grids (chain=True) or as a CONM2 offset."""
+    n = 20
+    P = np.array([L + 0.3, 0.2, -0.1])
+    mass, Iv = 5.0, [0.02, 0.0, 0.03, 0.0, 0.0, 0.04]
+    m = _beam(n)
+    tip = n + 1
+    if chain == "conm2":
+        m.add_conm2(500, tip, mass, X=[float(c) for c in P - [L, 0, 0]], I=Iv)
+    elif chain == "rbe2-rbar":
+        mid = np.array([L + 0.1, 0.05, 0.0])
+        m.add_grid(600, [float(c) for c in mid])
+        m.add_grid(601, [float(c) for c in P])
+        m.add_rbe2(700, tip, "123456", [600])
+        m.add_rbar(701, [600, 601], "123456", "", "", "123456")
+        m.add_conm2(500, 601, mass, I=Iv)
+    elif chain == "rbe3":
+        # four grids tied rigidly to the tip, the mass at the RBE3's reference grid
+        for k, d in enumerate(([0, .2, 0], [0, -.2, 0], [0, 0, .2], [0, 0, -.2])):
+            m.add_grid(610 + k, [float(c) for c in np.array([L, 0, 0]) + d])
+        m.add_rbe2(710, tip, "123456", [610, 611, 612, 613])
+        m.add_grid(601, [float(c) for c in P])
+        m.add_rbe3(711, 601, "123456", [1.0], ["123"], [[610, 611, 612, 613]])
+        m.add_conm2(500, 601, mass, I=Iv)
+    return _modes(m, tmp_path, f"{chain}.bdf", 8)[1]
+
+
+@pytest.mark.parametrize("chain", ["rbe2-rbar", "rbe3"])
+def test_rigid_chains_to_massless_grids(chain, tmp_path):
+    ref = _tip_mass_models(tmp_path, "conm2")
+    got = _tip_mass_models(tmp_path, chain)
+    assert np.allclose(got.f_hz, ref.f_hz, rtol=1e-9, atol=0)
+
+
+def test_wtmass_scales_every_mass(tmp_path):
+    a = _beam(20)
+    a.add_conm2(500, 21, 1.0)
+    b = _beam(20)
+    b.materials[1].rho = RHO / 0.25
+    b.add_conm2(500, 21, 4.0)
+    b.add_param("WTMASS", [0.25])
+    _, na = _modes(a, tmp_path, "a.bdf", 4)
+    _, nb = _modes(b, tmp_path, "b.bdf", 4)
+    assert np.allclose(na.f_hz, nb.f_hz, rtol=1e-12, atol=0)
+
+
+def test_springs_and_bush_two_masses(tmp_path):
+    k1, k2, m1, m2 = 1.0e4, 2.0e4, 2.0, 3.0
+    for kind in ("CELAS2", "CELAS1", "CBUSH"):
+        m = BDF(debug=None)
+        for g in (1, 2, 3):
+            m.add_grid(g, [float(g), 0.0, 0.0])
+        m.add_spc1(1, "123456", [1])
+        m.add_spc1(1, "23456", [2, 3])
+        m.add_conm2(10, 2, m1)
+        m.add_conm2(11, 3, m2)
+        if kind == "CELAS2":
+            m.add_celas2(20, k1, [1, 2], 1, 1)
+            m.add_celas2(21, k2, [2, 3], 1, 1)
+        elif kind == "CELAS1":
+            m.add_pelas(30, k1)
+            m.add_pelas(31, k2)
+            m.add_celas1(20, 30, [1, 2], 1, 1)
+            m.add_celas1(21, 31, [2, 3], 1, 1)
+        else:
+            m.add_pbush(30, [k1, 1e3, 1e3, 1e3, 1e3, 1e3], [], [])
+            m.add_pbush(31, [k2, 1e3, 1e3, 1e3, 1e3, 1e3], [], [])
+            m.add_cbush(20, 30, [1, 2], [0.0, 1.0, 0.0], None)
+            m.add_cbush(21, 31, [2, 3], [0.0, 1.0, 0.0], None)
+        _, nm = _modes(m, tmp_path, f"{kind}.bdf", 2)
+        Kc = np.array([[k1 + k2, -k2], [-k2, k2]])
+        w2 = np.sort(np.linalg.eigvals(np.linalg.solve(np.diag([m1, m2]), Kc)).real)
+        assert np.allclose(nm.f_hz, np.sqrt(w2) / (2 * np.pi), rtol=1e-12), kind
+
+
+def test_crod_axial_closed_form(tmp_path):
+    m = BDF(debug=None)
+    n = 200
+    for i in range(n + 1):
+        m.add_grid(i + 1, [L * i / n, 0.0, 0.0])
+    m.add_mat1(1, E, G_MOD, None, RHO)
+    m.add_prod(1, 1, A, J)
+    for i in range(n):
+        m.add_crod(i + 1, 1, [i + 1, i + 2])
+    m.add_spc1(1, "123456", [1])
+    m.add_spc1(1, "23456", list(range(2, n + 2)))
+    m.add_param("COUPMASS", [1])
+    _, nm = _modes(m, tmp_path, n_modes=1)
+    assert abs(nm.f_hz[0] / (np.sqrt(E / RHO) / (4 * L)) - 1) < 1e-4
+
+
+def test_round_trip_of_the_built_in_airframe(tmp_path):
+    from epw_mmae.aircraft import load_aircraft
+    from epw_mmae.nastran.export import export_aircraft
+    from epw_mmae.structure.model import build_structure
+    from epw_mmae.structure.modes import basic_forms
+
+    deck = export_aircraft(None, tmp_path / "exp")
+    text = deck.read_text()
+    for card in ("GRID", "CBAR", "PBAR", "CONM2", "RBE2", "SPC1", "MAT1", "EIGRL"):
+        assert f"\n{card}" in text, card
+    red = read_deck(deck)
+    nm = normal_modes(red)
+    st = build_structure(load_aircraft(None))
+    bf = basic_forms(st)
+    assert nm.n_rigid == 3        # surge, plunge, pitch of the symmetric half aircraft
+    ne = bf.n_h - 2
+    f_b, f_i = bf.f_hz[2:], nm.f_hz[3:3 + ne]
+    rel = np.abs(f_i / f_b - 1).max()
+    Pa = bf.phi_gh[:, 2:]
+    Pb = nm.phi_basic.reshape(6 * st.n_nodes, -1)[:, 3:3 + ne]
+    mac = np.einsum("ij,ij->j", Pa, Pb) ** 2 / (np.einsum("ij,ij->j", Pa, Pa)
+                                                * np.einsum("ij,ij->j", Pb, Pb))
+    print(f"round trip: frequencies {rel:.2e} relative, min MAC {mac.min():.12f}")
+    assert rel <= 1e-8 and mac.min() >= 0.999999
+    # the rigid subspace: plunge and pitch of the builder lie in the deck's
+    Rr = nm.phi_basic.reshape(6 * st.n_nodes, -1)[:, :3]
+    Q, _ = np.linalg.qr(Rr)
+    for j in range(2):
+        r = bf.phi_gh[:, j]
+        assert np.linalg.norm(r - Q @ (Q.T @ r)) < 1e-9 * np.linalg.norm(r)
+    # the CBARs are the stick model: without the DMIG correction, close
+    plain = read_deck(export_aircraft(None, tmp_path / "plain", correction=False))
+    f0 = normal_modes(plain, 3).f_hz[3:]
+    assert np.abs(f0 / f_b[:3] - 1).max() < 0.05
+
+
+def _write(m, p):
+    m.write_bdf(str(p), size=16)
+    return p
+
+
+def test_unsupported_cards_one_error(tmp_path):
+    m = _beam(4)
+    m.add_grid(90, [0.0, 1.0, 0.0])
+    m.add_grid(91, [1.0, 1.0, 0.0])
+    m.add_grid(92, [1.0, 2.0, 0.0])
+    m.add_pshell(9, 1, 0.01)
+    m.add_ctria3(77, 9, [90, 91, 92])
+    m.add_ctria3(78, 9, [90, 92, 91])
+    m.add_mpc(5, [1, 2], [1, 1], [1.0, -1.0])
+    with pytest.raises(NastranInputError) as exc:
+        read_deck(_write(m, tmp_path / "u.bdf"))
+    msg = str(exc.value)
+    assert "CTRIA3" in msg and "77, 78" in msg and "PSHELL" in msg and "MPC" in msg
+    assert isinstance(exc.value, InputError)
+
+
+def test_missing_include(tmp_path):
+    p = tmp_path / "inc.bdf"
+    p.write_text("SOL 103\nCEND\nBEGIN BULK\nINCLUDE 'nothere.bdf'\nENDDATA\n")
+    with pytest.raises(NastranInputError, match="nothere"):
+        read_deck(p)
+
+
+def test_include_is_followed(tmp_path):
+    _write(_beam(20), tmp_path / "part.bdf")
+    body = (tmp_path / "part.bdf").read_text()
+    (tmp_path / "part.bdf").write_text(body.replace("ENDDATA", ""))
+    p = tmp_path / "main.bdf"
+    p.write_text("SOL 103\nCEND\nSPC = 1\nBEGIN BULK\nINCLUDE 'part.bdf'\nENDDATA\n")
+    nm = normal_modes(read_deck(p), 2)
+    assert abs(nm.f_hz[0] / _eb(BETA_CANT[0], I1) - 1) < 1e-5
+
+
+def test_unconnected_grid_singular_and_massless(tmp_path):
+    m = _beam(4)
+    m.add_grid(99, [5.0, 5.0, 5.0])
+    with pytest.raises(NastranInputError, match="GRID 99: not connected"):
+        read_deck(_write(m, tmp_path / "a.bdf"))
+    m = _beam(4)
+    m.add_grid(99, [L + 1.0, 0.0, 0.0])
+    m.add_prod(2, 1, A)
+    m.add_crod(50, 2, [5, 99])
+    m.add_conm2(51, 99, 1.0)
+    with pytest.raises(NastranInputError, match="GRID 99 component 2: carries mass but no "
+                                                 "stiffness"):
+        read_deck(_write(m, tmp_path / "b.bdf"))
+    m = _beam(4)
+    m.materials[1].rho = 0.0
+    with pytest.raises(NastranInputError, match="no mass"):
+        read_deck(_write(m, tmp_path / "c.bdf"))
+
+
+def test_not_used_cards_and_cli(tmp_path):
+    m = _beam(20)
+    m.add_eigrl(1, nd=3)
+    m.add_aero(100.0, 1.0, 1.225)
+    m.add_set1(3, [1, 2, 3])
+    p = _write(m, tmp_path / "cli.bdf")
+    r = subprocess.run([sys.executable, "-m", "epw_mmae.nastran", str(p), "--json", "--out",
+                        str(tmp_path / "m.npz"), "--units", "SI"], capture_output=True,
+                       text=True, cwd=ROOT)
+    assert r.returncode == 0, r.stderr
+    rows = json.loads(r.stdout)
+    assert len(rows) == 3 and [x["f_hz"] for x in rows] == sorted(x["f_hz"] for x in rows)
+    assert rows[0]["max_grid"] == 21 and rows[0]["rigid"] is False
+    assert set(rows[0]) >= {"f_hz", "rigid", "generalized_mass", "max_grid", "max_component"}
+    assert r.stderr.count("read, not used: ") == 1 and "AERO" in r.stderr
+    h = subprocess.run([sys.executable, "-m", "harness", "modes", "--nastran", str(p),
+                        "--json"], capture_output=True, text=True, cwd=ROOT)
+    assert h.returncode == 0, h.stderr
+    assert json.loads(h.stdout) == rows
+    d = read_modal_file(tmp_path / "m.npz")
+    assert str(d["units"]) == "SI" and d["phi"].shape == (21, 6, 3)
+    bad = subprocess.run([sys.executable, "-m", "harness", "modes", "--nastran",
+                          str(tmp_path / "none.bdf"), "--json"], capture_output=True,
+                         text=True, cwd=ROOT)
+    assert bad.returncode == 2 and "no such file" in bad.stderr
+
+
+def test_modal_file_validation(tmp_path):
+    red, nm = _modes(_beam(10, spc=""), tmp_path, n_modes=2)
+    p = write_modal_file(tmp_path / "ok.npz", red, nm, units="SI")
+    d = read_modal_file(p)
+    assert d["rigid"].sum() == 6 and np.all(d["f_hz"][:6] == 0)
+    z = dict(d)
+    z["f_hz"] = z["f_hz"][::-1].copy()
+    z["units"] = np.array("furlongs")
+    np.savez(tmp_path / "bad.npz", **z)
+    with pytest.raises(ModalFileError) as exc:
+        read_modal_file(tmp_path / "bad.npz")
+    assert "units" in str(exc.value) and "f_hz" in str(exc.value)
