@@ -31,8 +31,14 @@ LAYERS = [
     {"statespace"},
     {"flutter", "frequency"},
     {"component", "native_blob"},
+    # the Nastran importer and exporter (issue 21): on top, used by no module of the model
+    {"nastran.deck", "nastran.eigen", "nastran.modal_file", "nastran.export",
+     "nastran.__main__"},
 ]
 ALLOWED_OUTSIDE = {"numpy", "scipy", "tomllib", "tomli"}
+#: outside modules some modules import lazily, in their own environment (never the FMU's):
+#: pyNastran (the extra [nastran], numpy < 2) for reading and writing decks
+OPTIONAL_OUTSIDE = {"nastran.deck": {"pyNastran"}, "nastran.export": {"pyNastran"}}
 
 #: the harness's layers, bottom first: the mount file, the FMU runner and the file tools,
 #: the shared command line, the tuning (which the mount policy may run), the
@@ -118,7 +124,7 @@ def test_the_model_package_needs_only_numpy_and_scipy():
     for mod, f, is_pkg in _modules():
         _, outside = _imports(mod, f, is_pkg)
         extra = {m for m in outside if m not in stdlib and m not in ALLOWED_OUTSIDE
-                 and m != "__future__"}
+                 and m != "__future__" and m not in OPTIONAL_OUTSIDE.get(mod, ())}
         if extra:
             bad[mod] = sorted(extra)
     assert not bad, bad

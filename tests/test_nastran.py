@@ -19,17 +19,16 @@ import pytest
 pytest.importorskip("pyNastran", reason="the Nastran extra (pip install -e '.[nastran,test]' "
                     "in its own environment: pyNastran needs numpy<2, fmpy numpy>=2.1.3)")
 
-from pyNastran.bdf.bdf import BDF  # noqa: E402
-
-from epw_mmae.datafile import InputError  # noqa: E402
-from epw_mmae.nastran import NastranInputError  # noqa: E402
-from epw_mmae.nastran.deck import read_deck  # noqa: E402
-from epw_mmae.nastran.eigen import normal_modes  # noqa: E402
-from epw_mmae.nastran.modal_file import (  # noqa: E402
+from epw_mmae.datafile import InputError
+from epw_mmae.nastran import NastranInputError
+from epw_mmae.nastran.deck import read_deck
+from epw_mmae.nastran.eigen import normal_modes
+from epw_mmae.nastran.modal_file import (
     ModalFileError,
     read_modal_file,
     write_modal_file,
 )
+from pyNastran.bdf.bdf import BDF
 
 ROOT = Path(__file__).resolve().parents[1]
 E, NU, RHO = 7.0e10, 0.3, 2700.0
@@ -191,7 +190,7 @@ def test_conm2_offset_inertia_and_cid(tmp_path):
     m.add_celas2(20, 1.0e3, [1, 2], c1=1, c2=1)
     m.write_bdf(str(tmp_path / "m.bdf"), size=16)
     # the masses alone: the rest is not connected -> build the blocks directly
-    from epw_mmae.nastran.deck import read_bdf, _Assembler, _add_conm2  # noqa: PLC0415
+    from epw_mmae.nastran.deck import _add_conm2, _Assembler, read_bdf
 
     bdf = read_bdf(tmp_path / "m.bdf")
     Ic = np.array([[2.0, -0.1, -0.2], [-0.1, 3.0, -0.3], [-0.2, -0.3, 4.0]])

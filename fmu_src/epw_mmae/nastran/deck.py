@@ -146,8 +146,8 @@ def _frame_at(coord, p_basic) -> np.ndarray:
         th = math.atan2(loc[1], loc[0])
         c, s = math.cos(th), math.sin(th)
         return beta.T @ np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-    raise NastranInputError([f"{coord.type} {coord.cid}: not supported as a displacement "
-                             "frame (allowed: CORD2R, CORD2C, CORD1R)"], "Nastran deck")
+    raise NastranInputError([(f"{coord.type} {coord.cid}: not supported as a displacement "
+                              "frame (allowed: CORD2R, CORD2C, CORD1R)")], "Nastran deck")
 
 
 def _local_beam_K(L, EA, GJ, EI1, EI2, phi1, phi2):
@@ -508,7 +508,7 @@ def _add_cbush(asm, elem):
 def _rigid_rows(asm, elem, dep: dict, problems):
     """The MPC rows of a rigid element: dep[g-set dof] = (row dict, source)."""
     what = f"{elem.type} {elem.eid}"
-    lam6 = lambda i: _blk(asm.lam[i])   # noqa: E731
+    lam6 = lambda i: _blk(asm.lam[i])
 
     def put(d, row):
         if d in dep:
@@ -548,7 +548,7 @@ def _rigid_rows(asm, elem, dep: dict, problems):
                             "solved for (not a statically determinate set)")
             return
         A = -np.linalg.solve(Gmm, Gm[:, n])
-        g = lambda j: 6 * (ia if j < 6 else ib) + j % 6   # noqa: E731
+        g = lambda j: 6 * (ia if j < 6 else ib) + j % 6
         for r, j in enumerate(m):
             put(g(j), {g(k): A[r, q] for q, k in enumerate(n) if A[r, q] != 0.0})
     elif elem.type == "RBE3":
@@ -849,21 +849,21 @@ def read_deck(path, model=None) -> Reduced:
     K = K[keep][:, keep].tocsr()
     M = M[keep][:, keep].tocsr()
     f_dofs = indep[keep]
-    bad = np.nonzero((kabs[keep] == 0.0))[0]
+    bad = np.nonzero(kabs[keep] == 0.0)[0]
     if bad.size:
         raise NastranInputError(
             [f"{_label(asm, int(f_dofs[b]))}: carries mass but no stiffness (a mechanism: "
              "singular stiffness after the constraints)" for b in bad[:20]], src)
     if M.nnz == 0 or not (mabs > 0).any():
-        raise NastranInputError(["the model has no mass (MAT1 RHO, NSM, CONM1/CONM2 all "
-                                 "zero or missing)"], src)
+        raise NastranInputError([("the model has no mass (MAT1 RHO, NSM, CONM1/CONM2 all "
+                                  "zero or missing)")], src)
     method = _case_value(model, "METHOD")
     n_modes, f_range = None, (None, None)
     if method is not None:
         meth = model.methods.get(int(method))
         if meth is None:
-            raise NastranInputError([f"case control METHOD = {method}: no EIGRL/EIGR "
-                                     f"{method}"], src)
+            raise NastranInputError([f"case control METHOD = {method}: no EIGRL/EIGR {method}"],
+                                    src)
         n_modes = getattr(meth, "nd", None)
         f_range = (getattr(meth, "v1", None), getattr(meth, "v2", None))
     elif len(model.methods) == 1:

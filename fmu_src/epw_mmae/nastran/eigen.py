@@ -181,9 +181,9 @@ def normal_modes(red, n_modes: int | None = None) -> NormalModes:
         try:
             Lr = la.cholesky(Mrr, lower=True)
         except la.LinAlgError:
-            raise NastranInputError(["the model's rigid-body motions carry no mass (MAT1 RHO, "
-                                     "CONM2: the model needs mass in every direction it can "
-                                     "move freely)"], "Nastran deck") from None
+            raise NastranInputError([("the model's rigid-body motions carry no mass (MAT1 "
+                                      "RHO, CONM2: the model needs mass in every direction "
+                                      "it can move freely)")], "Nastran deck") from None
         # M-orthonormal in order (Gram-Schmidt = the inverse Cholesky factor)
         Rr = la.solve_triangular(Lr, Rr.T, lower=True).T
         MR = np.asarray(M @ Rr)
@@ -245,8 +245,8 @@ def normal_modes(red, n_modes: int | None = None) -> NormalModes:
 
 
 def _singular(red, f, dof):
-    return NastranInputError([f"{red.label(int(red.f_dofs[f[dof]]))}: singular stiffness "
-                              "after the constraints (a mechanism, or a part not connected)"],
+    return NastranInputError([(f"{red.label(int(red.f_dofs[f[dof]]))}: singular stiffness "
+                               "after the constraints (a mechanism, or a part not connected)")],
                              "Nastran deck")
 
 

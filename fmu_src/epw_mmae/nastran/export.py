@@ -86,7 +86,7 @@ def _bdf(st, bld, n_modes):
     # zero is fixed; a node none of whose DOF is independent follows its
     # (root) master; the zero rows of an independent node are fixed DOF
     T = st.T.tocsr()
-    indep = set(int(d) for d in st.full_index)
+    indep = {int(d) for d in st.full_index}
     spc: dict[str, list[int]] = {}
     for i in range(n):
         rows = [T.getrow(6 * i + c) for c in range(6)]
