@@ -434,3 +434,31 @@ def test_modal_file_validation(tmp_path):
     with pytest.raises(ModalFileError) as exc:
         read_modal_file(tmp_path / "bad.npz")
     assert "units" in str(exc.value) and "f_hz" in str(exc.value)
+
+
+def test_sparse_solver_matches_dense(tmp_path, monkeypatch):
+    from epw_mmae.nastran import eigen
+
+    m = _beam(30, spc="")
+    m.add_conm2(500, 31, 3.0, X=[0.1, 0.2, 0.0], I=[0.1, 0.0, 0.2, 0.0, 0.0, 0.3])
+    red, dense = _modes(m, tmp_path, n_modes=10)
+    monkeypatch.setattr(eigen, "DENSE_MAX", 10)
+    sparse = eigen.normal_modes(red, 10)
+    assert sparse.n_rigid == dense.n_rigid == 6
+    assert np.allclose(sparse.f_hz, dense.f_hz, rtol=1e-10, atol=0)
+    a, b = dense.phi_f[:, 6:], sparse.phi_f[:, 6:]
+    mac = np.einsum("ij,ij->j", a, b) ** 2 / (np.einsum("ij,ij->j", a, a)
+                                              * np.einsum("ij,ij->j", b, b))
+    assert mac.min() > 1 - 1e-10
+
+
+def test_export_command(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "harness", "export-nastran", "--out",
+                        str(tmp_path / "x")], capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 0, r.stderr
+    deck = Path(json.loads(r.stdout)["deck"])
+    assert deck.is_file()
+    rows = json.loads(subprocess.run(
+        [sys.executable, "-m", "harness", "modes", "--nastran", str(deck), "--json"],
+        capture_output=True, text=True, cwd=ROOT, check=True).stdout)
+    assert [x["rigid"] for x in rows[:4]] == [True, True, True, False]
