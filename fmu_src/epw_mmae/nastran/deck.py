@@ -660,9 +660,22 @@ def _ids_of(model, ctype):
     return ids
 
 
+def bdf_class():
+    """pyNastran's BDF class, or an error saying how to install it."""
+    try:
+        from pyNastran.bdf.bdf import BDF
+    except ImportError as exc:
+        raise NastranInputError([
+            f"pyNastran is not installed ({exc}): the Nastran import and export run in their "
+            "own environment, e.g. python3 -m venv .venv-nastran && .venv-nastran/bin/pip "
+            "install -e '.[nastran,test]' (pyNastran 1.4.1 needs numpy<2, the fmu extra "
+            "numpy>=2.1.3: never both)"], "the Nastran extra") from None
+    return BDF
+
+
 def read_bdf(path):
     """The pyNastran BDF object of a deck (INCLUDEs followed)."""
-    from pyNastran.bdf.bdf import BDF
+    BDF = bdf_class()  # noqa: N806
 
     path = Path(path)
     if not path.is_file():

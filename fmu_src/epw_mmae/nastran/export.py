@@ -48,9 +48,9 @@ def _rigid_mass(Mn):
 
 
 def _bdf(st, bld, n_modes):
-    from pyNastran.bdf.bdf import BDF
+    from .deck import bdf_class
 
-    model = BDF(debug=None)
+    model = bdf_class()(debug=None)
     model.sol = 103
     model.executive_control_lines = ["SOL 103", "CEND"]
     coords = st.coords
