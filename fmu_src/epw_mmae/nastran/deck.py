@@ -665,17 +665,17 @@ def bdf_class():
     try:
         from pyNastran.bdf.bdf import BDF
     except ImportError as exc:
-        raise NastranInputError([
+        raise NastranInputError([(
             f"pyNastran is not installed ({exc}): the Nastran import and export run in their "
             "own environment, e.g. python3 -m venv .venv-nastran && .venv-nastran/bin/pip "
             "install -e '.[nastran,test]' (pyNastran 1.4.1 needs numpy<2, the fmu extra "
-            "numpy>=2.1.3: never both)"], "the Nastran extra") from None
+            "numpy>=2.1.3: never both)")], "the Nastran extra") from None
     return BDF
 
 
 def read_bdf(path):
     """The pyNastran BDF object of a deck (INCLUDEs followed)."""
-    BDF = bdf_class()  # noqa: N806
+    BDF = bdf_class()
 
     path = Path(path)
     if not path.is_file():
