@@ -462,3 +462,38 @@ def test_export_command(tmp_path):
         [sys.executable, "-m", "harness", "modes", "--nastran", str(deck), "--json"],
         capture_output=True, text=True, cwd=ROOT, check=True).stdout)
     assert [x["rigid"] for x in rows[:4]] == [True, True, True, False]
+
+
+def test_eigrl_nd_counts_every_root_and_v1_v2(tmp_path):
+    m = _beam(20, spc="")
+    m.add_eigrl(1, nd=9)
+    red, nm = _modes(m, tmp_path, "nd.bdf")
+    assert len(nm.f_hz) == 9 and nm.n_rigid == 6
+    m = _beam(30)
+    m.add_eigrl(1, v1=0.0, v2=100.0)
+    _, nm = _modes(m, tmp_path, "v.bdf")
+    f = nm.f_hz
+    assert f.max() <= 100.0 and len(f) == 4    # 10.07, 15.93, 63.13, 99.82 Hz
+
+
+def test_pbeam_shear_flexibility_tip_deflection(tmp_path):
+    """A PBEAM's K1: the tip deflection under an end load is Timoshenko's,
+    P L^3 / (3 E I1) + P L / (K1 A G), exactly (the element is exact for it)."""
+    n, k1 = 5, 0.6
+    m = BDF(debug=None)
+    for i in range(n + 1):
+        m.add_grid(i + 1, [L * i / n, 0.0, 0.0])
+    m.add_mat1(1, E, G_MOD, None, RHO)
+    m.add_pbeam(1, 1, [0.0], ["C"], [A], [I1], [I2], [0.0], [J], k1=k1, k2=1.0)
+    for i in range(n):
+        m.add_cbeam(i + 1, 1, [i + 1, i + 2], [0.0, 1.0, 0.0], None)
+    m.add_spc1(1, "123456", [1])
+    red, _ = _modes(m, tmp_path, n_modes=1)
+    import scipy.sparse.linalg as spla
+
+    F = np.zeros(red.K.shape[0])
+    tip_y = int(np.nonzero(red.f_dofs == 6 * n + 1)[0][0])
+    F[tip_y] = 1.0
+    u = spla.spsolve(red.K.tocsc(), F)
+    want = L ** 3 / (3 * E * I1) + L / (k1 * A * G_MOD)
+    assert abs(u[tip_y] / want - 1) < 1e-12

@@ -40,7 +40,8 @@ def add_arguments(p: argparse.ArgumentParser, deck_flag: bool = False) -> None:
     if not deck_flag:
         p.add_argument("deck", help="Nastran bulk-data deck (.bdf/.dat; INCLUDEs followed)")
     p.add_argument("--modes", type=int, default=None,
-                   help="elastic modes (default: the EIGRL ND of METHOD, else 20)")
+                   help="elastic modes (default: the EIGRL of METHOD: ND roots with the rigid "
+                        "ones, or V1..V2 Hz; else 20)")
     p.add_argument("--out", default="", help="write the neutral modal-data file (.npz) here")
     p.add_argument("--units", choices=("SI", "in-lbf-s", "unstated"), default="unstated",
                    help="the deck's units, recorded in --out (never guessed)")

@@ -166,8 +166,38 @@ def _orient(red, phi_g):
 
 def normal_modes(red, n_modes: int | None = None) -> NormalModes:
     """The rigid modes and the ``n_modes`` lowest elastic modes of a
-    :class:`~.deck.Reduced` model (default: EIGRL ND, else
-    :data:`DEFAULT_MODES`; fewer when the model has fewer mass-bearing DOF)."""
+    :class:`~.deck.Reduced` model; fewer when the model has fewer
+    mass-bearing DOF.
+
+    Without ``n_modes``: the EIGRL of the case control's METHOD as Nastran
+    reads it: ND roots in all (the rigid ones included); without ND, every
+    elastic mode from V1 to V2 [Hz] (the rigid ones always listed); neither:
+    :data:`DEFAULT_MODES` elastic modes.
+    """
+    if n_modes is not None:
+        return _normal_modes(red, int(n_modes), None)
+    if red.n_modes is not None:
+        return _normal_modes(red, None, int(red.n_modes))
+    v1, v2 = red.f_range
+    if v2 is None:
+        return _normal_modes(red, DEFAULT_MODES, None)
+    want = DEFAULT_MODES
+    while True:
+        nm = _normal_modes(red, want, None)
+        el = nm.f_hz[nm.n_rigid:]
+        if not len(el) or el[-1] > float(v2) or len(el) < want:
+            break
+        want *= 2
+    keep = nm.rigid | ((nm.f_hz >= float(v1 or 0.0)) & (nm.f_hz <= float(v2)))
+    return NormalModes(f_hz=nm.f_hz[keep], rigid=nm.rigid[keep], gen_mass=nm.gen_mass[keep],
+                       gen_stiffness=nm.gen_stiffness[keep], phi_f=nm.phi_f[:, keep],
+                       phi_g=nm.phi_g[:, keep], phi_basic=nm.phi_basic[:, :, keep],
+                       n_rigid=nm.n_rigid, log=nm.log + [f"EIGRL: the modes from {v1 or 0.0} "
+                                                         f"to {v2} Hz"])
+
+
+def _normal_modes(red, n_modes, n_roots) -> NormalModes:
+    """``n_modes`` elastic modes, or ``n_roots`` roots in all."""
     log = []
     K, M = red.K.tocsr(), red.M.tocsr()
     n_f = K.shape[0]
@@ -189,7 +219,7 @@ def normal_modes(red, n_modes: int | None = None) -> NormalModes:
         MR = np.asarray(M @ Rr)
     mass_rows = np.asarray(abs(M).sum(axis=1)).ravel() > 0.0
     n_max = int(mass_rows.sum()) - n_r
-    want = n_modes if n_modes is not None else (red.n_modes or DEFAULT_MODES)
+    want = n_modes if n_modes is not None else max(n_roots - n_r, 0)
     if want > n_max:
         log.append(f"modes: {want} asked for, the model has {n_max} finite elastic modes")
         want = n_max
