@@ -29,6 +29,11 @@ def _cmd_modes(args) -> int:
         # the deck's in-vacuo modes: the Nastran environment (pyNastran), no FMU runner
         from epw_mmae.nastran.__main__ import run
 
+        if args.aircraft:
+            raise InputError(["--aircraft: not allowed with --nastran (phase A: the deck's own "
+                              "modes; an aircraft file naming a deck is not yet read)"],
+                             "the command line")
+
         return run(args.nastran, args.json, args.modes, args.out, args.units)
     from .studies.modes import format_table, mode_table
 

@@ -497,3 +497,40 @@ def test_pbeam_shear_flexibility_tip_deflection(tmp_path):
     u = spla.spsolve(red.K.tocsc(), F)
     want = L ** 3 / (3 * E * I1) + L / (k1 * A * G_MOD)
     assert abs(u[tip_y] / want - 1) < 1e-12
+
+
+def test_cord1r_conm1_pbarl(tmp_path):
+    # CORD1R on three grids: the frame of the CORD2R through the same points
+    m = _beam(10)
+    m.add_grid(201, [1.0, 2.0, 3.0])
+    m.add_grid(202, [1.0, 2.5, 4.0])
+    m.add_grid(203, [2.0, 3.0, 3.0])
+    m.add_cord1r(8, 201, 202, 203)
+    m.add_cord2r(9, [1.0, 2.0, 3.0], [1.0, 2.5, 4.0], [2.0, 3.0, 3.0])
+    m.add_grid(204, [0.5, 0.5, 0.5], cd=8)
+    m.add_grid(205, [0.5, 0.5, 0.5], cd=9)
+    for g in (201, 202, 203, 204, 205):
+        m.add_rbe2(300 + g, 11, "123456", [g])
+    red, _ = _modes(m, tmp_path, "c1.bdf", 2)
+    i4, i5 = (int(np.searchsorted(red.grid_ids, g)) for g in (204, 205))
+    assert np.allclose(red.cd_frames[i4], red.cd_frames[i5], atol=1e-14)
+    # CONM1: the 6x6 matrix as given (here a CONM2's, in basic)
+    a, b = _beam(10), _beam(10)
+    a.add_conm2(500, 11, 2.0, X=[0.1, 0.0, 0.2], I=[0.3, 0.0, 0.4, 0.0, 0.0, 0.5])
+    ra, na = _modes(a, tmp_path, "a.bdf", 4)
+    Mb = _mass_block(ra, 11) - _mass_block(_modes(_beam(10), tmp_path, "0.bdf", 1)[0], 11)
+    b.add_conm1(500, 11, Mb)
+    _, nb = _modes(b, tmp_path, "b.bdf", 4)
+    assert np.allclose(na.f_hz, nb.f_hz, rtol=1e-12, atol=0)
+    # PBARL ROD: the PBAR of a solid circle
+    r = 0.02
+    c = _beam(10)
+    c.properties.pop(1)
+    c.add_pbarl(1, 1, "ROD", [r])
+    d = _beam(10)
+    d.properties.pop(1)
+    d.add_pbar(1, 1, np.pi * r * r, np.pi * r ** 4 / 4, np.pi * r ** 4 / 4, 0.0,
+               np.pi * r ** 4 / 2)
+    _, nc = _modes(c, tmp_path, "c.bdf", 4)
+    _, nd = _modes(d, tmp_path, "d.bdf", 4)
+    assert np.allclose(nc.f_hz, nd.f_hz, rtol=1e-12, atol=0)
