@@ -30,8 +30,8 @@ def _cmd_modes(args) -> int:
         from epw_mmae.nastran.__main__ import run
 
         if args.aircraft:
-            raise InputError(["--aircraft: not allowed with --nastran (phase A: the deck's own "
-                              "modes; an aircraft file naming a deck is not yet read)"],
+            raise InputError([("--aircraft: not allowed with --nastran (phase A: the deck's "
+                               "own modes; an aircraft file naming a deck is not yet read)")],
                              "the command line")
 
         return run(args.nastran, args.json, args.modes, args.out, args.units)

@@ -400,6 +400,7 @@ def test_not_used_cards_and_cli(tmp_path):
     m.add_eigrl(1, nd=3)
     m.add_aero(100.0, 1.0, 1.225)
     m.add_set1(3, [1, 2, 3])
+    m.add_param("POST", [-1])
     p = _write(m, tmp_path / "cli.bdf")
     r = subprocess.run([sys.executable, "-m", "epw_mmae.nastran", str(p), "--json", "--out",
                         str(tmp_path / "m.npz"), "--units", "SI"], capture_output=True,
@@ -410,6 +411,7 @@ def test_not_used_cards_and_cli(tmp_path):
     assert rows[0]["max_grid"] == 21 and rows[0]["rigid"] is False
     assert set(rows[0]) >= {"f_hz", "rigid", "generalized_mass", "max_grid", "max_component"}
     assert r.stderr.count("read, not used: ") == 1 and "AERO" in r.stderr
+    assert "PARAM POST" in r.stderr and "COUPMASS" not in r.stderr
     h = subprocess.run([sys.executable, "-m", "harness", "modes", "--nastran", str(p),
                         "--json"], capture_output=True, text=True, cwd=ROOT)
     assert h.returncode == 0, h.stderr
@@ -467,7 +469,7 @@ def test_export_command(tmp_path):
 def test_eigrl_nd_counts_every_root_and_v1_v2(tmp_path):
     m = _beam(20, spc="")
     m.add_eigrl(1, nd=9)
-    red, nm = _modes(m, tmp_path, "nd.bdf")
+    _, nm = _modes(m, tmp_path, "nd.bdf")
     assert len(nm.f_hz) == 9 and nm.n_rigid == 6
     m = _beam(30)
     m.add_eigrl(1, v1=0.0, v2=100.0)

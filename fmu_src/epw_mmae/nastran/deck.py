@@ -723,7 +723,12 @@ def read_deck(path, model=None) -> Reduced:
                         f"{' ...' if len(set(ids)) > 20 else ''})")
     if problems:
         raise NastranInputError(problems, src)
-    not_used = sorted(t for t in counts if t in NOT_USED)
+    # listed once: the card types that carry no structure (EIGR/EIGRL give the mode count,
+    # PARAM WTMASS and COUPMASS are read; other PARAMs by name)
+    not_used = sorted(t for t in counts if t in NOT_USED
+                      and t not in ("ENDDATA", "PARAM", "EIGRL", "EIGR"))
+    not_used += [f"PARAM {k}" for k in sorted(model.params)
+                 if k not in ("WTMASS", "COUPMASS")]
     if not model.nodes:
         raise NastranInputError(["GRID: the deck has no grids"], src)
 

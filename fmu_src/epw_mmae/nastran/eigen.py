@@ -192,8 +192,8 @@ def normal_modes(red, n_modes: int | None = None) -> NormalModes:
     return NormalModes(f_hz=nm.f_hz[keep], rigid=nm.rigid[keep], gen_mass=nm.gen_mass[keep],
                        gen_stiffness=nm.gen_stiffness[keep], phi_f=nm.phi_f[:, keep],
                        phi_g=nm.phi_g[:, keep], phi_basic=nm.phi_basic[:, :, keep],
-                       n_rigid=nm.n_rigid, log=nm.log + [f"EIGRL: the modes from {v1 or 0.0} "
-                                                         f"to {v2} Hz"])
+                       n_rigid=nm.n_rigid,
+                       log=[*nm.log, f"EIGRL: the modes from {v1 or 0.0} to {v2} Hz"])
 
 
 def _normal_modes(red, n_modes, n_roots) -> NormalModes:
