@@ -33,6 +33,7 @@ z = x × y; offsets in the grids' CD frames, OFFT ``GGG``):
 
 from __future__ import annotations
 
+import contextlib
 import math
 import sys
 from collections import defaultdict
@@ -682,7 +683,9 @@ def read_bdf(path):
         raise NastranInputError([f"{path}: no such file"], "Nastran deck")
     model = BDF(debug=None)
     try:
-        model.read_bdf(str(path), xref=True, punch=_is_punch(path), encoding="latin-1")
+        # pyNastran prints its INCLUDE search on stdout: to stderr (stdout is the JSON)
+        with contextlib.redirect_stdout(sys.stderr):
+            model.read_bdf(str(path), xref=True, punch=_is_punch(path), encoding="latin-1")
     except (FileNotFoundError, OSError) as exc:
         raise NastranInputError([f"INCLUDE: {exc}"], f"Nastran deck '{path}'") from exc
     except Exception as exc:
