@@ -19,6 +19,10 @@ z = x × y; offsets in the grids' CD frames, OFFT ``GGG``):
   ``PARAM COUPMASS > 0`` the consistent (Hermite) matrix of
   :func:`epw_mmae.structure.fe.beam_element` with the torsional inertia
   RHO (I1 + I2) (+ NSI for PBEAM).
+  The lumped default and the coupled torsional inertia are MSC Nastran's
+  conventions as read here (``COUPMASS`` default -1); other Nastran flavours
+  differ (NX/Autodesk: ``AUTO``, rotary terms in the diagonal mass), so a
+  deck from them states ``PARAM COUPMASS`` explicitly.
 * CROD/PROD: EA and GJ; mass lumped (coupled: consistent linear).
 * CONM2: mass at the offset X (in CID; CID = -1: X the basic position of the
   centre of mass), inertia tensor in CID about the centre of mass; CONM1: the
