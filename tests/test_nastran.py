@@ -362,8 +362,9 @@ def test_unsupported_cards_one_error(tmp_path):
 def test_missing_include(tmp_path):
     p = tmp_path / "inc.bdf"
     p.write_text("SOL 103\nCEND\nBEGIN BULK\nINCLUDE 'nothere.bdf'\nENDDATA\n")
-    with pytest.raises(NastranInputError, match="nothere"):
+    with pytest.raises(NastranInputError, match=r"INCLUDE 'nothere.bdf' \(inc.bdf line 4\)"):
         read_deck(p)
+    assert not (Path.cwd() / "pyNastran_crash.bdf").exists()
 
 
 def test_include_is_followed(tmp_path):

@@ -685,6 +685,9 @@ def read_bdf(path):
     path = Path(path)
     if not path.is_file():
         raise NastranInputError([f"{path}: no such file"], "Nastran deck")
+    problems = _check_includes(path.resolve(), path.resolve().parent)
+    if problems:
+        raise NastranInputError(problems, f"Nastran deck '{path}'")
     model = BDF(debug=None)
     try:
         # pyNastran prints its INCLUDE search on stdout: to stderr (stdout is the JSON)
@@ -696,6 +699,37 @@ def read_bdf(path):
         raise NastranInputError([f"{type(exc).__name__}: {exc}"],
                                 f"Nastran deck '{path}'") from exc
     return model
+
+
+def _check_includes(path: Path, root: Path, seen=None) -> list[str]:
+    """The INCLUDEs of a deck that name no file (recursively), checked before
+    pyNastran reads it (which would leave a crash file in the working folder)."""
+    seen = set() if seen is None else seen
+    if path in seen:
+        return []
+    seen.add(path)
+    problems = []
+    with open(path, encoding="latin-1") as fh:
+        lines = fh.read().splitlines()
+    k = 0
+    while k < len(lines):
+        line, first = lines[k].split("$")[0], k + 1
+        k += 1
+        if line[:7].upper() != "INCLUDE":
+            continue
+        text = line[7:].strip()
+        while text.count("'") == 1 and k < len(lines):     # a name continued
+            text += lines[k].split("$")[0].strip()
+            k += 1
+        name = text.strip().strip("'").strip()
+        cands = [Path(name)] if Path(name).is_absolute() else [root / name, path.parent / name]
+        found = next((c for c in cands if c.is_file()), None)
+        if found is None:
+            problems.append(f"INCLUDE '{name}' ({path.name} line {first}): no such file "
+                            f"(looked in {root})")
+        else:
+            problems += _check_includes(found.resolve(), root, seen)
+    return problems
 
 
 def _is_punch(path: Path) -> bool:

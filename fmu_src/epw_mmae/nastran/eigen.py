@@ -138,6 +138,8 @@ def _allowed_rigid(red, Rg):
     Q = np.vstack(blocks)
     if Q.shape[0] == 0:
         return np.eye(6)
+    if Q.shape[0] > 6:          # the 6x6 triangle of a QR: the same singular values
+        Q = la.qr(Q, mode="r")[0][:6]
     _, s, Vt = la.svd(Q, full_matrices=True)
     s = np.concatenate([s, np.zeros(6 - len(s))])
     null = Vt[s <= RIGID_RTOL * max(1.0, s[0])]
