@@ -320,8 +320,17 @@ def _sparse(Ks, mt, k, red, f):
     A = spla.LinearOperator((m, m), matvec=mt, dtype=float)
     Kinv = spla.LinearOperator((m, m), matvec=lu.solve, dtype=float)
     kk = min(k + max(4, k // 5), m - 1)
-    mu, Z = spla.eigsh(A, k=kk, M=Ks, Minv=Kinv, which="LA", v0=np.ones(m), tol=0.0,
-                       ncv=min(m, max(2 * kk + 1, 20)))
+    ncv = min(m, max(2 * kk + 1, 20))
+    while True:
+        try:
+            mu, Z = spla.eigsh(A, k=kk, M=Ks, Minv=Kinv, which="LA", v0=np.ones(m), tol=0.0,
+                               ncv=ncv)
+            break
+        except spla.ArpackError:
+            # ARPACK's "no shifts could be applied": a larger Krylov space (deterministic)
+            if ncv >= m:
+                raise
+            ncv = min(m, 2 * ncv)
     order = np.argsort(-mu)
     mu, Z = mu[order], Z[:, order]
     # K-orthonormal vectors (the metric of the problem)
