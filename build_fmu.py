@@ -191,9 +191,18 @@ def fmu_variables():
 
 
 def _stage_package(tmp: Path) -> Path:
-    """A copy of the model package without caches (the FMU's resources/epw_mmae)."""
+    """A copy of the model package without caches (the FMU's resources/epw_mmae),
+    and without the Nastran importer (``epw_mmae.nastran``: a tool of its own
+    environment, never needed by the FMU at run time)."""
     dest = tmp / PACKAGE.name
-    shutil.copytree(PACKAGE, dest, ignore=shutil.ignore_patterns("__pycache__", "*.pyc", "*.pyo"))
+
+    def ignore(folder, names):
+        skip = set(shutil.ignore_patterns("__pycache__", "*.pyc", "*.pyo")(folder, names))
+        if Path(folder).resolve() == PACKAGE.resolve():
+            skip |= {"nastran"} & set(names)
+        return skip
+
+    shutil.copytree(PACKAGE, dest, ignore=ignore)
     if not (dest / "data" / "an124.toml").is_file():
         raise BuildError([f"{PACKAGE}/data/an124.toml is missing"])
     return dest
