@@ -47,6 +47,15 @@
 #include "epw_core.h"
 #include "epw_fmi_args.h"          /* the rules for fmi2Instantiate's arguments, shared */
 
+/* The names in the messages: this file is also the model part of the FMI 3.0
+ * layer (epw_fmi3.c includes it with EPW_FMI3 defined), whose functions and
+ * types have other names. */
+#ifdef EPW_FMI3
+#define EPW_NAME(fmi2name, fmi3name) fmi3name
+#else
+#define EPW_NAME(fmi2name, fmi3name) fmi2name
+#endif
+
 #define INSTANCE_MAGIC 0x45504e49u     /* "EPNI" */
 #define SNAP_MAGIC 0x45504e53u         /* "EPNS" */
 #define MODEL_FILE "model.bin"
@@ -134,8 +143,8 @@ static const char *phase_name(int ph)
 static const char *type_name(int type)
 {
     switch (type) {
-    case EPW_TYPE_REAL: return "Real";
-    case EPW_TYPE_INTEGER: return "Integer";
+    case EPW_TYPE_REAL: return EPW_NAME("Real", "Float64");
+    case EPW_TYPE_INTEGER: return EPW_NAME("Integer", "Int32");
     case EPW_TYPE_BOOLEAN: return "Boolean";
     case EPW_TYPE_STRING: return "String";
     default: return "?";
@@ -633,10 +642,12 @@ const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
 
 const char *fmi2GetVersion(void) { return fmi2Version; }
 
-fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
-                              fmi2String fmuResourceLocation,
-                              const fmi2CallbackFunctions *functions, fmi2Boolean visible,
-                              fmi2Boolean loggingOn)
+/* fmi2Instantiate, and fmi3InstantiateCoSimulation with the FMI 3.0 fields of
+ * opt set (the function's name, the standard, the argument names, a plain
+ * resource path) */
+static Instance *new_instance(const epw_instantiate_args *opt, fmi2String instanceName,
+                              fmi2Type fmuType, fmi2String fmuGUID, fmi2String fmuResourceLocation,
+                              const fmi2CallbackFunctions *functions, fmi2Boolean loggingOn)
 {
     static const epw_resource need[] = {{MODEL_FILE, 0}};
     epw_instantiate_args args;
@@ -645,8 +656,13 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     unsigned char *blob;
     size_t len = 0;
     Instance *in;
-    (void)visible;
+    const char *fn = EPW_A_FN(opt);
+    const char *tok = opt->fn ? "instantiationToken" : "GUID";
     memset(&args, 0, sizeof args);
+    args.fn = opt->fn;
+    args.std = opt->std;
+    args.loc_name = opt->loc_name;
+    args.plain_path = opt->plain_path;
     args.name = instanceName;
     args.type = fmuType;
     args.location = fmuResourceLocation;
@@ -661,18 +677,19 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         return NULL;
     }
     if (!epw_join(args.dir, MODEL_FILE, path, sizeof path)) {
-        say_cb(functions, name, fmi2Error, "fmi2Instantiate: fmuResourceLocation is too long");
+        say_cb(functions, name, fmi2Error, "%s: %s is too long", fn,
+               EPW_A_LOC(opt));
         return NULL;
     }
     blob = read_file(path, MODEL_MAX_BYTES, &len, msg, sizeof msg);
     if (!blob) {
-        say_cb(functions, name, fmi2Error, "fmi2Instantiate: %s", msg);
+        say_cb(functions, name, fmi2Error, "%s: %s", fn, msg);
         return NULL;
     }
     in = (Instance *)calloc(1, sizeof *in);
     if (!in) {
         free(blob);
-        say_cb(functions, name, fmi2Error, "fmi2Instantiate: out of memory");
+        say_cb(functions, name, fmi2Error, "%s: out of memory", fn);
         return NULL;
     }
     in->magic = INSTANCE_MAGIC;
@@ -683,23 +700,23 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     msg[0] = 0;
     if (epw_model_parse(blob, len, &in->model, msg, sizeof msg) != EPW_OK || !in->model) {
         free(blob);
-        say_cb(functions, name, fmi2Error, "fmi2Instantiate: the model file %s is refused: %s",
-               path, msg[0] ? msg : "(no reason given)");
+        say_cb(functions, name, fmi2Error, "%s: the model file %s is refused: %s",
+               fn, path, msg[0] ? msg : "(no reason given)");
         in->model = NULL;
         free_instance(in);
         return NULL;
     }
     free(blob);
     if (!guid_of(epw_model_fingerprint(in->model), guid, sizeof guid)) {
-        say_cb(functions, name, fmi2Error, "fmi2Instantiate: the model file %s has no valid "
-               "fingerprint", path);
+        say_cb(functions, name, fmi2Error, "%s: the model file %s has no valid "
+               "fingerprint", fn, path);
         free_instance(in);
         return NULL;
     }
     if (!fmuGUID || !guid_equal(fmuGUID, guid)) {
-        say_cb(functions, name, fmi2Error, "fmi2Instantiate: GUID %s is not the GUID %s of the "
+        say_cb(functions, name, fmi2Error, "%s: %s %s is not the %s %s of the "
                "model in %s (the modelDescription.xml and resources/ of different exports?)",
-               fmuGUID ? fmuGUID : "(null)", guid, path);
+               fn, tok, fmuGUID ? fmuGUID : "(null)", tok, guid, path);
         free_instance(in);
         return NULL;
     }
@@ -711,30 +728,42 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     in->p_start = (double *)calloc(in->n_mount ? in->n_mount : 1, sizeof(double));
     in->p_dirty = (unsigned char *)calloc(in->n_mount ? in->n_mount : 1, 1);
     if (!in->name || !in->u || !in->p || !in->p_start || !in->p_dirty) {
-        say_cb(functions, name, fmi2Error, "fmi2Instantiate: out of memory");
+        say_cb(functions, name, fmi2Error, "%s: out of memory", fn);
         free_instance(in);
         return NULL;
     }
     if (!index_variables(in, msg, sizeof msg)) {
-        say_cb(functions, name, fmi2Error, "fmi2Instantiate: the model file %s is refused: %s",
-               path, msg);
+        say_cb(functions, name, fmi2Error, "%s: the model file %s is refused: %s",
+               fn, path, msg);
         free_instance(in);
         return NULL;
     }
     load_units(in, args.dir);
     in->core = epw_core_new(in->model, 0.0);
     if (!in->core) {
-        say_cb(functions, name, fmi2Error, "fmi2Instantiate: out of memory for the model's "
-               "stepper");
+        say_cb(functions, name, fmi2Error, "%s: out of memory for the model's "
+               "stepper", fn);
         free_instance(in);
         return NULL;
     }
     to_start(in);
-    say(in, fmi2OK, "fmi2Instantiate: %s (%lu states, %lu physical inputs, %lu mount inputs, "
-        "%lu outputs)", epw_model_description(in->model),
+    say(in, fmi2OK, "%s: %s (%lu states, %lu physical inputs, %lu mount inputs, "
+        "%lu outputs)", fn, epw_model_description(in->model),
         (unsigned long)epw_model_n_states(in->model), (unsigned long)in->n_phys,
         (unsigned long)in->n_mount, (unsigned long)epw_model_n_outputs(in->model));
-    return (fmi2Component)in;
+    return in;
+}
+
+fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
+                              fmi2String fmuResourceLocation,
+                              const fmi2CallbackFunctions *functions, fmi2Boolean visible,
+                              fmi2Boolean loggingOn)
+{
+    epw_instantiate_args opt;        /* only the FMI 3.0 fields, all zero: FMI 2.0 */
+    (void)visible;
+    memset(&opt, 0, sizeof opt);
+    return (fmi2Component)new_instance(&opt, instanceName, fmuType, fmuGUID, fmuResourceLocation,
+                                       functions, loggingOn);
 }
 
 void fmi2FreeInstance(fmi2Component c)
@@ -749,7 +778,7 @@ fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nC
     size_t k;
     unsigned cats = 0;
     int j;
-    BEGIN("fmi2SetDebugLogging");
+    BEGIN(EPW_NAME("fmi2SetDebugLogging", "fmi3SetDebugLogging"));
     NEED(nCategories == 0 || categories, "%s: categories is NULL", FN);
     for (k = 0; k < nCategories; k++) {
         for (j = 0; j < N_CATEGORIES; j++)
@@ -773,9 +802,9 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined,
                                fmi2Boolean stopTimeDefined, fmi2Real stopTime)
 {
     char a[40], b[40];
-    BEGIN("fmi2SetupExperiment");
+    BEGIN(EPW_NAME("fmi2SetupExperiment", "fmi3EnterInitializationMode"));
     (void)toleranceDefined; (void)tolerance;     /* the stepping is exact: no tolerance */
-    NEED(in->phase == PH_INSTANTIATED, "%s: not allowed now (the instance is %s; FMI 2.0 allows "
+    NEED(in->phase == PH_INSTANTIATED, "%s: not allowed now (the instance is %s; " EPW_NAME("FMI 2.0", "FMI 3.0") " allows "
          "it only after instantiation or reset)", FN, phase_name(in->phase));
     fmt_num(a, sizeof a, startTime);
     NEED(isfinite(startTime), "%s: startTime = %s s is not allowed (allowed: finite)", FN, a);
@@ -788,7 +817,7 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined,
 
 fmi2Status fmi2EnterInitializationMode(fmi2Component c)
 {
-    BEGIN("fmi2EnterInitializationMode");
+    BEGIN(EPW_NAME("fmi2EnterInitializationMode", "fmi3EnterInitializationMode"));
     NEED(in->phase == PH_INSTANTIATED, "%s: not allowed now (the instance is %s)", FN,
          phase_name(in->phase));
     in->phase = PH_INITIALIZATION;
@@ -821,9 +850,9 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c)
     size_t k;
     int differs = 0;
     fmi2Status st = fmi2OK;
-    BEGIN("fmi2ExitInitializationMode");
+    BEGIN(EPW_NAME("fmi2ExitInitializationMode", "fmi3ExitInitializationMode"));
     NEED(in->phase == PH_INITIALIZATION, "%s: not allowed now (the instance is %s; call "
-         "fmi2EnterInitializationMode first)", FN, phase_name(in->phase));
+         EPW_NAME("fmi2EnterInitializationMode", "fmi3EnterInitializationMode") " first)", FN, phase_name(in->phase));
     epw_core_reset(in->core, in->t0);
     if (bad_mount(in, bad, sizeof bad, 0)) {
         /* as the Python FMU: the model cannot be set up with these mount inputs */
@@ -878,7 +907,7 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c)
 
 fmi2Status fmi2Terminate(fmi2Component c)
 {
-    BEGIN("fmi2Terminate");
+    BEGIN(EPW_NAME("fmi2Terminate", "fmi3Terminate"));
     NEED(in->phase == PH_STEPPING || in->phase == PH_ERROR, "%s: not allowed now (the instance "
          "is %s)", FN, phase_name(in->phase));
     in->phase = PH_TERMINATED;
@@ -887,7 +916,7 @@ fmi2Status fmi2Terminate(fmi2Component c)
 
 fmi2Status fmi2Reset(fmi2Component c)
 {
-    BEGIN("fmi2Reset");
+    BEGIN(EPW_NAME("fmi2Reset", "fmi3Reset"));
     to_start(in);
     epw_core_reset(in->core, 0.0);
     return fmi2OK;
@@ -938,7 +967,7 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
 {
     size_t k, nrow = 0;
     int any_out = 0;
-    BEGIN("fmi2GetReal");
+    BEGIN(EPW_NAME("fmi2GetReal", "fmi3GetFloat64"));
     if (nvr == 0) return fmi2OK;
     NEED(vr && value, "%s: vr or value is NULL", FN);
     if (!check_vrs(in, FN, vr, nvr, EPW_TYPE_REAL)) {
@@ -994,7 +1023,7 @@ fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t
                           fmi2Integer value[])
 {
     size_t k;
-    BEGIN("fmi2GetInteger");
+    BEGIN(EPW_NAME("fmi2GetInteger", "fmi3GetInt32"));
     if (nvr == 0) return fmi2OK;
     NEED(vr && value, "%s: vr or value is NULL", FN);
     if (!check_vrs(in, FN, vr, nvr, EPW_TYPE_INTEGER)) {
@@ -1009,7 +1038,7 @@ fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t
                           fmi2Boolean value[])
 {
     size_t k;
-    BEGIN("fmi2GetBoolean");
+    BEGIN(EPW_NAME("fmi2GetBoolean", "fmi3GetBoolean"));
     if (nvr == 0) return fmi2OK;
     NEED(vr && value, "%s: vr or value is NULL", FN);
     if (!check_vrs(in, FN, vr, nvr, EPW_TYPE_BOOLEAN)) {
@@ -1025,7 +1054,7 @@ fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
                          fmi2String value[])
 {
     size_t k;
-    BEGIN("fmi2GetString");
+    BEGIN(EPW_NAME("fmi2GetString", "fmi3GetString"));
     if (nvr == 0) return fmi2OK;
     NEED(vr && value, "%s: vr or value is NULL", FN);
     if (!check_vrs(in, FN, vr, nvr, EPW_TYPE_STRING)) {
@@ -1066,7 +1095,7 @@ static const char *refuse_set(Instance *in, const epw_var *v, int same, const ch
     case EPW_VAR_FIXED:
         if (in->phase != PH_INSTANTIATED && in->phase != PH_INITIALIZATION) {
             snprintf(in->msg, sizeof in->msg, "%s is a fixed parameter: it cannot be set after "
-                     "initialisation (FMI 2.0: variability fixed)", v->name);
+                     "initialisation (" EPW_NAME("FMI 2.0", "FMI 3.0") ": variability fixed)", v->name);
             return in->msg;
         }
         if (same) return NULL;
@@ -1115,7 +1144,7 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
 {
     size_t k;
     char val[40];
-    BEGIN("fmi2SetReal");
+    BEGIN(EPW_NAME("fmi2SetReal", "fmi3SetFloat64"));
     if (nvr == 0) return fmi2OK;
     NEED(vr && value, "%s: vr or value is NULL", FN);
     if (!check_vrs(in, FN, vr, nvr, EPW_TYPE_REAL)) return fmi2Error;
@@ -1148,7 +1177,7 @@ fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t
 {
     size_t k;
     char val[40];
-    BEGIN("fmi2SetInteger");
+    BEGIN(EPW_NAME("fmi2SetInteger", "fmi3SetInt32"));
     if (nvr == 0) return fmi2OK;
     NEED(vr && value, "%s: vr or value is NULL", FN);
     if (!check_vrs(in, FN, vr, nvr, EPW_TYPE_INTEGER)) return fmi2Error;
@@ -1166,7 +1195,7 @@ fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t
                           const fmi2Boolean value[])
 {
     size_t k;
-    BEGIN("fmi2SetBoolean");
+    BEGIN(EPW_NAME("fmi2SetBoolean", "fmi3SetBoolean"));
     if (nvr == 0) return fmi2OK;
     NEED(vr && value, "%s: vr or value is NULL", FN);
     if (!check_vrs(in, FN, vr, nvr, EPW_TYPE_BOOLEAN)) return fmi2Error;
@@ -1184,7 +1213,7 @@ fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
 {
     size_t k;
     char val[80];
-    BEGIN("fmi2SetString");
+    BEGIN(EPW_NAME("fmi2SetString", "fmi3SetString"));
     if (nvr == 0) return fmi2OK;
     NEED(vr && value, "%s: vr or value is NULL", FN);
     if (!check_vrs(in, FN, vr, nvr, EPW_TYPE_STRING)) return fmi2Error;
@@ -1224,13 +1253,13 @@ static void say_slow(Instance *in, int work, double secs, double t, double h)
     snprintf(kept, sizeof kept, "the last %d discretisations (step size and mount pairs) are "
              "kept and a step at one of them costs a plain step again", EPW_CACHE_ENTRIES);
     if (why == EPW_WORK_STEP_SIZE)
-        say(in, fmi2OK, "fmi2DoStep at t = %s s spent %.1f ms of processor time "
+        say(in, fmi2OK, EPW_NAME("fmi2DoStep", "fmi3DoStep") " at t = %s s spent %.1f ms of processor time "
             "discretising: the step size h = %s s is new for the current mount, so the step "
             "discretised the model for it (%s); %s; a host with a deadline per step should use "
             "few distinct step sizes or allow for this (said once)", tt, secs * 1e3, hh, cost,
             kept);
     else
-        say(in, fmi2OK, "fmi2DoStep at t = %s s spent %.1f ms of processor time "
+        say(in, fmi2OK, EPW_NAME("fmi2DoStep", "fmi3DoStep") " at t = %s s spent %.1f ms of processor time "
             "discretising: the mount inputs changed, so the step discretised the model anew, "
             "exactly at the new mount (a value more than 25%% from the reference, or a change "
             "held 32 steps) or, for a smaller change, the hold integrals of the mount correction "
@@ -1246,7 +1275,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
     size_t k;
     int nbad = 0, rc, first;
     fmi2Status st = fmi2OK;
-    BEGIN("fmi2DoStep");
+    BEGIN(EPW_NAME("fmi2DoStep", "fmi3DoStep"));
     (void)noSetFMUStatePriorToCurrentPoint;
     if (in->phase != PH_STEPPING) {
         say(in, fmi2Error, "%s: the instance cannot step (%s)", FN,
@@ -1338,14 +1367,14 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
 
 fmi2Status fmi2CancelStep(fmi2Component c)
 {
-    BEGIN("fmi2CancelStep");
+    BEGIN(EPW_NAME("fmi2CancelStep", "fmi3CancelStep"));
     say(in, fmi2Error, "%s: not provided (fmi2DoStep never returns fmi2Pending)", FN);
     return fmi2Error;
 }
 
 fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value)
 {
-    BEGIN("fmi2GetStatus");
+    BEGIN(EPW_NAME("fmi2GetStatus", "fmi3GetStatus"));
     (void)s; (void)value;
     say(in, fmi2Discard, "%s: not provided (fmi2DoStep never returns fmi2Pending)", FN);
     return fmi2Discard;
@@ -1353,7 +1382,7 @@ fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *va
 
 fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value)
 {
-    BEGIN("fmi2GetRealStatus");
+    BEGIN(EPW_NAME("fmi2GetRealStatus", "fmi3GetRealStatus"));
     NEED(value, "%s: value is NULL", FN);
     if (s == fmi2LastSuccessfulTime) {
         *value = epw_core_time(in->core);
@@ -1366,7 +1395,7 @@ fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *
 
 fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value)
 {
-    BEGIN("fmi2GetIntegerStatus");
+    BEGIN(EPW_NAME("fmi2GetIntegerStatus", "fmi3GetIntegerStatus"));
     (void)s; (void)value;
     say(in, fmi2Discard, "%s: no integer status", FN);
     return fmi2Discard;
@@ -1374,7 +1403,7 @@ fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Int
 
 fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value)
 {
-    BEGIN("fmi2GetBooleanStatus");
+    BEGIN(EPW_NAME("fmi2GetBooleanStatus", "fmi3GetBooleanStatus"));
     NEED(value, "%s: value is NULL", FN);
     if (s == fmi2Terminated) {
         *value = fmi2False;          /* the FMU never asks to end the simulation */
@@ -1386,7 +1415,7 @@ fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boo
 
 fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value)
 {
-    BEGIN("fmi2GetStringStatus");
+    BEGIN(EPW_NAME("fmi2GetStringStatus", "fmi3GetStringStatus"));
     (void)s; (void)value;
     say(in, fmi2Discard, "%s: no string status", FN);
     return fmi2Discard;
@@ -1397,7 +1426,7 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReferenc
                                         size_t nKnown, const fmi2Real dvKnown[],
                                         fmi2Real dvUnknown[])
 {
-    BEGIN("fmi2GetDirectionalDerivative");
+    BEGIN(EPW_NAME("fmi2GetDirectionalDerivative", "fmi3GetDirectionalDerivative"));
     (void)vUnknown; (void)nUnknown; (void)vKnown; (void)nKnown; (void)dvKnown; (void)dvUnknown;
     say(in, fmi2Error, "%s: not provided (providesDirectionalDerivative is false)", FN);
     return fmi2Error;
@@ -1407,7 +1436,7 @@ fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference
                                        size_t nvr, const fmi2Integer order[],
                                        const fmi2Real value[])
 {
-    BEGIN("fmi2SetRealInputDerivatives");
+    BEGIN(EPW_NAME("fmi2SetRealInputDerivatives", "fmi3SetRealInputDerivatives"));
     (void)vr; (void)nvr; (void)order; (void)value;
     say(in, fmi2Error, "%s: not provided (canInterpolateInputs is false)", FN);
     return fmi2Error;
@@ -1416,7 +1445,7 @@ fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference
 fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[],
                                         size_t nvr, const fmi2Integer order[], fmi2Real value[])
 {
-    BEGIN("fmi2GetRealOutputDerivatives");
+    BEGIN(EPW_NAME("fmi2GetRealOutputDerivatives", "fmi3GetRealOutputDerivatives"));
     (void)vr; (void)nvr; (void)order; (void)value;
     say(in, fmi2Error, "%s: not provided (maxOutputDerivativeOrder is 0)", FN);
     return fmi2Error;
@@ -1612,7 +1641,7 @@ static void drop_snap(Instance *in, Snap *s)
 fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
 {
     Snap *s;
-    BEGIN("fmi2GetFMUstate");
+    BEGIN(EPW_NAME("fmi2GetFMUstate", "fmi3GetFMUState"));
     NEED(FMUstate, "%s: FMUstate is NULL", FN);
     if (*FMUstate) {                 /* the host hands an old state back to be overwritten */
         s = find_snap(in, *FMUstate);
@@ -1635,10 +1664,11 @@ fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate)
     Snap *s;
     size_t off = 0, len = 0;
     char cmsg[MSG_LEN];
-    BEGIN("fmi2SetFMUstate");
+    BEGIN(EPW_NAME("fmi2SetFMUstate", "fmi3SetFMUState"));
     s = find_snap(in, FMUstate);
-    NEED(s, "%s: FMUstate is not a state of this instance (made by fmi2GetFMUstate or "
-         "fmi2DeSerializeFMUstate on it, and not freed)", FN);
+    NEED(s, "%s: FMUstate is not a state of this instance (made by "
+         EPW_NAME("fmi2GetFMUstate or fmi2DeSerializeFMUstate", "fmi3GetFMUState or fmi3DeserializeFMUState")
+         " on it, and not freed)", FN);
     if (!check_layout(in, s->bytes, s->size, &off, &len)) {
         say(in, fmi2Error, "%s: the state is refused (%s); the instance is unchanged", FN, in->msg);
         return fmi2Error;
@@ -1656,7 +1686,7 @@ fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate)
 fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
 {
     Snap *s;
-    BEGIN("fmi2FreeFMUstate");
+    BEGIN(EPW_NAME("fmi2FreeFMUstate", "fmi3FreeFMUState"));
     if (!FMUstate || !*FMUstate) return fmi2OK;
     s = find_snap(in, *FMUstate);
     NEED(s, "%s: *FMUstate is not a state of this instance (freed twice?)", FN);
@@ -1668,7 +1698,7 @@ fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, size_t *size)
 {
     Snap *s;
-    BEGIN("fmi2SerializedFMUstateSize");
+    BEGIN(EPW_NAME("fmi2SerializedFMUstateSize", "fmi3SerializedFMUStateSize"));
     NEED(size, "%s: size is NULL", FN);
     s = find_snap(in, FMUstate);
     NEED(s, "%s: FMUstate is not a state of this instance", FN);
@@ -1680,12 +1710,12 @@ fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byt
                                  size_t size)
 {
     Snap *s;
-    BEGIN("fmi2SerializeFMUstate");
+    BEGIN(EPW_NAME("fmi2SerializeFMUstate", "fmi3SerializeFMUState"));
     s = find_snap(in, FMUstate);
     NEED(s, "%s: FMUstate is not a state of this instance", FN);
     NEED(bytes, "%s: bytes is NULL", FN);
     NEED(size >= s->size, "%s: the buffer of %lu bytes is smaller than the state's %lu bytes "
-         "(ask fmi2SerializedFMUstateSize)", FN, (unsigned long)size, (unsigned long)s->size);
+         "(ask " EPW_NAME("fmi2SerializedFMUstateSize", "fmi3SerializedFMUStateSize") ")", FN, (unsigned long)size, (unsigned long)s->size);
     memcpy(bytes, s->bytes, s->size);
     return fmi2OK;
 }
@@ -1698,7 +1728,7 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedSta
     epw_core *scratch;
     char cmsg[MSG_LEN];
     Snap *s;
-    BEGIN("fmi2DeSerializeFMUstate");
+    BEGIN(EPW_NAME("fmi2DeSerializeFMUstate", "fmi3DeserializeFMUState"));
     NEED(FMUstate, "%s: FMUstate is NULL", FN);
     NEED(serializedState || size == 0, "%s: serializedState is NULL", FN);
     NEED(size <= STATE_MAX_BYTES, "%s: %lu bytes is larger than the limit of %lu bytes", FN,

@@ -18,7 +18,7 @@
  *   - that path not an existing folder, or a folder that does not hold what
  *     the FMU needs there (the caller's list: files and folders).
  *
- * Every message starts with "fmi2Instantiate: ".  Static functions only: the
+ * Every message starts with "%s: ".  Static functions only: the
  * header compiles into each FMU's binary (C99, libc; kernel32 on Windows).
  */
 
@@ -53,6 +53,12 @@ typedef struct {
     const fmi2CallbackFunctions *functions;
     const epw_resource *need;           /* what the resources folder must hold */
     size_t n_need;
+    /* for FMI 3.0 (fmi3InstantiateCoSimulation; zero/NULL: FMI 2.0's): the
+       function named in the messages, the standard ("FMI 3.0"), the name of
+       the resource argument ("resourcePath") and whether it is a plain path
+       (FMI 3.0: no URI, no percent-decoding) */
+    const char *fn, *std, *loc_name;
+    int plain_path;
     /* out */
     char dir[EPW_ARGS_PATH_MAX];        /* the resources folder, decoded, no trailing '/' */
     char msg[EPW_ARGS_MSG_MAX];         /* why not, when a rule refuses */
@@ -109,17 +115,20 @@ static int epw_starts_nocase(const char *s, const char *prefix)
 }
 
 /* The folder fmuResourceLocation names, decoded into out (no trailing '/').
- * Returns 0 and a message (without the "fmi2Instantiate: " prefix) when the
+ * Returns 0 and a message (without the "%s: " prefix) when the
  * location cannot be used. */
-static int epw_resource_dir(const char *loc, char *out, size_t outlen, char *msg, size_t msglen)
+static int epw_resource_dir(const char *loc, char *out, size_t outlen, char *msg, size_t msglen,
+                            const char *ln, int plain)
 {
     const char *s = loc;
     size_t n = 0;
     if (!loc || !loc[0]) {
-        snprintf(msg, msglen, "no fmuResourceLocation (the FMU needs its resources folder)");
+        snprintf(msg, msglen, "no %s (the FMU needs its resources folder)", ln);
         return 0;
     }
-    if (epw_starts_nocase(s, "file:")) {
+    if (plain) {
+        /* FMI 3.0: a path as it is */
+    } else if (epw_starts_nocase(s, "file:")) {
         s += 5;
         if (s[0] == '/' && s[1] == '/') {            /* an authority follows */
             const char *auth = s + 2, *end = strchr(auth, '/');
@@ -130,29 +139,31 @@ static int epw_resource_dir(const char *loc, char *out, size_t outlen, char *msg
 #ifdef _WIN32
                 /* UNC: keep //host/share/... as the path */
 #else
-                snprintf(msg, msglen, "fmuResourceLocation %.512s names the host %.*s: only "
-                         "local files are supported", loc, (int)(alen > 200 ? 200 : alen), auth);
+                snprintf(msg, msglen, "%s %.512s names the host %.*s: only "
+                         "local files are supported", ln, loc, (int)(alen > 200 ? 200 : alen), auth);
                 return 0;
 #endif
             }
         }
     } else if (strstr(s, "://")) {                  /* another scheme; else a plain path */
-        snprintf(msg, msglen, "fmuResourceLocation %.512s is not a file URI (file:///...)", loc);
+        snprintf(msg, msglen, "%s %.512s is not a file URI (file:///...)", ln, loc);
         return 0;
     }
     /* percent-decoding */
     for (; *s; s++) {
         int ch = (unsigned char)*s;
-        if (ch == '%') {
+        if (plain) {
+            /* as it is */
+        } else if (ch == '%') {
             int hi = epw_hexval((unsigned char)s[1]);
             int lo = hi >= 0 ? epw_hexval((unsigned char)s[2]) : -1;
             if (hi < 0 || lo < 0) {
-                snprintf(msg, msglen, "fmuResourceLocation %.512s has a bad percent-escape", loc);
+                snprintf(msg, msglen, "%s %.512s has a bad percent-escape", ln, loc);
                 return 0;
             }
             ch = hi * 16 + lo;
             if (ch == 0) {
-                snprintf(msg, msglen, "fmuResourceLocation %.512s contains %%00", loc);
+                snprintf(msg, msglen, "%s %.512s contains %%00", ln, loc);
                 return 0;
             }
             s += 2;
@@ -160,7 +171,7 @@ static int epw_resource_dir(const char *loc, char *out, size_t outlen, char *msg
             break;                                  /* a query or fragment is not part of the path */
         }
         if (n + 1 >= outlen) {
-            snprintf(msg, msglen, "fmuResourceLocation is too long");
+            snprintf(msg, msglen, "%s is too long", ln);
             return 0;
         }
         out[n++] = (char)ch;
@@ -177,7 +188,7 @@ static int epw_resource_dir(const char *loc, char *out, size_t outlen, char *msg
 #endif
     while (n > 1 && (out[n - 1] == '/' || out[n - 1] == '\\')) out[--n] = 0;
     if (n == 0) {
-        snprintf(msg, msglen, "fmuResourceLocation %.512s has no path", loc);
+        snprintf(msg, msglen, "%s %.512s has no path", ln, loc);
         return 0;
     }
     return 1;
@@ -224,23 +235,28 @@ static int epw_path_kind(const char *path)
 /* the rules, in the order they are applied                                  */
 /* ------------------------------------------------------------------------ */
 
+#define EPW_A_FN(a) ((a)->fn ? (a)->fn : "fmi2Instantiate")
+#define EPW_A_STD(a) ((a)->std ? (a)->std : "FMI 2.0")
+#define EPW_A_LOC(a) ((a)->loc_name ? (a)->loc_name : "fmuResourceLocation")
+
 static int epw_rule_name(epw_instantiate_args *a)
 {
     const char *s = a->name;
     if (!s) {
-        snprintf(a->msg, sizeof a->msg, "fmi2Instantiate: instanceName is NULL (FMI 2.0 "
-                 "requires a non-empty instance name)");
+        snprintf(a->msg, sizeof a->msg, "%s: instanceName is NULL (%s "
+                 "requires a non-empty instance name)", EPW_A_FN(a), EPW_A_STD(a));
         return 0;
     }
     while (*s == ' ' || *s == '\t' || *s == '\n' || *s == '\r' || *s == '\f' || *s == '\v') s++;
     if (!*s) {
-        snprintf(a->msg, sizeof a->msg, "fmi2Instantiate: instanceName \"%.64s\" is %s (FMI 2.0 "
-                 "requires a non-empty instance name)", a->name, a->name[0] ? "blank" : "empty");
+        snprintf(a->msg, sizeof a->msg, "%s: instanceName \"%.64s\" is %s (%s "
+                 "requires a non-empty instance name)", EPW_A_FN(a), a->name,
+                 a->name[0] ? "blank" : "empty", EPW_A_STD(a));
         return 0;
     }
     if (!epw_utf8_valid(a->name)) {
-        snprintf(a->msg, sizeof a->msg, "fmi2Instantiate: instanceName is not valid UTF-8 "
-                 "(FMI 2.0 strings are UTF-8)");
+        snprintf(a->msg, sizeof a->msg, "%s: instanceName is not valid UTF-8 "
+                 "(%s strings are UTF-8)", EPW_A_FN(a), EPW_A_STD(a));
         return 0;
     }
     return 1;
@@ -249,8 +265,9 @@ static int epw_rule_name(epw_instantiate_args *a)
 static int epw_rule_type(epw_instantiate_args *a)
 {
     if (a->type != fmi2CoSimulation) {
-        snprintf(a->msg, sizeof a->msg, "fmi2Instantiate: this FMU is for co-simulation only "
-                 "(fmuType = %d; fmi2CoSimulation = %d)", (int)a->type, (int)fmi2CoSimulation);
+        snprintf(a->msg, sizeof a->msg, "%s: this FMU is for co-simulation only "
+                 "(fmuType = %d; fmi2CoSimulation = %d)", EPW_A_FN(a), (int)a->type,
+                 (int)fmi2CoSimulation);
         return 0;
     }
     return 1;
@@ -259,17 +276,18 @@ static int epw_rule_type(epw_instantiate_args *a)
 static int epw_rule_location(epw_instantiate_args *a)
 {
     char why[EPW_ARGS_MSG_MAX - 32];
-    if (!epw_resource_dir(a->location, a->dir, sizeof a->dir, why, sizeof why)) {
-        snprintf(a->msg, sizeof a->msg, "fmi2Instantiate: %s", why);
+    if (!epw_resource_dir(a->location, a->dir, sizeof a->dir, why, sizeof why, EPW_A_LOC(a),
+                          a->plain_path)) {
+        snprintf(a->msg, sizeof a->msg, "%s: %s", EPW_A_FN(a), why);
         return 0;
     }
     if (!epw_utf8_valid(a->dir)) {
         if (epw_utf8_valid(a->location))
-            snprintf(a->msg, sizeof a->msg, "fmi2Instantiate: fmuResourceLocation %.512s names "
-                     "a path that is not valid UTF-8", a->location);
+            snprintf(a->msg, sizeof a->msg, "%s: %s %.512s names "
+                     "a path that is not valid UTF-8", EPW_A_FN(a), EPW_A_LOC(a), a->location);
         else
-            snprintf(a->msg, sizeof a->msg, "fmi2Instantiate: fmuResourceLocation is not valid "
-                     "UTF-8");
+            snprintf(a->msg, sizeof a->msg, "%s: %s is not valid "
+                     "UTF-8", EPW_A_FN(a), EPW_A_LOC(a));
         return 0;
     }
     return 1;
@@ -279,8 +297,8 @@ static int epw_rule_folder(epw_instantiate_args *a)
 {
     int kind = epw_path_kind(a->dir);
     if (kind != 1) {
-        snprintf(a->msg, sizeof a->msg, "fmi2Instantiate: fmuResourceLocation %.512s: %.1024s %s "
-                 "(the FMU needs its resources folder)", a->location, a->dir,
+        snprintf(a->msg, sizeof a->msg, "%s: %s %.512s: %.1024s %s "
+                 "(the FMU needs its resources folder)", EPW_A_FN(a), EPW_A_LOC(a), a->location, a->dir,
                  kind == 0 ? "does not exist" : "is not a folder");
         return 0;
     }
@@ -294,13 +312,13 @@ static int epw_rule_contents(epw_instantiate_args *a)
     for (k = 0; k < a->n_need; k++) {
         const epw_resource *r = &a->need[k];
         if (!epw_join(a->dir, r->name, path, sizeof path)) {
-            snprintf(a->msg, sizeof a->msg, "fmi2Instantiate: fmuResourceLocation is too long");
+            snprintf(a->msg, sizeof a->msg, "%s: %s is too long", EPW_A_FN(a), EPW_A_LOC(a));
             return 0;
         }
         if (epw_path_kind(path) != (r->is_dir ? 1 : 2)) {
-            snprintf(a->msg, sizeof a->msg, "fmi2Instantiate: fmuResourceLocation %.512s: the "
+            snprintf(a->msg, sizeof a->msg, "%s: %s %.512s: the "
                      "folder %.1024s has no %s %s (is it this FMU's resources folder?)",
-                     a->location, a->dir, r->is_dir ? "folder" : "file", r->name);
+                     EPW_A_FN(a), EPW_A_LOC(a), a->location, a->dir, r->is_dir ? "folder" : "file", r->name);
             return 0;
         }
     }
