@@ -85,9 +85,22 @@ NATIVE_SRC = (ROOT / "fmu_src" if IN_CHECKOUT else ROOT / "epw_fmu_src") / "nati
 DIST = ROOT / "dist" if IN_CHECKOUT else Path("dist")
 MODEL_IDENTIFIER = "EnginePylonWingNative"
 FMU_NAME = MODEL_IDENTIFIER + ".fmu"
+FMU3_NAME = MODEL_IDENTIFIER + "-fmi3.fmu"     # --fmi-version 3
 C_SOURCES = ("epw_fmi2.c", "epw_core.c")
 C_HEADERS = ("epw_core.h", "epw_fmi_args.h")   # the latter shared with the guard
 FMI_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
+# FMI 3.0: epw_fmi3.c includes epw_fmi2.c as its model part (one translation unit)
+C_SOURCES3 = ("epw_fmi3.c", "epw_core.c")
+C_INCLUDED3 = ("epw_fmi2.c",)
+FMI_HEADERS3 = FMI_HEADERS + ("fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h")
+# the binaries' folders per platform and standard
+PLATFORM_DIRS = {2: {"linux64": "linux64", "win64": "win64"},
+                 3: {"linux64": "x86_64-linux", "win64": "x86_64-windows"}}
+
+
+def c_sources(fmi_version: int = 2) -> tuple:
+    """The C files compiled (in this order) for an FMI ``fmi_version`` FMU."""
+    return C_SOURCES3 if fmi_version == 3 else C_SOURCES
 GLIBC_COMPAT = "epw_glibc_compat.h"
 MINGW_CC = "x86_64-w64-mingw32-gcc"
 # the same flags at export, in the README's cc line and in the tests
@@ -486,6 +499,95 @@ def model_description(ex: Export, guid: str, generated: str | None = None) -> by
                                                                         encoding="UTF-8")
 
 
+FMI3_TYPES = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean", "String": "String"}
+
+
+def model_description3(ex: Export, token: str, generated: str | None = None) -> bytes:
+    """modelDescription.xml of the FMI 3.0 native FMU: the FMI 2.0 one's
+    variables (the same table, names, value references, units, ranges,
+    descriptions, causalities, variabilities and start values) as FMI 3.0
+    types; ``token``: the instantiationToken (the FMI 2.0 GUID of the same
+    export, from the fingerprint)."""
+    _, interface, _, _ = _model_api()
+    units, default_experiment = interface.UNIT_DEFINITIONS, interface.DEFAULT_EXPERIMENT
+    attrs = {
+        "fmiVersion": "3.0", "modelName": MODEL_IDENTIFIER, "instantiationToken": token,
+        "description": ex.md_description, "author": "EnginePylonWing project",
+        "version": _version(), "generationTool": "EnginePylonWing native_fmu.py",
+        "generationDateAndTime": generated, "variableNamingConvention": "structured"}
+    root = ET.Element("fmiModelDescription", {k: v for k, v in attrs.items() if v is not None})
+    ET.SubElement(root, "CoSimulation", {
+        "modelIdentifier": MODEL_IDENTIFIER, "needsExecutionTool": "false",
+        "canBeInstantiatedOnlyOncePerProcess": "false", "canGetAndSetFMUState": "true",
+        "canSerializeFMUState": "true", "providesDirectionalDerivatives": "false",
+        "providesAdjointDerivatives": "false", "providesPerElementDependencies": "false",
+        "canHandleVariableCommunicationStepSize": "true", "maxOutputDerivativeOrder": "0",
+        "providesIntermediateUpdate": "false", "mightReturnEarlyFromDoStep": "false",
+        "canReturnEarlyAfterIntermediateUpdate": "false", "hasEventMode": "false",
+        "providesEvaluateDiscreteStates": "false"})
+    used = {v.unit for v in ex.variables if v.type == "Real"}
+    missing = sorted(u for u in used if u is None or u not in units)
+    if missing:
+        raise ExportError([f"units without a definition in epw_mmae.interface.UNIT_DEFINITIONS: {missing}"])
+    ud = ET.SubElement(root, "UnitDefinitions")
+    for name, exps in units.items():
+        u = ET.SubElement(ud, "Unit", {"name": name})
+        ET.SubElement(u, "BaseUnit", {k: str(e) for k, e in exps.items()})
+    lc = ET.SubElement(root, "LogCategories")
+    for name, text in (("logStatusWarning", "messages with status fmi3Warning"),
+                       ("logStatusDiscard", "messages with status fmi3Discard (always logged)"),
+                       ("logStatusError", "messages with status fmi3Error (always logged)"),
+                       ("logStatusFatal", "messages with status fmi3Fatal (always logged)"),
+                       ("logAll", "all messages")):
+        ET.SubElement(lc, "Category", {"name": name, "description": text})
+    ET.SubElement(root, "DefaultExperiment", dict(default_experiment))
+    mv = ET.SubElement(root, "ModelVariables")
+    # FMI 3.0 requires the independent variable; its value reference follows
+    # the table's (it is not in the model's table: the time is not got or set)
+    ET.SubElement(mv, "Float64", {"name": "time", "valueReference": str(len(ex.variables)),
+                                  "description": "simulation time", "causality": "independent",
+                                  "variability": "continuous"})
+    outputs, initial_unknowns = [], []
+    for vr, v in enumerate(ex.variables):
+        a = {"name": v.name, "valueReference": str(vr), "description": v.description,
+             "causality": v.causality}
+        if v.causality in ("parameter", "calculatedParameter"):
+            a["variability"] = "fixed"
+        elif v.type != "Real":
+            a["variability"] = "discrete"
+        if v.causality == "calculatedParameter":
+            a["initial"] = "calculated"
+        if v.type == "Real":
+            a["unit"] = v.unit
+        if v.type in ("Real", "Integer"):
+            if v.min is not None:
+                a["min"] = _num(int(v.min) if v.type == "Integer" else float(v.min))
+            if v.max is not None:
+                a["max"] = _num(int(v.max) if v.type == "Integer" else float(v.max))
+        start = None
+        if v.causality in ("parameter", "input"):
+            start = str(v.start) if v.type == "String" else _num(
+                bool(v.start) if v.type == "Boolean" else
+                int(v.start) if v.type == "Integer" else float(v.start))
+        if start is not None and v.type != "String":
+            a["start"] = start
+        el = ET.SubElement(mv, FMI3_TYPES[v.type], a)
+        if start is not None and v.type == "String":
+            ET.SubElement(el, "Start", {"value": start})
+        if v.causality == "output":
+            outputs.append(vr)
+            initial_unknowns.append(vr)
+        elif v.causality == "calculatedParameter":
+            initial_unknowns.append(vr)
+    ms = ET.SubElement(root, "ModelStructure")
+    for vr in outputs:
+        ET.SubElement(ms, "Output", {"valueReference": str(vr)})
+    for vr in initial_unknowns:
+        ET.SubElement(ms, "InitialUnknown", {"valueReference": str(vr)})
+    return parseString(ET.tostring(root, encoding="UTF-8")).toprettyxml(indent="  ",
+                                                                        encoding="UTF-8")
+
+
 # --------------------------------------------------------------------------
 # compiling
 # --------------------------------------------------------------------------
@@ -499,20 +601,38 @@ def fmi_include_dir() -> Path:
     return d
 
 
-def stage_sources(dest: Path) -> list[Path]:
+def stage_sources(dest: Path, fmi_version: int = 2) -> list[Path]:
     """sources/ of the FMU: the C files, the core's header, the FMI headers and
-    the glibc compatibility header; returns the C files."""
+    the glibc compatibility header (FMI 3.0: and buildDescription.xml);
+    returns the C files compiled."""
     dest.mkdir(parents=True, exist_ok=True)
-    missing = [f for f in C_SOURCES + C_HEADERS if not (NATIVE_SRC / f).is_file()]
+    files = c_sources(fmi_version) + (C_INCLUDED3 if fmi_version == 3 else ()) + C_HEADERS
+    missing = [f for f in files if not (NATIVE_SRC / f).is_file()]
     if missing:
         raise ExportError([f"{NATIVE_SRC / f} is missing" for f in missing])
-    for f in C_SOURCES + C_HEADERS:
+    for f in files:
         shutil.copy2(NATIVE_SRC / f, dest / f)
     inc = fmi_include_dir()
-    for h in FMI_HEADERS:
+    for h in FMI_HEADERS3 if fmi_version == 3 else FMI_HEADERS:
+        if not (inc / h).is_file():
+            raise ExportError([f"the FMI header {h} is not in {inc} (fmpy installed?)"])
         shutil.copy2(inc / h, dest / h)
     (dest / GLIBC_COMPAT).write_text(_GLIBC_COMPAT_TEXT)
-    return [dest / f for f in C_SOURCES]
+    if fmi_version == 3:
+        (dest / "buildDescription.xml").write_bytes(build_description())
+    return [dest / f for f in c_sources(fmi_version)]
+
+
+def build_description() -> bytes:
+    """sources/buildDescription.xml of the FMI 3.0 FMU: the C files to compile
+    (the headers are beside them; nothing else is needed)."""
+    root = ET.Element("fmiBuildDescription", {"fmiVersion": "3.0"})
+    bc = ET.SubElement(root, "BuildConfiguration", {"modelIdentifier": MODEL_IDENTIFIER})
+    fs = ET.SubElement(bc, "SourceFileSet", {"language": "C99"})
+    for f in C_SOURCES3:
+        ET.SubElement(fs, "SourceFile", {"name": f})
+    return parseString(ET.tostring(root, encoding="UTF-8")).toprettyxml(indent="  ",
+                                                                        encoding="UTF-8")
 
 
 def c_compiler() -> str:
@@ -523,9 +643,9 @@ def c_compiler() -> str:
 
 
 def compile_command(platform: str, sources_dir: Path, out: Path, *, cc: str | None = None,
-                    extra=()) -> list[str] | None:
+                    extra=(), fmi_version: int = 2) -> list[str] | None:
     """The compiler command line for ``platform`` (None: no compiler for it)."""
-    srcs = [str(sources_dir / f) for f in C_SOURCES]      # a fixed order (C_SOURCES)
+    srcs = [str(sources_dir / f) for f in c_sources(fmi_version)]   # a fixed order
     if platform not in ("linux64", "win64"):
         raise ValueError(platform)
     # reproducible: no build path in the objects, a deterministic build-id or PE header
@@ -587,9 +707,10 @@ class _Compile:
     line and compiler is taken from ``build/native-binaries/`` (``cache=False``:
     always compile)."""
 
-    def __init__(self, platform: str, sources_dir: Path, out: Path, cache: bool = True):
+    def __init__(self, platform: str, sources_dir: Path, out: Path, cache: bool = True,
+                 fmi_version: int = 2):
         self.platform, self.out = platform, out
-        self.cmd = compile_command(platform, sources_dir, out)
+        self.cmd = compile_command(platform, sources_dir, out, fmi_version=fmi_version)
         self.proc = None
         self.cached = False
         self.key = None
@@ -633,19 +754,26 @@ class _Compile:
             self.proc.communicate()
 
 
-def compile_binary(platform: str, sources_dir: Path, out: Path, cache: bool = False) -> bool:
+def compile_binary(platform: str, sources_dir: Path, out: Path, cache: bool = False,
+                   fmi_version: int = 2) -> bool:
     """Compile the FMU's binary for ``platform``; False: no compiler for it."""
-    return _Compile(platform, sources_dir, out, cache=cache).wait()
+    return _Compile(platform, sources_dir, out, cache=cache, fmi_version=fmi_version).wait()
 
 
 # --------------------------------------------------------------------------
 # the FMU
 # --------------------------------------------------------------------------
 
-def export(cfg: Config | None = None, dest_dir: str | Path = DIST, *, name: str = FMU_NAME,
-           quiet: bool = False, validate: bool = True, cache: bool = True) -> Path:
-    """Export the native FMU for ``cfg`` into ``dest_dir/name``; returns its
-    path (its manifest, ``<path>.json``, beside it)."""
+def export(cfg: Config | None = None, dest_dir: str | Path = DIST, *, name: str | None = None,
+           quiet: bool = False, validate: bool = True, cache: bool = True,
+           fmi_version: int = 2) -> Path:
+    """Export the native FMU for ``cfg`` into ``dest_dir/name`` (default
+    FMU_NAME, FMU3_NAME for ``fmi_version`` 3: FMI 3.0 co-simulation); returns
+    its path (its manifest, ``<path>.json``, beside it)."""
+    if fmi_version not in (2, 3):
+        raise ExportError([f"--fmi-version {fmi_version}: 2 or 3"], bad_input=True)
+    name = name or (FMU3_NAME if fmi_version == 3 else FMU_NAME)
+    pdir = PLATFORM_DIRS[fmi_version]
     _use_own_package()
     from epw_mmae import native_blob
     repro = _repro()
@@ -669,10 +797,11 @@ def export(cfg: Config | None = None, dest_dir: str | Path = DIST, *, name: str 
     with tempfile.TemporaryDirectory(prefix="epw_native_") as tmp:
         tmp = Path(tmp)
         src = tmp / "sources"
-        stage_sources(src)
-        so = tmp / "binaries" / "linux64" / (MODEL_IDENTIFIER + ".so")
-        dll = tmp / "binaries" / "win64" / (MODEL_IDENTIFIER + ".dll")
-        jobs = [_Compile("linux64", src, so, cache), _Compile("win64", src, dll, cache)]
+        stage_sources(src, fmi_version)
+        so = tmp / "binaries" / pdir["linux64"] / (MODEL_IDENTIFIER + ".so")
+        dll = tmp / "binaries" / pdir["win64"] / (MODEL_IDENTIFIER + ".dll")
+        jobs = [_Compile("linux64", src, so, cache, fmi_version),
+                _Compile("win64", src, dll, cache, fmi_version)]
         try:
             ex = build_export(cfg)
             nvars = native_variables(ex)
@@ -680,16 +809,17 @@ def export(cfg: Config | None = None, dest_dir: str | Path = DIST, *, name: str 
             guid = guid_of(fp)
             blob = native_blob.model_blob(ex.system, ex.terms, nvars,
                                           description=ex.description, fingerprint=fp)
-            md = model_description(ex, guid, repro.fmi_date(epoch))
+            md = (model_description3 if fmi_version == 3 else model_description)(
+                ex, guid, repro.fmi_date(epoch))
             built = [j.wait() for j in jobs]
             how = ", ".join(f"{j.platform} {'from the cache' if j.cached else 'compiled'}"
                             for j, b in zip(jobs, built) if b)
         finally:
             for j in jobs:
                 j.kill()
-        bins = {"binaries/linux64/" + so.name: so}
+        bins = {f"binaries/{pdir['linux64']}/" + so.name: so}
         if built[1]:
-            bins["binaries/win64/" + dll.name] = dll
+            bins[f"binaries/{pdir['win64']}/" + dll.name] = dll
         else:
             notes.append(f"note: {MINGW_CC} not found: no win64 binary (Debian: apt-get install "
                          "gcc-mingw-w64-x86-64)")
@@ -707,7 +837,8 @@ def export(cfg: Config | None = None, dest_dir: str | Path = DIST, *, name: str 
                                                         Path(f"{MODEL_IDENTIFIER}.so" if p ==
                                                              "linux64" else
                                                              f"{MODEL_IDENTIFIER}.dll"),
-                                                        cc="cc" if p == "linux64" else MINGW_CC))
+                                                        cc="cc" if p == "linux64" else MINGW_CC,
+                                                        fmi_version=fmi_version))
                             for p in ("linux64", "win64")},
             }, indent=1).encode("utf-8")
         repro.manifest_path(out).unlink(missing_ok=True)     # an earlier export's
@@ -718,12 +849,12 @@ def export(cfg: Config | None = None, dest_dir: str | Path = DIST, *, name: str 
         if problems:
             raise ExportError(["validate_fmu: " + p for p in problems])
     repro.write_manifest(
-        out, kind="native", fmi_version="2.0", model_identifier=MODEL_IDENTIFIER,
+        out, kind="native", fmi_version=f"{fmi_version}.0", model_identifier=MODEL_IDENTIFIER,
         version=_version(), **repro.git_state(ROOT, _sources_in_root()),
         source_date_epoch=epoch, source_date_epoch_from=epoch_from,
         generation_date_and_time=repro.fmi_date(epoch),
         options={"configuration": dataclasses.asdict(cfg), "name": name,
-                 "platforms": sorted(p for p, b in zip(("linux64", "win64"), built) if b)},
+                 "platforms": sorted(pdir[p] for p, b in zip(("linux64", "win64"), built) if b)},
         model_fingerprint=ex.model_fingerprint, fmu_fingerprint=fp, guid=guid,
         toolchain=repro.toolchain(jobs[0].cmd[0] if jobs[0].cmd else None,
                                   jobs[1].cmd[0] if built[1] else None))
@@ -747,7 +878,11 @@ def _parser() -> argparse.ArgumentParser:
                     "configuration fixed. Options not given take the aircraft file's values "
                     "(the built-in example's: the Python FMU's start values).")
     ap.add_argument("--dest", default=str(DIST), help="output folder (default: dist/)")
-    ap.add_argument("--name", default=FMU_NAME, help=f"file name (default: {FMU_NAME})")
+    ap.add_argument("--name", default=None,
+                    help=f"file name (default: {FMU_NAME}; with --fmi-version 3: {FMU3_NAME})")
+    ap.add_argument("--fmi-version", type=int, choices=(2, 3), default=2,
+                    help="the FMI standard: 2 (FMI 2.0, the default) or 3 (FMI 3.0 "
+                         "co-simulation); the same model, variables and value references")
     ap.add_argument("--no-cache", action="store_true",
                     help="compile the binaries even when build/native-binaries/ has them from "
                          "the same sources, command line and compiler")
@@ -784,7 +919,8 @@ def config_from_args(args) -> Config:
 def main(argv=None) -> int:
     args = _parser().parse_args(argv)
     try:
-        export(config_from_args(args), args.dest, name=args.name, cache=not args.no_cache)
+        export(config_from_args(args), args.dest, name=args.name, cache=not args.no_cache,
+               fmi_version=args.fmi_version)
     except ExportError as exc:
         print(exc, file=sys.stderr)
         return 2 if exc.bad_input else 1
