@@ -31,7 +31,7 @@ def simulate(a):
     r = simulate_fmu(a["fmu"], stop_time=a["stop_time"], output_interval=a["h"], input=sig,
                      output=a["outputs"])
     np.savez(a["npz_out"], t=r["time"], y=np.column_stack([r[n] for n in a["outputs"]]))
-    return {"n": int(len(r))}
+    return {"n": len(r)}
 
 
 class _Slave:

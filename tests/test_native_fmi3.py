@@ -190,7 +190,7 @@ def test_25_instances(fmus, tmp_path):
 
 def _header_functions():
     text = FMI3_HEADER.read_text()
-    return sorted(set(re.findall(r"^FMI3_Export\s+\w+TYPE\s+(fmi3\w+);", text, re.M)))
+    return sorted(set(re.findall(r"^FMI3_Export\s+\w+TYPE\s+(fmi3\w+);", text, re.MULTILINE)))
 
 
 @pytest.mark.skipif(shutil.which("nm") is None, reason="nm not installed")
