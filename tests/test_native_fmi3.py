@@ -296,3 +296,48 @@ def test_c_host_without_python(fmus, tmp_path):
     rel = rel_err(yh[:, 1:], d["y"][1:])
     print("C host vs fmpy: max rel. difference", float(rel.max()))
     assert np.all(rel <= REL_TOL), rel
+
+
+SAN = ("-fsanitize=address,undefined", "-fno-sanitize-recover=all", "-fno-omit-frame-pointer",
+       "-g", "-O1")
+
+
+def test_fmi3_layer_under_sanitizers(fmus, tmp_path):
+    """A short seeded fuzz (tests/fuzz_host3.c) of the FMI 3.0 layer built from
+    the taxi FMU's sources/ with ASan and UBSan (leaks checked): legal and
+    hostile calls, refused instantiations, mutated states, round trips."""
+    with zipfile.ZipFile(fmus["taxi3"]) as z:
+        z.extractall(tmp_path / "u")
+    u = tmp_path / "u"
+    lib, exe = tmp_path / "libepw3_san.so", tmp_path / "fuzz_host3"
+    for cmd in ([CC, "-std=c99", "-Wall", "-Wextra", "-Werror", *SAN, "-shared", "-fPIC",
+                 f"-I{u / 'sources'}", str(u / "sources" / "epw_fmi3.c"),
+                 str(u / "sources" / "epw_core.c"), "-o", str(lib), "-lm"],
+                [CC, "-std=c99", "-Wall", "-Wextra", "-Werror", *SAN, f"-I{u / 'sources'}",
+                 str(ROOT / "tests" / "fuzz_host3.c"), "-o", str(exe), "-ldl", "-lm"]):
+        r = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+        assert r.returncode == 0 and not r.stderr.strip(), r.stderr
+    md = md_of(fmus["taxi3"])
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    total = {}
+    for seed in (1, 2):
+        cmd = [str(exe), str(lib), str(u / "resources"), md.instantiationToken,
+               str(len(md.modelVariables)), str(vr["runway.h_nose"]),
+               str(vr["outer.pylon_root.M_x"]), str(seed), "60", "50"]
+        env = {"PATH": "/usr/bin:/bin", "UBSAN_OPTIONS": "print_stacktrace=1:halt_on_error=1",
+               "ASAN_OPTIONS": "detect_leaks=1:abort_on_error=0:exitcode=99"}
+        r = subprocess.run(cmd, capture_output=True, text=True, timeout=600, env=env)
+        if "LeakSanitizer has encountered a fatal error" in r.stderr:
+            env["ASAN_OPTIONS"] = "detect_leaks=0:abort_on_error=0:exitcode=99"
+            r = subprocess.run(cmd, capture_output=True, text=True, timeout=600, env=env)
+        tail = r.stderr[-4000:] + r.stdout[-1500:]
+        assert r.returncode == 0, tail
+        for mark in ("AddressSanitizer", "LeakSanitizer", "runtime error:", "FUZZ FAIL"):
+            assert mark not in r.stderr + r.stdout, tail
+        (done,) = [ln for ln in r.stdout.splitlines() if ln.startswith("FUZZ DONE ")]
+        for k, v in re.findall(r"(\w+)=(\d+)", done):
+            total[k] = total.get(k, 0) + int(v)
+    print("FMI 3.0 fuzz:", total)
+    assert total["sequences"] == 120
+    assert total["ok"] > 0 and total["error"] > 0 and total["discard"] > 0, total
+    assert total["roundtrips"] > 0 and total["refused_inst"] > 0, total
