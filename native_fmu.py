@@ -3,6 +3,7 @@
     python build_fmu.py --native [options]      # or: python native_fmu.py [options]
     python build_fmu.py --native --aircraft my.toml --V 120 --rho 0.9
     python build_fmu.py --native --on-ground --V 10          # a taxi FMU
+    python build_fmu.py --native --fmi-version 3             # FMI 3.0: ...Native-fmi3.fmu
 
 FMI 2.0 co-simulation, model identifier ``EnginePylonWingNative``: plain C
 (``fmu_src/native/``: the FMI layer ``epw_fmi2.c`` over the numerical core
@@ -10,6 +11,11 @@ FMI 2.0 co-simulation, model identifier ``EnginePylonWingNative``: plain C
 the host).  The configuration (the Python FMU's parameters: aircraft, V,
 rho, on_ground, fuel_fraction, n_modes, the engines' l_x1 and l_x2) is fixed
 here, at export; the inputs (gust, runway, every engine's mount) stay live.
+With ``--fmi-version 3`` the same export is an FMI 3.0 co-simulation FMU
+(``EnginePylonWingNative-fmi3.fmu``: ``epw_fmi3.c``, which includes
+``epw_fmi2.c`` as its model part; :func:`model_description3` from the same
+variable table; binaries in ``x86_64-linux`` / ``x86_64-windows``;
+``sources/buildDescription.xml``).
 
 What the export does:
 

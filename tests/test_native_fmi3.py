@@ -204,6 +204,18 @@ def test_every_fmi3_function_is_exported(fmus, tmp_path):
     want = _header_functions()
     assert len(want) == 75
     assert exported == want, (set(want) ^ set(exported))
+    # the same glibc baseline as the FMI 2.0 binary (native_fmu._GLIBC_COMPAT_TEXT)
+    und = subprocess.run(["objdump", "-T", str(so)], capture_output=True, text=True,
+                         check=True).stdout
+    versions = [tuple(int(x) for x in m.split(".")) for m in re.findall(r"GLIBC_([0-9.]+)", und)]
+    assert versions and max(versions) <= (2, 17), max(versions)
+    dll = tmp_path / "u" / "binaries" / "x86_64-windows" / f"{MODEL_ID}.dll"
+    objdump = shutil.which("x86_64-w64-mingw32-objdump")
+    if dll.is_file() and objdump:
+        table = subprocess.run([objdump, "-p", str(dll)], capture_output=True, text=True,
+                               check=True).stdout
+        names = sorted(re.findall(r"^\s*\[\s*\d+\]\s+(\w+)$", table, re.MULTILINE))
+        assert names == want, set(names) ^ set(want)
 
 
 def test_bad_instantiate_arguments_are_refused(fmus, tmp_path):

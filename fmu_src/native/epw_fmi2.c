@@ -1,6 +1,9 @@
 /*
  * EnginePylonWing native FMU: the FMI 2.0 co-simulation interface over the
- * numerical core (epw_core.h).
+ * numerical core (epw_core.h), and the model part of the FMI 3.0 layer:
+ * epw_fmi3.c includes this file with its fmi2* functions renamed (not
+ * exported there) and EPW_FMI3 defined (EPW_NAME: the messages name the FMI
+ * 3.0 functions and types), and maps each fmi3 function onto them.
  *
  * What this file does, and why it is written this way
  * ---------------------------------------------------

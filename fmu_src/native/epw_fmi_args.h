@@ -18,7 +18,10 @@
  *   - that path not an existing folder, or a folder that does not hold what
  *     the FMU needs there (the caller's list: files and folders).
  *
- * Every message starts with "%s: ".  Static functions only: the
+ * Every message starts with "fmi2Instantiate: " (the FMI 3.0 layer sets
+ * fn, std and loc_name: "fmi3InstantiateCoSimulation: ", "FMI 3.0",
+ * "resourcePath", and plain_path: FMI 3.0 passes a path, never a URI,
+ * so it is taken as it is).  Static functions only: the
  * header compiles into each FMU's binary (C99, libc; kernel32 on Windows).
  */
 
@@ -115,7 +118,7 @@ static int epw_starts_nocase(const char *s, const char *prefix)
 }
 
 /* The folder fmuResourceLocation names, decoded into out (no trailing '/').
- * Returns 0 and a message (without the "%s: " prefix) when the
+ * Returns 0 and a message (without the function's prefix) when the
  * location cannot be used. */
 static int epw_resource_dir(const char *loc, char *out, size_t outlen, char *msg, size_t msglen,
                             const char *ln, int plain)
