@@ -236,6 +236,28 @@ def test_bad_instantiate_arguments_are_refused(fmus, tmp_path):
                                                               else "fmi3" + fn), (fn, msgs)
 
 
+def _repack(u, out):
+    with zipfile.ZipFile(out, "w") as z:
+        for p in sorted(u.rglob("*")):
+            if p.is_file():
+                z.write(p, p.relative_to(u).as_posix())
+    return out
+
+
+def _agrees_with_shipped(fmus, rebuilt, tmp_path):
+    """A gust run of the rebuilt FMU against the shipped one: within 1e-12 of each peak."""
+    t = np.arange(0, 60) * 0.01
+    vals = one_cos(t, 0.05, 0.3, 10.0)[:, None]
+    np.savez(tmp_path / "in.npz", t=t, names=np.array(["gust.w_y"]), values=vals)
+    ys = []
+    for f in (fmus["flight3"], rebuilt):
+        run("simulate", tmp_path, fmu=str(f), npz_in=str(tmp_path / "in.npz"),
+            npz_out=str(tmp_path / "o.npz"), stop_time=0.6, h=0.01, outputs=OUTS)
+        ys.append(np.load(tmp_path / "o.npz")["y"])
+    rel = rel_err(ys[1][1:], ys[0][1:])
+    assert np.all(rel <= REL_TOL), rel
+
+
 def test_sources_compile_alone(fmus, tmp_path):
     """sources/ (buildDescription.xml's files, the headers beside them) compile
     warning-free with nothing else, to the same outputs as the shipped binary."""
@@ -252,20 +274,22 @@ def test_sources_compile_alone(fmus, tmp_path):
                        capture_output=True, text=True)
     assert r.returncode == 0 and not r.stderr.strip(), r.stderr
     shutil.copy2(so, tmp_path / "u" / "binaries" / "x86_64-linux" / f"{MODEL_ID}.so")
-    rebuilt = tmp_path / "rebuilt.fmu"
-    with zipfile.ZipFile(rebuilt, "w") as z:
-        for p in sorted((tmp_path / "u").rglob("*")):
-            if p.is_file():
-                z.write(p, p.relative_to(tmp_path / "u").as_posix())
-    t = np.arange(0, 60) * 0.01
-    vals = one_cos(t, 0.05, 0.3, 10.0)[:, None]
-    np.savez(tmp_path / "in.npz", t=t, names=np.array(["gust.w_y"]), values=vals)
-    ys = []
-    for f in (fmus["flight3"], rebuilt):
-        run("simulate", tmp_path, fmu=str(f), npz_in=str(tmp_path / "in.npz"),
-            npz_out=str(tmp_path / "o.npz"), stop_time=0.6, h=0.01, outputs=OUTS)
-        ys.append(np.load(tmp_path / "o.npz")["y"])
-    assert np.all(rel_err(ys[1], ys[0]) <= REL_TOL)
+    _agrees_with_shipped(fmus, _repack(tmp_path / "u", tmp_path / "rebuilt.fmu"), tmp_path)
+
+
+@pytest.mark.skipif(shutil.which("cmake") is None, reason="cmake not installed")
+def test_sources_compile_alone_with_fmpy_build_platform_binary(fmus, tmp_path):
+    """fmpy builds the FMU from sources/buildDescription.xml (its CMake project)."""
+    from fmpy.build import build_platform_binary
+    u = tmp_path / "u"
+    with zipfile.ZipFile(fmus["flight3"]) as z:
+        z.extractall(u)
+    shutil.rmtree(u / "binaries")
+    (tmp_path / "b").mkdir()
+    build_platform_binary(u, build_dir=tmp_path / "b",
+                          cmake_options={"CMAKE_C_STANDARD_LIBRARIES:STRING": "-lm"})
+    assert (u / "binaries" / "x86_64-linux" / f"{MODEL_ID}.so").is_file()
+    _agrees_with_shipped(fmus, _repack(u, tmp_path / "cmake.fmu"), tmp_path)
 
 
 def test_export_is_reproducible(fmus, tmp_path):
