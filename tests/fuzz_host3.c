@@ -66,7 +66,8 @@ static void check(fmi3Status st, const char *fn)
     n_calls++;
     if ((int)st < 0 || (int)st > 4) FAIL("%s returned status %d", fn, (int)st);
     counts[st]++;
-    if (st == fmi3Error && said == 0 && has_log) FAIL("%s returned fmi3Error without a message", fn);
+    if (st == fmi3Error && said == 0 && has_log)
+        FAIL("%s returned fmi3Error without a message", fn);
 }
 
 static double any_double(void)

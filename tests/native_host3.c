@@ -76,7 +76,8 @@ int main(int argc, char **argv)
                 NULL, logger, NULL);
             int i;
             if (!in) return 3;
-            if (fmi3EnterInitializationMode(in, fmi3False, 0.0, 0.0, fmi3False, 0.0) > fmi3Warning ||
+            if (fmi3EnterInitializationMode(in, fmi3False, 0.0, 0.0, fmi3False, 0.0) >
+                    fmi3Warning ||
                 fmi3ExitInitializationMode(in) > fmi3Warning)
                 return 4;
             for (i = 0; i < STEPS; i++) {

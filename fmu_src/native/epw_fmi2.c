@@ -353,8 +353,8 @@ static unsigned char *read_file(const char *path, size_t limit, size_t *len, cha
     unsigned char *buf = NULL, *nb;
     size_t cap = 0, n = 0, got;
     if (!f) {
-        snprintf(msg, msglen, "cannot open %s (is fmuResourceLocation the FMU's resources "
-                 "folder?)", path);
+        snprintf(msg, msglen, "cannot open %s (is %s the FMU's resources folder?)", path,
+                 EPW_NAME("fmuResourceLocation", "resourcePath"));
         return NULL;
     }
     for (;;) {
@@ -807,8 +807,9 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined,
     char a[40], b[40];
     BEGIN(EPW_NAME("fmi2SetupExperiment", "fmi3EnterInitializationMode"));
     (void)toleranceDefined; (void)tolerance;     /* the stepping is exact: no tolerance */
-    NEED(in->phase == PH_INSTANTIATED, "%s: not allowed now (the instance is %s; " EPW_NAME("FMI 2.0", "FMI 3.0") " allows "
-         "it only after instantiation or reset)", FN, phase_name(in->phase));
+    NEED(in->phase == PH_INSTANTIATED, "%s: not allowed now (the instance is %s; "
+         EPW_NAME("FMI 2.0", "FMI 3.0") " allows it only after instantiation or reset)", FN,
+         phase_name(in->phase));
     fmt_num(a, sizeof a, startTime);
     NEED(isfinite(startTime), "%s: startTime = %s s is not allowed (allowed: finite)", FN, a);
     fmt_num(b, sizeof b, stopTime);
@@ -855,7 +856,8 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c)
     fmi2Status st = fmi2OK;
     BEGIN(EPW_NAME("fmi2ExitInitializationMode", "fmi3ExitInitializationMode"));
     NEED(in->phase == PH_INITIALIZATION, "%s: not allowed now (the instance is %s; call "
-         EPW_NAME("fmi2EnterInitializationMode", "fmi3EnterInitializationMode") " first)", FN, phase_name(in->phase));
+         EPW_NAME("fmi2EnterInitializationMode", "fmi3EnterInitializationMode") " first)", FN,
+         phase_name(in->phase));
     epw_core_reset(in->core, in->t0);
     if (bad_mount(in, bad, sizeof bad, 0)) {
         /* as the Python FMU: the model cannot be set up with these mount inputs */
@@ -1098,7 +1100,8 @@ static const char *refuse_set(Instance *in, const epw_var *v, int same, const ch
     case EPW_VAR_FIXED:
         if (in->phase != PH_INSTANTIATED && in->phase != PH_INITIALIZATION) {
             snprintf(in->msg, sizeof in->msg, "%s is a fixed parameter: it cannot be set after "
-                     "initialisation (" EPW_NAME("FMI 2.0", "FMI 3.0") ": variability fixed)", v->name);
+                     "initialisation (" EPW_NAME("FMI 2.0", "FMI 3.0") ": variability fixed)",
+                     v->name);
             return in->msg;
         }
         if (same) return NULL;
@@ -1256,13 +1259,15 @@ static void say_slow(Instance *in, int work, double secs, double t, double h)
     snprintf(kept, sizeof kept, "the last %d discretisations (step size and mount pairs) are "
              "kept and a step at one of them costs a plain step again", EPW_CACHE_ENTRIES);
     if (why == EPW_WORK_STEP_SIZE)
-        say(in, fmi2OK, EPW_NAME("fmi2DoStep", "fmi3DoStep") " at t = %s s spent %.1f ms of processor time "
+        say(in, fmi2OK, EPW_NAME("fmi2DoStep", "fmi3DoStep")
+            " at t = %s s spent %.1f ms of processor time "
             "discretising: the step size h = %s s is new for the current mount, so the step "
             "discretised the model for it (%s); %s; a host with a deadline per step should use "
             "few distinct step sizes or allow for this (said once)", tt, secs * 1e3, hh, cost,
             kept);
     else
-        say(in, fmi2OK, EPW_NAME("fmi2DoStep", "fmi3DoStep") " at t = %s s spent %.1f ms of processor time "
+        say(in, fmi2OK, EPW_NAME("fmi2DoStep", "fmi3DoStep")
+            " at t = %s s spent %.1f ms of processor time "
             "discretising: the mount inputs changed, so the step discretised the model anew, "
             "exactly at the new mount (a value more than 25%% from the reference, or a change "
             "held 32 steps) or, for a smaller change, the hold integrals of the mount correction "
@@ -1670,7 +1675,8 @@ fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate)
     BEGIN(EPW_NAME("fmi2SetFMUstate", "fmi3SetFMUState"));
     s = find_snap(in, FMUstate);
     NEED(s, "%s: FMUstate is not a state of this instance (made by "
-         EPW_NAME("fmi2GetFMUstate or fmi2DeSerializeFMUstate", "fmi3GetFMUState or fmi3DeserializeFMUState")
+         EPW_NAME("fmi2GetFMUstate or fmi2DeSerializeFMUstate",
+                  "fmi3GetFMUState or fmi3DeserializeFMUState")
          " on it, and not freed)", FN);
     if (!check_layout(in, s->bytes, s->size, &off, &len)) {
         say(in, fmi2Error, "%s: the state is refused (%s); the instance is unchanged", FN, in->msg);
@@ -1718,7 +1724,8 @@ fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byt
     NEED(s, "%s: FMUstate is not a state of this instance", FN);
     NEED(bytes, "%s: bytes is NULL", FN);
     NEED(size >= s->size, "%s: the buffer of %lu bytes is smaller than the state's %lu bytes "
-         "(ask " EPW_NAME("fmi2SerializedFMUstateSize", "fmi3SerializedFMUStateSize") ")", FN, (unsigned long)size, (unsigned long)s->size);
+         "(ask " EPW_NAME("fmi2SerializedFMUstateSize", "fmi3SerializedFMUStateSize") ")", FN,
+         (unsigned long)size, (unsigned long)s->size);
     memcpy(bytes, s->bytes, s->size);
     return fmi2OK;
 }

@@ -264,7 +264,8 @@ fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean tolera
     BEGIN3("fmi3EnterInitializationMode");
     NEED3(in->phase == PH_INSTANTIATED, "%s: not allowed now (the instance is %s)", FN,
          phase_name(in->phase));
-    st = epw2_SetupExperiment((fmi2Component)in, toleranceDefined ? fmi2True : fmi2False, tolerance, startTime,
+    st = epw2_SetupExperiment((fmi2Component)in, toleranceDefined ? fmi2True : fmi2False,
+                              tolerance, startTime,
                               stopTimeDefined ? fmi2True : fmi2False, stopTime);
     if (st != fmi2OK) return st3(st);
     return st3(epw2_EnterInitializationMode((fmi2Component)in));

@@ -143,7 +143,8 @@ static int epw_resource_dir(const char *loc, char *out, size_t outlen, char *msg
                 /* UNC: keep //host/share/... as the path */
 #else
                 snprintf(msg, msglen, "%s %.512s names the host %.*s: only "
-                         "local files are supported", ln, loc, (int)(alen > 200 ? 200 : alen), auth);
+                         "local files are supported", ln, loc, (int)(alen > 200 ? 200 : alen),
+                         auth);
                 return 0;
 #endif
             }
@@ -171,7 +172,7 @@ static int epw_resource_dir(const char *loc, char *out, size_t outlen, char *msg
             }
             s += 2;
         } else if (ch == '?' || ch == '#') {
-            break;                                  /* a query or fragment is not part of the path */
+            break;                          /* a query or fragment is not part of the path */
         }
         if (n + 1 >= outlen) {
             snprintf(msg, msglen, "%s is too long", ln);
@@ -301,7 +302,8 @@ static int epw_rule_folder(epw_instantiate_args *a)
     int kind = epw_path_kind(a->dir);
     if (kind != 1) {
         snprintf(a->msg, sizeof a->msg, "%s: %s %.512s: %.1024s %s "
-                 "(the FMU needs its resources folder)", EPW_A_FN(a), EPW_A_LOC(a), a->location, a->dir,
+                 "(the FMU needs its resources folder)", EPW_A_FN(a), EPW_A_LOC(a), a->location,
+                 a->dir,
                  kind == 0 ? "does not exist" : "is not a folder");
         return 0;
     }
@@ -321,7 +323,8 @@ static int epw_rule_contents(epw_instantiate_args *a)
         if (epw_path_kind(path) != (r->is_dir ? 1 : 2)) {
             snprintf(a->msg, sizeof a->msg, "%s: %s %.512s: the "
                      "folder %.1024s has no %s %s (is it this FMU's resources folder?)",
-                     EPW_A_FN(a), EPW_A_LOC(a), a->location, a->dir, r->is_dir ? "folder" : "file", r->name);
+                     EPW_A_FN(a), EPW_A_LOC(a), a->location, a->dir,
+                     r->is_dir ? "folder" : "file", r->name);
             return 0;
         }
     }
