@@ -65,14 +65,20 @@ FIXED_MARK = "fixed at export"
 # the FMU
 # --------------------------------------------------------------------------
 
+#: the real and integer types of FMI 2.0 and FMI 3.0 (the FMUs use Real / Float64, Integer / Int32)
+_REAL_TYPES = ("Real", "Float64", "Float32")
+_INTEGER_TYPES = ("Integer", "Enumeration", "Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32",
+                  "Int64", "UInt64")
+
+
 def _start(v):
     """A modelDescription start value (fmpy gives text) as a Python value."""
     s = v.start
     if s is None:
         return None
-    if v.type == "Real":
+    if v.type in _REAL_TYPES:
         return float(s)
-    if v.type in ("Integer", "Enumeration"):
+    if v.type in _INTEGER_TYPES:
         return int(s)
     if v.type == "Boolean":
         return str(s).strip().lower() in ("true", "1")
@@ -105,7 +111,7 @@ class FmuInfo:
 
     def unit(self, name: str) -> str:
         v = self.variables.get(name)
-        return (v.unit or "1") if v is not None and v.type == "Real" else ""
+        return (v.unit or "1") if v is not None and v.type in _REAL_TYPES else ""
 
     def start(self, name: str):
         v = self.variables.get(name)
