@@ -2,13 +2,14 @@
 
     python build_fmu.py --native [options]      # or: python native_fmu.py [options]
     python build_fmu.py --native --aircraft my.toml --V 120 --rho 0.9
+    python build_fmu.py --native --V 230 --altitude 9144   # ISA rho and a_inf of FL300
     python build_fmu.py --native --on-ground --V 10          # a taxi FMU
 
 FMI 2.0 co-simulation, model identifier ``EnginePylonWingNative``: plain C
 (``fmu_src/native/``: the FMI layer ``epw_fmi2.c`` over the numerical core
 ``epw_core.c``), libc and libm only, so any FMI host runs it (no Python in
 the host).  The configuration (the Python FMU's parameters: aircraft, V,
-rho, on_ground, fuel_fraction, n_modes, the engines' l_x1 and l_x2) is fixed
+rho, a_inf, on_ground, fuel_fraction, n_modes, the engines' l_x1 and l_x2) is fixed
 here, at export; the inputs (gust, runway, every engine's mount) stay live.
 
 What the export does:
@@ -165,6 +166,7 @@ class Config:
     aircraft: str = ""
     V: float = 100.0
     rho: float = 1.225
+    a_inf: float = 340.29       # epw_mmae.limits.A_INF_DEFAULT
     on_ground: bool = False
     fuel_fraction: float | None = None
     n_modes: int | None = None
@@ -196,9 +198,10 @@ def check_config(cfg: Config) -> list[str]:
     _, interface, limits, _ = _model_api()
     problems = []
     case = "ground" if cfg.on_ground else "flight"
-    problems += [f"--V / --rho: {p}" for p in
+    problems += [f"--V / --rho / --a-inf: {p}" for p in
                  limits.check_flight_condition(case, cfg.V, cfg.rho,
-                                               v_min_flight=limits.V_MIN_FLIGHT)]
+                                               v_min_flight=limits.V_MIN_FLIGHT,
+                                               a_inf=cfg.a_inf)]
     if cfg.fuel_fraction is not None and not (math.isfinite(cfg.fuel_fraction)
                                               and 0.0 <= cfg.fuel_fraction <= 1.0):
         problems.append(f"--fuel-fraction: {cfg.fuel_fraction!r} is out of range "
@@ -264,7 +267,8 @@ def build_export(cfg: Config) -> Export:
     n_modes = int(ac.n_modes if cfg.n_modes is None else cfg.n_modes)
     # The start values: the Python FMU's table for this aircraft (its mount,
     # fuel, n_modes and offsets), with the export's V, rho, on_ground, file.
-    fixed = {"V": float(cfg.V), "rho": float(cfg.rho), "on_ground": bool(cfg.on_ground),
+    fixed = {"V": float(cfg.V), "rho": float(cfg.rho), "a_inf": float(cfg.a_inf),
+             "on_ground": bool(cfg.on_ground),
              "fuel_fraction": fuel, "n_modes": n_modes,
              "aircraft": str(Path(path).resolve()) if path else ""}
     for e in interface.ENGINES:
@@ -309,7 +313,8 @@ def build_export(cfg: Config) -> Export:
     variables = tuple(out)
     where = (f"aircraft file {Path(path).resolve()} (SHA-256 {sha[:16]}...)" if path else
              "the built-in An-124-class example")
-    conf = (f"aircraft = {where}; V = {cfg.V:g} m/s; rho = {cfg.rho:g} kg/m3; on_ground = "
+    conf = (f"aircraft = {where}; V = {cfg.V:g} m/s; rho = {cfg.rho:g} kg/m3; a_inf = "
+            f"{cfg.a_inf:g} m/s; on_ground = "
             f"{'true (taxi)' if cfg.on_ground else 'false (flight)'}; fuel_fraction = {fuel:g}; "
             f"n_modes = {n_modes}; " + "; ".join(f"{e}.{k} = {offsets[e][k]:g} m"
                                                  for e in interface.ENGINES
@@ -730,6 +735,10 @@ def export(cfg: Config | None = None, dest_dir: str | Path = DIST, *, name: str 
     if ex.growth > 0.0:
         notes.append(f"warning: the configuration is unstable at V = {cfg.V:g} m/s with the "
                      f"start mount (growth rate {ex.growth:.4g} 1/s)")
+    mach_note = (None if cfg.on_ground else
+                 _model_api()[2].mach_warning(cfg.V, cfg.a_inf))
+    if mach_note:
+        notes.append("warning: " + mach_note + " (the FMU says so at initialisation)")
     if not quiet:
         for n in notes:
             print(n, file=sys.stderr)
@@ -740,7 +749,7 @@ def export(cfg: Config | None = None, dest_dir: str | Path = DIST, *, name: str 
 
 def _parser() -> argparse.ArgumentParser:
     _use_own_package()
-    from epw_mmae import interface
+    from epw_mmae import interface, limits
     ap = argparse.ArgumentParser(
         prog="python build_fmu.py --native",
         description="Export the native (no-Python) FMU, EnginePylonWingNative.fmu, with its "
@@ -755,8 +764,14 @@ def _parser() -> argparse.ArgumentParser:
                     help="aircraft TOML file (default: the built-in An-124-class example)")
     ap.add_argument("--V", type=float, default=100.0, metavar="M/S",
                     help="airspeed in flight, ground speed taxiing [m/s] (default 100)")
-    ap.add_argument("--rho", type=float, default=1.225, metavar="KG/M3",
-                    help="air density [kg/m3] (default 1.225)")
+    ap.add_argument("--rho", type=float, default=None, metavar="KG/M3",
+                    help="air density [kg/m3] (default 1.225, or ISA of --altitude)")
+    ap.add_argument("--a-inf", type=float, default=None, metavar="M/S",
+                    help=f"speed of sound [m/s] (default {limits.A_INF_DEFAULT:g}, ISA sea "
+                         "level, or ISA of --altitude); the Mach number is V / a_inf")
+    ap.add_argument("--altitude", type=float, default=None, metavar="M",
+                    help="ISA altitude [m], 0 .. 20000: rho and a_inf together (not with "
+                         "--rho or --a-inf)")
     ap.add_argument("--on-ground", action="store_true",
                     help="taxi on the runway (landing gear, runway inputs) instead of flight")
     ap.add_argument("--fuel-fraction", type=float, default=None, metavar="F",
@@ -772,12 +787,33 @@ def _parser() -> argparse.ArgumentParser:
     return ap
 
 
+def flight_atmosphere(rho, a_inf, altitude) -> tuple[float, float]:
+    """(rho [kg/m3], a_inf [m/s]) of the options: ``altitude`` [m] gives both
+    (ISA, :mod:`epw_mmae.atmosphere`), otherwise each its own or the sea-level
+    default.  ExportError (bad input) for --altitude with --rho or --a-inf, or
+    an altitude out of range."""
+    _use_own_package()
+    from epw_mmae import atmosphere, limits
+    if altitude is None:
+        return (1.225 if rho is None else float(rho),
+                limits.A_INF_DEFAULT if a_inf is None else float(a_inf))
+    if rho is not None or a_inf is not None:
+        raise ExportError(["--altitude gives rho and a_inf (ISA): not with --rho or --a-inf"],
+                          bad_input=True)
+    try:
+        return atmosphere.isa(altitude)
+    except ValueError as exc:
+        raise ExportError([f"--altitude: {exc}"], bad_input=True) from None
+
+
 def config_from_args(args) -> Config:
     _use_own_package()
     from epw_mmae import interface
     offsets = tuple((e, k, getattr(args, f"{e}__{k}")) for e in interface.ENGINES
                     for k in ("l_x1", "l_x2") if getattr(args, f"{e}__{k}") is not None)
-    return Config(aircraft=args.aircraft, V=args.V, rho=args.rho, on_ground=args.on_ground,
+    rho, a_inf = flight_atmosphere(args.rho, args.a_inf, args.altitude)
+    return Config(aircraft=args.aircraft, V=args.V, rho=rho, a_inf=a_inf,
+                  on_ground=args.on_ground,
                   fuel_fraction=args.fuel_fraction, n_modes=args.n_modes, offsets=offsets)
 
 

@@ -139,7 +139,8 @@ def check_parameters(params: Mapping, mount: Sequence[float], variables) -> list
     by_name = {v.name: v for v in variables}
     case = "ground" if params["on_ground"] else "flight"
     problems = limits.check_flight_condition(case, params["V"], params["rho"],
-                                             v_min_flight=limits.V_MIN_FLIGHT)
+                                             v_min_flight=limits.V_MIN_FLIGHT,
+                                             a_inf=params["a_inf"])
     for name in ("fuel_fraction", "n_modes") + tuple(f"{e}.{k}" for e in iface.ENGINES
                                                      for k in ("l_x1", "l_x2")):
         var, v = by_name[name], params[name]
@@ -158,7 +159,7 @@ def configure(params: Mapping, mount: Sequence[float], variables=None) -> Config
     ----------
     params : mapping
         The FMU's parameters by name (``V`` [m/s], ``rho`` [kg/m3],
-        ``on_ground``, ``fuel_fraction`` [1], ``n_modes``, ``aircraft`` (a
+        ``a_inf`` [m/s], ``on_ground``, ``fuel_fraction`` [1], ``n_modes``, ``aircraft`` (a
         path or ""), ``<engine>.l_x1``, ``<engine>.l_x2`` [m]).
     mount : sequence of float
         The mount inputs in the order of ``mount_parameter_names(interface.ENGINES)``
@@ -188,9 +189,14 @@ def configure(params: Mapping, mount: Sequence[float], variables=None) -> Config
                                   f"FMU needs exactly the engines {list(iface.ENGINES)!r})")])
     notes = _file_notes(params, p, ac, path) if path else []
     case = "ground" if params["on_ground"] else "flight"
+    a_inf = float(params["a_inf"])
+    mach_note = limits.mach_warning(params["V"], a_inf) if case == "flight" else None
+    if mach_note:
+        notes.append(mach_note)
     try:
         ac = _with_parameters(ac, params)
-        model = ss.build_model(ac, case=case, V=float(params["V"]), rho=float(params["rho"]))
+        model = ss.build_model(ac, case=case, V=float(params["V"]), rho=float(params["rho"]),
+                               a_inf=a_inf)
     except aircraft_mod.AircraftError as exc:
         raise ConfigurationError([f"aircraft {path!r}: {m}" if path else m
                                   for m in exc.problems]) from None
@@ -203,7 +209,8 @@ def configure(params: Mapping, mount: Sequence[float], variables=None) -> Config
         raise ConfigurationError([f"the model has {exc.args[0]}"]) from None
     rows = [full.output_names.index(n) for n in names]
     terms = model.mount_terms(start).select(rows, ss.mount_parameter_names(iface.ENGINES))
-    fingerprint = model_fingerprint(ac, case, float(params["V"]), float(params["rho"]), p, names)
+    fingerprint = model_fingerprint(ac, case, float(params["V"]), float(params["rho"]), p, names,
+                                    a_inf=a_inf)
     modes = model.modes(start, f_max_hz=None)
     table = tuple((float(modes[k].f_hz), float(modes[k].zeta)) if k < len(modes) else (0.0, 0.0)
                   for k in range(iface.N_MODES_OUT))
@@ -243,14 +250,16 @@ def start_fingerprint(variables=None) -> str:
     ac = _with_parameters(aircraft_mod.load_aircraft(params["aircraft"] or None), params)
     case = "ground" if params["on_ground"] else "flight"
     return model_fingerprint(ac, case, float(params["V"]), float(params["rho"]), mount,
-                             [c.name for c in iface.fmu_outputs()])
+                             [c.name for c in iface.fmu_outputs()],
+                             a_inf=float(params["a_inf"]))
 
 
 def model_fingerprint(ac, case: str, V: float, rho: float, mount: Sequence[float],
-                      outputs: Sequence[str]) -> str:
+                      outputs: Sequence[str], a_inf: float = limits.A_INF_DEFAULT) -> str:
     """SHA-256 (hex) of what defines the FMU's model: the model package's
     version, every value of the aircraft (after the parameter overrides), the
-    case, ``V`` [m/s], ``rho`` [kg/m^3], the start mount and the outputs.
+    case, ``V`` [m/s], ``rho`` [kg/m^3], ``a_inf`` [m/s], the start mount and
+    the outputs.
 
     Made from the inputs, not from the matrices: the matrices of one
     configuration agree across CPUs, BLAS kernels and thread counts to
@@ -263,7 +272,8 @@ def model_fingerprint(ac, case: str, V: float, rho: float, mount: Sequence[float
 
     h = hashlib.sha256()
     h.update(json.dumps([__version__, repr(ac), case, repr(float(V)), repr(float(rho)),
-                         [repr(float(x)) for x in mount], list(outputs)]).encode())
+                         repr(float(a_inf)), [repr(float(x)) for x in mount],
+                         list(outputs)]).encode())
     return h.hexdigest()
 
 

@@ -249,6 +249,11 @@ def fmu_variables(defaults) -> tuple[Variable, ...]:
                  "fixed"),
         Variable("rho", P, "Real", "kg/m3", f"air density (0 .. {limits.RHO_MAX:g})", 1.225, 0.0,
                  limits.RHO_MAX, "fixed"),
+        Variable("a_inf", P, "Real", "m/s", "speed of sound: the lift slopes' Mach number is "
+                 f"M = V / a_inf, in flight M < {limits.MACH_MAX:g} (a warning above "
+                 f"{limits.MACH_WARN:g}); default ISA sea level, "
+                 f"{limits.A_INF_MIN:g} .. {limits.A_INF_MAX:g}", limits.A_INF_DEFAULT,
+                 limits.A_INF_MIN, limits.A_INF_MAX, "fixed"),
         Variable("on_ground", P, "Boolean", None, "true: taxi on the runway (landing gear, "
                  "runway inputs); false: flight (unsteady aerodynamics, gust input)", False,
                  variability="fixed"),

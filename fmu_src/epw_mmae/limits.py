@@ -14,30 +14,49 @@ from __future__ import annotations
 
 __all__ = [
     "AIRCRAFT_FILE_MAX_BYTES",
+    "A_INF_DEFAULT",
+    "A_INF_MAX",
+    "A_INF_MIN",
     "B_D_MAX",
     "CAMPAIGN_FILE_MAX_BYTES",
     "D_D_MAX",
     "GUST_MAX",
     "H_P_MAX",
     "JSON_MAX_DEPTH",
+    "MACH_MAX",
+    "MACH_WARN",
     "MOUNT_FILE_MAX_BYTES",
     "N_MODES_MAX",
     "RHO_MAX",
     "RUNWAY_MAX",
-    "SPEED_OF_SOUND",
     "TOML_MAX_DEPTH",
     "V_MAX",
     "V_MIN_FLIGHT",
+    "check_mach",
+    "mach_warning",
 ]
 
-#: [m/s] sea level ISA; the model is subsonic (Mach of the lift slope < 1)
-SPEED_OF_SOUND = 340.3
+#: [m/s] default speed of sound a_inf: ISA sea level, a₀ = √(γ R T₀) = 340.294
+#: (:func:`epw_mmae.atmosphere.isa_speed_of_sound`), to the issue's 340.29
+A_INF_DEFAULT = 340.29
+#: [m/s] allowed speed of sound: A_INF_MIN <= a_inf <= A_INF_MAX (ISA from 0 to
+#: 20 km spans 295.07 .. 340.29; the range leaves room for hot and cold days)
+A_INF_MIN = 250.0
+A_INF_MAX = 400.0
+#: Mach number M = V / a_inf at and above which the model refuses a flight
+#: condition (strip theory with the Prandtl-Glauert factor √(1 − M²) has no
+#: meaning near M = 1)
+MACH_MAX = 0.95
+#: Mach number above which the FMUs warn (once, at initialisation): the lift
+#: slopes' compressibility correction is a linear-theory estimate there
+MACH_WARN = 0.8
 #: [m/s] lowest airspeed in flight.  Far below any stall speed; it bounds the
 #: gust-penetration delay (distance from the nose / V) and with it the input
 #: history the stepper keeps.  On the ground V may be 0.
 V_MIN_FLIGHT = 10.0
-#: [m/s] airspeed or ground speed: V < V_MAX (subsonic)
-V_MAX = SPEED_OF_SOUND
+#: [m/s] airspeed or ground speed: V < V_MAX (the variable's range; in flight
+#: the Mach limit V / a_inf < MACH_MAX is the one that binds)
+V_MAX = 340.3
 #: [kg/m3] air density, 0 <= rho <= RHO_MAX (sea level is 1.225)
 RHO_MAX = 2.0
 #: [N/m and N m/rad] bond stiffness b_d1..6: 0 <= b_d <= B_D_MAX (about 2000 times a
@@ -66,8 +85,41 @@ CAMPAIGN_FILE_MAX_BYTES = 1_000_000
 JSON_MAX_DEPTH = 8
 
 
+def _finite_number(x) -> bool:
+    import math
+
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+
+
+def check_mach(V: float, a_inf: float) -> list[str]:
+    """Problems with the speed of sound ``a_inf`` [m/s] and the Mach number
+    V / a_inf of the airspeed ``V`` [m/s] (one line each; empty: sound)."""
+    if not (_finite_number(a_inf) and A_INF_MIN <= a_inf <= A_INF_MAX):
+        return [f"a_inf: {a_inf!r} is out of range (allowed: {A_INF_MIN:g} <= a_inf <= "
+                f"{A_INF_MAX:g} m/s)"]
+    if not _finite_number(V):
+        return []                       # V's own check reports it
+    M = V / a_inf
+    if M >= MACH_MAX:
+        return [f"Mach number M = V / a_inf = {V:g} / {a_inf:g} = {M:.4g} (allowed: M < "
+                f"{MACH_MAX:g}: strip theory with the Prandtl-Glauert correction has no "
+                "meaning there)"]
+    return []
+
+
+def mach_warning(V: float, a_inf: float) -> str | None:
+    """The warning for a Mach number above :data:`MACH_WARN` (None below)."""
+    M = float(V) / float(a_inf)
+    if M <= MACH_WARN:
+        return None
+    return (f"Mach number M = V / a_inf = {V:g} / {a_inf:g} = {M:.4g} is above {MACH_WARN:g}: "
+            "the lift slopes' Prandtl-Glauert correction is a linear-theory estimate there "
+            "(transonic effects not modelled)")
+
+
 def check_flight_condition(case: str, V: float, rho: float,
-                           v_min_flight: float = 0.0, subsonic: bool = True) -> list[str]:
+                           v_min_flight: float = 0.0, subsonic: bool = True,
+                           a_inf: float = A_INF_DEFAULT) -> list[str]:
     """Problems with a flight or taxi condition, one line each (empty: sound).
 
     Parameters
@@ -82,8 +134,11 @@ def check_flight_condition(case: str, V: float, rho: float,
         aerodynamic forces) is always allowed.  The model accepts any speed,
         the FMU asks for :data:`V_MIN_FLIGHT`.
     subsonic : bool
-        V < :data:`V_MAX` (where the Mach number enters the lift slopes);
-        otherwise any finite V >= 0.
+        V < :data:`V_MAX` and, in flight, M = V / a_inf < :data:`MACH_MAX`
+        (where the Mach number enters the lift slopes); otherwise any finite
+        V >= 0.
+    a_inf : float
+        Speed of sound [m/s], :data:`A_INF_MIN` .. :data:`A_INF_MAX`.
     """
     import math
 
@@ -102,4 +157,8 @@ def check_flight_condition(case: str, V: float, rho: float,
                         f"{', subsonic' if subsonic else ''})")
     if not (isinstance(rho, (int, float)) and not isinstance(rho, bool) and math.isfinite(rho) and 0.0 <= rho <= RHO_MAX):
         problems.append(f"rho: {rho!r} is out of range (allowed: 0 <= rho <= {RHO_MAX:g} kg/m3)")
+    if subsonic and case == "flight":
+        problems += check_mach(V, a_inf)
+    elif not (_finite_number(a_inf) and A_INF_MIN <= a_inf <= A_INF_MAX):
+        problems += check_mach(0.0, a_inf)
     return problems

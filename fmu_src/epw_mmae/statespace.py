@@ -43,13 +43,11 @@ from .aero.strips import StripAero, build_strip_aero
 from .aircraft import Aircraft, AircraftError
 from .coupled import Mode, label_modes, matrices, track
 from .engines import EngineInputs, preset_inputs
-from .limits import SPEED_OF_SOUND
 from .loads import strip_section_operator
 from .structural import StructuralModel, build_structural_model, model_errors
 from .structure.fe import NDOF
 
 __all__ = [
-    "SPEED_OF_SOUND",
     "AeroelasticModel",
     "LinearSystem",
     "MountTerms",
@@ -240,6 +238,8 @@ class AeroelasticModel:
         Airspeed (flight) or ground speed (taxi) [m/s].
     rho : float
         Air density [kg/m^3].
+    a_inf : float
+        Speed of sound [m/s]; the lift slopes' Mach number is V / a_inf.
     case : str
     aero_on : bool
     aero : StripAero or None
@@ -251,6 +251,7 @@ class AeroelasticModel:
     structural: StructuralModel
     V: float
     rho: float
+    a_inf: float
     case: str
     aero_on: bool
     aero: StripAero | None
@@ -628,7 +629,8 @@ def _without_dead_gust_states(aero: StripAero) -> StripAero:
 @model_errors
 def build_model(aircraft: Aircraft, case: str = "flight", V: float = 100.0, rho: float = 1.225,
                 n_modes: int | None = None, aero_on_ground: bool = False,
-                structural: StructuralModel | None = None, gust_terms: int = 2) -> AeroelasticModel:
+                structural: StructuralModel | None = None, gust_terms: int = 2,
+                a_inf: float = limits.A_INF_DEFAULT) -> AeroelasticModel:
     """Build the aeroelastic model (the heavy part, once).
 
     Parameters
@@ -651,6 +653,11 @@ def build_model(aircraft: Aircraft, case: str = "flight", V: float = 100.0, rho:
         (speed sweeps).
     gust_terms : {2, 3}
         Küssner approximation.
+    a_inf : float
+        Speed of sound [m/s] (default ISA sea level): the Mach number
+        M = V / a_inf of the lift slopes' Prandtl-Glauert factor.  In flight
+        M < ``limits.MACH_MAX`` (:func:`epw_mmae.atmosphere.isa` gives ρ and a
+        of an altitude).
 
     Raises
     ------
@@ -661,16 +668,16 @@ def build_model(aircraft: Aircraft, case: str = "flight", V: float = 100.0, rho:
     # without an explicit lift_slope): only then must the flight be subsonic
     subsonic = bool(aircraft.engines) or any(
         s is not None and s.lift_slope is None for s in (aircraft.wing, aircraft.tail))
-    problems = limits.check_flight_condition(case, V, rho, subsonic=subsonic)
+    problems = limits.check_flight_condition(case, V, rho, subsonic=subsonic, a_inf=a_inf)
     if problems:
         raise AircraftError(problems, "flight condition")
-    V, rho = float(V), float(rho)
+    V, rho, a_inf = float(V), float(rho), float(a_inf)
     if structural is None:
         structural = build_structural_model(aircraft, case, n_modes)
     sm = structural
     cm = sm.coupled
     n = cm.n
-    mach = V / SPEED_OF_SOUND
+    mach = V / a_inf
     sset = strip_set(sm, mach)
     aero_on = (case == "flight" or aero_on_ground) and V > 0.0 and rho > 0.0
     aero = build_strip_aero(sset.strips, sset.T_h, sset.T_a, V, rho, gust_terms) if aero_on else None
@@ -716,7 +723,7 @@ def build_model(aircraft: Aircraft, case: str = "flight", V: float = 100.0, rho:
         delays += [0.0, 0.0]
     names, units, desc = _output_spec(sm.aircraft)
     return AeroelasticModel(
-        structural=sm, V=float(V), rho=float(rho), case=case, aero_on=aero_on, aero=aero,
+        structural=sm, V=float(V), rho=float(rho), a_inf=a_inf, case=case, aero_on=aero_on, aero=aero,
         strips=sset, physical_inputs=tuple(physical), output_names=names, output_units=units,
         output_descriptions=desc, _M_inv=M_inv, _B_runway=B_run, _L_strip=L_strip,
         _state_names=state_names, _input_names=tuple(input_names),

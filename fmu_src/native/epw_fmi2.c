@@ -61,6 +61,10 @@
    discretised in fmi2ExitInitializationMode, so that a host stepping at it has no costly
    first step */
 #define DEFAULT_STEP 0.01
+/* Mach number above which exitInitializationMode warns (epw_mmae.limits.MACH_WARN;
+   tests/test_native_fmu.py checks that the two agree).  The exporter refuses
+   M >= MACH_MAX, so a native FMU never has one. */
+#define MACH_WARN 0.8
 
 /* the FMU state layout of this layer (the core's bytes are inside), version 1 */
 static const unsigned char STATE_MAGIC[8] = {'E', 'P', 'W', 'N', '2', 'S', 'T', 0};
@@ -815,6 +819,20 @@ static int bad_mount(Instance *in, char *buf, size_t len, int only_dirty)
     return nbad;
 }
 
+/* the export's value of the fixed parameter `name` (1), or 0 when the FMU has none */
+static int fixed_value(const Instance *in, const char *name, double *out)
+{
+    size_t i;
+    for (i = 0; i < in->n_vars; i++) {
+        const epw_var *v = epw_model_var(in->model, i);
+        if (v->kind == EPW_VAR_FIXED && strcmp(v->name, name) == 0) {
+            *out = v->start;
+            return 1;
+        }
+    }
+    return 0;
+}
+
 fmi2Status fmi2ExitInitializationMode(fmi2Component c)
 {
     char bad[MSG_LEN];
@@ -870,6 +888,22 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c)
         if (nun) {
             say(in, fmi2Warning, "%s: unstable at the export's airspeed (flutter or divergence): "
                 "%s; the response grows without bound", FN, list);
+            st = fmi2Warning;
+        }
+    }
+    {
+        /* once per initialisation: a Mach number where Prandtl-Glauert is an estimate */
+        double V, a, ground = 0.0;
+        if (fixed_value(in, "V", &V) && fixed_value(in, "a_inf", &a) && a > 0.0
+            && !(fixed_value(in, "on_ground", &ground) && ground != 0.0) && V / a > MACH_WARN) {
+            char vs[40], as[40], ms[40], lim[40];
+            fmt_num(vs, sizeof vs, V);
+            fmt_num(as, sizeof as, a);
+            fmt_num(ms, sizeof ms, V / a);
+            fmt_num(lim, sizeof lim, MACH_WARN);
+            say(in, fmi2Warning, "%s: Mach number M = V / a_inf = %s / %s = %s is above %s: the "
+                "lift slopes' Prandtl-Glauert correction is a linear-theory estimate there "
+                "(transonic effects not modelled)", FN, vs, as, ms, lim);
             st = fmi2Warning;
         }
     }

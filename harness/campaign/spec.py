@@ -14,12 +14,11 @@ campaign recomputes only the cases whose definition changed).
 
 Atmosphere and speeds (SI throughout)
 -------------------------------------
-ISA density: troposphere ρ = ρ₀ (T/T₀)^(g₀/(λR) − 1), T = T₀ − λh
-(T₀ = 288.15 K, λ = 0.0065 K/m, ρ₀ = 1.225 kg/m³, R = 287.05287 J/(kg K),
-g₀ = 9.80665 m/s²) up to 11 km; isothermal above (216.65 K,
-ρ = ρ₁₁ exp(−g₀ (h − 11 km)/(R T₁₁))).  A flight point's speed is given as
-EAS or TAS; V_TAS = V_EAS √(ρ₀/ρ).  The model runs on TAS and the true
-density.
+ISA (:mod:`epw_mmae.atmosphere`, the model's own): density and speed of
+sound from the altitude, troposphere ρ = ρ₀ (T/T₀)^(g₀/(λR) − 1),
+T = T₀ − λh up to 11 km, isothermal above; a = √(γ R T).  A flight point's
+speed is given as EAS or TAS; V_TAS = V_EAS √(ρ₀/ρ).  The model runs on TAS,
+the true density and the speed of sound of the altitude (M = V_TAS / a).
 
 CS-25 data (physics-data sections 3 and 4)
 ------------------------------------------
@@ -46,6 +45,7 @@ from typing import Any
 
 from epw_mmae import inputs as epw_inputs
 from epw_mmae import limits
+from epw_mmae.atmosphere import RHO0, isa_density, isa_speed_of_sound
 from epw_mmae.aircraft import AircraftError, example_path, parse_aircraft
 from epw_mmae.datafile import InputError, file_failer, parse_toml, read_text
 from epw_mmae.engines import EngineInputs, preset_inputs
@@ -73,6 +73,7 @@ __all__ = [
     "eas_from_tas",
     "expand_cases",
     "isa_density",
+    "isa_speed_of_sound",
     "load_campaign",
     "mount_from_json",
     "mount_to_json",
@@ -90,13 +91,7 @@ COMPONENT_UNITS = {"F_x": "N", "F_y": "N", "F_z": "N", "M_x": "N.m", "M_y": "N.m
 CAMPAIGN_FILE_MAX_BYTES = limits.CAMPAIGN_FILE_MAX_BYTES
 MAX_CASES = 1_000_000
 
-# ISA (ICAO Doc 7488) constants
-RHO0 = 1.225          # [kg/m3]
-T0 = 288.15           # [K]
-LAPSE = 0.0065        # [K/m]
-R_AIR = 287.05287     # [J/(kg K)]
-G0 = 9.80665          # [m/s2]
-H_TROPOPAUSE = 11000.0  # [m]
+# ISA (ICAO Doc 7488): the model's atmosphere (epw_mmae.atmosphere), re-exported here
 ALT_MAX = 18288.0     # [m] top of the CS-25.341(a)(5) gust table (60,000 ft)
 
 _DEFAULT_PAIRS = (("M_x", "M_z"), ("M_x", "F_y"))
@@ -120,20 +115,6 @@ class CampaignError(InputError):
 # --------------------------------------------------------------------------
 # atmosphere
 # --------------------------------------------------------------------------
-
-def isa_density(altitude_m: float) -> float:
-    """ISA air density [kg/m³] at geopotential altitude ``altitude_m`` [m],
-    0 <= h <= 20 000 (troposphere formula to 11 km, isothermal above)."""
-    h = float(altitude_m)
-    if not (math.isfinite(h) and 0.0 <= h <= 20000.0):
-        raise ValueError(f"isa_density: altitude {altitude_m!r} m (allowed: 0 .. 20000 m)")
-    expo = G0 / (LAPSE * R_AIR) - 1.0
-    if h <= H_TROPOPAUSE:
-        return RHO0 * ((T0 - LAPSE * h) / T0) ** expo
-    T11 = T0 - LAPSE * H_TROPOPAUSE
-    rho11 = RHO0 * (T11 / T0) ** expo
-    return rho11 * math.exp(-G0 * (h - H_TROPOPAUSE) / (R_AIR * T11))
-
 
 def tas_from_eas(V_eas: float, rho: float) -> float:
     """True airspeed [m/s] of the equivalent airspeed ``V_eas`` [m/s] at density ``rho``."""
