@@ -17,7 +17,7 @@ from pathlib import Path
 
 from epw_mmae.datafile import InputError
 
-from .cli import add_aircraft_argument
+from .cli import add_aircraft_argument, add_atmosphere_arguments, atmosphere
 
 # study modules with a register(subparsers) function, in the order of --help
 STUDY_MODULES = ("studies.tune", "studies.gust", "studies.afc", "studies.taxi",
@@ -40,7 +40,8 @@ def _cmd_modes(args) -> int:
 def _cmd_flutter(args) -> int:
     from .studies.flutter import flutter_study, format_summary, plot_vg
 
-    res = flutter_study(args.aircraft or None, v_max=args.v_max, dv=args.dv, rho=args.rho,
+    rho, a_inf = atmosphere(args)
+    res = flutter_study(args.aircraft or None, v_max=args.v_max, dv=args.dv, rho=rho, a_inf=a_inf,
                         f_max_hz=args.f_max, progress=not args.json,
                         **({"schemes": ("original",)} if args.original_only else {}))
     if args.plot:
@@ -64,11 +65,12 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--f-max", type=float, default=12.0, help="highest frequency listed [Hz]")
     m.add_argument("--case", choices=("flight", "ground"), default="flight")
     m.set_defaults(func=_cmd_modes)
-    f = sub.add_parser("flutter", help="V-g/V-f sweep: flutter and divergence speed per scheme")
+    f = sub.add_parser("flutter", help="V-g/V-f sweep: flutter and divergence speed per scheme "
+                       "(constant altitude: rho and the speed of sound fixed, M = V / a)")
     add_aircraft_argument(f)
     f.add_argument("--v-max", type=float, default=250.0, help="highest airspeed [m/s]")
     f.add_argument("--dv", type=float, default=5.0, help="speed step [m/s]")
-    f.add_argument("--rho", type=float, default=1.225, help="air density [kg/m3]")
+    add_atmosphere_arguments(f)
     f.add_argument("--f-max", type=float, default=12.0, help="highest tone tracked [Hz]")
     f.add_argument("--original-only", action="store_true",
                    help="only the aircraft file's mount (e.g. a clean wing)")

@@ -20,8 +20,10 @@ from .toolkit import json_default
 __all__ = [
     "AIRCRAFT_HELP",
     "add_aircraft_argument",
+    "add_atmosphere_arguments",
     "add_record_arguments",
     "add_study_arguments",
+    "atmosphere",
     "print_summary",
     "record_kwargs",
     "scheme_list",
@@ -37,6 +39,30 @@ MOUNT_HELP = ("mount of the released scheme: tuned (the tune study's tuned_<sche
 
 def add_aircraft_argument(p: argparse.ArgumentParser) -> None:
     p.add_argument("--aircraft", default="", help=AIRCRAFT_HELP)
+
+
+def add_atmosphere_arguments(p: argparse.ArgumentParser, rho: float = 1.225) -> None:
+    """``--rho KG/M3`` or ``--altitude M`` (ISA ρ and speed of sound together,
+    :mod:`epw_mmae.atmosphere`); read them back with :func:`atmosphere`."""
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--rho", type=float, default=None,
+                   help=f"air density [kg/m3] (default {rho:g}; the speed of sound is then "
+                        "ISA sea level's)")
+    g.add_argument("--altitude", type=float, default=None, metavar="M",
+                   help="ISA altitude [m], 0 .. 20000: density and speed of sound together")
+    p.set_defaults(rho_default=rho)
+
+
+def atmosphere(args: argparse.Namespace) -> tuple[float, float]:
+    """(ρ [kg/m3], a_inf [m/s]) of :func:`add_atmosphere_arguments`'s flags.
+    ValueError (a bad-input exit) for an altitude out of range."""
+    from epw_mmae import atmosphere as isa
+    from epw_mmae import limits
+
+    if args.altitude is not None:
+        return isa.isa(args.altitude)
+    rho = args.rho_default if args.rho is None else float(args.rho)
+    return rho, limits.A_INF_DEFAULT
 
 
 def add_study_arguments(p: argparse.ArgumentParser, out: str, quick_help: str,

@@ -16,12 +16,12 @@ import math
 
 __all__ = [
     "ALT_MAX",
-    "GAMMA",
     "G0",
+    "GAMMA",
     "H_TROPOPAUSE",
     "LAPSE",
-    "R_AIR",
     "RHO0",
+    "R_AIR",
     "T0",
     "isa",
     "isa_density",

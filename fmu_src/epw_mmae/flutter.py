@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import limits
 from .engines import EngineInputs
 from .statespace import NEUTRAL_ROOT_TOL, build_model
 from .structural import StructuralModel
@@ -44,6 +45,9 @@ class FlutterResult:
         Lowest speed with a real root crossing zero [m/s].
     rho : float
         Air density [kg/m^3].
+    a_inf : float
+        Speed of sound [m/s]: a sweep at constant altitude (ρ and a fixed,
+        the Mach number V / a_inf growing with V: V and M consistent).
     """
 
     V: np.ndarray
@@ -55,10 +59,12 @@ class FlutterResult:
     flutter_mode: str | None
     divergence_speed: float | None
     rho: float
+    a_inf: float = limits.A_INF_DEFAULT
 
     def as_dict(self) -> dict:
         return {
             "rho": self.rho,
+            "a_inf": self.a_inf,
             "flutter_speed": self.flutter_speed,
             "flutter_frequency_hz": self.flutter_frequency_hz,
             "flutter_mode": self.flutter_mode,
@@ -91,7 +97,7 @@ def _real_root_max(model, inputs) -> float:
 
 def flutter_sweep(structural: StructuralModel, inputs: dict[str, EngineInputs] | None = None,
                   V: np.ndarray | None = None, rho: float = 1.225, f_max_hz: float = 12.0,
-                  refine: bool = True) -> FlutterResult:
+                  refine: bool = True, a_inf: float = limits.A_INF_DEFAULT) -> FlutterResult:
     """Aeroelastic roots over a speed range.
 
     Parameters
@@ -108,6 +114,8 @@ def flutter_sweep(structural: StructuralModel, inputs: dict[str, EngineInputs] |
         Tones above this at the first speed are not tracked [Hz].
     refine : bool
         Refine the critical speeds by bisection (to 0.1 m/s).
+    a_inf : float
+        Speed of sound [m/s] (constant altitude: M = V / a_inf at each speed).
     """
     inputs = structural.inputs() if inputs is None else inputs
     V = np.arange(5.0, 250.0 + 1e-9, 5.0) if V is None else np.asarray(V, float)
@@ -116,7 +124,7 @@ def flutter_sweep(structural: StructuralModel, inputs: dict[str, EngineInputs] |
     def model_at(v):
         if v not in models:
             models[v] = build_model(structural.aircraft, "flight", V=float(v), rho=rho,
-                                    structural=structural)
+                                    structural=structural, a_inf=a_inf)
         return models[v]
 
     ref = None
@@ -181,7 +189,7 @@ def flutter_sweep(structural: StructuralModel, inputs: dict[str, EngineInputs] |
             break
     return FlutterResult(V=V, labels=tuple(labels), f_hz=F, zeta=Z, flutter_speed=flutter_speed,
                          flutter_frequency_hz=flutter_f, flutter_mode=flutter_mode,
-                         divergence_speed=divergence, rho=float(rho))
+                         divergence_speed=divergence, rho=float(rho), a_inf=float(a_inf))
 
 
 def first_unstable_speed(structural: StructuralModel, inputs: dict[str, EngineInputs],

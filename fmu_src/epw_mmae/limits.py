@@ -95,15 +95,15 @@ def check_mach(V: float, a_inf: float) -> list[str]:
     """Problems with the speed of sound ``a_inf`` [m/s] and the Mach number
     V / a_inf of the airspeed ``V`` [m/s] (one line each; empty: sound)."""
     if not (_finite_number(a_inf) and A_INF_MIN <= a_inf <= A_INF_MAX):
-        return [f"a_inf: {a_inf!r} is out of range (allowed: {A_INF_MIN:g} <= a_inf <= "
-                f"{A_INF_MAX:g} m/s)"]
+        return [(f"a_inf: {a_inf!r} is out of range (allowed: {A_INF_MIN:g} <= a_inf <= "
+                f"{A_INF_MAX:g} m/s)")]
     if not _finite_number(V):
         return []                       # V's own check reports it
     M = V / a_inf
     if M >= MACH_MAX:
-        return [f"Mach number M = V / a_inf = {V:g} / {a_inf:g} = {M:.4g} (allowed: M < "
+        return [(f"Mach number M = V / a_inf = {V:g} / {a_inf:g} = {M:.4g} (allowed: M < "
                 f"{MACH_MAX:g}: strip theory with the Prandtl-Glauert correction has no "
-                "meaning there)"]
+                "meaning there)")]
     return []
 
 

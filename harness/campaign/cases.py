@@ -8,7 +8,7 @@ case and the same case gives the same numbers everywhere.
 
 Gust cases (time domain, exact zero-order hold)
 -----------------------------------------------
-The model's state space at (V_TAS, ρ, fuel, mount) is stepped by
+The model's state space at (V_TAS, ρ, a, fuel, mount) is stepped by
 :class:`epw_mmae.stepping.DiscreteStepper` (x_{k+1} = Φ x_k + Γ ū_k with
 Φ = e^{Ah}; each aerodynamic strip sees the gust at the nose delayed by its
 distance / V), exactly as the FMU steps it: the gust
@@ -51,6 +51,7 @@ from typing import Any
 
 import numpy as np
 from epw_mmae import inputs as epw_inputs
+from epw_mmae import limits
 from epw_mmae.aircraft import example_aircraft, parse_aircraft, with_overrides
 from epw_mmae.datafile import tomllib
 from epw_mmae.frequency import runway_psd_freq, runway_transfer, transfer
@@ -123,12 +124,15 @@ def _system(defn: Mapping, aircraft_text: str | None, kind: str):
     ff = float(defn["fuel_fraction"])
     V = float(defn["V_TAS"] if kind == "flight" else defn["V"])
     rho = float(defn["rho"])
+    # the speed of sound of the flight point's altitude (taxi: the model's default)
+    a_inf = float(defn.get("a_inf", limits.A_INF_DEFAULT))
     ac0 = _aircraft(aircraft_text, sha)
     skey = (sha, ff, kind)
     sm = _STRUCT.get(skey, lambda: build_structural_model(
         with_overrides(ac0, fuel_fraction=ff), kind))
-    mkey = skey + (V, rho)
-    model = _MODEL.get(mkey, lambda: build_model(sm.aircraft, kind, V=V, rho=rho, structural=sm))
+    mkey = skey + (V, rho, a_inf)
+    model = _MODEL.get(mkey, lambda: build_model(sm.aircraft, kind, V=V, rho=rho, structural=sm,
+                                                 a_inf=a_inf))
     mount_key = canonical_json(defn["mount_values"])
 
     def make():

@@ -405,7 +405,8 @@ def fmu_spot_check(camp: Campaign, cases: Sequence[Case], fmu=None) -> list[dict
         common = [o for o in names if o in fmu_outputs]
         ac = with_overrides(ac0, fuel_fraction=float(d["fuel_fraction"]))
         params = {**fmu_run.fmu_parameters(ac, camp.aircraft_path or None),
-                  "V": float(d["V_TAS"]), "rho": float(d["rho"]), "on_ground": False}
+                  "V": float(d["V_TAS"]), "rho": float(d["rho"]), "a_inf": float(d["a_inf"]),
+                  "on_ground": False}
         h = float(d["step"])
         r = fmu_run.simulate((t.size - 1) * h, h, common, inputs={"gust.w_y": (t, w)},
                              parameters=params, mount=mount_from_json(d["mount_values"]),
@@ -478,16 +479,16 @@ def _report_md(out: Path, camp: Campaign, cases: Sequence[Case], post: dict, run
     L.append("- Envelope per mount variant over its stable cases; critical cases ranked by the "
              "number of envelope values they set, then by their largest peak/envelope ratio.\n")
     L.append("## Flight points\n")
-    L.append("| name | altitude [m] | V_EAS [m/s] | V_TAS [m/s] | ρ [kg/m³] | F_g [1] | "
-             "U_ref [m/s EAS] | U_σ [m/s TAS] | V_D | fuel fractions |")
-    L.append("|---|---|---|---|---|---|---|---|---|---|")
+    L.append("| name | altitude [m] | V_EAS [m/s] | V_TAS [m/s] | ρ [kg/m³] | a [m/s] | M | "
+             "F_g [1] | U_ref [m/s EAS] | U_σ [m/s TAS] | V_D | fuel fractions |")
+    L.append("|---|---|---|---|---|---|---|---|---|---|---|---|")
     from epw_mmae import inputs as epw_inputs
     for f in camp.flight_points:
         Fg = camp.masses.F_g(f.altitude)
         Ur = float(epw_inputs.cs25_reference_gust_velocity(f.altitude, at_VD=f.at_VD))
         Us = float(epw_inputs.cs25_turbulence_intensity(f.altitude, at_VD=f.at_VD)) * Fg
         L.append(f"| {f.name} | {f.altitude:g} | {f.V_EAS:.1f} | {f.V_TAS:.1f} | {f.rho:.4f} | "
-                 f"{Fg:.3f} | {Ur:.2f} | {Us:.2f} | {'yes' if f.at_VD else 'no'} | "
+                 f"{f.a:.2f} | {f.mach:.3f} | {Fg:.3f} | {Ur:.2f} | {Us:.2f} | {'yes' if f.at_VD else 'no'} | "
                  f"{', '.join(f'{x:g}' for x in f.fuel_fractions)} |")
     m = camp.masses
     L.append(f"\nF_g from MTOW {m.MTOW:g} kg, MLW {m.MLW:g} kg, MZFW {m.MZFW:g} kg, "
@@ -607,12 +608,15 @@ def _report_md(out: Path, camp: Campaign, cases: Sequence[Case], post: dict, run
 # --------------------------------------------------------------------------
 
 def _manifest(out: Path, cases: Sequence[Case]) -> Path:
-    keys = ("type", "flight_point", "altitude_m", "V_EAS", "V_TAS", "rho", "fuel_fraction",
-            "mount", "H", "direction", "U_ds_EAS", "U_ds_TAS", "U_sigma_TAS", "runway", "A", "V")
-    units = {"altitude_m": "m", "V_EAS": "m/s", "V_TAS": "m/s", "rho": "kg/m3",
+    keys = ("type", "flight_point", "altitude_m", "V_EAS", "V_TAS", "rho", "a_inf", "M",
+            "fuel_fraction", "mount", "H", "direction", "U_ds_EAS", "U_ds_TAS", "U_sigma_TAS",
+            "runway", "A", "V")
+    units = {"altitude_m": "m", "V_EAS": "m/s", "V_TAS": "m/s", "rho": "kg/m3", "a_inf": "m/s",
              "fuel_fraction": "1", "H": "m", "U_ds_EAS": "m/s", "U_ds_TAS": "m/s",
              "U_sigma_TAS": "m/s", "A": "m", "V": "m/s"}
-    header = ["case_id", "label"] + [f"{k} [{units[k]}]" if k in units else k for k in keys]
+    label = {"a_inf": "a"}          # the column names the issue asks for: a [m/s], M
+    header = ["case_id", "label"] + [f"{label.get(k, k)} [{units[k]}]" if k in units else k
+                                     for k in keys]
     rows = [[c.id, c.label] + [c.definition.get(k) for k in keys] for c in cases]
     return write_csv(out / "cases.csv", header, rows)
 

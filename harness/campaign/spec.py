@@ -45,8 +45,8 @@ from typing import Any
 
 from epw_mmae import inputs as epw_inputs
 from epw_mmae import limits
-from epw_mmae.atmosphere import RHO0, isa_density, isa_speed_of_sound
 from epw_mmae.aircraft import AircraftError, example_path, parse_aircraft
+from epw_mmae.atmosphere import RHO0, isa_density, isa_speed_of_sound
 from epw_mmae.datafile import InputError, file_failer, parse_toml, read_text
 from epw_mmae.engines import EngineInputs, preset_inputs
 
@@ -83,7 +83,7 @@ __all__ = [
 ]
 
 #: version of the case definition and result layout; part of every case's identity
-CASE_FORMAT = 1
+CASE_FORMAT = 2
 #: the six section-load components, in the order of the stored vectors
 COMPONENTS = ("F_x", "F_y", "F_z", "M_x", "M_y", "M_z")
 COMPONENT_UNITS = {"F_x": "N", "F_y": "N", "F_z": "N", "M_x": "N.m", "M_y": "N.m", "M_z": "N.m"}
@@ -166,6 +166,8 @@ class FlightPoint:
         Equivalent and true airspeed [m/s].
     rho : float
         ISA density [kg/m³].
+    a : float
+        ISA speed of sound [m/s]; the Mach number is ``V_TAS / a``.
     fuel_fractions : tuple of float
         Wing fuel states [1] run at this point.
     at_VD : bool
@@ -177,8 +179,14 @@ class FlightPoint:
     V_EAS: float
     V_TAS: float
     rho: float
+    a: float
     fuel_fractions: tuple[float, ...]
     at_VD: bool = False
+
+    @property
+    def mach(self) -> float:
+        """Mach number V_TAS / a [1]."""
+        return self.V_TAS / self.a
 
 
 @dataclass(frozen=True)
@@ -763,17 +771,20 @@ def parse_campaign(data: Mapping[str, Any], source: str = "campaign", *,
         if not (math.isfinite(alt) and 0.0 <= alt <= ALT_MAX and math.isfinite(V)
                 and 0.0 < V < limits.V_MAX):
             continue            # already reported
-        rho = isa_density(alt)
+        rho, a = isa_density(alt), isa_speed_of_sound(alt)
         V_tas = tas_from_eas(V, rho) if speed == "EAS" else V
         V_eas = V if speed == "EAS" else eas_from_tas(V, rho)
         if not (limits.V_MIN_FLIGHT <= V_tas < limits.V_MAX):
             r.add(f"{p}V: {V:g} m/s {speed} is {V_tas:.1f} m/s TAS at {alt:g} m (allowed: "
                   f"{limits.V_MIN_FLIGHT:g} <= V_TAS < {limits.V_MAX:g} m/s, the model is "
                   "subsonic)")
+        else:
+            r.problems += [f"{p}V: {V:g} m/s {speed} at {alt:g} m (ISA a = {a:.2f} m/s): {m}"
+                           for m in limits.check_mach(V_tas, a)]
         if math.isfinite(Z_mo) and alt > Z_mo:
             r.add(f"{p}altitude: {alt:g} m is above aircraft_masses.Z_mo = {Z_mo:g} m "
                   "(allowed: <= Z_mo)")
-        fps.append(FlightPoint(fname, alt, V_eas, V_tas, rho,
+        fps.append(FlightPoint(fname, alt, V_eas, V_tas, rho, a,
                                q_fuel if q_fuel is not None else fuel, at_VD))
     if not fl:
         r.add("flight_points: missing (at least one [[flight_points]] is required)")
@@ -982,7 +993,8 @@ def expand_cases(c: Campaign) -> list[Case]:
         U_ref = float(epw_inputs.cs25_reference_gust_velocity(f.altitude, at_VD=f.at_VD))
         U_sig_ref = float(epw_inputs.cs25_turbulence_intensity(f.altitude, at_VD=f.at_VD))
         fp = {"flight_point": f.name, "altitude_m": _num(f.altitude), "V_EAS": _num(f.V_EAS),
-              "V_TAS": _num(f.V_TAS), "rho": _num(f.rho), "at_VD": bool(f.at_VD),
+              "V_TAS": _num(f.V_TAS), "rho": _num(f.rho), "a_inf": _num(f.a),
+              "M": _num(f.mach), "at_VD": bool(f.at_VD),
               "F_g": _num(F_g)}
         for ff in f.fuel_fractions:
             for mv in c.mounts:
@@ -1035,7 +1047,8 @@ def campaign_summary(c: Campaign) -> dict:
         "masses": {"MTOW_kg": c.masses.MTOW, "MLW_kg": c.masses.MLW, "MZFW_kg": c.masses.MZFW,
                    "Z_mo_m": c.masses.Z_mo},
         "flight_points": [{"name": f.name, "altitude_m": f.altitude, "V_EAS_m_s": f.V_EAS,
-                           "V_TAS_m_s": f.V_TAS, "rho_kg_m3": f.rho,
+                           "V_TAS_m_s": f.V_TAS, "rho_kg_m3": f.rho, "a_m_s": f.a,
+                           "M": f.mach,
                            "fuel_fractions": list(f.fuel_fractions), "at_VD": f.at_VD,
                            "F_g": c.masses.F_g(f.altitude)} for f in c.flight_points],
         "gust": {"enabled": c.gust.enabled, "gradients_m": list(c.gust.gradients),

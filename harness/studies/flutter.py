@@ -1,13 +1,17 @@
 """Stability against airspeed for the original mount and the released
 schemes: V-g / V-f data, flutter and divergence speeds.
 
-``python -m harness flutter [--aircraft FILE] [--v-max M/S] [--dv M/S] [--rho KG/M3] [--json] [--plot PNG]``
+``python -m harness flutter [--aircraft FILE] [--v-max M/S] [--dv M/S] [--rho KG/M3 | --altitude M] [--json] [--plot PNG]``
+
+The sweep is at constant altitude: ρ and the speed of sound a fixed (sea
+level by default, ISA of ``--altitude``), the Mach number V / a growing with
+V, so each speed is a matched point (V and M consistent at that altitude).
 """
 
 from __future__ import annotations
 
 import numpy as np
-from epw_mmae import build_structural_model, load_aircraft
+from epw_mmae import build_structural_model, limits, load_aircraft
 from epw_mmae.engines import SCHEMES
 from epw_mmae.flutter import FlutterResult, flutter_sweep
 
@@ -16,7 +20,8 @@ __all__ = ["flutter_study", "format_summary", "plot_vg"]
 
 def flutter_study(aircraft: str | None = None, schemes=SCHEMES, v_max: float = 250.0,
                   dv: float = 5.0, rho: float = 1.225, f_max_hz: float = 12.0,
-                  progress: bool = False) -> dict[str, FlutterResult]:
+                  progress: bool = False, a_inf: float = limits.A_INF_DEFAULT
+                  ) -> dict[str, FlutterResult]:
     """Flutter sweep of each mount scheme.
 
     Parameters
@@ -33,9 +38,14 @@ def flutter_study(aircraft: str | None = None, schemes=SCHEMES, v_max: float = 2
         Air density [kg/m^3].
     f_max_hz : float
         Tones tracked: those up to this frequency at the first speed [Hz].
+    a_inf : float
+        Speed of sound [m/s] of the sweep's altitude (M = V / a_inf).
     """
     from ..fmu_run import single_blas_thread
 
+    problems = limits.check_mach(float(v_max), a_inf)
+    if problems:
+        raise ValueError(f"--v-max {v_max:g} m/s: " + "; ".join(problems))
     ac = load_aircraft(aircraft)
     sm = build_structural_model(ac, "flight")
     V = np.arange(dv, v_max + 1e-9, dv)
@@ -51,7 +61,7 @@ def flutter_study(aircraft: str | None = None, schemes=SCHEMES, v_max: float = 2
             if ac.engines and s != "original" and s not in ac.schemes:
                 continue                 # a scheme the aircraft file does not define
             inp = sm.inputs(s) if ac.engines else {}
-            out[s] = flutter_sweep(sm, inp, V=V, rho=rho, f_max_hz=f_max_hz)
+            out[s] = flutter_sweep(sm, inp, V=V, rho=rho, f_max_hz=f_max_hz, a_inf=a_inf)
     return out
 
 
@@ -65,6 +75,11 @@ def format_summary(results: dict[str, FlutterResult], v_max: float) -> str:
         dv = (f"{r.divergence_speed:9.1f} m/s" if r.divergence_speed is not None
               else "none".rjust(14))
         lines.append(f"{s:<10} {fs:>16} {ff:>10} {r.flutter_mode or '':>6} {dv:>14}")
+    r0 = next(iter(results.values()), None)
+    if r0 is not None:
+        lines.append(f"constant altitude: rho = {r0.rho:.4g} kg/m3, a = {r0.a_inf:.2f} m/s "
+                     f"(M = V / a, {float(r0.V[0]) / r0.a_inf:.3f} .. "
+                     f"{float(r0.V[-1]) / r0.a_inf:.3f})")
     return "\n".join(lines)
 
 
