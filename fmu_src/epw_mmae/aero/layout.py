@@ -7,6 +7,11 @@ element with the element's own shape functions
 (:func:`epw_mmae.structure.fe.shape_functions`).  Each nacelle is a thin
 horizontal and a thin vertical lifting surface riding on the engine's
 centre of mass.  The strips' aerodynamics are :mod:`epw_mmae.aero.strips`.
+
+Gust penetration: a strip's ``x_gust`` is the streamwise distance from the
+nose (x = 0) aft to its leading edge, where the Küssner function ψ(s) starts
+(s measured from the gust front's arrival at the leading edge); the gust at
+the strip is the nose's delayed by x_gust / V.
 """
 
 from __future__ import annotations
@@ -125,11 +130,13 @@ def _surface_strips(sm: StructuralModel, comp: str, s: LiftingSurface, mach: flo
         # alpha_n = theta_1 - tan(Lambda) h'  with h' = theta_3 (NACA Report 1014).
         T_h = u_loc[1]
         T_a = t_loc[0] - math.tan(sweep) * t_loc[2]
-        x_qc = point[0] + (f_ea - 0.25) * chord  # quarter chord, streamwise
+        # the gust delay is measured to the leading edge: the Küssner function
+        # starts when the gust front reaches it (the axis is f_ea c aft of it)
+        x_le = point[0] + f_ea * chord          # leading edge, streamwise (x forward)
         rows.append({
             "name": f"{comp}.strip{i}", "b": 0.5 * chord * math.cos(sweep), "a": 2 * f_ea - 1,
             "width": d_eta * s.semi_span * axis_per_z, "cla": cla, "cos_sweep": math.cos(sweep),
-            "x_gust": -x_qc, "gust_gain": float(R[1, 1]), "T_h": T_h, "T_a": T_a, "point": point,
+            "x_gust": -x_le, "gust_gain": float(R[1, 1]), "T_h": T_h, "T_a": T_a, "point": point,
             "lift_dir": R[1], "pitch_axis": R[0], "element": k, "engine": ""})
 
 
@@ -141,13 +148,13 @@ def _nacelle_strips(sm: StructuralModel, mach: float, rows):
         L, Dn = e.nacelle_length, e.nacelle_diameter
         # a ring-like low-aspect-ratio surface, aspect ratio D/L [E]
         cla = helmbold_lift_slope(Dn / L, mach, 0.0)
-        x_qc = e.cm[0] + 0.25 * L
+        x_le = e.cm[0] + 0.5 * L               # the nacelle's leading edge (mid-chord at the CM)
         for kind, T_h, T_a, n, ax, gg in (
                 ("horizontal", S[1], S[5], (0, 1, 0), (0, 0, 1), 1.0),
                 ("vertical", S[2], -S[4], (0, 0, 1), (0, -1, 0), 0.0)):
             rows.append({
                 "name": f"{e.name}.nacelle.{kind}", "b": 0.5 * L, "a": 0.0, "width": Dn, "cla": cla,
-                "cos_sweep": 1.0, "x_gust": -x_qc, "gust_gain": gg, "T_h": T_h, "T_a": T_a, "point": e.cm,
+                "cos_sweep": 1.0, "x_gust": -x_le, "gust_gain": gg, "T_h": T_h, "T_a": T_a, "point": e.cm,
                 "lift_dir": np.array(n, float), "pitch_axis": np.array(ax, float), "element": -1,
                 "engine": e.name, "full": True})
 

@@ -110,8 +110,9 @@ class Strips:
     cla : section lift-curve slope [1/rad], > 0 (2 pi for thin-aerofoil theory).
     cos_sweep : cos(Lambda) of the sweep of the reference axis, in (0, 1]; the section sees the
         normal velocity V cos(Lambda).
-    x_gust : streamwise distance from the gust reference point to the strip [m]; carried for
-        the caller, who delays w_g by x_gust / V.
+    x_gust : streamwise distance from the gust reference point to the strip's leading edge
+        (where the Küssner function starts) [m]; carried for the caller, who delays w_g by
+        x_gust / V.
     gust_gain : factor on the vertical gust velocity [-]: 1 for horizontal lifting surfaces,
         0 for vertical ones that a vertical gust does not load.
     """
