@@ -83,12 +83,17 @@ def aircraft_key(aircraft) -> str:
     return str(Path(aircraft).resolve()) if aircraft else ""
 
 
-def case_parameters(ac: Aircraft, aircraft, V: float, rho: float, on_ground: bool) -> dict:
+def case_parameters(ac: Aircraft, aircraft, V: float, rho: float, on_ground: bool,
+                    a_inf: float | None = None) -> dict:
     """FMU start values of a study case: the aircraft's (see
     :func:`harness.fmu_run.fmu_parameters`) with airspeed ``V`` [m/s],
-    density ``rho`` [kg/m^3] and ``on_ground``."""
-    return {**fmu_run.fmu_parameters(ac, aircraft or None), "V": float(V), "rho": float(rho),
-            "on_ground": bool(on_ground)}
+    density ``rho`` [kg/m^3], ``on_ground`` and, when given, the speed of
+    sound ``a_inf`` [m/s] (else the FMU's default, ISA sea level)."""
+    p = {**fmu_run.fmu_parameters(ac, aircraft or None), "V": float(V), "rho": float(rho),
+         "on_ground": bool(on_ground)}
+    if a_inf is not None:
+        p["a_inf"] = float(a_inf)
+    return p
 
 
 def run_fmu_case(case: Mapping[str, Any]) -> dict[str, np.ndarray]:

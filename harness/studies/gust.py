@@ -6,7 +6,9 @@ The case is the paper's: V = 100 m/s, sea level (ρ = 1.225 kg/m³), no fuel,
 a vertical "1 − cos" gust of 10 m/s (U_ds = 10 m/s for every gradient:
 ``amplitude="paper"``; ``amplitude="cs25"`` takes U_ds = U_ref F_g (H/107 m)^(1/6)
 of CS-25.341(a) instead, with U_ref = 17.07 m/s at sea level and F_g = 1 by
-default).  The gust starts at the nose at t = ``t0`` and reaches every
+default).  U_ref and so U_ds of CS-25 are equivalent airspeeds: the FMU gets
+the true gust velocity U_ds √(ρ₀/ρ) (the same at sea level).  ``altitude``
+sets ρ, the speed of sound and the default U_ref(h) of that ISA altitude.  The gust starts at the nose at t = ``t0`` and reaches every
 aerodynamic strip x/V later (the FMU's gust-penetration delays).
 
 Runs (in parallel): every gradient H of the CS-25.341(a) sweep (9 .. 107 m,
@@ -42,15 +44,18 @@ import time
 from pathlib import Path
 
 import numpy as np
+from epw_mmae import atmosphere, limits
 from epw_mmae.inputs import (
     cs25_design_gust_velocity,
     cs25_gradients,
+    cs25_reference_gust_velocity,
     one_minus_cosine_gust,
 )
 from epw_mmae.statespace import build_model
 
 from .. import fmu_run
-from ..cli import add_study_arguments, print_summary, study_kwargs
+from ..cli import add_atmosphere_arguments, add_study_arguments, print_summary, study_kwargs
+from ..cli import atmosphere as atmosphere_of
 from ..mounts import mounts_as_dict, study_setup
 from ..toolkit import case_parameters, write_csv, write_json
 
@@ -188,8 +193,9 @@ def _plot_sweep(path, sweep):
 
 
 def gust(*, quick: bool = False, out="results/gust", aircraft=None, mount="tuned",
-         scheme: str = "fig1", V: float = 100.0, rho: float = 1.225, U: float = 10.0,
-         amplitude: str = "paper", U_ref: float = 17.07, F_g: float = 1.0,
+         scheme: str = "fig1", V: float = 100.0, rho: float | None = None, U: float = 10.0,
+         amplitude: str = "paper", U_ref: float | None = None, F_g: float = 1.0,
+         altitude: float | None = None, a_inf: float | None = None,
          fuel_fraction: float | None = 0.0, gradients=None, H: float | None = None,
          step: float = 0.01, t0: float = 0.2, window: float | None = None, fmu=None,
          processes: int | None = None, tuned_dir=None, plot: bool = True) -> dict:
@@ -208,11 +214,17 @@ def gust(*, quick: bool = False, out="results/gust", aircraft=None, mount="tuned
     scheme : str
         Released scheme of the tuned mount.
     V, rho : float
-        Airspeed [m/s], density [kg/m^3].
+        True airspeed [m/s], density [kg/m^3] (default 1.225, or ISA of ``altitude``).
     U : float
-        Gust amplitude U_ds [m/s] (``amplitude="paper"``).
+        Gust amplitude U_ds [m/s TAS] (``amplitude="paper"``).
     amplitude : {"paper", "cs25"}
-        U_ds = U for every H, or the CS-25 U_ds(H) with ``U_ref``, ``F_g``.
+        U_ds = U for every H, or the CS-25 U_ds(H) with ``U_ref`` [m/s EAS]
+        (default U_ref of ``altitude``, 17.07 at sea level) and ``F_g``,
+        converted to TAS: U_ds √(ρ₀/ρ).
+    altitude : float, optional
+        ISA altitude [m]: ρ and a_inf together (not with ``rho`` or ``a_inf``).
+    a_inf : float, optional
+        Speed of sound [m/s] (default ISA sea level, or of ``altitude``).
     fuel_fraction : float or None
         0 = no fuel (the paper's case).
     gradients : sequence of float, optional
@@ -232,10 +244,19 @@ def gust(*, quick: bool = False, out="results/gust", aircraft=None, mount="tuned
     out.mkdir(parents=True, exist_ok=True)
     if amplitude not in ("paper", "cs25"):
         raise ValueError(f"amplitude: {amplitude!r} (allowed: paper, cs25)")
+    if altitude is not None:
+        if rho is not None or a_inf is not None:
+            raise ValueError("altitude gives rho and a_inf (ISA): not with rho or a_inf")
+        rho, a_inf = atmosphere.isa(altitude)
+    rho = 1.225 if rho is None else float(rho)
+    a_inf = limits.A_INF_DEFAULT if a_inf is None else float(a_inf)
+    if U_ref is None:
+        U_ref = float(cs25_reference_gust_velocity(altitude or 0.0))
+    eas_to_tas = math.sqrt(atmosphere.RHO0 / rho)       # U_ref, U_ds of CS-25 are EAS
     with fmu_run.single_blas_thread():
         ac, mounts = study_setup(aircraft, fuel_fraction, ("original", scheme), mount, tuned_dir,
                                  out, V=V, rho=rho, quick=quick, fmu=fmu, processes=processes)
-        model = build_model(ac, "flight", V=V, rho=rho)
+        model = build_model(ac, "flight", V=V, rho=rho, a_inf=a_inf)
         original, mount = mounts["original"].inputs, mounts[scheme].inputs
         timing["setup"] = time.perf_counter() - t_start
         tau_max = float(model.system(original).input_delays.max())
@@ -247,12 +268,12 @@ def gust(*, quick: bool = False, out="results/gust", aircraft=None, mount="tuned
         def U_of(h):
             if amplitude == "paper":
                 return float(U)
-            return float(cs25_design_gust_velocity(h, U_ref, F_g))
+            return float(cs25_design_gust_velocity(h, U_ref, F_g)) * eas_to_tas
 
         window = float(window if window is not None else (6.0 if quick else 10.0))
         T = t0 + 2.0 * max(Hs) / V + tau_max + window
         T = math.ceil(T / step - 1e-9) * step
-        params = case_parameters(ac, aircraft, V, rho, False)
+        params = case_parameters(ac, aircraft, V, rho, False, a_inf=a_inf)
         fmu_file = str(fmu) if fmu is not None else str(fmu_run.fmu_path())
         cases = [{"H": h, "U": U_of(h), "t0": t0, "V": V, "T": T, "step": step, "mount": m,
                   "params": params, "fmu": fmu_file, "label": lab}
@@ -346,7 +367,9 @@ def gust(*, quick: bool = False, out="results/gust", aircraft=None, mount="tuned
 
     timing["total"] = time.perf_counter() - t_start
     result = {
-        "study": "gust", "V": V, "rho": rho, "fuel_fraction": fuel_fraction,
+        "study": "gust", "V": V, "rho": rho, "a_inf": a_inf, "M": V / a_inf,
+        "altitude": altitude, "U_ref_EAS": U_ref if amplitude == "cs25" else None,
+        "U_TAS_per_EAS": eas_to_tas, "fuel_fraction": fuel_fraction,
         "aircraft": str(Path(aircraft).resolve()) if aircraft else "built-in example",
         "amplitude": amplitude, "U_ds_critical": U_of(H_c), "step": step, "t0": t0,
         "duration": T, "scheme": scheme,
@@ -384,7 +407,11 @@ def summary(r: dict) -> dict:
 
 
 def _cmd(args) -> int:
-    return print_summary(summary(gust(**study_kwargs(args), H=args.H, amplitude=args.amplitude)))
+    # --altitude: ISA rho, a and U_ref(h) together; else --rho (sea-level a and U_ref)
+    air = ({"altitude": args.altitude} if args.altitude is not None else
+           {"rho": atmosphere_of(args)[0]})
+    return print_summary(summary(gust(**study_kwargs(args), H=args.H, amplitude=args.amplitude,
+                                      V=args.V, **air)))
 
 
 def register(subparsers) -> argparse.ArgumentParser:
@@ -395,6 +422,9 @@ def register(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--H", type=float, default=None,
                    help="gust gradient of the oscillograms [m] (default: the critical one)")
     p.add_argument("--amplitude", choices=("paper", "cs25"), default="paper",
-                   help="U_ds = 10 m/s (paper) or the CS-25 U_ds(H) with F_g = 1")
+                   help="U_ds = 10 m/s (paper) or the CS-25 U_ds(H) with F_g = 1 (U_ref of the "
+                        "altitude, EAS, converted to TAS)")
+    p.add_argument("--V", type=float, default=100.0, help="true airspeed [m/s] (default 100)")
+    add_atmosphere_arguments(p)
     p.set_defaults(func=_cmd)
     return p
