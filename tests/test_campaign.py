@@ -258,10 +258,13 @@ def test_single_gust_envelope_is_its_peaks(tiny):
         assert e["correlated"] == Y[i, sl].tolist()
         assert e["correlated"][COMPONENTS.index(comp)] == e["value"]
     # the history is a response to the gust: nothing before it reaches the
-    # nose, and an up gust bends the wing up (largest |M_x| at the root > 0)
+    # nose, and an up gust bends the wing up first (the root's M_x peaks up
+    # before it rebounds; the rebound is within 0.1 % of the peak at this
+    # point, so which of them is larger is not a property of the physics)
     j = 6 * camp.stations.index("wing_root") + COMPONENTS.index("M_x")
     assert np.all(Y[t <= c.definition["t0"] - c.definition["step"]] == 0.0)
-    assert Y[:, j].max() > abs(Y[:, j].min()) > 0.0
+    assert Y[:, j].max() > 0.0 > Y[:, j].min()
+    assert t[np.argmax(Y[:, j])] < t[np.argmin(Y[:, j])]
     # the hull of the pair contains every point of the trajectory
     hx, hy = np.array(res["hulls"]["wing_root"]["M_x|M_z"])
     jz = 6 * camp.stations.index("wing_root") + COMPONENTS.index("M_z")
@@ -279,6 +282,39 @@ def test_down_gust_is_the_negative_of_the_up_gust(tiny):
         assert q["max"] == pytest.approx(-p["min"], abs=1e-12 * scale)
         assert q["min"] == pytest.approx(-p["max"], abs=1e-12 * scale)
         assert q["t_max"] == p["t_min"]
+
+
+def test_mirrored_down_gust_equals_the_computed_one(tiny):
+    """Issue 22 item 7: the campaign mirrors the up gust instead of running
+    the down gust; the mirror equals the computed down gust exactly."""
+    from harness.campaign.cases import gust_twin, mirror_gust_result
+    _, cases = tiny
+    upc = _gust(cases, "up", 20.0, "FL200", "fig1")
+    dnc = _gust(cases, "down", 20.0, "FL200", "fig1")
+    assert gust_twin(dnc.definition) == upc.definition and gust_twin(upc.definition) is None
+    up, dn = run_case(upc.definition), run_case(dnc.definition)
+    mi = mirror_gust_result(up, dnc.definition)
+    assert mi["id"] == dn["id"] == dnc.id and mi["definition"] == dn["definition"]
+    for o in dn["peaks"]:
+        assert {k: v + 0.0 for k, v in mi["peaks"][o].items() if v is not None} == \
+            {k: v + 0.0 for k, v in dn["peaks"][o].items() if v is not None}
+        assert mi["correlated"][o] == dn["correlated"][o]
+    for st, hs in dn["hulls"].items():
+        for pair, (hx, hy) in hs.items():
+            mx, my = mi["hulls"][st][pair]
+            assert sorted(zip(mx, my)) == sorted(zip(hx, hy))
+    with pytest.raises(ValueError):
+        mirror_gust_result(dn, dnc.definition)
+
+
+def test_cases_csv_lists_speed_of_sound_and_mach(tiny):
+    from epw_mmae.atmosphere import isa_speed_of_sound
+    _, cases = tiny
+    for c in cases:
+        d = c.definition
+        if d["type"] in ("gust", "turbulence"):
+            assert d["a_inf"] == isa_speed_of_sound(d["altitude_m"])
+            assert d["M"] == pytest.approx(d["V_TAS"] / d["a_inf"], rel=1e-15)
 
 
 def test_gust_history_against_lsim_of_the_continuous_gust(tiny):
@@ -461,6 +497,12 @@ def test_serial_campaign_resumes_and_recomputes_only_what_changed(tmp_path):
     for name in ("campaign.md", "envelope.csv", "critical_cases.csv", "cases.csv",
                  "campaign.json"):
         assert (out / name).is_file(), name
+    header = (out / "cases.csv").read_text().splitlines()[0].split(",")
+    assert "a [m/s]" in header and "M" in header
+    # the down gusts were mirrored from their up twins, not run
+    res = [json.loads(p.read_text()) for p in (out / "cases").glob("*.json")]
+    downs = [r for r in res if r["definition"].get("direction") == "down"]
+    assert downs and all("mirrored_from" in r for r in downs)
     md = (out / "campaign.md").read_text()
     assert "potato/potato_outer.pylon_root_M_x-M_z.csv" in md
     # a rerun computes nothing

@@ -21,7 +21,10 @@ strip.  Kept: per output its maximum and minimum with their times and the
 station's six components at those instants (time-correlated loads), and per
 station and potato pair the convex hull of the trajectory (the hull of the
 union of all cases' trajectories is the hull of the union of their hulls,
-so nothing is lost for the potato plots).
+so nothing is lost for the potato plots).  The model is linear about the
+state it starts from: a down gust's response is the up gust's negated, so
+the campaign computes the up gust and mirrors it (:func:`gust_twin`,
+:func:`mirror_gust_result`).
 
 Turbulence and taxi cases (frequency domain)
 --------------------------------------------
@@ -65,7 +68,8 @@ from .spec import (
     mount_from_json,
 )
 
-__all__ = ["clear_caches", "convex_hull", "design_ellipse", "gust_history", "run_case", "run_cases"]
+__all__ = ["clear_caches", "convex_hull", "design_ellipse", "gust_history", "gust_twin",
+           "mirror_gust_result", "run_case", "run_cases"]
 
 
 class _LRU:
@@ -302,6 +306,36 @@ def _gust_result(defn: Mapping, aircraft_text: str | None) -> dict:
             "stable": bool(info["stable"]), "max_growth_rate": info["max_growth_rate"],
             "n_steps": int(t.size - 1), "duration_s": float(t[-1]),
             "gust_peak_TAS": float(np.max(np.abs(w)))}
+
+
+def gust_twin(defn: Mapping) -> dict | None:
+    """The "up" case whose mirror image a "down" gust case is (its definition
+    with ``direction = "up"``), or None for any other case.
+
+    The model is linear about x = 0 and the gust starts from rest, so the
+    down gust's response is exactly the negated up gust's (IEEE negation is
+    exact: every product and sum of the stepper changes sign only)."""
+    if defn.get("type") != "gust" or defn.get("direction") != "down":
+        return None
+    return {**defn, "direction": "up"}
+
+
+def mirror_gust_result(up: Mapping, down_definition: Mapping) -> dict:
+    """The result of the down gust ``down_definition`` from its up twin's
+    result ``up`` (:func:`gust_twin`): peaks max/min swapped and negated with
+    their times, the correlated loads likewise, the hulls negated (a half
+    turn keeps them counter-clockwise)."""
+    if case_id(gust_twin(down_definition) or {}) != up.get("id"):
+        raise ValueError("mirror_gust_result: the result is not the up twin of the definition")
+    peaks = {o: {"max": -p["min"], "t_max": p["t_min"], "min": -p["max"], "t_min": p["t_max"]}
+             for o, p in up["peaks"].items()}
+    corr = {o: {"station": c["station"], "max": [-x for x in c["min"]],
+                "min": [-x for x in c["max"]]} for o, c in up["correlated"].items()}
+    hulls = {s: {pair: [[-x for x in hx], [-y for y in hy]] for pair, (hx, hy) in hs.items()}
+             for s, hs in up["hulls"].items()}
+    return {**up, "id": case_id(down_definition), "definition": dict(down_definition),
+            "peaks": peaks, "correlated": corr, "hulls": hulls, "mirrored_from": up["id"],
+            "elapsed_s": 0.0}
 
 
 # --------------------------------------------------------------------------

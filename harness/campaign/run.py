@@ -68,7 +68,7 @@ import numpy as np
 from ..cli import add_study_arguments
 from ..fmu_run import single_blas_thread
 from ..toolkit import json_default as _jsonable
-from .cases import gust_history, run_case, run_cases
+from .cases import gust_history, gust_twin, mirror_gust_result, run_case, run_cases
 from .post import postprocess, write_csv
 from .spec import (
     CASE_FORMAT,
@@ -258,6 +258,18 @@ def execute_cases(todo: Sequence[Case], out: Path, aircraft_text: str | None, *,
     bar = tqdm(total=len(todo), desc="campaign cases", unit="case", file=sys.stderr,
                disable=not progress or not todo, smoothing=0.05)
 
+    # down gusts: the mirror of their up twin (the model is linear), not run
+    mirrors: dict[str, list[Case]] = {}
+    ids = {c.id for c in todo}
+    run_todo = []
+    for c in todo:
+        twin = gust_twin(c.definition)
+        tid = case_id(twin) if twin is not None else None
+        if tid is not None and (tid in ids or read_result(_result_path(out, tid), tid)):
+            mirrors.setdefault(tid, []).append(c)
+        else:
+            run_todo.append(c)
+
     def write(res: dict) -> None:
         # a case's file and its log line are written together or not at all:
         # a Ctrl-C between them would leave a result the log does not know
@@ -265,8 +277,33 @@ def execute_cases(todo: Sequence[Case], out: Path, aircraft_text: str | None, *,
             _atomic_write_text(_result_path(out, res["id"]), json.dumps(res))
             written.append(res["id"])
             log("written", id=res["id"], pid=res.get("pid"), host=res.get("host"),
-                elapsed_s=round(float(res.get("elapsed_s", 0.0)), 4))
+                elapsed_s=round(float(res.get("elapsed_s", 0.0)), 4),
+                **({"mirrored_from": res["mirrored_from"]} if "mirrored_from" in res else {}))
         bar.update()
+        for c in mirrors.pop(res["id"], []):
+            write(mirror_gust_result(res, c.definition))
+
+    def mirror_finished() -> None:
+        """Mirror the down gusts whose up twin was finished before this run."""
+        for tid in [t for t in mirrors if t not in ids]:
+            up = read_result(_result_path(out, tid), tid)
+            for c in mirrors.pop(tid):
+                write(mirror_gust_result(up, c.definition))
+
+    def mirror_failed() -> None:
+        """The down gusts of an up twin that failed fail with it."""
+        for tid in list(mirrors):
+            for c in mirrors.pop(tid):
+                failed[c.id] = f"its up-gust twin {tid} failed: {failed.get(tid, 'not run')}"
+                log("failed", id=c.id, error=failed[c.id])
+
+    mirror_finished()
+    todo = run_todo
+    if not todo:
+        bar.close()
+        return {"written": written, "failed": failed,
+                "executor": "none (every case mirrored from a finished one)", "n_workers": 0,
+                "elapsed_s": time.perf_counter() - t0}
 
     if serial:
         try:
@@ -279,6 +316,7 @@ def execute_cases(todo: Sequence[Case], out: Path, aircraft_text: str | None, *,
                         log("failed", id=c.id, error=failed[c.id])
                         continue
                     write(res)
+            mirror_failed()
         finally:
             bar.close()
         return {"written": written, "failed": failed, "executor": "serial (this process)",
@@ -344,6 +382,7 @@ def execute_cases(todo: Sequence[Case], out: Path, aircraft_text: str | None, *,
             while pending and len(futures) < window:
                 submit_next(ac)
         n_workers = len(client.nthreads())
+        mirror_failed()
     finally:
         bar.close()
         if futures:
@@ -466,8 +505,13 @@ def _report_md(out: Path, camp: Campaign, cases: Sequence[Case], post: dict, run
              "(EAS, fed to the model in TAS), up and down, through the model's exact "
              "zero-order-hold stepper (the FMU's own discretisation; gust sampled at the step "
              f"midpoints, h = {camp.gust.step:g} s), recorded until {camp.gust.record_after:g} s "
-             "after the gust has left the last strip.  Correlated loads: the station's other "
+             "after the gust has left the last strip (each strip's gust delay from the nose to "
+             "its leading edge, where the Küssner function starts).  The model is linear about "
+             "the state it starts from: each down gust is the mirror image of its up gust "
+             "(computed once, negated).  Correlated loads: the station's other "
              "components at the instant of each peak.")
+    L.append("- Flight at altitude: ISA density and speed of sound a of each flight point; "
+             "the lift slopes' Mach number M = V_TAS / a (Prandtl-Glauert in Helmbold/DATCOM).")
     L.append(f"- Continuous turbulence, CS-25.341(b): von Kármán, L = {camp.turbulence.scale:g} m, "
              f"frequency domain to {camp.turbulence.f_max:g} Hz; Ā and ρ from the cross-spectra; "
              "design loads ± U_σ Ā, correlated ± U_σ ρ_xy Ā_y; the AMC 25.341 design ellipses "
