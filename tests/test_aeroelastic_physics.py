@@ -14,8 +14,8 @@ from epw_mmae.aero.layout import section_lift_slope
 from epw_mmae.aero.strips import Strips, build_strip_aero
 from epw_mmae.aero.unsteady import helmbold_lift_slope
 from epw_mmae.flutter import flutter_sweep
+from epw_mmae.limits import A_INF_DEFAULT
 from epw_mmae.statespace import (
-    SPEED_OF_SOUND,
     STRUCTURAL_SHARE,
     build_model,
     root_participation,
@@ -120,7 +120,7 @@ def test_swept_wing_lift_slope_from_strips_equals_3d_formula():
         # vertical force = generalised force on the plunge mode (1 m up everywhere)
         lift = -aero.K_a_steady[i_plunge, i_pitch]
         CLa = lift / (0.5 * rho * V ** 2 * S_strips)
-        expected = helmbold_lift_slope(AR, V / SPEED_OF_SOUND, sweep_half)
+        expected = helmbold_lift_slope(AR, V / A_INF_DEFAULT, sweep_half)
         assert CLa == pytest.approx(expected, rel=0.02), (V, CLa, expected)
         assert st.cla[wing][0] * math.cos(math.radians(w.sweep_deg)) == pytest.approx(
             expected, rel=1e-12)
