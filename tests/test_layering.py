@@ -16,7 +16,8 @@ HARNESS = ROOT / "harness"
 
 #: the layers, bottom first; a module may import only from its own layer or below
 LAYERS = [
-    {"limits", "datafile", "inputs", "spectral", "discretise", "fmu_state", "structure.fe",
+    {"limits", "atmosphere", "datafile", "inputs", "spectral", "discretise", "fmu_state",
+     "structure.fe",
      "aero.unsteady", "aero.strips", "aero.typical_section"},
     {"input_history"},
     {"stepping"},

@@ -307,6 +307,27 @@ def test_slow_steps_are_said_once_on_both_fmus(fmus, tmp_path):
         assert all(re.search(r"spent \d+\.\d ms", m) and "said once" in m for m in notes), notes
 
 
+def test_mach_above_08_is_warned_once_by_both_fmus(tmp_path, fmus):
+    """Issue 22: at M = V / a_inf > 0.8 both FMUs warn once, at
+    exitInitializationMode, through the FMI log; the native FMU exported with
+    --altitude has the ISA rho and a_inf as its fixed parameters."""
+    from epw_mmae import atmosphere
+    rho, a = atmosphere.isa(11000.0)
+    fmu, r = export(tmp_path, "--V", "250", "--altitude", "11000", name="Mach.fmu")
+    assert "Mach number" in r.stderr
+    v = {x.name: x for x in md_of(fmu).modelVariables}
+    assert _start(v["a_inf"]) == a and _start(v["rho"]) == rho
+    plan = {"h": np.full(5, 0.01), "names": np.array(["gust.w_y"]), "values": np.ones((5, 1))}
+    for tag, f, params in (("native", fmu, {}),
+                           ("python", fmus["python"], {"V": 250.0, "rho": rho, "a_inf": a})):
+        pin, pout = tmp_path / f"mach_{tag}_in.npz", tmp_path / f"mach_{tag}_out.npz"
+        np.savez(pin, **plan)
+        res = driver(f, "run", npz_in=str(pin), npz_out=str(pout), params=params, logging=True)
+        warned = [m for m in res["messages"] if "Mach number" in m[1]]
+        assert res["n_bad"] == 0 and len(warned) == 1, (tag, res)
+        assert "250 / 295.0" in warned[0][1] and "0.8" in warned[0][1], warned
+
+
 def test_default_step_is_the_default_experiments():
     """The native FMI layer discretises its DEFAULT_STEP in the initialisation,
     the Python FMU interface.DEFAULT_EXPERIMENT's stepSize: the same value."""
@@ -703,6 +724,11 @@ def test_win64_binary(fmus, tmp_path):
     (["--n-modes", "0"], ["--n-modes", "0"]),
     (["--outer-l-x1", "-1"], ["--outer-l-x1", "-1", ">= 0"]),
     (["--aircraft", "/nonexistent/aircraft.toml"], ["--aircraft", "nonexistent"]),
+    # issue 22: the Mach limit names V, a and M; --altitude gives rho and a together
+    (["--V", "300", "--altitude", "11000"], ["300", "295.069", "M = V / a_inf", "0.95"]),
+    (["--V", "200", "--a-inf", "200"], ["200 / 200", "M = V / a_inf"]),
+    (["--altitude", "11000", "--rho", "0.3"], ["--altitude", "--rho"]),
+    (["--altitude", "30000"], ["--altitude", "30000"]),
 ])
 def test_exporter_refuses_bad_options(tmp_path, options, words):
     r = subprocess.run([sys.executable, str(ROOT / "build_fmu.py"), "--native", "--dest",
