@@ -328,7 +328,7 @@ def test_gust_history_against_lsim_of_the_continuous_gust(tiny):
 
     _camp, cases = tiny
     c = _gust(cases, "up", 20.0)
-    d = dict(c.definition)
+    d = {**c.definition, "step": 0.01}      # the order of the error, at the steps named
     sys_ = _system(d, None, "flight")[0]["sys"]
     names = [f"{s}.{k}" for s in d["stations"] for k in COMPONENTS]
     check = ["outer.pylon_root.M_x", "outer.pylon_root.M_z", "outer.pylon_root.F_y",
@@ -564,3 +564,33 @@ def test_fmu_spot_check_of_gust_cases(tiny, tmp_path_factory):
                 if f"{s}.{k}" in exported]
         assert r["outputs"] == want and len(want) >= len(camp.stations)   # M_x at least
         assert r["worst"] < 1e-6 and r["passed"]
+
+
+def test_short_gust_resolved_by_40_steps():
+    """Issue 22, item 3: the campaign's step gives the shortest gust (H = 9 m
+    at FL300, 2H/V = 0.079 s) at least 40 steps, and its pylon-root peaks are
+    within 0.5 % of those of a 10x finer step (the campaign's old 0.01 s step
+    was 11 % low on the inner pylon's M_z)."""
+    from harness.campaign.spec import MIN_STEPS_PER_GUST, default_campaign_path, gust_step
+    camp = load_campaign(default_campaign_path())
+    cases = expand_cases(camp)
+    for c in cases:
+        if c.type == "gust":
+            d = c.definition
+            assert 2.0 * d["H"] / d["V_TAS"] / d["step"] >= MIN_STEPS_PER_GUST * (1 - 1e-12)
+            assert d["step"] <= camp.gust.step
+    assert gust_step(0.01, 107.0, 150.0) == 0.01
+    c = next(c for c in cases if c.type == "gust" and c.definition["flight_point"] == "FL300-VC"
+             and c.definition["H"] == min(camp.gust.gradients) == 9.0
+             and c.definition["direction"] == "up" and c.definition["fuel_fraction"] == 0.0
+             and c.mount == "original")
+    d = {**c.definition, "record_after": 1.0}
+
+    def pylon_peaks(step):
+        _, _, Y, _ = gust_history({**d, "step": step})
+        names = [f"{s}.{k}" for s in d["stations"] for k in COMPONENTS]
+        return {n: float(np.abs(Y[:, j]).max()) for j, n in enumerate(names) if "pylon" in n}
+    fine, got = pylon_peaks(d["step"] / 10.0), pylon_peaks(d["step"])
+    assert len(got) == 12
+    for n in fine:
+        assert got[n] == pytest.approx(fine[n], rel=5e-3), n

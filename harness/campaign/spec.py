@@ -72,6 +72,7 @@ __all__ = [
     "default_campaign_path",
     "eas_from_tas",
     "expand_cases",
+    "gust_step",
     "isa_density",
     "isa_speed_of_sound",
     "load_campaign",
@@ -115,6 +116,19 @@ class CampaignError(InputError):
 # --------------------------------------------------------------------------
 # atmosphere
 # --------------------------------------------------------------------------
+
+#: every discrete gust is resolved by at least this many steps (issue 22, item 3)
+MIN_STEPS_PER_GUST = 40
+
+
+def gust_step(step_max: float, H: float, V_tas: float) -> float:
+    """The time step [s] of a gust of gradient ``H`` [m] at ``V_tas`` [m/s]:
+    ``step_max`` unless the gust (2H/V long) would get fewer than
+    :data:`MIN_STEPS_PER_GUST` steps, then exactly that many
+    (2H / (V MIN_STEPS_PER_GUST))."""
+    duration = 2.0 * float(H) / float(V_tas)
+    return float(min(float(step_max), duration / MIN_STEPS_PER_GUST))
+
 
 def tas_from_eas(V_eas: float, rho: float) -> float:
     """True airspeed [m/s] of the equivalent airspeed ``V_eas`` [m/s] at density ``rho``."""
@@ -201,7 +215,9 @@ class GustSpec:
     directions : tuple of str
         ``up`` and/or ``down``.
     step : float
-        Time step [s] (the input is held over each step, sampled at its midpoint).
+        Largest time step [s] (the input is held over each step, sampled at its
+        midpoint); a gust shorter than MIN_STEPS_PER_GUST steps gets a step
+        of its duration / MIN_STEPS_PER_GUST (:func:`gust_step`).
     t0 : float
         Time the gust reaches the nose [s].
     record_after : float
@@ -1007,7 +1023,8 @@ def expand_cases(c: Campaign) -> list[Case]:
                             add({"type": "gust", **common, "H": _num(H), "direction": dr,
                                  "U_ref_EAS": _num(U_ref), "U_ds_EAS": _num(U_eas),
                                  "U_ds_TAS": _num(U_eas * math.sqrt(RHO0 / f.rho)),
-                                 "step": _num(c.gust.step), "t0": _num(c.gust.t0),
+                                 "step": _num(gust_step(c.gust.step, H, f.V_TAS)),
+                                 "t0": _num(c.gust.t0),
                                  "record_after": _num(c.gust.record_after),
                                  "pairs": [list(p) for p in c.potato_pairs]},
                                 f"gust {f.name} fuel {ff:g} H {H:.4g} m {dr} [{mv.name}]")

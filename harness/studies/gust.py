@@ -57,6 +57,7 @@ from .. import fmu_run
 from ..cli import add_atmosphere_arguments, add_study_arguments, print_summary, study_kwargs
 from ..cli import atmosphere as atmosphere_of
 from ..mounts import mounts_as_dict, study_setup
+from ..campaign.spec import gust_step
 from ..toolkit import case_parameters, write_csv, write_json
 
 __all__ = ["OUTPUTS", "decay_metrics", "gust", "register"]
@@ -232,7 +233,9 @@ def gust(*, quick: bool = False, out="results/gust", aircraft=None, mount="tuned
     H : float, optional
         Gradient of the oscillograms [m]; default: the critical one.
     step : float
-        FMU communication step [s].
+        Largest FMU communication step [s]; a gradient whose gust (2H/V) would
+        get fewer than 40 steps gets 2H/(40 V)
+        (:func:`harness.campaign.spec.gust_step`).
     t0 : float
         Time the gust reaches the nose [s].
     window : float, optional
@@ -272,10 +275,14 @@ def gust(*, quick: bool = False, out="results/gust", aircraft=None, mount="tuned
 
         window = float(window if window is not None else (6.0 if quick else 10.0))
         T = t0 + 2.0 * max(Hs) / V + tau_max + window
+        # every gust resolved by at least MIN_STEPS_PER_GUST steps (the campaign's rule)
+        steps = {h: gust_step(step, h, V) for h in Hs}
+        T_of = {h: math.ceil(T / steps[h] - 1e-9) * steps[h] for h in Hs}
         T = math.ceil(T / step - 1e-9) * step
         params = case_parameters(ac, aircraft, V, rho, False, a_inf=a_inf)
         fmu_file = str(fmu) if fmu is not None else str(fmu_run.fmu_path())
-        cases = [{"H": h, "U": U_of(h), "t0": t0, "V": V, "T": T, "step": step, "mount": m,
+        cases = [{"H": h, "U": U_of(h), "t0": t0, "V": V, "T": T_of[h], "step": steps[h],
+                  "mount": m,
                   "params": params, "fmu": fmu_file, "label": lab}
                  for h in Hs for lab, m in (("original", original), ("tuned", mount))]
         t1 = time.perf_counter()
@@ -325,7 +332,7 @@ def gust(*, quick: bool = False, out="results/gust", aircraft=None, mount="tuned
         cross = {"method": "scipy.signal.lsim of the model's state space, every delayed gust "
                            "channel fed the exact continuous 1-cos gust (linear interpolation, "
                            "grid h/4); error = max|y_FMU - y_lsim| / max|y_lsim|",
-                 "H": H_c, "step": step, "max_rel_error": {}}
+                 "H": H_c, "step": steps[H_c], "max_rel_error": {}}
         ref = {}
         for lab, m, r in (("original", original, ro), ("tuned", mount, rt)):
             y = _lsim_reference(model, m, list(OUTPUTS), t, t0, V, H_c, U_of(H_c))
@@ -371,7 +378,8 @@ def gust(*, quick: bool = False, out="results/gust", aircraft=None, mount="tuned
         "altitude": altitude, "U_ref_EAS": U_ref if amplitude == "cs25" else None,
         "U_TAS_per_EAS": eas_to_tas, "fuel_fraction": fuel_fraction,
         "aircraft": str(Path(aircraft).resolve()) if aircraft else "built-in example",
-        "amplitude": amplitude, "U_ds_critical": U_of(H_c), "step": step, "t0": t0,
+        "amplitude": amplitude, "U_ds_critical": U_of(H_c), "step": step,
+        "step_of_H": [{"H": h, "step": steps[h]} for h in Hs], "t0": t0,
         "duration": T, "scheme": scheme,
         "mount_file": str(mounts[scheme].path) if mounts[scheme].path else None,
         "tuned_engines": mounts[scheme].meta.get("engines"), "mounts": mounts_as_dict(mounts),
