@@ -54,10 +54,10 @@ from epw_mmae.inputs import (
 from epw_mmae.statespace import build_model
 
 from .. import fmu_run
+from ..campaign.spec import gust_step
 from ..cli import add_atmosphere_arguments, add_study_arguments, print_summary, study_kwargs
 from ..cli import atmosphere as atmosphere_of
 from ..mounts import mounts_as_dict, study_setup
-from ..campaign.spec import gust_step
 from ..toolkit import case_parameters, write_csv, write_json
 
 __all__ = ["OUTPUTS", "decay_metrics", "gust", "register"]
