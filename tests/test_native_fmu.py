@@ -726,7 +726,8 @@ def test_win64_binary(fmus, tmp_path):
     (["--aircraft", "/nonexistent/aircraft.toml"], ["--aircraft", "nonexistent"]),
     # issue 22: the Mach limit names V, a and M; --altitude gives rho and a together
     (["--V", "300", "--altitude", "11000"], ["300", "295.069", "M = V / a_inf", "0.95"]),
-    (["--V", "200", "--a-inf", "200"], ["200 / 200", "M = V / a_inf"]),
+    (["--V", "320", "--a-inf", "330"], ["320 / 330", "M = V / a_inf"]),
+    (["--a-inf", "200"], ["a_inf", "200", "250"]),
     (["--altitude", "11000", "--rho", "0.3"], ["--altitude", "--rho"]),
     (["--altitude", "30000"], ["--altitude", "30000"]),
 ])
