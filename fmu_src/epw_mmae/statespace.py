@@ -10,7 +10,8 @@ The paper's MMAE in flight at V (or on the runway while taxiing):
 ``M_a, D_a, K_a, C_w, ...`` the strip aerodynamics (:mod:`epw_mmae.aero.strips`)
 of the wing, the horizontal tail and each nacelle's horizontal and vertical
 thin lifting surface, ``w_g`` the vertical gust at each strip (the gust at the
-nose delayed by the strip's distance / V: one input channel per strip, with
+nose delayed by the distance to the strip's leading edge / V, where the
+Küssner function starts: one input channel per strip, with
 its delay in :attr:`LinearSystem.input_delays`), ``h`` the runway elevation
 under the nose and main gear acting through the tyre springs.  With
 ``x = [q, q̇, x_w, x_g]``:
