@@ -153,3 +153,18 @@ def test_gust_delay_measured_to_the_leading_edge(ac, sm):
             x_le = e.cm[0] + 0.5 * e.nacelle_length
             assert d[f"gust.w_y@{n}"] == pytest.approx(max(-x_le, 0.0) / V, rel=1e-12)
     assert np.all(st.x_gust > 0.0)
+
+
+def test_cs25_gust_of_the_gust_study_is_tas():
+    """Issue 22, item 5: ``harness gust --amplitude cs25`` feeds U_ds (EAS)
+    as TAS, U_ref F_g (H/107)^(1/6) √(ρ₀/ρ): equal at sea level, 1/√σ larger
+    at FL300."""
+    from harness.studies.gust import design_gust_tas
+    rho = atmosphere.isa_density(9144.0)
+    U_ref = 13.41 + (6.36 - 13.41) * (9144.0 - 4572.0) / (18288.0 - 4572.0)
+    for H in (9.0, 50.0, 107.0):
+        eas = U_ref * 0.9 * (H / 107.0) ** (1.0 / 6.0)
+        assert design_gust_tas(H, U_ref, 0.9, rho) == pytest.approx(
+            eas * math.sqrt(1.225 / rho), rel=1e-12)
+        assert design_gust_tas(H, 17.07, 1.0, 1.225) == pytest.approx(
+            17.07 * (H / 107.0) ** (1.0 / 6.0), rel=1e-12)

@@ -60,7 +60,7 @@ from ..cli import atmosphere as atmosphere_of
 from ..mounts import mounts_as_dict, study_setup
 from ..toolkit import case_parameters, write_csv, write_json
 
-__all__ = ["OUTPUTS", "decay_metrics", "gust", "register"]
+__all__ = ["OUTPUTS", "decay_metrics", "design_gust_tas", "gust", "register"]
 
 OUTPUTS = ("outer.pylon_root.M_x", "outer.wing_section.M_x")
 _RECORD = OUTPUTS + ("wing_root.M_x",)
@@ -72,6 +72,14 @@ _FIG = {"outer.pylon_root.M_x": ("fig3", "ΔM̄_x at the outer pylon root (figur
 def _gust_signal(t, t0, V, H, U):
     """Gust at the nose [m/s] at times t: 1 − cos, starting at t0."""
     return one_minus_cosine_gust(V * (np.asarray(t, float) - t0), H, U)
+
+
+def design_gust_tas(H: float, U_ref_eas: float, F_g: float, rho: float) -> float:
+    """The CS-25.341(a) design gust velocity the FMU gets [m/s TAS]:
+    U_ds = U_ref F_g (H/107 m)^(1/6) is an equivalent airspeed, so
+    U_ds √(ρ₀/ρ) at density ``rho`` [kg/m³] (``H`` [m], ``U_ref_eas`` [m/s EAS])."""
+    return (float(cs25_design_gust_velocity(H, U_ref_eas, F_g))
+            * math.sqrt(atmosphere.RHO0 / float(rho)))
 
 
 def _run_case(case) -> dict:
@@ -271,7 +279,7 @@ def gust(*, quick: bool = False, out="results/gust", aircraft=None, mount="tuned
         def U_of(h):
             if amplitude == "paper":
                 return float(U)
-            return float(cs25_design_gust_velocity(h, U_ref, F_g)) * eas_to_tas
+            return design_gust_tas(h, U_ref, F_g, rho)
 
         window = float(window if window is not None else (6.0 if quick else 10.0))
         T = t0 + 2.0 * max(Hs) / V + tau_max + window
