@@ -258,10 +258,13 @@ def test_single_gust_envelope_is_its_peaks(tiny):
         assert e["correlated"] == Y[i, sl].tolist()
         assert e["correlated"][COMPONENTS.index(comp)] == e["value"]
     # the history is a response to the gust: nothing before it reaches the
-    # nose, and an up gust bends the wing up (largest |M_x| at the root > 0)
+    # nose, and an up gust bends the wing up first (the root's M_x peaks up
+    # before it rebounds; the rebound is within 0.1 % of the peak at this
+    # point, so which of them is larger is not a property of the physics)
     j = 6 * camp.stations.index("wing_root") + COMPONENTS.index("M_x")
     assert np.all(Y[t <= c.definition["t0"] - c.definition["step"]] == 0.0)
-    assert Y[:, j].max() > abs(Y[:, j].min()) > 0.0
+    assert Y[:, j].max() > 0.0 > Y[:, j].min()
+    assert t[np.argmax(Y[:, j])] < t[np.argmin(Y[:, j])]
     # the hull of the pair contains every point of the trajectory
     hx, hy = np.array(res["hulls"]["wing_root"]["M_x|M_z"])
     jz = 6 * camp.stations.index("wing_root") + COMPONENTS.index("M_z")
@@ -281,6 +284,39 @@ def test_down_gust_is_the_negative_of_the_up_gust(tiny):
         assert q["t_max"] == p["t_min"]
 
 
+def test_mirrored_down_gust_equals_the_computed_one(tiny):
+    """Issue 22 item 7: the campaign mirrors the up gust instead of running
+    the down gust; the mirror equals the computed down gust exactly."""
+    from harness.campaign.cases import gust_twin, mirror_gust_result
+    _, cases = tiny
+    upc = _gust(cases, "up", 20.0, "FL200", "fig1")
+    dnc = _gust(cases, "down", 20.0, "FL200", "fig1")
+    assert gust_twin(dnc.definition) == upc.definition and gust_twin(upc.definition) is None
+    up, dn = run_case(upc.definition), run_case(dnc.definition)
+    mi = mirror_gust_result(up, dnc.definition)
+    assert mi["id"] == dn["id"] == dnc.id and mi["definition"] == dn["definition"]
+    for o in dn["peaks"]:
+        assert {k: v + 0.0 for k, v in mi["peaks"][o].items() if v is not None} == \
+            {k: v + 0.0 for k, v in dn["peaks"][o].items() if v is not None}
+        assert mi["correlated"][o] == dn["correlated"][o]
+    for st, hs in dn["hulls"].items():
+        for pair, (hx, hy) in hs.items():
+            mx, my = mi["hulls"][st][pair]
+            assert sorted(zip(mx, my)) == sorted(zip(hx, hy))
+    with pytest.raises(ValueError):
+        mirror_gust_result(dn, dnc.definition)
+
+
+def test_cases_csv_lists_speed_of_sound_and_mach(tiny):
+    from epw_mmae.atmosphere import isa_speed_of_sound
+    _, cases = tiny
+    for c in cases:
+        d = c.definition
+        if d["type"] in ("gust", "turbulence"):
+            assert d["a_inf"] == isa_speed_of_sound(d["altitude_m"])
+            assert d["M"] == pytest.approx(d["V_TAS"] / d["a_inf"], rel=1e-15)
+
+
 def test_gust_history_against_lsim_of_the_continuous_gust(tiny):
     """The stepped response (held midpoint samples) against scipy's lsim with
     every delayed strip channel fed the exact continuous 1-cos gust (0.5 ms
@@ -292,7 +328,7 @@ def test_gust_history_against_lsim_of_the_continuous_gust(tiny):
 
     _camp, cases = tiny
     c = _gust(cases, "up", 20.0)
-    d = dict(c.definition)
+    d = {**c.definition, "step": 0.01}      # the order of the error, at the steps named
     sys_ = _system(d, None, "flight")[0]["sys"]
     names = [f"{s}.{k}" for s in d["stations"] for k in COMPONENTS]
     check = ["outer.pylon_root.M_x", "outer.pylon_root.M_z", "outer.pylon_root.F_y",
@@ -461,6 +497,12 @@ def test_serial_campaign_resumes_and_recomputes_only_what_changed(tmp_path):
     for name in ("campaign.md", "envelope.csv", "critical_cases.csv", "cases.csv",
                  "campaign.json"):
         assert (out / name).is_file(), name
+    header = (out / "cases.csv").read_text().splitlines()[0].split(",")
+    assert "a [m/s]" in header and "M" in header
+    # the down gusts were mirrored from their up twins, not run
+    res = [json.loads(p.read_text()) for p in (out / "cases").glob("*.json")]
+    downs = [r for r in res if r["definition"].get("direction") == "down"]
+    assert downs and all("mirrored_from" in r for r in downs)
     md = (out / "campaign.md").read_text()
     assert "potato/potato_outer.pylon_root_M_x-M_z.csv" in md
     # a rerun computes nothing
@@ -522,3 +564,33 @@ def test_fmu_spot_check_of_gust_cases(tiny, tmp_path_factory):
                 if f"{s}.{k}" in exported]
         assert r["outputs"] == want and len(want) >= len(camp.stations)   # M_x at least
         assert r["worst"] < 1e-6 and r["passed"]
+
+
+def test_short_gust_resolved_by_40_steps():
+    """Issue 22, item 3: the campaign's step gives the shortest gust (H = 9 m
+    at FL300, 2H/V = 0.079 s) at least 40 steps, and its pylon-root peaks are
+    within 0.5 % of those of a 10x finer step (the campaign's old 0.01 s step
+    was 11 % low on the inner pylon's M_z)."""
+    from harness.campaign.spec import MIN_STEPS_PER_GUST, default_campaign_path, gust_step
+    camp = load_campaign(default_campaign_path())
+    cases = expand_cases(camp)
+    for c in cases:
+        if c.type == "gust":
+            d = c.definition
+            assert 2.0 * d["H"] / d["V_TAS"] / d["step"] >= MIN_STEPS_PER_GUST * (1 - 1e-12)
+            assert d["step"] <= camp.gust.step
+    assert gust_step(0.01, 107.0, 150.0) == 0.01
+    c = next(c for c in cases if c.type == "gust" and c.definition["flight_point"] == "FL300-VC"
+             and c.definition["H"] == min(camp.gust.gradients) == 9.0
+             and c.definition["direction"] == "up" and c.definition["fuel_fraction"] == 0.0
+             and c.mount == "original")
+    d = {**c.definition, "record_after": 1.0}
+
+    def pylon_peaks(step):
+        _, _, Y, _ = gust_history({**d, "step": step})
+        names = [f"{s}.{k}" for s in d["stations"] for k in COMPONENTS]
+        return {n: float(np.abs(Y[:, j]).max()) for j, n in enumerate(names) if "pylon" in n}
+    fine, got = pylon_peaks(d["step"] / 10.0), pylon_peaks(d["step"])
+    assert len(got) == 12
+    for n in fine:
+        assert got[n] == pytest.approx(fine[n], rel=5e-3), n

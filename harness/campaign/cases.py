@@ -8,7 +8,7 @@ case and the same case gives the same numbers everywhere.
 
 Gust cases (time domain, exact zero-order hold)
 -----------------------------------------------
-The model's state space at (V_TAS, ρ, fuel, mount) is stepped by
+The model's state space at (V_TAS, ρ, a, fuel, mount) is stepped by
 :class:`epw_mmae.stepping.DiscreteStepper` (x_{k+1} = Φ x_k + Γ ū_k with
 Φ = e^{Ah}; each aerodynamic strip sees the gust at the nose delayed by its
 distance / V), exactly as the FMU steps it: the gust
@@ -21,7 +21,10 @@ strip.  Kept: per output its maximum and minimum with their times and the
 station's six components at those instants (time-correlated loads), and per
 station and potato pair the convex hull of the trajectory (the hull of the
 union of all cases' trajectories is the hull of the union of their hulls,
-so nothing is lost for the potato plots).
+so nothing is lost for the potato plots).  The model is linear about the
+state it starts from: a down gust's response is the up gust's negated, so
+the campaign computes the up gust and mirrors it (:func:`gust_twin`,
+:func:`mirror_gust_result`).
 
 Turbulence and taxi cases (frequency domain)
 --------------------------------------------
@@ -51,6 +54,7 @@ from typing import Any
 
 import numpy as np
 from epw_mmae import inputs as epw_inputs
+from epw_mmae import limits
 from epw_mmae.aircraft import example_aircraft, parse_aircraft, with_overrides
 from epw_mmae.datafile import tomllib
 from epw_mmae.frequency import runway_psd_freq, runway_transfer, transfer
@@ -64,7 +68,8 @@ from .spec import (
     mount_from_json,
 )
 
-__all__ = ["clear_caches", "convex_hull", "design_ellipse", "gust_history", "run_case", "run_cases"]
+__all__ = ["clear_caches", "convex_hull", "design_ellipse", "gust_history", "gust_twin",
+           "mirror_gust_result", "run_case", "run_cases"]
 
 
 class _LRU:
@@ -123,12 +128,15 @@ def _system(defn: Mapping, aircraft_text: str | None, kind: str):
     ff = float(defn["fuel_fraction"])
     V = float(defn["V_TAS"] if kind == "flight" else defn["V"])
     rho = float(defn["rho"])
+    # the speed of sound of the flight point's altitude (taxi: the model's default)
+    a_inf = float(defn.get("a_inf", limits.A_INF_DEFAULT))
     ac0 = _aircraft(aircraft_text, sha)
     skey = (sha, ff, kind)
     sm = _STRUCT.get(skey, lambda: build_structural_model(
         with_overrides(ac0, fuel_fraction=ff), kind))
-    mkey = skey + (V, rho)
-    model = _MODEL.get(mkey, lambda: build_model(sm.aircraft, kind, V=V, rho=rho, structural=sm))
+    mkey = skey + (V, rho, a_inf)
+    model = _MODEL.get(mkey, lambda: build_model(sm.aircraft, kind, V=V, rho=rho, structural=sm,
+                                                 a_inf=a_inf))
     mount_key = canonical_json(defn["mount_values"])
 
     def make():
@@ -298,6 +306,36 @@ def _gust_result(defn: Mapping, aircraft_text: str | None) -> dict:
             "stable": bool(info["stable"]), "max_growth_rate": info["max_growth_rate"],
             "n_steps": int(t.size - 1), "duration_s": float(t[-1]),
             "gust_peak_TAS": float(np.max(np.abs(w)))}
+
+
+def gust_twin(defn: Mapping) -> dict | None:
+    """The "up" case whose mirror image a "down" gust case is (its definition
+    with ``direction = "up"``), or None for any other case.
+
+    The model is linear about x = 0 and the gust starts from rest, so the
+    down gust's response is exactly the negated up gust's (IEEE negation is
+    exact: every product and sum of the stepper changes sign only)."""
+    if defn.get("type") != "gust" or defn.get("direction") != "down":
+        return None
+    return {**defn, "direction": "up"}
+
+
+def mirror_gust_result(up: Mapping, down_definition: Mapping) -> dict:
+    """The result of the down gust ``down_definition`` from its up twin's
+    result ``up`` (:func:`gust_twin`): peaks max/min swapped and negated with
+    their times, the correlated loads likewise, the hulls negated (a half
+    turn keeps them counter-clockwise)."""
+    if case_id(gust_twin(down_definition) or {}) != up.get("id"):
+        raise ValueError("mirror_gust_result: the result is not the up twin of the definition")
+    peaks = {o: {"max": -p["min"], "t_max": p["t_min"], "min": -p["max"], "t_min": p["t_max"]}
+             for o, p in up["peaks"].items()}
+    corr = {o: {"station": c["station"], "max": [-x for x in c["min"]],
+                "min": [-x for x in c["max"]]} for o, c in up["correlated"].items()}
+    hulls = {s: {pair: [[-x for x in hx], [-y for y in hy]] for pair, (hx, hy) in hs.items()}
+             for s, hs in up["hulls"].items()}
+    return {**up, "id": case_id(down_definition), "definition": dict(down_definition),
+            "peaks": peaks, "correlated": corr, "hulls": hulls, "mirrored_from": up["id"],
+            "elapsed_s": 0.0}
 
 
 # --------------------------------------------------------------------------

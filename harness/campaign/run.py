@@ -69,7 +69,7 @@ from ..cli import add_study_arguments
 from ..fmu_run import single_blas_thread
 from ..progress import progress as progress_display
 from ..toolkit import json_default as _jsonable
-from .cases import gust_history, run_case, run_cases
+from .cases import gust_history, gust_twin, mirror_gust_result, run_case, run_cases
 from .post import postprocess, write_csv
 from .spec import (
     CASE_FORMAT,
@@ -257,6 +257,18 @@ def execute_cases(todo: Sequence[Case], out: Path, aircraft_text: str | None, *,
     bar = progress_display(total=len(todo), desc="campaign cases", unit="case",
                            disable=not progress or not todo, smoothing=0.05)
 
+    # down gusts: the mirror of their up twin (the model is linear), not run
+    mirrors: dict[str, list[Case]] = {}
+    ids = {c.id for c in todo}
+    run_todo = []
+    for c in todo:
+        twin = gust_twin(c.definition)
+        tid = case_id(twin) if twin is not None else None
+        if tid is not None and (tid in ids or read_result(_result_path(out, tid), tid)):
+            mirrors.setdefault(tid, []).append(c)
+        else:
+            run_todo.append(c)
+
     def write(res: dict) -> None:
         # a case's file and its log line are written together or not at all:
         # a Ctrl-C between them would leave a result the log does not know
@@ -264,8 +276,33 @@ def execute_cases(todo: Sequence[Case], out: Path, aircraft_text: str | None, *,
             _atomic_write_text(_result_path(out, res["id"]), json.dumps(res))
             written.append(res["id"])
             log("written", id=res["id"], pid=res.get("pid"), host=res.get("host"),
-                elapsed_s=round(float(res.get("elapsed_s", 0.0)), 4))
+                elapsed_s=round(float(res.get("elapsed_s", 0.0)), 4),
+                **({"mirrored_from": res["mirrored_from"]} if "mirrored_from" in res else {}))
         bar.update()
+        for c in mirrors.pop(res["id"], []):
+            write(mirror_gust_result(res, c.definition))
+
+    def mirror_finished() -> None:
+        """Mirror the down gusts whose up twin was finished before this run."""
+        for tid in [t for t in mirrors if t not in ids]:
+            up = read_result(_result_path(out, tid), tid)
+            for c in mirrors.pop(tid):
+                write(mirror_gust_result(up, c.definition))
+
+    def mirror_failed() -> None:
+        """The down gusts of an up twin that failed fail with it."""
+        for tid in list(mirrors):
+            for c in mirrors.pop(tid):
+                failed[c.id] = f"its up-gust twin {tid} failed: {failed.get(tid, 'not run')}"
+                log("failed", id=c.id, error=failed[c.id])
+
+    mirror_finished()
+    todo = run_todo
+    if not todo:
+        bar.close()
+        return {"written": written, "failed": failed,
+                "executor": "none (every case mirrored from a finished one)", "n_workers": 0,
+                "elapsed_s": time.perf_counter() - t0}
 
     if serial:
         try:
@@ -278,6 +315,7 @@ def execute_cases(todo: Sequence[Case], out: Path, aircraft_text: str | None, *,
                         log("failed", id=c.id, error=failed[c.id])
                         continue
                     write(res)
+            mirror_failed()
         finally:
             bar.close()
         return {"written": written, "failed": failed, "executor": "serial (this process)",
@@ -343,6 +381,7 @@ def execute_cases(todo: Sequence[Case], out: Path, aircraft_text: str | None, *,
             while pending and len(futures) < window:
                 submit_next(ac)
         n_workers = len(client.nthreads())
+        mirror_failed()
     finally:
         bar.close()
         if futures:
@@ -404,7 +443,8 @@ def fmu_spot_check(camp: Campaign, cases: Sequence[Case], fmu=None) -> list[dict
         common = [o for o in names if o in fmu_outputs]
         ac = with_overrides(ac0, fuel_fraction=float(d["fuel_fraction"]))
         params = {**fmu_run.fmu_parameters(ac, camp.aircraft_path or None),
-                  "V": float(d["V_TAS"]), "rho": float(d["rho"]), "on_ground": False}
+                  "V": float(d["V_TAS"]), "rho": float(d["rho"]), "a_inf": float(d["a_inf"]),
+                  "on_ground": False}
         h = float(d["step"])
         r = fmu_run.simulate((t.size - 1) * h, h, common, inputs={"gust.w_y": (t, w)},
                              parameters=params, mount=mount_from_json(d["mount_values"]),
@@ -463,9 +503,15 @@ def _report_md(out: Path, camp: Campaign, cases: Sequence[Case], post: dict, run
     L.append("- Gusts, CS-25.341(a): 1-cos gusts of gradient H, U_ds = U_ref F_g (H/107 m)^(1/6) "
              "(EAS, fed to the model in TAS), up and down, through the model's exact "
              "zero-order-hold stepper (the FMU's own discretisation; gust sampled at the step "
-             f"midpoints, h = {camp.gust.step:g} s), recorded until {camp.gust.record_after:g} s "
-             "after the gust has left the last strip.  Correlated loads: the station's other "
+             f"midpoints, h = min({camp.gust.step:g} s, 2H/(40 V)): every gust at least 40 "
+             "steps), recorded until {camp.gust.record_after:g} s "
+             "after the gust has left the last strip (each strip's gust delay from the nose to "
+             "its leading edge, where the Küssner function starts).  The model is linear about "
+             "the state it starts from: each down gust is the mirror image of its up gust "
+             "(computed once, negated).  Correlated loads: the station's other "
              "components at the instant of each peak.")
+    L.append("- Flight at altitude: ISA density and speed of sound a of each flight point; "
+             "the lift slopes' Mach number M = V_TAS / a (Prandtl-Glauert in Helmbold/DATCOM).")
     L.append(f"- Continuous turbulence, CS-25.341(b): von Kármán, L = {camp.turbulence.scale:g} m, "
              f"frequency domain to {camp.turbulence.f_max:g} Hz; Ā and ρ from the cross-spectra; "
              "design loads ± U_σ Ā, correlated ± U_σ ρ_xy Ā_y; the AMC 25.341 design ellipses "
@@ -477,16 +523,16 @@ def _report_md(out: Path, camp: Campaign, cases: Sequence[Case], post: dict, run
     L.append("- Envelope per mount variant over its stable cases; critical cases ranked by the "
              "number of envelope values they set, then by their largest peak/envelope ratio.\n")
     L.append("## Flight points\n")
-    L.append("| name | altitude [m] | V_EAS [m/s] | V_TAS [m/s] | ρ [kg/m³] | F_g [1] | "
-             "U_ref [m/s EAS] | U_σ [m/s TAS] | V_D | fuel fractions |")
-    L.append("|---|---|---|---|---|---|---|---|---|---|")
+    L.append("| name | altitude [m] | V_EAS [m/s] | V_TAS [m/s] | ρ [kg/m³] | a [m/s] | M | "
+             "F_g [1] | U_ref [m/s EAS] | U_σ [m/s TAS] | V_D | fuel fractions |")
+    L.append("|---|---|---|---|---|---|---|---|---|---|---|---|")
     from epw_mmae import inputs as epw_inputs
     for f in camp.flight_points:
         Fg = camp.masses.F_g(f.altitude)
         Ur = float(epw_inputs.cs25_reference_gust_velocity(f.altitude, at_VD=f.at_VD))
         Us = float(epw_inputs.cs25_turbulence_intensity(f.altitude, at_VD=f.at_VD)) * Fg
         L.append(f"| {f.name} | {f.altitude:g} | {f.V_EAS:.1f} | {f.V_TAS:.1f} | {f.rho:.4f} | "
-                 f"{Fg:.3f} | {Ur:.2f} | {Us:.2f} | {'yes' if f.at_VD else 'no'} | "
+                 f"{f.a:.2f} | {f.mach:.3f} | {Fg:.3f} | {Ur:.2f} | {Us:.2f} | {'yes' if f.at_VD else 'no'} | "
                  f"{', '.join(f'{x:g}' for x in f.fuel_fractions)} |")
     m = camp.masses
     L.append(f"\nF_g from MTOW {m.MTOW:g} kg, MLW {m.MLW:g} kg, MZFW {m.MZFW:g} kg, "
@@ -606,12 +652,15 @@ def _report_md(out: Path, camp: Campaign, cases: Sequence[Case], post: dict, run
 # --------------------------------------------------------------------------
 
 def _manifest(out: Path, cases: Sequence[Case]) -> Path:
-    keys = ("type", "flight_point", "altitude_m", "V_EAS", "V_TAS", "rho", "fuel_fraction",
-            "mount", "H", "direction", "U_ds_EAS", "U_ds_TAS", "U_sigma_TAS", "runway", "A", "V")
-    units = {"altitude_m": "m", "V_EAS": "m/s", "V_TAS": "m/s", "rho": "kg/m3",
+    keys = ("type", "flight_point", "altitude_m", "V_EAS", "V_TAS", "rho", "a_inf", "M",
+            "fuel_fraction", "mount", "H", "direction", "U_ds_EAS", "U_ds_TAS", "U_sigma_TAS",
+            "runway", "A", "V")
+    units = {"altitude_m": "m", "V_EAS": "m/s", "V_TAS": "m/s", "rho": "kg/m3", "a_inf": "m/s",
              "fuel_fraction": "1", "H": "m", "U_ds_EAS": "m/s", "U_ds_TAS": "m/s",
              "U_sigma_TAS": "m/s", "A": "m", "V": "m/s"}
-    header = ["case_id", "label"] + [f"{k} [{units[k]}]" if k in units else k for k in keys]
+    label = {"a_inf": "a"}          # the column names the issue asks for: a [m/s], M
+    header = ["case_id", "label"] + [f"{label.get(k, k)} [{units[k]}]" if k in units else k
+                                     for k in keys]
     rows = [[c.id, c.label] + [c.definition.get(k) for k in keys] for c in cases]
     return write_csv(out / "cases.csv", header, rows)
 

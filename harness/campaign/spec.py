@@ -14,12 +14,11 @@ campaign recomputes only the cases whose definition changed).
 
 Atmosphere and speeds (SI throughout)
 -------------------------------------
-ISA density: troposphere ρ = ρ₀ (T/T₀)^(g₀/(λR) − 1), T = T₀ − λh
-(T₀ = 288.15 K, λ = 0.0065 K/m, ρ₀ = 1.225 kg/m³, R = 287.05287 J/(kg K),
-g₀ = 9.80665 m/s²) up to 11 km; isothermal above (216.65 K,
-ρ = ρ₁₁ exp(−g₀ (h − 11 km)/(R T₁₁))).  A flight point's speed is given as
-EAS or TAS; V_TAS = V_EAS √(ρ₀/ρ).  The model runs on TAS and the true
-density.
+ISA (:mod:`epw_mmae.atmosphere`, the model's own): density and speed of
+sound from the altitude, troposphere ρ = ρ₀ (T/T₀)^(g₀/(λR) − 1),
+T = T₀ − λh up to 11 km, isothermal above; a = √(γ R T).  A flight point's
+speed is given as EAS or TAS; V_TAS = V_EAS √(ρ₀/ρ).  The model runs on TAS,
+the true density and the speed of sound of the altitude (M = V_TAS / a).
 
 CS-25 data (physics-data sections 3 and 4)
 ------------------------------------------
@@ -47,6 +46,7 @@ from typing import Any
 from epw_mmae import inputs as epw_inputs
 from epw_mmae import limits
 from epw_mmae.aircraft import AircraftError, example_path, parse_aircraft
+from epw_mmae.atmosphere import RHO0, isa_density, isa_speed_of_sound
 from epw_mmae.datafile import InputError, file_failer, parse_toml, read_text
 from epw_mmae.engines import EngineInputs, preset_inputs
 
@@ -72,7 +72,9 @@ __all__ = [
     "default_campaign_path",
     "eas_from_tas",
     "expand_cases",
+    "gust_step",
     "isa_density",
+    "isa_speed_of_sound",
     "load_campaign",
     "mount_from_json",
     "mount_to_json",
@@ -82,7 +84,7 @@ __all__ = [
 ]
 
 #: version of the case definition and result layout; part of every case's identity
-CASE_FORMAT = 1
+CASE_FORMAT = 2
 #: the six section-load components, in the order of the stored vectors
 COMPONENTS = ("F_x", "F_y", "F_z", "M_x", "M_y", "M_z")
 COMPONENT_UNITS = {"F_x": "N", "F_y": "N", "F_z": "N", "M_x": "N.m", "M_y": "N.m", "M_z": "N.m"}
@@ -90,13 +92,7 @@ COMPONENT_UNITS = {"F_x": "N", "F_y": "N", "F_z": "N", "M_x": "N.m", "M_y": "N.m
 CAMPAIGN_FILE_MAX_BYTES = limits.CAMPAIGN_FILE_MAX_BYTES
 MAX_CASES = 1_000_000
 
-# ISA (ICAO Doc 7488) constants
-RHO0 = 1.225          # [kg/m3]
-T0 = 288.15           # [K]
-LAPSE = 0.0065        # [K/m]
-R_AIR = 287.05287     # [J/(kg K)]
-G0 = 9.80665          # [m/s2]
-H_TROPOPAUSE = 11000.0  # [m]
+# ISA (ICAO Doc 7488): the model's atmosphere (epw_mmae.atmosphere), re-exported here
 ALT_MAX = 18288.0     # [m] top of the CS-25.341(a)(5) gust table (60,000 ft)
 
 _DEFAULT_PAIRS = (("M_x", "M_z"), ("M_x", "F_y"))
@@ -121,18 +117,17 @@ class CampaignError(InputError):
 # atmosphere
 # --------------------------------------------------------------------------
 
-def isa_density(altitude_m: float) -> float:
-    """ISA air density [kg/m³] at geopotential altitude ``altitude_m`` [m],
-    0 <= h <= 20 000 (troposphere formula to 11 km, isothermal above)."""
-    h = float(altitude_m)
-    if not (math.isfinite(h) and 0.0 <= h <= 20000.0):
-        raise ValueError(f"isa_density: altitude {altitude_m!r} m (allowed: 0 .. 20000 m)")
-    expo = G0 / (LAPSE * R_AIR) - 1.0
-    if h <= H_TROPOPAUSE:
-        return RHO0 * ((T0 - LAPSE * h) / T0) ** expo
-    T11 = T0 - LAPSE * H_TROPOPAUSE
-    rho11 = RHO0 * (T11 / T0) ** expo
-    return rho11 * math.exp(-G0 * (h - H_TROPOPAUSE) / (R_AIR * T11))
+#: every discrete gust is resolved by at least this many steps (issue 22, item 3)
+MIN_STEPS_PER_GUST = 40
+
+
+def gust_step(step_max: float, H: float, V_tas: float) -> float:
+    """The time step [s] of a gust of gradient ``H`` [m] at ``V_tas`` [m/s]:
+    ``step_max`` unless the gust (2H/V long) would get fewer than
+    :data:`MIN_STEPS_PER_GUST` steps, then exactly that many
+    (2H / (V MIN_STEPS_PER_GUST))."""
+    duration = 2.0 * float(H) / float(V_tas)
+    return float(min(float(step_max), duration / MIN_STEPS_PER_GUST))
 
 
 def tas_from_eas(V_eas: float, rho: float) -> float:
@@ -185,6 +180,8 @@ class FlightPoint:
         Equivalent and true airspeed [m/s].
     rho : float
         ISA density [kg/m³].
+    a : float
+        ISA speed of sound [m/s]; the Mach number is ``V_TAS / a``.
     fuel_fractions : tuple of float
         Wing fuel states [1] run at this point.
     at_VD : bool
@@ -196,8 +193,14 @@ class FlightPoint:
     V_EAS: float
     V_TAS: float
     rho: float
+    a: float
     fuel_fractions: tuple[float, ...]
     at_VD: bool = False
+
+    @property
+    def mach(self) -> float:
+        """Mach number V_TAS / a [1]."""
+        return self.V_TAS / self.a
 
 
 @dataclass(frozen=True)
@@ -212,7 +215,9 @@ class GustSpec:
     directions : tuple of str
         ``up`` and/or ``down``.
     step : float
-        Time step [s] (the input is held over each step, sampled at its midpoint).
+        Largest time step [s] (the input is held over each step, sampled at its
+        midpoint); a gust shorter than MIN_STEPS_PER_GUST steps gets a step
+        of its duration / MIN_STEPS_PER_GUST (:func:`gust_step`).
     t0 : float
         Time the gust reaches the nose [s].
     record_after : float
@@ -782,17 +787,20 @@ def parse_campaign(data: Mapping[str, Any], source: str = "campaign", *,
         if not (math.isfinite(alt) and 0.0 <= alt <= ALT_MAX and math.isfinite(V)
                 and 0.0 < V < limits.V_MAX):
             continue            # already reported
-        rho = isa_density(alt)
+        rho, a = isa_density(alt), isa_speed_of_sound(alt)
         V_tas = tas_from_eas(V, rho) if speed == "EAS" else V
         V_eas = V if speed == "EAS" else eas_from_tas(V, rho)
         if not (limits.V_MIN_FLIGHT <= V_tas < limits.V_MAX):
             r.add(f"{p}V: {V:g} m/s {speed} is {V_tas:.1f} m/s TAS at {alt:g} m (allowed: "
                   f"{limits.V_MIN_FLIGHT:g} <= V_TAS < {limits.V_MAX:g} m/s, the model is "
                   "subsonic)")
+        else:
+            r.problems += [f"{p}V: {V:g} m/s {speed} at {alt:g} m (ISA a = {a:.2f} m/s): {m}"
+                           for m in limits.check_mach(V_tas, a)]
         if math.isfinite(Z_mo) and alt > Z_mo:
             r.add(f"{p}altitude: {alt:g} m is above aircraft_masses.Z_mo = {Z_mo:g} m "
                   "(allowed: <= Z_mo)")
-        fps.append(FlightPoint(fname, alt, V_eas, V_tas, rho,
+        fps.append(FlightPoint(fname, alt, V_eas, V_tas, rho, a,
                                q_fuel if q_fuel is not None else fuel, at_VD))
     if not fl:
         r.add("flight_points: missing (at least one [[flight_points]] is required)")
@@ -1001,7 +1009,8 @@ def expand_cases(c: Campaign) -> list[Case]:
         U_ref = float(epw_inputs.cs25_reference_gust_velocity(f.altitude, at_VD=f.at_VD))
         U_sig_ref = float(epw_inputs.cs25_turbulence_intensity(f.altitude, at_VD=f.at_VD))
         fp = {"flight_point": f.name, "altitude_m": _num(f.altitude), "V_EAS": _num(f.V_EAS),
-              "V_TAS": _num(f.V_TAS), "rho": _num(f.rho), "at_VD": bool(f.at_VD),
+              "V_TAS": _num(f.V_TAS), "rho": _num(f.rho), "a_inf": _num(f.a),
+              "M": _num(f.mach), "at_VD": bool(f.at_VD),
               "F_g": _num(F_g)}
         for ff in f.fuel_fractions:
             for mv in c.mounts:
@@ -1014,7 +1023,8 @@ def expand_cases(c: Campaign) -> list[Case]:
                             add({"type": "gust", **common, "H": _num(H), "direction": dr,
                                  "U_ref_EAS": _num(U_ref), "U_ds_EAS": _num(U_eas),
                                  "U_ds_TAS": _num(U_eas * math.sqrt(RHO0 / f.rho)),
-                                 "step": _num(c.gust.step), "t0": _num(c.gust.t0),
+                                 "step": _num(gust_step(c.gust.step, H, f.V_TAS)),
+                                 "t0": _num(c.gust.t0),
                                  "record_after": _num(c.gust.record_after),
                                  "pairs": [list(p) for p in c.potato_pairs]},
                                 f"gust {f.name} fuel {ff:g} H {H:.4g} m {dr} [{mv.name}]")
@@ -1054,7 +1064,8 @@ def campaign_summary(c: Campaign) -> dict:
         "masses": {"MTOW_kg": c.masses.MTOW, "MLW_kg": c.masses.MLW, "MZFW_kg": c.masses.MZFW,
                    "Z_mo_m": c.masses.Z_mo},
         "flight_points": [{"name": f.name, "altitude_m": f.altitude, "V_EAS_m_s": f.V_EAS,
-                           "V_TAS_m_s": f.V_TAS, "rho_kg_m3": f.rho,
+                           "V_TAS_m_s": f.V_TAS, "rho_kg_m3": f.rho, "a_m_s": f.a,
+                           "M": f.mach,
                            "fuel_fractions": list(f.fuel_fractions), "at_VD": f.at_VD,
                            "F_g": c.masses.F_g(f.altitude)} for f in c.flight_points],
         "gust": {"enabled": c.gust.enabled, "gradients_m": list(c.gust.gradients),
