@@ -47,11 +47,12 @@ jobs:
           export SOURCE_DATE_EPOCH
           python build_fmu.py --dest artifact
           python build_fmu.py --native --dest artifact
+          python build_fmu.py --native --fmi-version 3 --dest artifact
           sha256sum artifact/*.fmu
-      - name: the regression kit against both FMUs
+      - name: the regression kit against the three FMUs
         run: |
           . .venv/bin/activate
-          for fmu in EnginePylonWing EnginePylonWingNative; do
+          for fmu in EnginePylonWing EnginePylonWingNative EnginePylonWingNative-fmi3; do
             python -m harness regress "artifact/$fmu.fmu" --suite harness/data/regression \
               --out "artifact/regression/$fmu"
           done
