@@ -433,6 +433,28 @@ def _num(v) -> str:
     return repr(float(v))
 
 
+def _units_logs_experiment(root, ex, units, default_experiment, std: str) -> None:
+    """The UnitDefinitions, LogCategories and DefaultExperiment elements, the
+    same in both standards' modelDescriptions (``std``: ``fmi2`` or ``fmi3``,
+    named in the log categories' descriptions)."""
+    used = {v.unit for v in ex.variables if v.type == "Real"}
+    missing = sorted(u for u in used if u is None or u not in units)
+    if missing:
+        raise ExportError([f"units without a definition in epw_mmae.interface.UNIT_DEFINITIONS: {missing}"])
+    ud = ET.SubElement(root, "UnitDefinitions")
+    for name, exps in units.items():
+        u = ET.SubElement(ud, "Unit", {"name": name})
+        ET.SubElement(u, "BaseUnit", {k: str(e) for k, e in exps.items()})
+    lc = ET.SubElement(root, "LogCategories")
+    for name, text in (("logStatusWarning", f"messages with status {std}Warning"),
+                       ("logStatusDiscard", f"messages with status {std}Discard (always logged)"),
+                       ("logStatusError", f"messages with status {std}Error (always logged)"),
+                       ("logStatusFatal", f"messages with status {std}Fatal (always logged)"),
+                       ("logAll", "all messages")):
+        ET.SubElement(lc, "Category", {"name": name, "description": text})
+    ET.SubElement(root, "DefaultExperiment", dict(default_experiment))
+
+
 def model_description(ex: Export, guid: str, generated: str | None = None) -> bytes:
     """modelDescription.xml of the native FMU; ``generated``: its
     ``generationDateAndTime`` (``reproducible_fmu.fmi_date``; None: left out)."""
@@ -455,22 +477,7 @@ def model_description(ex: Export, guid: str, generated: str | None = None) -> by
     sf = ET.SubElement(cs, "SourceFiles")
     for f in C_SOURCES:
         ET.SubElement(sf, "File", {"name": f})
-    used = {v.unit for v in ex.variables if v.type == "Real"}
-    missing = sorted(u for u in used if u is None or u not in units)
-    if missing:
-        raise ExportError([f"units without a definition in epw_mmae.interface.UNIT_DEFINITIONS: {missing}"])
-    ud = ET.SubElement(root, "UnitDefinitions")
-    for name, exps in units.items():
-        u = ET.SubElement(ud, "Unit", {"name": name})
-        ET.SubElement(u, "BaseUnit", {k: str(e) for k, e in exps.items()})
-    lc = ET.SubElement(root, "LogCategories")
-    for name, text in (("logStatusWarning", "messages with status fmi2Warning"),
-                       ("logStatusDiscard", "messages with status fmi2Discard (always logged)"),
-                       ("logStatusError", "messages with status fmi2Error (always logged)"),
-                       ("logStatusFatal", "messages with status fmi2Fatal (always logged)"),
-                       ("logAll", "all messages")):
-        ET.SubElement(lc, "Category", {"name": name, "description": text})
-    ET.SubElement(root, "DefaultExperiment", dict(default_experiment))
+    _units_logs_experiment(root, ex, units, default_experiment, "fmi2")
     mv = ET.SubElement(root, "ModelVariables")
     outputs, initial_unknowns = [], []
     for i, v in enumerate(ex.variables, start=1):
@@ -536,22 +543,7 @@ def model_description3(ex: Export, token: str, generated: str | None = None) -> 
         "providesIntermediateUpdate": "false", "mightReturnEarlyFromDoStep": "false",
         "canReturnEarlyAfterIntermediateUpdate": "false", "hasEventMode": "false",
         "providesEvaluateDiscreteStates": "false"})
-    used = {v.unit for v in ex.variables if v.type == "Real"}
-    missing = sorted(u for u in used if u is None or u not in units)
-    if missing:
-        raise ExportError([f"units without a definition in epw_mmae.interface.UNIT_DEFINITIONS: {missing}"])
-    ud = ET.SubElement(root, "UnitDefinitions")
-    for name, exps in units.items():
-        u = ET.SubElement(ud, "Unit", {"name": name})
-        ET.SubElement(u, "BaseUnit", {k: str(e) for k, e in exps.items()})
-    lc = ET.SubElement(root, "LogCategories")
-    for name, text in (("logStatusWarning", "messages with status fmi3Warning"),
-                       ("logStatusDiscard", "messages with status fmi3Discard (always logged)"),
-                       ("logStatusError", "messages with status fmi3Error (always logged)"),
-                       ("logStatusFatal", "messages with status fmi3Fatal (always logged)"),
-                       ("logAll", "all messages")):
-        ET.SubElement(lc, "Category", {"name": name, "description": text})
-    ET.SubElement(root, "DefaultExperiment", dict(default_experiment))
+    _units_logs_experiment(root, ex, units, default_experiment, "fmi3")
     mv = ET.SubElement(root, "ModelVariables")
     # FMI 3.0 requires the independent variable; its value reference follows
     # the table's (it is not in the model's table: the time is not got or set)
