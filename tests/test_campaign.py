@@ -571,7 +571,8 @@ def test_short_gust_resolved_by_40_steps():
     at FL300, 2H/V = 0.079 s) at least 40 steps, and its pylon-root peaks are
     within 0.5 % of those of a 10x finer step (the campaign's old 0.01 s step
     was 11 % low on the inner pylon's M_z)."""
-    from harness.campaign.spec import MIN_STEPS_PER_GUST, default_campaign_path, gust_step
+    from harness.campaign.schema import MIN_STEPS_PER_GUST, gust_step
+    from harness.campaign.spec import default_campaign_path
     camp = load_campaign(default_campaign_path())
     cases = expand_cases(camp)
     for c in cases:

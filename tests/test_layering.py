@@ -47,10 +47,10 @@ OPTIONAL_OUTSIDE = {"nastran.deck": {"pyNastran"}, "nastran.export": {"pyNastran
 #: command line of them all; the regression kit (tube, files, runs, reports,
 #: its command) beside the studies, over the FMU runner and the shared command line
 HARNESS_LAYERS = [
-    {"mount_file", "progress", "regress.tube"},
+    {"mount_file", "progress", "regress.tube", "campaign.schema", "campaign.values"},
     {"fmu_run", "welch", "host_env", "regress.scenario"},
     {"toolkit", "regress.run"},
-    {"cli", "regress.report"},
+    {"cli", "regress.report", "campaign.matrix"},
     {"regress.command"},
     {"studies.tune", "studies.modes", "studies.flutter", "campaign.spec"},
     {"mounts", "campaign.cases"},

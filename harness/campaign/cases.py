@@ -1,7 +1,7 @@
 """Load-case campaigns, part 2: the case runners (what a Dask worker executes).
 
 :func:`run_case` takes one case definition (a plain dict, see
-:func:`harness.campaign.spec.expand_cases`) and the aircraft file's text and
+:func:`harness.campaign.matrix.expand_cases`) and the aircraft file's text and
 returns a JSON-able result; it keeps no state between calls except caches
 of the models it built (per process, bounded), so any worker can run any
 case and the same case gives the same numbers everywhere.
@@ -60,13 +60,9 @@ from epw_mmae.datafile import tomllib
 from epw_mmae.frequency import runway_psd_freq, runway_transfer, transfer
 from epw_mmae.stepping import DiscreteStepper
 
-from .spec import (
-    CASE_FORMAT,
-    COMPONENTS,
-    canonical_json,
-    case_id,
-    mount_from_json,
-)
+from ..toolkit import mount_from_json
+from .matrix import canonical_json, case_id
+from .schema import CASE_FORMAT, COMPONENTS
 
 __all__ = ["clear_caches", "convex_hull", "design_ellipse", "gust_history", "gust_twin",
            "mirror_gust_result", "run_case", "run_cases"]
@@ -418,7 +414,7 @@ def run_case(definition: Mapping[str, Any], aircraft_text: str | None = None) ->
     Parameters
     ----------
     definition : mapping
-        A case definition of :func:`harness.campaign.spec.expand_cases`.
+        A case definition of :func:`harness.campaign.matrix.expand_cases`.
     aircraft_text : str, optional
         The aircraft file's TOML text (None or "": the built-in example); its
         SHA-256 must be the definition's ``aircraft_sha256``.

@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from .cases import convex_hull, design_ellipse
-from .spec import COMPONENT_UNITS, COMPONENTS, Campaign, Case
+from .schema import COMPONENT_UNITS, COMPONENTS, Campaign, Case
 
 __all__ = [
     "Accumulator",

@@ -7,7 +7,8 @@ and turbulence envelopes, taxi, correlated loads and potato plots, resumable.
 
 The parts:
 
-- :mod:`harness.campaign.spec`   the campaign file, validated, and its cases with stable ids;
+- :mod:`harness.campaign.spec`   the campaign file, validated (:mod:`~harness.campaign.schema`,
+  :mod:`~harness.campaign.values`), and its cases with stable ids (:mod:`~harness.campaign.matrix`);
 - :mod:`harness.campaign.cases`  one case (gust in the time domain, turbulence and taxi in
   the frequency domain): what a worker runs;
 - :mod:`harness.campaign.post`   envelopes, correlated loads, critical cases, potato plots;
@@ -69,21 +70,12 @@ from ..cli import add_study_arguments
 from ..fmu_run import single_blas_thread
 from ..progress import progress as progress_display
 from ..toolkit import json_default as _jsonable
+from ..toolkit import mount_from_json
 from .cases import gust_history, gust_twin, mirror_gust_result, run_case, run_cases
+from .matrix import campaign_summary, case_id, expand_cases
 from .post import postprocess, write_csv
-from .spec import (
-    CASE_FORMAT,
-    COMPONENT_UNITS,
-    COMPONENTS,
-    Campaign,
-    CampaignError,
-    Case,
-    campaign_summary,
-    case_id,
-    expand_cases,
-    load_campaign,
-    mount_from_json,
-)
+from .schema import CASE_FORMAT, COMPONENT_UNITS, COMPONENTS, Campaign, CampaignError, Case
+from .spec import load_campaign
 
 __all__ = [
     "THREAD_ENV",

@@ -54,7 +54,7 @@ from epw_mmae.inputs import (
 from epw_mmae.statespace import build_model
 
 from .. import fmu_run
-from ..campaign.spec import gust_step
+from ..campaign.schema import gust_step
 from ..cli import add_atmosphere_arguments, add_study_arguments, print_summary, study_kwargs
 from ..cli import atmosphere as atmosphere_of
 from ..mounts import mounts_as_dict, study_setup
@@ -243,7 +243,7 @@ def gust(*, quick: bool = False, out="results/gust", aircraft=None, mount="tuned
     step : float
         Largest FMU communication step [s]; a gradient whose gust (2H/V) would
         get fewer than 40 steps gets 2H/(40 V)
-        (:func:`harness.campaign.spec.gust_step`).
+        (:func:`harness.campaign.schema.gust_step`).
     t0 : float
         Time the gust reaches the nose [s].
     window : float, optional
