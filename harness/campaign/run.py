@@ -440,11 +440,7 @@ def fmu_spot_check(camp: Campaign, cases: Sequence[Case], fmu=None) -> list[dict
         h = float(d["step"])
         r = fmu_run.simulate((t.size - 1) * h, h, common, inputs={"gust.w_y": (t, w)},
                              parameters=params, mount=mount_from_json(d["mount_values"]),
-                             fmu=fmu)
-        if len(r) != t.size:
-            raise RuntimeError(f"the FMU stopped at t = {float(r['time'][-1]):g} s of "
-                               f"{float(t[-1]):g} s (a step returned fmi2Discard; fmpy with "
-                               "debug_logging=True shows the FMU's message)")
+                             fmu=fmu)     # a run cut short raises FmuRunError with the FMU's log
         errs = {}
         for o in common:
             y = Y[:, names.index(o)]
