@@ -36,6 +36,7 @@ one thread (the ``*_set_num_threads`` entry points of OpenBLAS, found through
 from __future__ import annotations
 
 import atexit
+import collections
 import contextlib
 import ctypes
 import importlib.util
@@ -441,13 +442,13 @@ class _FmuLog:
 
     def __init__(self, fmu: Path):
         self.fmu = fmu
-        self.lines: list[str] = []
+        self.lines: collections.deque[str] = collections.deque(maxlen=200)
 
     def __call__(self, component, instance_name, status, category, message):
         label = self._LABELS[status] if 0 <= status < len(self._LABELS) else str(status)
         text = message.decode("utf-8", "replace") if isinstance(message, bytes) else str(message)
         line = f"[{label}] {text}"
-        self.lines = (self.lines + [line])[-200:]
+        self.lines.append(line)
         if status == 1:
             print(f"{self.fmu.name}: {line}", file=sys.stderr, flush=True)
 
