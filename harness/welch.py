@@ -276,7 +276,7 @@ def sampled_crossing_rate(f: np.ndarray, psd: np.ndarray, dt: float) -> np.ndarr
     S = np.asarray(psd, float)
     S = S.reshape(S.shape[0], -1)
     c = np.cos(2.0 * np.pi * np.asarray(f, float) * dt)[:, None]
-    rho = np.trapezoid(S * c, f, axis=0) / np.trapezoid(S, f, axis=0)
+    rho = spectral.trapezoid(S * c, f, axis=0) / spectral.trapezoid(S, f, axis=0)
     return np.arccos(np.clip(rho, -1.0, 1.0)) / (2.0 * np.pi * dt)
 
 

@@ -34,8 +34,10 @@ import numpy as np
 import scipy.linalg
 from numpy.typing import ArrayLike
 
-# numpy >= 2.0 has trapezoid, numpy 1.x trapz (the Nastran environment's numpy 1.26)
-_trapezoid = getattr(np, "trapezoid", None) or np.trapz
+#: The trapezoid rule, ``trapezoid(y, x, axis=-1)``: numpy >= 2.0 has
+#: ``np.trapezoid``, numpy 1.x ``np.trapz`` (the Nastran environment's numpy
+#: 1.26); the harness uses this one name so that it runs on both.
+trapezoid = getattr(np, "trapezoid", None) or np.trapz
 
 __all__ = [
     "A_bar",
@@ -49,6 +51,7 @@ __all__ = [
     "rms",
     "siso_response_psd",
     "spectral_moments",
+    "trapezoid",
     "zero_crossing_rate",
 ]
 
@@ -470,7 +473,7 @@ def spectral_moments(
     w = (2.0 * np.pi * f).reshape((-1,) + (1,) * (Gm.ndim - 1))
     vals = []
     for i in orders:
-        m = _trapezoid(w ** float(i) * Gm, f, axis=0)
+        m = trapezoid(w ** float(i) * Gm, f, axis=0)
         vals.append(float(m) if np.ndim(m) == 0 else m)
     return SpectralMoments(tuple(float(i) for i in orders), tuple(vals))
 
@@ -535,5 +538,5 @@ def A_bar(f_hz: ArrayLike, h: ArrayLike, G_unit: ArrayLike) -> float | np.ndarra
         problems.append(f"G_unit must be >= 0 with shape {f.shape}, got {Gu.shape}")
     _raise_if(problems, "A_bar")
     g = np.abs(hv) ** 2 * Gu.reshape((-1,) + (1,) * (hv.ndim - 1))
-    out = np.sqrt(_trapezoid(g, f, axis=0))
+    out = np.sqrt(trapezoid(g, f, axis=0))
     return float(out) if np.ndim(out) == 0 else out

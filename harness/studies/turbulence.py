@@ -60,6 +60,7 @@ from pathlib import Path
 import numpy as np
 import scipy.signal as sig
 from epw_mmae import inputs as epw_inputs
+from epw_mmae import spectral
 from epw_mmae.frequency import transfer
 from epw_mmae.statespace import LinearSystem, build_model
 from epw_mmae.stepping import discretise_zoh
@@ -448,7 +449,7 @@ def _psd_rms(psd, f_hi: float) -> float:
     """√∫ psd df from 1e-6 Hz to f_hi on a log grid (the gust PSD is flat below
     V/(2πL) and carries much of its variance there)."""
     f = np.geomspace(1e-6, f_hi, 20001)
-    return float(math.sqrt(np.trapezoid(psd(f), f)))
+    return float(math.sqrt(spectral.trapezoid(psd(f), f)))
 
 
 def plot_turbulence(path: Path, f, S_vk, welch, sigma, V, outputs, label) -> Path:
