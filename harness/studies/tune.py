@@ -111,6 +111,7 @@ __all__ = [
     "RELEASED_SCHEMES",
     "ROBUST_BOX",
     "TONE_F_MAX_HZ",
+    "MarginNotMet",
     "engine_tone_damping",
     "register",
     "result_mount",
@@ -144,6 +145,12 @@ def scheme_inputs(ac, scheme: str, released) -> dict[str, EngineInputs]:
 def result_mount(result: dict) -> dict[str, EngineInputs]:
     """The tuned mount (all engines) of a :func:`tune` result."""
     return mount_from_start_values(result["mount_start_values"])
+
+
+class MarginNotMet(ValueError):
+    """No mount the tuning may keep meets the flutter margin: a property of
+    the aircraft file (its mounts, V_D and the margin factor), reported as a
+    refused input (the command line's exit status 2), not as a bug."""
 
 
 @dataclass(frozen=True)
@@ -342,17 +349,27 @@ def _keep_margin(ctx, key, scheme, opt, maps, B, Dd, V_req, dV, processes, check
         if x_pass is None:
             # none of the best ranked: the stiffest spring of the grid with the
             # tuned damper, or with any damper of the grid (close to the
-            # original, stiff mount)
-            for dd in [opt[e][1]] + [float(v) for v in Dd]:
-                c = (float(B[-1]), dd)
+            # original, stiff mount); last, the released bond's own original
+            # spring and damper, which is the original mount itself (it may lie
+            # outside the grid: the example's bonds are 5e8 against the grid's
+            # 3e8)
+            bond = ctx.ac.schemes[scheme].bond - 1
+            mount = ctx.ac.engine(e).mount
+            original = (float(mount.b_d[bond]), float(mount.d_d[bond]))
+            for c in [(float(B[-1]), dd) for dd in [opt[e][1]] + [float(v) for v in Dd]] \
+                    + [original]:
                 s_ = _margin_case((key, scheme, tuple({**fixed, e: c}.items()), V_req, dV))
                 checked[e].append((c[0], c[1], s_ is None))
                 if s_ is None:
                     x_pass = c
                     break
         if x_pass is None:
-            raise RuntimeError(f"{scheme}: no candidate mount of the {e} engine keeps the "
-                               f"flutter margin (no growing root below {V_req:g} m/s)")
+            raise MarginNotMet(f"{scheme}: no mount of the {e} engine keeps the flutter margin, "
+                               f"not even its original one (a growing root below {V_req:g} m/s "
+                               f"with the engines fixed so far: "
+                               f"{', '.join(fixed) or 'none'}); the aircraft's original "
+                               "mounts do not meet it either, or the others' tuned mounts "
+                               "take it away")
         lo, hi = np.log10(x_pass), np.log10(opt[e])      # lo passes, hi fails
         for _ in range(bisections):
             mid = 0.5 * (lo + hi)
@@ -373,8 +390,10 @@ def _keep_margin(ctx, key, scheme, opt, maps, B, Dd, V_req, dV, processes, check
         # only when it would improve on the best feasible one
         from scipy.optimize import minimize
 
-        lb_ = np.log10([B[0], Dd[0]])
-        ub_ = np.log10([B[-1], Dd[-1]])
+        # the search box: the grid's, widened to the passing point (the
+        # original mount may lie outside the grid)
+        lb_ = np.minimum(np.log10([B[0], Dd[0]]), np.log10(x_pass))
+        ub_ = np.maximum(np.log10([B[-1], Dd[-1]]), np.log10(x_pass))
 
         def neg(x):
             c = tuple(float(v) for v in 10 ** np.clip(x, lb_, ub_))
@@ -403,7 +422,7 @@ def _keep_margin(ctx, key, scheme, opt, maps, B, Dd, V_req, dV, processes, check
     s_ = _margin_case((key, scheme, tuple(fixed.items()), V_req, dV))
     if s_ is not None:
         s_ = ctx.unstable_speed(scheme_inputs(ctx.ac, scheme, tuple(fixed.items())), V_req, dV)
-        raise RuntimeError(f"{scheme}: the engines' mounts that keep the flutter margin alone "
+        raise MarginNotMet(f"{scheme}: the engines' mounts that keep the flutter margin alone "
                            f"flutter together at {s_:.1f} m/s")
     return fixed, notes
 
