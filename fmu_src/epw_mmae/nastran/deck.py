@@ -963,10 +963,16 @@ def _pieces(asm: _Assembler, lam_g, which: str, scale: float, labels: list):
     """The g-set mass (``which = "M"``, WTMASS ``scale`` applied) or stiffness
     (``"K"``) in the basic frame as pieces: ``(rows, cols, vals, piece)``, the
     pieces indexing ``labels`` (shared by both, extended here).  A piece is an
-    element or mass card (``CBAR 12``, ``CONM2 95``); a DMIG is split by the
-    pair of grids each entry couples (``DMIG MCORR 12 13``), so that a free
-    body takes the entries between its own grids, as Nastran's MONPNT1 sums
-    its grids.  Each piece is written with both triangles, exactly symmetric."""
+    element or mass card (``CBAR 12``, ``CONM2 95``).  A DMIG whose entries
+    couple each of its grids with every other (an element's matrix: the
+    export's ``MC12`` on the two grids of CBAR 12) is one piece as well
+    (``DMIG MC12``): a free body takes it only when wholly on its grids, as an
+    element.  Any other DMIG (a sum over many elements) is split by the pair
+    of grids each entry couples (``DMIG MCORR 12 13``), so that a free body
+    takes the entries between its own grids, as Nastran's MONPNT1 sums its
+    grids.  The pattern is the entries the card lists (a listed zero couples),
+    never their values.  Each piece is written with both triangles, exactly
+    symmetric."""
     index = {t: k for k, t in enumerate(labels)}
 
     def pid(tag: str) -> int:
@@ -988,13 +994,23 @@ def _pieces(asm: _Assembler, lam_g, which: str, scale: float, labels: list):
         # u_basic = Lambda u_g: the basic-frame mass is Lambda M_g Lambda^T
         B = (lam_g @ sp.csr_matrix((np.asarray(A, float), (I, J)), shape=(N, N))
              @ lam_g.T).tocoo()
+        R.append(B.row.astype(np.int64))
+        C.append(B.col.astype(np.int64))
+        V.append(B.data * scale)
+        # the grids the card's own entries couple (Lambda is block diagonal by
+        # grid: it moves no entry to another pair of grids)
+        I, J = np.asarray(I, np.int64), np.asarray(J, np.int64)
+        grids = np.unique(np.concatenate([I, J]) // 6)
+        off = np.unique(np.column_stack([np.minimum(I, J) // 6, np.maximum(I, J) // 6]),
+                        axis=0)
+        off = off[off[:, 0] != off[:, 1]]
+        if len(off) == len(grids) * (len(grids) - 1) // 2:
+            P.append(np.full(len(B.row), pid(tag), np.int64))
+            continue
         gi, gj = np.minimum(B.row, B.col) // 6, np.maximum(B.row, B.col) // 6
         pairs, inv = np.unique(np.column_stack([gi, gj]), axis=0, return_inverse=True)
         ids = np.array([pid(f"{tag} {int(asm.nids[a])} {int(asm.nids[b])}") for a, b in pairs],
                        np.int64)
-        R.append(B.row.astype(np.int64))
-        C.append(B.col.astype(np.int64))
-        V.append(B.data * scale)
         P.append(ids[np.asarray(inv).ravel()])
     cat = np.concatenate
     if not R:

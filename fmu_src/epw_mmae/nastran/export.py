@@ -110,41 +110,95 @@ def _bdf(st, bld, n_modes):
     return model
 
 
-def _case_control(model, dmig: bool):
+def _case_control(model):
     from pyNastran.bdf.case_control_deck import CaseControlDeck
 
     lines = ["TITLE = EnginePylonWing airframe (epw_mmae beam builder)", "SPC = 1",
-             "METHOD = 1", "DISPLACEMENT(PLOT) = ALL"]
-    if dmig:
-        lines += ["K2GG = KCORR, KCORRL", "M2GG = MCORR, MCORRL"]
-    lines += ["SUBCASE 1", "  LABEL = normal modes", "BEGIN BULK"]
+             "METHOD = 1", "DISPLACEMENT(PLOT) = ALL",
+             "SUBCASE 1", "  LABEL = normal modes", "BEGIN BULK"]
     model.case_control_deck = CaseControlDeck(lines)
 
 
-def _write(model, path: Path):
+def _selection(key: str, names: list[str]) -> list[str]:
+    """``K2GG = A, B, ...`` as case control lines of at most 72 characters
+    (a line ending in a comma continues on the next, as Nastran reads it)."""
+    lines, cur = [], f"{key} = "
+    for k, name in enumerate(names):
+        item = name + ("," if k < len(names) - 1 else "")
+        if len(cur) + len(item) + 1 > 72:
+            lines.append(cur.rstrip())
+            cur = "    "
+        cur += item + " "
+    lines.append(cur.rstrip())
+    return lines
+
+
+def _write(model, path: Path, selections: dict | None = None):
+    """The deck, with the DMIG selections (``{"K2GG": [names]}``) written into
+    its case control by hand: pyNastran prints a name list as one line, which
+    Nastran's 72-column case control would cut."""
     model.write_bdf(str(path), size=16, is_double=False, enddata=True)
+    if not selections:
+        return
+    text = path.read_text(encoding="utf-8")
+    at = text.index("\nSUBCASE 1\n") + 1
+    add = "".join(line + "\n" for key, names in selections.items() if names
+                  for line in _selection(key, names))
+    path.write_text(text[:at] + add + text[at:], encoding="utf-8")
 
 
-def _printed(name, gc_j, gc_i, vals):
-    """The values of a DMIG as its large-field card prints them (read back)."""
+def _printed(dmigs):
+    """The values of each DMIG ``(name, gc_j, gc_i, vals)`` as its large-field
+    card prints them (written and read back, all in one deck)."""
     from pyNastran.bdf.bdf import BDF
 
     m = BDF(debug=None)
-    m.add_dmig(name, 6, 2, 2, 0, None, gc_j, gc_i, [float(v) for v in vals])
+    for name, gc_j, gc_i, vals in dmigs:
+        m.add_dmig(name, 6, 2, 2, 0, None, gc_j, gc_i, [float(v) for v in vals])
     with tempfile.TemporaryDirectory() as tmp:
         p = Path(tmp) / "dmig.bdf"
         m.write_bdf(str(p), size=16, enddata=True)
         back = BDF(debug=None)
         back.read_bdf(str(p), punch=True)
-    d = back.dmig[name]
-    got = {(tuple(map(int, a)), tuple(map(int, b))): float(v)
-           for a, b, v in zip(d.GCj, d.GCi, d.Real)}
-    return np.array([got[(tuple(a), tuple(b))] for a, b in zip(gc_j, gc_i)])
+    out = []
+    for name, gc_j, gc_i, _ in dmigs:
+        d = back.dmig[name]
+        got = {(tuple(map(int, a)), tuple(map(int, b))): float(v)
+               for a, b, v in zip(d.GCj, d.GCi, d.Real)}
+        out.append(np.array([got[(tuple(a), tuple(b))] for a, b in zip(gc_j, gc_i)]))
+    return out
+
+
+def _lower(D: sp.spmatrix):
+    """The lower triangle of a symmetric g-set matrix as DMIG columns:
+    ``(gc_j, gc_i, vals)`` (grid = node + 1, component 1-6)."""
+    D = sp.tril(D.tocoo()).tocoo()
+    keep = D.data != 0.0
+    r, c, v = D.row[keep], D.col[keep], D.data[keep]
+    order = np.lexsort((r, c))
+    r, c, v = r[order], c[order], v[order]
+    gc_j = [(int(j) // 6 + 1, int(j) % 6 + 1) for j in c]
+    gc_i = [(int(i) // 6 + 1, int(i) % 6 + 1) for i in r]
+    return gc_j, gc_i, v
+
+
+def _card_matrices(pieces, labels, N: int) -> dict:
+    """The deck's g-set matrix of each card, ``{label: csr}``, from a
+    :class:`~.deck.Reduced`'s pieces (both triangles, halves)."""
+    r, c, v, piece = pieces[:4]
+    out = {}
+    order = np.argsort(piece, kind="stable")
+    bounds = np.searchsorted(piece[order], np.arange(len(labels) + 1))
+    for j, lab in enumerate(labels):
+        s = order[bounds[j]:bounds[j + 1]]
+        out[lab] = sp.csr_matrix((v[s], (r[s], c[s])), shape=(N, N))
+    return out
 
 
 def export_structure(st, bld, out_dir, correction: bool = True, n_modes: int | None = None):
     """Write ``airframe.bdf`` for a built structure and its builder
     (:func:`epw_mmae.structure.model._builder`); returns its path."""
+    from ..structure.fe import beam_element
     from ..structure.model import _assemble
     from .deck import read_deck
 
@@ -152,7 +206,7 @@ def export_structure(st, bld, out_dir, correction: bool = True, n_modes: int | N
     out.mkdir(parents=True, exist_ok=True)
     n_modes = st.aircraft.n_modes if n_modes is None else n_modes
     model = _bdf(st, bld, n_modes)
-    _case_control(model, False)
+    _case_control(model)
     path = out / "airframe.bdf"
     if not correction:
         _write(model, path)
@@ -166,29 +220,54 @@ def export_structure(st, bld, out_dir, correction: bool = True, n_modes: int | N
         raise RuntimeError("export: the deck's independent DOF are not the builder's (a bug)")
     if not np.array_equal(red.grid_ids, np.arange(1, st.n_nodes + 1)):
         raise RuntimeError("export: the deck's grids are not the builder's nodes (a bug)")
+    if np.any(red.cd_frames != np.eye(3)):
+        raise RuntimeError("export: the deck's grids are not in the basic frame (a bug)")
     full = _assemble(bld, st.coords, st.T)
-    # each correction on the g-set, at the grids of the elements it corrects (the
-    # builder's full-DOF matrices minus the deck's, before the rigid links: an
-    # element's correction stays between its own grids), as two DMIG: the printed
-    # values (10-11 digits in the large field) and what their printing left out,
-    # summed by the case control (K2GG = KCORR, KCORRL): the deck's K and M are the
-    # builder's to round-off, not to the printing
-    for name, A, B in (("KCORR", full["K_full"], red.K_gg), ("MCORR", full["M_full"], red.M_gg)):
-        D = (sp.csr_matrix(A) - B).toarray()
-        D = 0.5 * (D + D.T)
-        r, c = np.nonzero(np.tril(D))
-        gc_j = [(int(j) // 6 + 1, int(j) % 6 + 1) for j in c]
-        gc_i = [(int(i) // 6 + 1, int(i) % 6 + 1) for i in r]
-        vals = D[r, c]
-        printed = _printed(name, gc_j, gc_i, vals)
-        model.add_dmig(name, 6, 2, 2, 0, None, gc_j, gc_i, [float(v) for v in printed])
-        rest = vals - printed
-        k = np.nonzero(rest)[0]
-        if k.size:
-            model.add_dmig(name + "L", 6, 2, 2, 0, None, [gc_j[q] for q in k],
-                           [gc_i[q] for q in k], [float(rest[q]) for q in k])
-    _case_control(model, True)
-    _write(model, path)
+    N = 6 * st.n_nodes
+    labels = red.stiff_pieces[4]
+    cards = {"K": _card_matrices(red.stiff_pieces, labels, N),
+             "M": _card_matrices(red.mass_pieces, labels, N)}
+    # each element's correction (the builder's element minus the deck's CBAR) as
+    # a DMIG of its own, KC<eid> and MC<eid>, on the element's two grids: the
+    # importer keeps a DMIG whose grids all couple as one piece, as an element, so
+    # a free body takes an element's correction with the element (the beam
+    # builder's cut: the element cut by a section stays wholly inboard).  What
+    # is left, the other cards' printing (CONM2) and what the elements' DMIG
+    # printing (10-11 digits in the large field) left out, is one more DMIG,
+    # KCORRL and MCORRL: the deck's K and M are the builder's to round-off
+    dmigs = {"K": [], "M": []}
+    for k, (a, b, _comp, _cat, up, sa, sb) in enumerate(bld.elements):
+        eid = k + 1
+        Ke, Me, _ = beam_element(st.coords[a], st.coords[b], up, sa, sb)
+        idx = np.r_[6 * a:6 * a + 6, 6 * b:6 * b + 6]
+        for which, E in (("K", sum(Ke.values())), ("M", Me)):
+            deck = cards[which][f"CBAR {eid}"][idx][:, idx].toarray()
+            D = E - deck
+            D = 0.5 * (D + D.T)
+            rr, cc = np.meshgrid(idx, idx, indexing="ij")
+            gc_j, gc_i, vals = _lower(sp.coo_matrix((D.ravel(), (rr.ravel(), cc.ravel())),
+                                                    shape=(N, N)))
+            if len(vals):
+                dmigs[which].append((f"{which}C{eid}", gc_j, gc_i, vals))
+    selections = {}
+    for which, A, B in (("K", full["K_full"], red.K_gg), ("M", full["M_full"], red.M_gg)):
+        printed = _printed(dmigs[which])
+        rest = sp.csr_matrix(A) - B
+        for (name, gc_j, gc_i, _), vals in zip(dmigs[which], printed):
+            model.add_dmig(name, 6, 2, 2, 0, None, gc_j, gc_i, [float(v) for v in vals])
+            rows = [6 * (g - 1) + c - 1 for g, c in gc_i]
+            cols = [6 * (g - 1) + c - 1 for g, c in gc_j]
+            P = sp.coo_matrix((vals, (rows, cols)), shape=(N, N))
+            rest = rest - (P + sp.triu(P.T, 1))
+        rest = 0.5 * (rest + rest.T)
+        names = [d[0] for d in dmigs[which]]
+        gc_j, gc_i, vals = _lower(rest)
+        if len(vals):
+            name = f"{which}CORRL"
+            model.add_dmig(name, 6, 2, 2, 0, None, gc_j, gc_i, [float(v) for v in vals])
+            names.append(name)
+        selections[f"{which}2GG"] = names
+    _write(model, path, selections)
     return path
 
 
