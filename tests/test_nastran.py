@@ -313,6 +313,22 @@ def test_round_trip_of_the_built_in_airframe(tmp_path):
     for card in ("GRID", "CBAR", "PBAR", "CONM2", "RBE2", "SPC1", "MAT1", "EIGRL"):
         assert f"\n{card}" in text, card
     red = read_deck(deck)
+    # a deck Nastran runs: DMIG names of at most 8 characters, each selected by
+    # the case control's K2GG / M2GG (lines of at most 72 columns, continued
+    # after a comma), one per CBAR and one for the rest
+    case = text[text.index("CEND"):text.index("BEGIN BULK")].splitlines()
+    assert max(len(line) for line in case) <= 72
+    model = BDF(debug=None)
+    model.read_bdf(str(deck))
+    n_bar = sum(1 for e in model.elements.values() if e.type == "CBAR")
+    assert all(len(name) <= 8 for name in model.dmig)
+    for key, pre in (("K2GG", "KC"), ("M2GG", "MC")):
+        sel = [n for _, n in model.case_control_deck.subcases[1].get_parameter(key)[0]]
+        assert len(sel) == len(set(sel)) == n_bar + 1 and f"{pre}ORRL" in sel, key
+        assert {f"{pre}{k + 1}" for k in range(n_bar)} <= set(sel), key
+    assert set(model.dmig) == {n for key in ("K2GG", "M2GG") for _, n in
+                               model.case_control_deck.subcases[1].get_parameter(key)[0]}
+    assert not [x for x in red.not_used if x.startswith("DMIG")]
     nm = normal_modes(red)
     st = build_structure(load_aircraft(None))
     bf = basic_forms(st)
@@ -467,6 +483,62 @@ def test_export_command(tmp_path):
     assert [x["rigid"] for x in rows[:4]] == [True, True, True, False]
 
 
+def test_dmig_pieces_an_elements_matrix_whole_a_sum_by_grid_pair(tmp_path):
+    """A DMIG whose grids all couple (an element's matrix) is one mass piece,
+    taken by a free body only when wholly on its grids, as an element; a DMIG
+    summed over a chain (grid 1 does not couple grid 3) or with uncoupled grids
+    is split by grid pair, as before (decks written by the old export read the
+    same)."""
+    from pyNastran.bdf.case_control_deck import CaseControlDeck
+
+    from epw_mmae.structure.model import MassPieces
+
+    m = _beam(3)
+    m.executive_control_lines = ["SOL 103", "CEND"]
+
+    def dmig(name, entries):   # (grid_j, c_j, grid_i, c_i, value), lower triangle
+        m.add_dmig(name, 6, 1, 1, 0, None, [(g, c) for g, c, *_ in entries],
+                   [(g, c) for _, _, g, c, _ in entries], [v for *_, v in entries])
+
+    dmig("MEL", [(2, 2, 2, 2, 1.0), (2, 2, 3, 2, 0.25), (3, 2, 3, 2, 2.0)])
+    dmig("MSUM", [(1, 2, 1, 2, 4.0), (1, 2, 2, 2, 0.5), (2, 2, 2, 2, 8.0), (2, 2, 3, 2, 0.125),
+                  (3, 2, 3, 2, 16.0)])
+    dmig("MLUMP", [(3, 2, 3, 2, 32.0), (4, 2, 4, 2, 64.0)])
+    m.case_control_deck = CaseControlDeck(["SPC = 1", "M2GG = MEL, MSUM,", "  MLUMP",
+                                           "BEGIN BULK"])
+    red = read_deck(_write(m, tmp_path / "dmig.bdf"))
+    r, c, v, piece = red.mass_pieces
+    labels = red.stiff_pieces[4]
+    dm = sorted(lab for lab in labels if lab.startswith("DMIG"))
+    assert dm == ["DMIG MEL", "DMIG MLUMP 3 3", "DMIG MLUMP 4 4", "DMIG MSUM 1 1",
+                  "DMIG MSUM 1 2", "DMIG MSUM 2 2", "DMIG MSUM 2 3", "DMIG MSUM 3 3"]
+    sel = piece == labels.index("DMIG MEL")
+    assert set((r[sel] // 6).tolist()) == {1, 2}          # grids 2 and 3 (indices 1, 2)
+    # the free body on grids 3, 4: CBAR 3, MSUM's (3, 3), MLUMP whole, nothing of MEL
+    pieces = MassPieces(6 * 4, r, c, v, piece)
+    fb = pieces.matrix([2, 3]).toarray()
+    s_ = piece == labels.index("CBAR 3")
+    want = np.zeros((24, 24))
+    np.add.at(want, (r[s_], c[s_]), v[s_])
+    want[6 * 2 + 1, 6 * 2 + 1] += 16.0 + 32.0
+    want[6 * 3 + 1, 6 * 3 + 1] += 64.0
+    assert np.allclose(fb, want, rtol=1e-15, atol=0.0)
+    # with grid 2 in the free body, MEL is in it whole
+    fb2 = pieces.matrix([1, 2, 3]).toarray()
+    assert fb2[6 * 1 + 1, 6 * 2 + 1] == pytest.approx(_beam_mass_12(red, labels, 1, 2)
+                                                      + 0.25 + 0.125, rel=1e-14)
+    assert fb2[6 * 1 + 1, 6 * 1 + 1] == pytest.approx(
+        _beam_mass_12(red, labels, 1, 1) + 1.0 + 8.0, rel=1e-14)
+
+
+def _beam_mass_12(red, labels, i, j, cbars=(2, 3)):
+    """CBARs ``cbars``' (T2 of grid index i, T2 of index j) mass entry."""
+    r, c, v, piece = red.mass_pieces
+    cb = np.isin(piece, [labels.index(f"CBAR {k}") for k in cbars])
+    s_ = cb & (r == 6 * i + 1) & (c == 6 * j + 1)
+    return v[s_].sum()
+
+
 def test_eigrl_nd_counts_every_root_and_v1_v2(tmp_path):
     m = _beam(20, spc="")
     m.add_eigrl(1, nd=9)
@@ -547,17 +619,20 @@ def test_round_trip_through_an_aircraft_file(tmp_path):
     The structural dynamics are the same to the deck's printing: the state
     matrix A to 1e-8 of its norm (its stiffness part goes with f^2, and the
     deck's frequencies are the builder's to 2e-9), the input matrix B and the
-    motion outputs' rows of C (the engines' CM motion and bond forces) to
-    1e-8, the coupled frequencies to 1e-8, the tones' names exactly.  The wing
-    sections' loads are not compared: the export's DMIG corrections (taper,
-    mass offset, rotary inertia that a mean-section CBAR cannot hold) sum the
-    elements meeting at a grid, so the free body at a wing section holds the
-    share of the cut element at the section's grid, which the beam builder
-    leaves inboard (docs/user/nastran.md, with the figures).
+    whole output matrix C to 1e-8, the coupled frequencies to 1e-8, the tones'
+    names exactly.  The loads too: every section's load operators (wing root,
+    each engine's wing section and pylon root) and its 1 g loads, at rest
+    (``static_1g``) and trimmed in level flight, to 1e-8 of their norms.  The
+    export writes each element's DMIG correction (taper, mass offset, rotary
+    inertia that a mean-section CBAR cannot hold) as a DMIG of its own, which
+    the importer keeps as one piece, so a wing section's free body takes the
+    correction of each element wholly on its grids, as the beam builder cuts
+    (docs/user/nastran.md).
     """
     from epw_mmae.aircraft import example_aircraft, example_path, load_aircraft
     from epw_mmae.statespace import build_model
     from epw_mmae.structure.beam_modal import airframe_table, table_toml
+    from epw_mmae.trim import trim_level_flight
 
     x = subprocess.run([sys.executable, "-m", "harness", "export-nastran", "--out",
                         str(tmp_path)], capture_output=True, text=True, cwd=ROOT)
@@ -583,9 +658,13 @@ def test_round_trip_through_an_aircraft_file(tmp_path):
 
     motion = [i for i, n in enumerate(s1.output_names)
               if n.rsplit(".", 1)[-1] not in ("F_x", "F_y", "F_z", "M_x", "M_y", "M_z")]
-    assert len(motion) >= 30
+    assert 30 <= len(motion) < len(s1.output_names)
     errs = {"A": rel(s1.A, s2.A), "B": rel(s1.B, s2.B),
-            "C (motion)": rel(s1.C[motion], s2.C[motion])}
+            "C (motion)": rel(s1.C[motion], s2.C[motion]), "C": rel(s1.C, s2.C)}
+    # every output row of C, the section loads' with their aerodynamic part (before
+    # the per-element DMIG: 38 % in outer.wing_section.M_z)
+    errs["C (worst row)"] = max(rel(s1.C[i], s2.C[i]) for i in range(len(s1.output_names))
+                                if np.any(s1.C[i]))
     print("round trip through [airframe]:", errs)
     assert max(errs.values()) < 1e-8, errs
     f1 = np.array([m.f_hz for m in m1.structural.modes(f_max_hz=None)])
@@ -598,9 +677,29 @@ def test_round_trip_through_an_aircraft_file(tmp_path):
     # the tones' names: the deck's stiffness by card, cut into the beam blocks
     assert [(m.label, m.engine) for m in m1.structural.modes()] == \
         [(m.label, m.engine) for m in m2.structural.modes()]
-    # a pylon's free body is cut at its rigid link, which has no mass: there the
-    # two conventions of the cut (the builder's elements wholly outboard, the
-    # deck's entries between the free body's grids) are one, and the loads agree
-    for e in ac.engine_names:
-        n = f"{e}.pylon_root"
-        assert rel(m1.structural.loads.L_qdd[n], m2.structural.loads.L_qdd[n]) < 1e-8, n
+    # the sections' loads: each element's DMIG correction goes with the element,
+    # so every free body's mass is the builder's (a wing section's cut element
+    # stays wholly inboard; a pylon's cut is its massless rigid link)
+    l1, l2 = m1.structural.loads, m2.structural.loads
+    names = ["wing_root"] + [f"{e}.{s}" for e in ac.engine_names
+                             for s in ("wing_section", "pylon_root")]
+    assert sorted(l1.names) == sorted(l2.names) == sorted(names)
+    g1, g2 = m1.structural.static_1g(), m2.structural.static_1g()
+    t1, t2 = trim_level_flight(m1), trim_level_flight(m2)
+    loads = {}
+    for n in names:
+        worst_row = max(rel(l1.L_qdd[n][i], l2.L_qdd[n][i]) for i in range(6)
+                        if np.any(l1.L_qdd[n][i]))
+        loads[n] = {"L_qdd": rel(l1.L_qdd[n], l2.L_qdd[n]), "worst row": worst_row,
+                    "L_ext": rel(l1.L_ext[n], l2.L_ext[n]), "1 g": rel(g1[n], g2[n])}
+        # the grids as the deck prints them (14 digits in the large field)
+        assert np.abs(l1.frames[n] - l2.frames[n]).max() < 1e-10, n
+    keys = sorted(t1.loads)
+    assert keys == sorted(t2.loads) and len(keys) == 6 * len(names)
+    trim = rel(np.array([t1.loads[k] for k in keys]), np.array([t2.loads[k] for k in keys]))
+    print("round trip, section loads:", loads, "trimmed 1 g loads:", trim)
+    for n, e in loads.items():
+        # every row too (before the per-element DMIG: 1.5 % in wing_root's F_x)
+        assert e["L_qdd"] < 1e-8 and e["worst row"] < 1e-8, (n, e)
+        assert e["L_ext"] < 1e-8 and e["1 g"] < 1e-8, (n, e)
+    assert trim < 1e-8

@@ -13,12 +13,17 @@ and EIGRL.
 
 What the stick CBARs cannot say exactly, the beam builder's sections varying
 linearly along an element, the mass axis offset from the elastic axis, the
-sections' rotary and torsional inertia, is a DMIG correction of the g-set
-(``K2GG = KCORR``, ``M2GG = MCORR``) at the grids of the elements it
-corrects, so the deck's K and M are the builder's to the printing precision:
-the round trip gives the same basic forms, and a part of the airframe (a
-free body, the wing's or a pylon's grids) holds its own corrections.  ``correction=False`` writes the plain stick model (a model of
-the same airframe, not the same matrices).
+sections' rotary and torsional inertia, is a DMIG correction of the g-set,
+one per element on its two grids (``KC<eid>``, ``MC<eid>``, the builder's
+element minus the deck's CBAR), and one more for the rest (``KCORRL``,
+``MCORRL``: the CONM2 printing and what the elements' DMIG printing left
+out), selected by the case control (``K2GG = KC1, KC2, ...``, continued
+lines of at most 72 columns).  The deck's K and M are then the builder's to
+round-off: the round trip gives the same basic forms, and a free body (a
+wing section's grids) takes each element's correction with the element, as
+the beam builder cuts: the importer keeps such a DMIG as one piece
+(:func:`~.deck._pieces`).  ``correction=False`` writes the plain stick model
+(a model of the same airframe, not the same matrices).
 """
 
 from __future__ import annotations
