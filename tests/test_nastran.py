@@ -489,9 +489,8 @@ def test_dmig_pieces_an_elements_matrix_whole_a_sum_by_grid_pair(tmp_path):
     summed over a chain (grid 1 does not couple grid 3) or with uncoupled grids
     is split by grid pair, as before (decks written by the old export read the
     same)."""
-    from pyNastran.bdf.case_control_deck import CaseControlDeck
-
     from epw_mmae.structure.model import MassPieces
+    from pyNastran.bdf.case_control_deck import CaseControlDeck
 
     m = _beam(3)
     m.executive_control_lines = ["SOL 103", "CEND"]
