@@ -241,6 +241,9 @@ def export_structure(st, bld, out_dir, correction: bool = True, n_modes: int | N
     # printing (10-11 digits in the large field) left out, is one more DMIG,
     # KCORRL and MCORRL: the deck's K and M are the builder's to round-off
     dmigs = {"K": [], "M": []}
+    if len(bld.elements) > 999999:
+        raise ValueError(f"export-nastran: {len(bld.elements)} beam elements (allowed: at most "
+                         "999999, the DMIG names KC<eid>, MC<eid> have at most 8 characters)")
     for k, (a, b, _comp, _cat, up, sa, sb) in enumerate(bld.elements):
         eid = k + 1
         Ke, Me, _ = beam_element(st.coords[a], st.coords[b], up, sa, sb)

@@ -29,7 +29,7 @@ its mass and inertia, the attach grid against ``engines.<e>.attach``, the
 plane of symmetry, the modes' M-orthogonality under the data's own mass.
 The modes are named after the parts their strain energy is in (the tone
 names of :mod:`epw_mmae.coupled`) when the data carry the stiffness by
-pieces: a piece (an element, or the part of a DMIG between two grids)
+pieces: a piece (an element, an element-like DMIG, or a DMIG's part by grid pair)
 wholly on the wing axis or on an engine's pylon is split, in the beam frame
 at each of its grids (e1 along the axis, e2 up), into its axial, torsion and
 two bending blocks, as the beam builder splits its elements (exactly, for
