@@ -257,6 +257,46 @@ def test_wtmass_scales_every_mass(tmp_path):
     assert np.allclose(na.f_hz, nb.f_hz, rtol=1e-12, atol=0)
 
 
+def test_m2gg_takes_cm2_not_wtmass(tmp_path):
+    """WTMASS scales the element and CONM2 masses, not an M2GG DMIG, which
+    PARAM CM2 scales (and K2GG PARAM CK2): the tip mass as a DMIG on M2GG
+    weighs the same with WTMASS 0.25, and CM2 = 2 doubles it."""
+    from pyNastran.bdf.case_control_deck import CaseControlDeck
+
+    def deck(name, wtmass=None, cm2=None, ck2=None):
+        m = _beam(20)
+        m.executive_control_lines = ["SOL 103", "CEND"]
+        m.add_dmig("MTIP", 6, 1, 1, 0, None, [(21, 2)], [(21, 2)], [3.0])
+        m.add_dmig("KTIP", 6, 1, 1, 0, None, [(21, 2)], [(21, 2)], [1.0e3])
+        m.case_control_deck = CaseControlDeck(["SPC = 1", "M2GG = MTIP", "K2GG = KTIP",
+                                               "BEGIN BULK"])
+        for k, v in (("WTMASS", wtmass), ("CM2", cm2), ("CK2", ck2)):
+            if v is not None:
+                m.add_param(k, [v])
+        if wtmass is not None:
+            m.materials[1].rho = RHO / wtmass
+        return read_deck(_write(m, tmp_path / name))
+
+    def tip(red, which):
+        A = (red.M_gg if which == "M" else red.K_gg).toarray()
+        i = 6 * int(np.flatnonzero(red.grid_ids == 21)[0]) + 1
+        return A, A[i, i]
+
+    base, scaled, doubled = deck("a.bdf"), deck("b.bdf", wtmass=0.25), deck("c.bdf", cm2=2.0,
+                                                                             ck2=0.5)
+    Ma, _ = tip(base, "M")
+    Mb, _ = tip(scaled, "M")
+    assert np.allclose(Mb, Ma, rtol=1e-12, atol=0.0)
+    Mc, _ = tip(doubled, "M")
+    Kc, _ = tip(doubled, "K")
+    Ka, _ = tip(base, "K")
+    dM, dK = Mc - Ma, Kc - Ka
+    i = 6 * int(np.flatnonzero(base.grid_ids == 21)[0]) + 1
+    assert dM[i, i] == pytest.approx(3.0, rel=1e-12) and np.count_nonzero(dM) == 1
+    assert dK[i, i] == pytest.approx(-500.0, rel=1e-12) and np.count_nonzero(dK) == 1
+    assert not [x for x in doubled.not_used if "CM2" in x or "CK2" in x]
+
+
 def test_springs_and_bush_two_masses(tmp_path):
     k1, k2, m1, m2 = 1.0e4, 2.0e4, 2.0, 3.0
     for kind in ("CELAS2", "CELAS1", "CBUSH"):

@@ -785,7 +785,7 @@ def read_deck(path, model=None) -> Reduced:
     not_used = sorted(t for t in counts if t in NOT_USED
                       and t not in ("ENDDATA", "PARAM", "EIGRL", "EIGR"))
     not_used += [f"PARAM {k}" for k in sorted(model.params)
-                 if k not in ("WTMASS", "COUPMASS")]
+                 if k not in ("WTMASS", "COUPMASS", "CM2", "CK2")]
     if not model.nodes:
         raise NastranInputError(["GRID: the deck has no grids"], src)
 
@@ -794,6 +794,10 @@ def read_deck(path, model=None) -> Reduced:
         return default if p is None else p.values[0]
 
     wtmass = float(param("WTMASS", 1.0))
+    # the DMIG matrices of the case control: M2GG is not scaled by WTMASS but
+    # by PARAM CM2, K2GG by PARAM CK2 (both default 1.0; the M2GG and K2GG
+    # remarks of the Nastran Quick Reference Guide)
+    dmig_scale = {"M2GG": float(param("CM2", 1.0)), "K2GG": float(param("CK2", 1.0))}
     coupled = float(param("COUPMASS", -1)) > 0
     asm = _Assembler(model, problems)
     for eid in sorted(model.elements):
@@ -844,11 +848,11 @@ def read_deck(path, model=None) -> Reduced:
                 r, c = 6 * i_ + int(ci) - 1, 6 * j_ + int(cj) - 1
                 rows.append(r)
                 cols.append(c)
-                vals.append(float(scale) * float(v))
+                vals.append(dmig_scale[key] * float(scale) * float(v))
                 if int(d.matrix_form) == 6 and r != c:   # symmetric: one triangle given
                     rows.append(c)
                     cols.append(r)
-                    vals.append(float(scale) * float(v))
+                    vals.append(dmig_scale[key] * float(scale) * float(v))
             trip[0].append(np.array(rows, int))
             trip[1].append(np.array(cols, int))
             trip[2].append(np.array(vals))
@@ -899,7 +903,8 @@ def read_deck(path, model=None) -> Reduced:
 
     lam_g = asm.lam_g()
     K_gg = (lam_g.T @ asm.csr(asm.kb) @ lam_g + asm.csr(asm.kg)).tocsr()
-    M_gg = (lam_g.T @ asm.csr(asm.mb) @ lam_g + asm.csr(asm.mg)).tocsr() * wtmass
+    # WTMASS scales the structural mass (elements, CONM1/CONM2), not M2GG
+    M_gg = (lam_g.T @ asm.csr(asm.mb) @ lam_g * wtmass + asm.csr(asm.mg)).tocsr()
     K_gg = (0.5 * (K_gg + K_gg.T)).tocsr()
     M_gg = (0.5 * (M_gg + M_gg.T)).tocsr()
     N = asm.N
@@ -960,7 +965,8 @@ def read_deck(path, model=None) -> Reduced:
 
 
 def _pieces(asm: _Assembler, lam_g, which: str, scale: float, labels: list):
-    """The g-set mass (``which = "M"``, WTMASS ``scale`` applied) or stiffness
+    """The g-set mass (``which = "M"``, WTMASS ``scale`` applied to the
+    element and mass cards, not to the M2GG DMIGs, which carry CM2) or stiffness
     (``"K"``) in the basic frame as pieces: ``(rows, cols, vals, piece)``, the
     pieces indexing ``labels`` (shared by both, extended here).  A piece is an
     element or mass card (``CBAR 12``, ``CONM2 95``).  A DMIG whose entries
@@ -996,7 +1002,7 @@ def _pieces(asm: _Assembler, lam_g, which: str, scale: float, labels: list):
              @ lam_g.T).tocoo()
         R.append(B.row.astype(np.int64))
         C.append(B.col.astype(np.int64))
-        V.append(B.data * scale)
+        V.append(B.data)        # DMIG: CM2/CK2 applied when read, never WTMASS
         # the grids the card's own entries couple (Lambda is block diagonal by
         # grid: it moves no entry to another pair of grids)
         I, J = np.asarray(I, np.int64), np.asarray(J, np.int64)
