@@ -168,3 +168,13 @@ def test_cs25_gust_of_the_gust_study_is_tas():
             eas * math.sqrt(1.225 / rho), rel=1e-12)
         assert design_gust_tas(H, 17.07, 1.0, 1.225) == pytest.approx(
             17.07 * (H / 107.0) ** (1.0 / 6.0), rel=1e-12)
+
+
+@pytest.mark.parametrize("h", [0.0, 3000.0, 9144.0, 11000.0, 15000.0, 20000.0])
+def test_altitude_of_density_inverts_the_isa(h):
+    rho = atmosphere.isa_density(h)
+    assert atmosphere.isa_altitude_of_density(rho) == pytest.approx(h, abs=1e-6)
+    assert atmosphere.isa_altitude_of_density(atmosphere.RHO0) == 0.0
+    for bad in (1.3, 0.05, math.nan):
+        with pytest.raises(ValueError, match="rho"):
+            atmosphere.isa_altitude_of_density(bad)

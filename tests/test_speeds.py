@@ -14,6 +14,7 @@ Known answers used:
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import pytest
@@ -27,7 +28,13 @@ from epw_mmae.aircraft import (
     with_overrides,
 )
 from epw_mmae.datafile import tomllib
-from epw_mmae.speeds import design_speed_eas, flight_mass, gust_speed_vb, reference_gust_factor
+from epw_mmae.speeds import (
+    design_speed_eas,
+    dive_speed_tas,
+    flight_mass,
+    gust_speed_vb,
+    reference_gust_factor,
+)
 
 from harness.campaign.spec import CampaignError, expand_cases, load_campaign, parse_campaign
 
@@ -49,6 +56,29 @@ def test_cruise_and_dive_speed_at_altitude():
         sp.M_D * a * math.sqrt(rho / 1.225), rel=5e-5)
     assert design_speed_eas(ac, "VC", 0.0) == sp.V_C
     assert design_speed_eas(ac, "VD", 4572.0) == sp.V_D
+
+
+def test_dive_speed_as_a_true_airspeed_at_a_density():
+    """V_D as the TAS of the flutter margin (CS 25.629(b)(1), at constant
+    altitude): the EAS at sea level, V_D,EAS √(ρ₀/ρ) where V_D rules, M_D a
+    where M_D rules (9144 m); the tuning's V_D is this one."""
+    from epw_mmae.atmosphere import isa
+
+    from harness.studies.tune import DEFAULT_V_D, design_dive_speed
+
+    ac = example_aircraft()
+    sp = ac.speeds
+    assert dive_speed_tas(ac, 1.225) == sp.V_D
+    rho, a = isa(4572.0)
+    assert dive_speed_tas(ac, rho) == pytest.approx(sp.V_D * math.sqrt(1.225 / rho), rel=1e-9)
+    rho, a = isa(9144.0)
+    assert dive_speed_tas(ac, rho) == pytest.approx(sp.M_D * a, rel=1e-9)
+    v, src = design_dive_speed(ac, 1.225)
+    assert v == sp.V_D and "[speeds]" in src
+    assert design_dive_speed(ac, 1.225, 240.0) == (240.0, "given (--V-D)")
+    bare = dataclasses.replace(ac, speeds=None)
+    v, src = design_dive_speed(bare, 1.225)
+    assert v == DEFAULT_V_D and "no [speeds]" in src
 
 
 def test_vb_of_cs25_335d_in_the_rules_units():

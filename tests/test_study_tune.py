@@ -142,3 +142,40 @@ def test_tune_l_bar(fmu, tmp_path):
     meta = fmu_run.mount_header(r["files"]["mount"])["meta"]
     assert meta["l_bar"] == 0.4
     assert meta["fmu_parameters"]["outer.l_x1"] == pytest.approx(0.4 * ac0.engine("outer").l_x2)
+
+
+def _fake_margin(original_b: float, passes_at_original: bool):
+    """A margin check that fails every mount with a released spring softer
+    than ``original_b`` (and, unless ``passes_at_original``, every mount)."""
+    def case(c):
+        _key, _scheme, released, _V, _dV = c
+        if not passes_at_original:
+            return 1.0
+        return None if all(b >= original_b for _e, (b, _d) in released) else 1.0
+    return case
+
+
+def test_margin_limited_engine_falls_back_to_its_original_mount(monkeypatch):
+    """When no released mount of the grid keeps the margin, the tuner keeps
+    each engine on its original bond (the released bond's own spring and
+    damper, outside the grid) rather than failing; when not even that keeps
+    it, the error is MarginNotMet (a refused configuration), not a bug."""
+    import harness.studies.tune as tune_mod
+
+    ac = example_aircraft()
+    bond = ac.schemes["fig2"].bond - 1
+    orig = {e.name: (e.mount.b_d[bond], e.mount.d_d[bond]) for e in ac.engines}
+    assert all(b > 3e8 for b, _ in orig.values())       # outside the grid's b range
+    monkeypatch.setattr(tune_mod, "_margin_case", _fake_margin(min(b for b, _ in orig.values()),
+                                                               True))
+    r = tune("fig2", quick=True, n_grid=3, out=None, verify_fmu=False, processes=1,
+             robust=False)
+    fl = r["flutter"]
+    assert fl["margin_limited"]
+    for e, (b, d) in orig.items():
+        assert fl["margin_fix"][e]["kept"]["b"] == b and fl["margin_fix"][e]["kept"]["d"] == d
+        assert r["optimum"]["engines"][e]["b"] == b and r["optimum"]["engines"][e]["d"] == d
+    monkeypatch.setattr(tune_mod, "_margin_case", _fake_margin(0.0, False))
+    with pytest.raises(tune_mod.MarginNotMet, match="not even its original"):
+        tune("fig2", quick=True, n_grid=3, out=None, verify_fmu=False, processes=1,
+             robust=False)

@@ -24,6 +24,7 @@ __all__ = [
     "R_AIR",
     "T0",
     "isa",
+    "isa_altitude_of_density",
     "isa_density",
     "isa_speed_of_sound",
     "isa_temperature",
@@ -63,6 +64,29 @@ def isa_density(altitude_m: float) -> float:
     T11 = T0 - LAPSE * H_TROPOPAUSE
     rho11 = RHO0 * (T11 / T0) ** expo
     return rho11 * math.exp(-G0 * (h - H_TROPOPAUSE) / (R_AIR * T11))
+
+
+def isa_altitude_of_density(rho: float) -> float:
+    """The ISA altitude [m] of the air density ``rho`` [kg/m³]: the inverse of
+    :func:`isa_density` in closed form (sea level for ρ₀ exactly), between
+    the densities of 0 and :data:`ALT_MAX` m.
+
+    Raises
+    ------
+    ValueError
+        ``rho`` not finite or outside [ρ(ALT_MAX), ρ₀].
+    """
+    r = float(rho)
+    lo = isa_density(ALT_MAX)
+    if not (math.isfinite(r) and lo <= r <= RHO0):
+        raise ValueError(f"isa_altitude_of_density: rho {rho!r} kg/m3 (allowed: {lo:.6g} .. "
+                         f"{RHO0:g} kg/m3, the ISA from {ALT_MAX:g} m to sea level)")
+    expo = G0 / (LAPSE * R_AIR) - 1.0
+    T11 = T0 - LAPSE * H_TROPOPAUSE
+    rho11 = RHO0 * (T11 / T0) ** expo
+    if r >= rho11:
+        return T0 / LAPSE * (1.0 - (r / RHO0) ** (1.0 / expo))
+    return H_TROPOPAUSE - R_AIR * T11 / G0 * math.log(r / rho11)
 
 
 def isa_speed_of_sound(altitude_m: float) -> float:

@@ -36,12 +36,12 @@ import numpy as np
 from . import inputs
 from .aero.layout import wing_lift_slope
 from .aircraft import Aircraft, DesignSpeeds
-from .atmosphere import RHO0, isa
+from .atmosphere import RHO0, isa, isa_altitude_of_density
 from .structure.model import build_structure
 from .structure.modes import rigid_body_modes
 
-__all__ = ["SPEED_NAMES", "design_speed_eas", "flight_mass", "gust_speed_vb",
-           "reference_gust_factor"]
+__all__ = ["SPEED_NAMES", "design_speed_eas", "dive_speed_tas", "flight_mass",
+           "gust_speed_vb", "reference_gust_factor"]
 
 #: the design speeds a flight point may name
 SPEED_NAMES = ("VB", "VC", "VD")
@@ -139,6 +139,21 @@ def design_speed_eas(ac: Aircraft, which: str, altitude: float,
             raise ValueError("V_B from CS 25.335(d) needs the mass of the mass state")
         return gust_speed_vb(ac, sp, altitude, mass)
     raise ValueError(f"speed: {which!r} is not allowed (allowed: {', '.join(SPEED_NAMES)})")
+
+
+def dive_speed_tas(ac: Aircraft, rho: float) -> float:
+    """V_D as a true airspeed [m/s] at the ISA altitude of the density
+    ``rho`` [kg/m³]: V_D(h) of :func:`design_speed_eas` (limited by M_D at
+    that altitude) times √(ρ₀/ρ).  The flutter margin of CS 25.629(b)(1),
+    1.15 V_D at constant altitude, is a true airspeed at the scan's density.
+
+    Raises
+    ------
+    ValueError
+        No ``[speeds]`` table, or ``rho`` outside the ISA's range.
+    """
+    h = isa_altitude_of_density(rho)
+    return design_speed_eas(ac, "VD", h) * math.sqrt(RHO0 / float(rho))
 
 
 def reference_gust_factor(V_eas: float, V_C: float, V_D: float) -> float:

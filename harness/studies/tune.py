@@ -39,7 +39,9 @@ Tuning
     each engine refined again by Nelder–Mead with the others at their
     tuned mounts (one Gauss–Seidel sweep: the engines couple through the
     wing).  Only mounts stable at V count.  The flutter margin — no root
-    with Re λ > 0 at any speed up to ``margin × V_D`` (1.15 × 250 m/s),
+    with Re λ > 0 at any speed up to ``margin × V_D`` (1.15 V_D, CS 25.629(b)(1); V_D
+    the aircraft file's ``[speeds]`` V_D as a true airspeed at the tuning's density,
+    200 m/s for the example at sea level; :data:`DEFAULT_V_D` without a table),
     scanned every ``dV`` m/s and refined by bisection — is checked on the
     tuned mount of all engines together and, for the map, on each engine's
     grid neighbours; if the tuned mount fails, each engine whose own tuned
@@ -88,9 +90,11 @@ from pathlib import Path
 
 import numpy as np
 from epw_mmae import build_structural_model
+from epw_mmae.atmosphere import isa_altitude_of_density
 from epw_mmae.coupled import ENGINE_TONES, engine_participation
 from epw_mmae.engines import EngineInputs, mount_preset
 from epw_mmae.flutter import first_unstable_speed, unstable_scan_speed
+from epw_mmae.speeds import dive_speed_tas
 from epw_mmae.statespace import NEUTRAL_ROOT_TOL, build_model
 
 from .. import fmu_run
@@ -112,6 +116,7 @@ __all__ = [
     "ROBUST_BOX",
     "TONE_F_MAX_HZ",
     "MarginNotMet",
+    "design_dive_speed",
     "engine_tone_damping",
     "register",
     "result_mount",
@@ -122,6 +127,9 @@ __all__ = [
 ]
 
 TONE_F_MAX_HZ = 10.0
+#: [m/s TAS] the flutter margin's V_D for an aircraft file without ``[speeds]``
+#: (the tuning's constant before the design speeds were in the file)
+DEFAULT_V_D = 250.0
 ENGINE_PARTICIPATION = 0.25   # [1] share of strain energy in an engine's pylon and bonds
 ROBUST_BOX = 0.10             # [1] relative half-width of the robustness box in b and d
 RELEASED_SCHEMES = ("fig1", "fig2", "fig2t")
@@ -145,6 +153,24 @@ def scheme_inputs(ac, scheme: str, released) -> dict[str, EngineInputs]:
 def result_mount(result: dict) -> dict[str, EngineInputs]:
     """The tuned mount (all engines) of a :func:`tune` result."""
     return mount_from_start_values(result["mount_start_values"])
+
+
+def design_dive_speed(ac, rho: float, V_D: float | None = None) -> tuple[float, str]:
+    """The V_D [m/s TAS] of the flutter margin at the density ``rho``
+    [kg/m³] and where it comes from: ``V_D`` as given, else the aircraft
+    file's ``[speeds]`` V_D at the ISA altitude of ``rho``, else
+    :data:`DEFAULT_V_D`."""
+    if V_D is not None:
+        return float(V_D), "given (--V-D)"
+    if ac.speeds is None:
+        return DEFAULT_V_D, (f"the tuning's default {DEFAULT_V_D:g} m/s (the aircraft file has "
+                             "no [speeds] table)")
+    h = isa_altitude_of_density(rho)
+    v = dive_speed_tas(ac, rho)
+    return v, (f"the aircraft file's [speeds] V_D = {ac.speeds.V_D:g} m/s EAS"
+               + (f", M_D = {ac.speeds.M_D:g}" if ac.speeds.M_D is not None else "")
+               + f", at the ISA altitude {h:.0f} m of rho = {float(rho):g} kg/m3: "
+               f"{v:.6g} m/s TAS")
 
 
 class MarginNotMet(ValueError):
@@ -752,7 +778,7 @@ def _write_files(out: Path, scheme: str, bond: int, tuned, meta: dict, B, Dd, ma
 
 def tune(scheme: str = "fig1", *, quick: bool = False, out="results/tune", aircraft=None,
          l_bar: float | None = None, l_bar_engines=("outer",), fuel_fraction: float | None = 0.0,
-         V: float = 100.0, rho: float = 1.225, V_D: float = 250.0, margin: float = 1.15,
+         V: float = 100.0, rho: float = 1.225, V_D: float | None = None, margin: float = 1.15,
          n_grid: int | None = None, b_range=(1e5, 3e8), d_range=(1e3, 1e7),
          verify_fmu: bool = True, fmu=None, processes: int | None = None,
          plot: bool = True, save: bool = True, robust: bool = True) -> dict:
@@ -775,8 +801,13 @@ def tune(scheme: str = "fig1", *, quick: bool = False, out="results/tune", aircr
         0 = no fuel (the paper's case); None keeps the file's value.
     V, rho : float
         Airspeed [m/s] and density [kg/m^3] of the tuning case.
-    V_D, margin : float
-        Design dive speed [m/s]; no growing root allowed below margin · V_D.
+    V_D : float, optional
+        Design dive speed [m/s TAS]; default: the aircraft file's ``[speeds]``
+        V_D at the ISA altitude of ``rho`` (:func:`epw_mmae.speeds.dive_speed_tas`),
+        or :data:`DEFAULT_V_D` for a file without that table (the result's
+        ``flutter.V_D_source`` says which).
+    margin : float
+        No growing root allowed below margin · V_D [1] (1.15: CS 25.629(b)(1)).
     n_grid : int, optional
         Grid points per axis (default 21, quick 7).
     b_range, d_range : pair of float
@@ -828,6 +859,7 @@ def tune(scheme: str = "fig1", *, quick: bool = False, out="results/tune", aircr
                              "original mount")
         default_pt = (ac.schemes[scheme].b, ac.schemes[scheme].d)
         default = tone_damping(ctx, ctx.sm.inputs(scheme))
+        V_D, V_D_source = design_dive_speed(ac, rho, V_D)
         timing["model"] = time.perf_counter() - t_start
 
         # ---- run: maps, refinement, flutter margin
@@ -913,7 +945,7 @@ def tune(scheme: str = "fig1", *, quick: bool = False, out="results/tune", aircr
         "robust": rob,
         "damping_gain_without_rotors": st["gain_no_rotor"],
         "least_damped_without_rotors": st["no_rotor"]["all"]["least"],
-        "flutter": {"V_D": V_D, "margin": margin, "V_required": V_req, "scan_step": dV,
+        "flutter": {"V_D": V_D, "V_D_source": V_D_source, "margin": margin, "V_required": V_req, "scan_step": dV,
                     "first_unstable_speed_optimum": speed_opt,
                     "optimum_ok": speed_opt is None, "margin_limited": margin_limited,
                     "margin_fix": margin_fix, "checked": _checked_record(checked)},
@@ -1024,8 +1056,10 @@ def register(subparsers) -> argparse.ArgumentParser:
                    help="released scheme; both: fig1 and fig2 (the paper's); all: with fig2t")
     p.add_argument("--l-bar", type=float, default=None,
                    help="l_x1/l_x2 of the outer engine (l_x2 kept)")
-    p.add_argument("--V-D", type=float, default=250.0,
-                   help="design dive speed [m/s]: no growing root below 1.15 V_D")
+    p.add_argument("--V-D", type=float, default=None,
+                   help="design dive speed [m/s TAS]: no growing root below 1.15 V_D "
+                        "(default: the aircraft file's [speeds] V_D at sea level, "
+                        f"{DEFAULT_V_D:g} m/s without that table)")
     p.add_argument("--no-fmu", action="store_true", help="skip the check through the FMU")
     p.set_defaults(func=_cmd)
     return p
