@@ -37,7 +37,11 @@ def _cmd_modes(args) -> int:
                                "table, modal_file = \"FILE.npz\", see docs/user/nastran.md)")],
                              "the command line")
 
-        return run(args.nastran, args.json, args.modes, args.out, args.units)
+        return run(args.nastran, args.json, args.modes, args.out, args.units, args.eigenvectors)
+    if args.eigenvectors:
+        raise InputError([("--eigenvectors: needs --nastran DECK (the deck gives the grids, "
+                           "the constraints and the K and M the vectors are checked against)")],
+                         "the command line")
     from .studies.modes import format_table, mode_table
 
     rows = mode_table(args.aircraft or None, f_max_hz=args.f_max, case=args.case)

@@ -37,12 +37,13 @@ LAYERS = [
     {"component", "native_blob"},
     # the Nastran importer and exporter (issue 21): on top, used by no module of the model
     {"nastran.deck", "nastran.eigen", "nastran.modal_file", "nastran.export",
-     "nastran.__main__"},
+     "nastran.results", "nastran.__main__"},
 ]
 ALLOWED_OUTSIDE = {"numpy", "scipy", "tomllib", "tomli"}
 #: outside modules some modules import lazily, in their own environment (never the FMU's):
 #: pyNastran (the extra [nastran], numpy < 2) for reading and writing decks
-OPTIONAL_OUTSIDE = {"nastran.deck": {"pyNastran"}, "nastran.export": {"pyNastran"}}
+OPTIONAL_OUTSIDE = {"nastran.deck": {"pyNastran"}, "nastran.export": {"pyNastran"},
+                    "nastran.results": {"pyNastran"}}
 
 #: the harness's layers, bottom first: the mount file, the FMU runner and the file tools,
 #: the shared command line, the tuning (which the mount policy may run), the

@@ -1,6 +1,8 @@
-"""``python -m epw_mmae.nastran DECK.bdf [--json] [--modes N] [--out FILE.npz]``:
-the deck's in-vacuo modes (the same as ``python -m harness modes --nastran``),
-for the Nastran environment (no FMU runner needed)."""
+"""``python -m epw_mmae.nastran DECK.bdf [--eigenvectors FILE.op2|FILE.pch] [--json]
+[--modes N] [--out FILE.npz]``: the deck's in-vacuo modes, computed by the
+importer or, with ``--eigenvectors``, Nastran's own read from its OP2 or punch
+file and checked against the deck (:mod:`.results`); the same as ``python -m
+harness modes --nastran``, for the Nastran environment (no FMU runner needed)."""
 
 from __future__ import annotations
 
@@ -43,16 +45,31 @@ def add_arguments(p: argparse.ArgumentParser, deck_flag: bool = False) -> None:
                    help="elastic modes (default: the EIGRL of METHOD: ND roots with the rigid "
                         "ones, or V1..V2 Hz; else 20)")
     p.add_argument("--out", default="", help="write the neutral modal-data file (.npz) here")
+    p.add_argument("--eigenvectors", default="", metavar="FILE",
+                   help="Nastran's own real eigenvectors of the deck (SOL 103): an OP2 or a "
+                        "punch file (DISP(PUNCH)), the format by the file's content; checked "
+                        "against the deck's K and M (residual vectors refused)")
     p.add_argument("--units", choices=("SI", "in-lbf-s", "unstated"), default="unstated",
                    help="the deck's units, recorded in --out (never guessed)")
 
 
-def run(deck, json_out: bool, n_modes=None, out="", units="unstated") -> int:
-    from .deck import read_deck
+def run(deck, json_out: bool, n_modes=None, out="", units="unstated", eigenvectors="") -> int:
+    from .deck import read_bdf, read_deck
     from .eigen import normal_modes
 
-    red = read_deck(deck)
-    modes = normal_modes(red, n_modes)
+    source = str(deck)
+    if eigenvectors:
+        from .results import file_modes, output_conventions, read_eigenvectors
+
+        ev = read_eigenvectors(eigenvectors)       # the file first: its errors are cheap
+        bdf = read_bdf(deck)
+        red = read_deck(deck, model=bdf)
+        basic, norm = output_conventions(bdf)
+        modes = file_modes(red, ev, basic=basic, norm=norm, n_modes=n_modes)
+        source = f"{deck} + eigenvectors {eigenvectors} ({ev.file_format})"
+    else:
+        red = read_deck(deck)
+        modes = normal_modes(red, n_modes)
     rows = mode_rows(red, modes)
     notes = list(red.log) + list(modes.log)
     if red.not_used:
@@ -60,7 +77,7 @@ def run(deck, json_out: bool, n_modes=None, out="", units="unstated") -> int:
     if out:
         from .modal_file import write_modal_file
 
-        write_modal_file(out, red, modes, units=units, source=str(deck))
+        write_modal_file(out, red, modes, units=units, source=source)
         notes.append(f"modal-data file: {out}")
     if json_out:
         json.dump(rows, sys.stdout, indent=1)
@@ -85,7 +102,7 @@ def main(argv=None) -> int:
     p.add_argument("--json", action="store_true", help="print a JSON list of modes")
     args = p.parse_args(argv)
     try:
-        return run(args.deck, args.json, args.modes, args.out, args.units)
+        return run(args.deck, args.json, args.modes, args.out, args.units, args.eigenvectors)
     except (InputError, ValueError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
