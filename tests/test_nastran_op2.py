@@ -328,7 +328,7 @@ def test_malformed_punch_files_refused_with_line_numbers(tmp_path):
     # a bad number, a complex table, a stress table: each named with its line
     bad = list(lines)
     bad[7] = bad[7][:18] + f"{'1.0E+0X':>18}" + bad[7][36:]
-    bad[4] = f"{'$REAL-IMAGINARY OUTPUT':<72}{5:8d}"
+    bad[2 * per_mode + 4] = f"{'$REAL-IMAGINARY OUTPUT':<72}{2 * per_mode + 5:8d}"
     bad[per_mode + 3] = f"{'$ELEMENT STRESSES':<72}{per_mode + 4:8d}"
     (tmp_path / "d.pch").write_text("\n".join(bad) + "\n")
     with pytest.raises(NastranInputError) as exc:
@@ -336,7 +336,8 @@ def test_malformed_punch_files_refused_with_line_numbers(tmp_path):
     msg = str(exc.value)
     print(msg)
     assert "line 8: GRID 1 T1 '1.0E+0X' is not a number" in msg
-    assert "line 5: $REAL-IMAGINARY OUTPUT: complex eigenvectors" in msg
+    assert f"line {2 * per_mode + 5}: $REAL-IMAGINARY OUTPUT: complex eigenvectors" in msg
+    assert len(exc.value.problems) == 4          # a complex block: one message, not per line
     assert f"line {per_mode + 4}: '$ELEMENT STRESSES'" in msg
     # the extension against the content
     (tmp_path / "e.op2").write_text("\n".join(lines) + "\n")
@@ -370,6 +371,15 @@ def test_command_lines(tmp_path):
                           "--eigenvectors", str(tmp_path / "bad.pch"), "--json"],
                          capture_output=True, text=True, cwd=ROOT)
     assert bad.returncode == 2 and "mode 2: generalized mass" in bad.stderr
+    # an OP2 the same way: pyNastran's log kept off stdout (the JSON)
+    phi[:, :, 1] /= 1.01
+    o = write_op2(tmp_path / "cli.op2", red.grid_ids, phi, lam)
+    r2 = subprocess.run([sys.executable, "-m", "epw_mmae.nastran", str(deck), "--eigenvectors",
+                         str(o), "--json"], capture_output=True, text=True, cwd=ROOT)
+    assert r2.returncode == 0, r2.stderr
+    rows2 = json.loads(r2.stdout)
+    assert np.allclose([x["f_hz"] for x in rows2], [x["f_hz"] for x in rows], rtol=1e-6)
+    assert "eigenvectors: OP2" in r2.stderr
     alone = subprocess.run([sys.executable, "-m", "harness", "modes", "--eigenvectors",
                             str(f), "--json"], capture_output=True, text=True, cwd=ROOT)
     assert alone.returncode == 2 and "needs --nastran" in alone.stderr

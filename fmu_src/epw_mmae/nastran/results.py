@@ -50,8 +50,10 @@ check, not a frequency threshold.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import re
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -154,7 +156,9 @@ def _read_op2(path: Path) -> Eigenvectors:
                     "environment (pip install -e '.[nastran,test]')")], path) from None
     op2 = OP2(debug=None)
     try:
-        op2.read_op2(str(path), build_dataframe=False, skip_undefined_matrices=True)
+        # pyNastran logs on stdout: to stderr (stdout is the JSON)
+        with contextlib.redirect_stdout(sys.stderr):
+            op2.read_op2(str(path), build_dataframe=False, skip_undefined_matrices=True)
     except Exception as exc:
         raise _err([f"not readable as an OP2 ({type(exc).__name__}: {exc})"], path) from exc
     return eigenvectors_from_op2(op2, path)
@@ -314,13 +318,15 @@ def read_punch(path) -> Eigenvectors:
             elif word in ("REAL-IMAGINARY OUTPUT", "MAGNITUDE-PHASE OUTPUT"):
                 problems.append(f"line {ln}: {raw.strip()}: complex eigenvectors are not "
                                 "supported (allowed: $REAL OUTPUT)")
-                head["real"] = -1
+                head["real"] = -1           # the block's lines are not read (one message)
             elif word == "SUBCASE ID":
                 m = _SUB.match(raw.strip())
                 if not m:
                     problems.append(f"line {ln}: {raw.strip()!r} is not '$SUBCASE ID = n'")
                 else:
                     subcases.add(int(m.group(1)))
+            elif word == "EIGENVALUE" and head.get("real") == -1:
+                cur = None
             elif word == "EIGENVALUE":
                 m = _EIG.match(raw.strip())
                 if "table" not in head:
@@ -338,6 +344,8 @@ def read_punch(path) -> Eigenvectors:
                 problems.append(f"line {ln}: {raw.strip()[:40]!r}: not part of a real "
                                 "eigenvector table (allowed: $TITLE, $SUBTITLE, $LABEL, "
                                 "$EIGENVECTOR, $REAL OUTPUT, $SUBCASE ID, $EIGENVALUE)")
+            continue
+        if head.get("real") == -1:
             continue
         if raw.startswith("-CONT-"):
             problems.append(f"line {ln}: a -CONT- line without its grid line before it")
