@@ -136,15 +136,26 @@ def _setup(tmp_path, model, name, n_modes=6, eigrl=True):
     return tmp_path / name, red, nm
 
 
-@pytest.mark.parametrize("fmt", ["punch", "op2"])
+@pytest.mark.parametrize("fmt", ["punch", "op2", "punch-basic"])
 def test_round_trip_rotated_frames(fmt, tmp_path):
-    deck, red, nm = _setup(tmp_path, _rotated_deck(tmp_path), "rot.bdf")
+    m = _rotated_deck(tmp_path)
+    if fmt == "punch-basic":
+        m.add_param("OUGCORD", ["BASIC"])           # the vectors written in the basic frame
+    deck, red, nm = _setup(tmp_path, m, "rot.bdf")
     assert not np.allclose(red.cd_frames[3], np.eye(3))          # the CD frames do turn
     phi, lam = _mass_normalised(red, nm)
+    if fmt == "punch-basic":
+        lam_cd = red.cd_frames
+        phi = np.concatenate([np.einsum("gij,gjk->gik", lam_cd, phi[:, :3]),
+                              np.einsum("gij,gjk->gik", lam_cd, phi[:, 3:])], axis=1)
+        fmt = "punch"
     f = (write_punch(tmp_path / "m.pch", red.grid_ids, phi, lam) if fmt == "punch"
          else write_op2(tmp_path / "m.op2", red.grid_ids, phi, lam))
     ev = read_eigenvectors(f)
     assert ev.file_format == ("punch" if fmt == "punch" else "OP2")
+    if "OUGCORD" in m.params:           # the basic frame taken for the CD frames: refused
+        with pytest.raises(NastranInputError, match="not an eigenpair"):
+            file_modes(red, ev, basic=False, norm="MASS")
     _, got = _read(deck, f)
     prec = 5e-7 if fmt == "punch" else 2.0 ** -24
     print(f"{fmt}: frequencies {np.max(np.abs(got.f_hz / nm.f_hz - 1)):.2g}, shapes "
@@ -358,6 +369,11 @@ def test_command_lines(tmp_path):
     assert len(rows) == 4 and all(not x["rigid"] for x in rows)
     assert np.allclose([x["f_hz"] for x in rows], nm.f_hz, rtol=5e-6, atol=0)
     assert "eigenvectors: punch" in r.stderr
+    two = subprocess.run([sys.executable, "-m", "epw_mmae.nastran", str(deck), "--eigenvectors",
+                          str(f), "--json", "--modes", "2"], capture_output=True, text=True,
+                         cwd=ROOT)
+    assert two.returncode == 0, two.stderr
+    assert json.loads(two.stdout) == rows[:2]
     d = read_modal_file(tmp_path / "m.npz")
     assert str(f) in str(d["source"]) and str(deck) in str(d["source"])
     h = subprocess.run([sys.executable, "-m", "harness", "modes", "--nastran", str(deck),
