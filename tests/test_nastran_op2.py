@@ -355,6 +355,11 @@ def test_malformed_punch_files_refused_with_line_numbers(tmp_path):
     with pytest.raises(NastranInputError) as exc:
         read_eigenvectors(tmp_path / "e.op2")
     assert "the extension says OP2" in str(exc.value)
+    (tmp_path / "f.bin").write_bytes(b"\x89PNG\r\n\x1a\n\xff\xfe")
+    with pytest.raises(NastranInputError, match="neither an OP2 .* nor a punch file"):
+        read_eigenvectors(tmp_path / "f.bin")
+    with pytest.raises(NastranInputError, match="no such file"):
+        read_eigenvectors(tmp_path / "none.op2")
 
 
 def test_command_lines(tmp_path):

@@ -275,7 +275,8 @@ def read_punch(path) -> Eigenvectors:
     try:
         text = path.read_text(encoding="ascii")
     except UnicodeDecodeError as exc:
-        raise _err([f"not a punch file (not ASCII text at byte {exc.start})"], path) from None
+        raise _err([(f"neither an OP2 (its first Fortran record marker is 4) nor a punch "
+                     f"file (ASCII text; byte {exc.start} is not)")], path) from None
     lines = text.splitlines()
     problems: list[str] = []
     blocks: list[dict] = []          # mode, eigenvalue, line, grids {id: (6,)}
@@ -531,7 +532,12 @@ def file_modes(red, ev: Eigenvectors, *, basic: bool = False, norm: str | None =
     log = [(f"eigenvectors: {ev.file_format} '{ev.path}' ({nv} vectors, precision "
            f"{ev.precision:.2g}{', OUGCORD BASIC' if basic else ''})")]
     if n_r:
-        Lr = la.cholesky(Rr.T @ (M @ Rr), lower=True)
+        try:
+            Lr = la.cholesky(Rr.T @ (M @ Rr), lower=True)
+        except la.LinAlgError:
+            raise NastranInputError([("the model's rigid-body motions carry no mass (MAT1 "
+                                      "RHO, CONM2: the model needs mass in every direction "
+                                      "it can move freely)")], "Nastran deck") from None
         Rr = la.solve_triangular(Lr, Rr.T, lower=True).T        # M-orthonormal, canonical
         MR = np.asarray(M @ Rr)
         out = phi_f[:, :n_r] - Rr @ (MR.T @ phi_f[:, :n_r])
