@@ -97,6 +97,21 @@ def test_lumped_mass_converges(tmp_path):
     assert abs(_elastic(nm)[0] / _eb(BETA_CANT[0], I1) - 1) < 1e-3
 
 
+def test_lumped_cbeam_holds_its_torsional_inertia(tmp_path):
+    """The lumped CBEAM's torsion tones converge to the rod's closed form
+    f = (2k-1)/(4L) sqrt(GJ / (rho Ip)), Ip = I1 + I2; the lumped CBAR has
+    no torsional inertia (its rotations are massless), so no torsion tone."""
+    ft = 1 / (4 * L) * np.sqrt(G_MOD * J / (RHO * (I1 + I2)))
+    _, nm = _modes(_beam(100, "CBEAM", coupled=False), tmp_path, "beam.bdf", n_modes=12)
+    got = _elastic(nm)
+    assert np.min(np.abs(got / ft - 1)) < 1e-4
+    assert np.min(np.abs(got / (3 * ft) - 1)) < 1e-3
+    _, nb = _modes(_beam(100, "CBAR", coupled=False), tmp_path, "bar.bdf", n_modes=12)
+    bend = sorted([_eb(b, I_) for b in BETA_CANT for I_ in (I1, I2)])
+    assert np.min(np.abs(_elastic(nb) / ft - 1)) > 0.05
+    assert np.min(np.abs(_elastic(nb)[:6] / np.array(bend) - 1)) < 1e-3
+
+
 def test_free_free_six_rigid_modes_from_constraints(tmp_path):
     red, nm = _modes(_beam(60, spc=""), tmp_path, n_modes=4)
     assert nm.n_rigid == 6 and np.all(nm.f_hz[:6] == 0.0) and nm.rigid[:6].all()

@@ -15,7 +15,8 @@ z = x × y; offsets in the grids' CD frames, OFFT ``GGG``):
   deflection along y), E I2 (plane 2) with the shear flexibility of K1/K2
   (PBEAM default 1.0; PBAR blank or 0: rigid in shear); pin flags PA/PB by
   static condensation of the released end DOF (element frame); mass
-  (RHO A + NSM) lumped half at each end (translations) by default, with
+  (RHO A + NSM) lumped half at each end (translations; a CBEAM also its
+  torsional inertia (RHO (I1 + I2) + NSI) L / 2 about the axis) by default, with
   ``PARAM COUPMASS > 0`` the consistent (Hermite) matrix of
   :func:`epw_mmae.structure.fe.beam_element` with the torsional inertia
   RHO (I1 + I2) (+ NSI for PBEAM).
@@ -391,6 +392,14 @@ def _add_bar(asm: _Assembler, elem, coupled: bool):
         Mb = np.zeros((12, 12))
         h = 0.5 * m * L
         Mb[[0, 1, 2, 6, 7, 8], [0, 1, 2, 6, 7, 8]] = h
+        if elem.type == "CBEAM":
+            # the CBEAM's lumped mass holds its torsional inertia, half at each
+            # end about the axis (a CBAR's does not): Simcenter Nastran 2019.2's
+            # run of pyNastran's models/beam_modes gives all 10 modes to 8e-7
+            # with it, its torsion mode 19 % off without
+            Jx = 0.5 * jt * L * np.outer(e1, e1)
+            Mb[3:6, 3:6] += Jx
+            Mb[9:12, 9:12] += Jx
     S = np.zeros((12, 12))
     S[:6, :6] = rigid_transport(asm.xyz[ia], pa)
     S[6:, 6:] = rigid_transport(asm.xyz[ib], pb)
