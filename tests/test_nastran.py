@@ -106,6 +106,14 @@ def test_lumped_cbeam_holds_its_torsional_inertia(tmp_path):
     got = _elastic(nm)
     assert np.min(np.abs(got / ft - 1)) < 1e-4
     assert np.min(np.abs(got / (3 * ft) - 1)) < 1e-3
+    # a pure torsion mode (round-off translations) is scaled by its largest
+    # rotation, 1, not by its noise: generalized mass rho Ip L / 2 for the
+    # first mode sin(pi x / 2L) of the rod, to the lumping's 1e-3
+    j = nm.n_rigid + int(np.argmin(np.abs(got / ft - 1)))
+    P = nm.phi_g[:, j].reshape(-1, 6)
+    assert np.abs(P[:, 3:]).max() == pytest.approx(1.0, rel=1e-12)
+    assert np.abs(P[:, :3]).max() < 1e-9
+    assert nm.gen_mass[j] == pytest.approx(RHO * (I1 + I2) * L / 2, rel=2e-2)
     _, nb = _modes(_beam(100, "CBAR", coupled=False), tmp_path, "bar.bdf", n_modes=12)
     bend = sorted([_eb(b, I_) for b in BETA_CANT for I_ in (I1, I2)])
     assert np.min(np.abs(_elastic(nb) / ft - 1)) > 0.05

@@ -52,6 +52,10 @@ DENSE_MAX = 1500
 #: geometry (coordinates / model size, 0, 1), the residuals of allowed ones
 #: round-off of them
 RIGID_RTOL = 1.0e-9
+#: translations [m] at most this fraction of the largest rotation [rad] times
+#: the model's size [m] are round-off of a rotation-only mode's (pure torsion),
+#: which is then scaled by its largest rotation, not by noise
+_ROUNDOFF_ARMS = 1.0e-10
 DEFAULT_MODES = 20
 
 
@@ -156,8 +160,14 @@ def _orient(red, phi_g):
     rb = np.einsum("nij,njk->nik", lam, P[:, 3:])
     u = ub.reshape(3 * n, -1)
     scale = np.abs(u).max(axis=0)
-    rot_only = scale == 0.0
-    scale[rot_only] = np.abs(rb.reshape(3 * n, -1)).max(axis=0)[rot_only]
+    r_max = np.abs(rb.reshape(3 * n, -1)).max(axis=0)
+    # a rotation-only mode (pure torsion of a straight beam) has round-off
+    # translations, not zeros: translations below the round-off of the
+    # rotations' lever arms (the model's size) are not scaled up to 1, or the
+    # scale would be noise (1e16)
+    size = float(np.ptp(red.xyz, axis=0).max()) if n > 1 else 1.0
+    rot_only = scale <= _ROUNDOFF_ARMS * r_max * max(size, 1.0)
+    scale[rot_only] = r_max[rot_only]
     un = np.where(rot_only[None, :], rb.reshape(3 * n, -1), u) / scale
     c3 = (un ** 3).sum(axis=0)
     biggest = un[np.argmax(np.abs(un), axis=0), np.arange(un.shape[1])]
