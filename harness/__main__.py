@@ -71,13 +71,21 @@ def _cmd_export_modal(args) -> int:
                            "(allowed: an aircraft of the beam builder)")], "the command line")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    npz = write_modal_data(out / "airframe.npz", beam_modal_data(ac))
+    n_modes = None if args.modes is None else ("all" if args.modes == "all" else int(args.modes))
+    npz = write_modal_data(out / "airframe.npz", beam_modal_data(ac, n_modes))
     toml = out / "aircraft.toml"
     toml.write_text(src.read_text(encoding="utf-8").rstrip() + "\n\n"
                     + table_toml(airframe_table(ac, npz.name)), encoding="utf-8")
     json.dump({"modal_file": str(npz), "aircraft": str(toml)}, sys.stdout)
     sys.stdout.write("\n")
     return 0
+
+
+def _modes_count(v: str) -> str:
+    """``--modes`` of export-modal: a count >= 1 or ``all``."""
+    if v == "all" or (v.isdigit() and int(v) >= 1):
+        return v
+    raise argparse.ArgumentTypeError(f"{v!r} is not allowed (allowed: an integer >= 1, or all)")
 
 
 def _cmd_flutter(args) -> int:
@@ -122,6 +130,9 @@ def build_parser() -> argparse.ArgumentParser:
                        "(airframe.npz) and an aircraft file whose [airframe] names it")
     add_aircraft_argument(e)
     e.add_argument("--out", default="airframe", help="output folder (default: airframe)")
+    e.add_argument("--modes", default=None, metavar="N|all", type=_modes_count,
+                   help="elastic modes written (default: the aircraft's n_modes; all: every "
+                        "mode of the independent DOFs, the complete basis)")
     e.set_defaults(func=_cmd_export_modal)
     f = sub.add_parser("flutter", help="V-g/V-f sweep: flutter and divergence speed per scheme "
                        "(constant altitude: rho and the speed of sound fixed, M = V / a)")

@@ -277,13 +277,18 @@ def test_mapping_keys_are_checked(beam, tmp_path):
         build_structural_model(ac)
 
 
-def test_the_ground_case_and_fuel_are_refused(beam):
+def test_fuel_is_refused_and_the_ground_case_needs_the_gear_grids(beam):
+    """Wing fuel is the data's; the ground case (``tests/test_airframe_ground.py``)
+    needs ``airframe.gear``: without it the table is flight only, as before."""
+    folder, _, table, _ = beam
     ac = load_aircraft(beam[3])
-    with pytest.raises(AircraftModelError, match="case: 'ground' is not supported with "
-                                                 r"\[airframe\]"):
-        build_structural_model(ac, "ground")
     with pytest.raises(AircraftError, match=r"fuel_fraction: 0.5 is not allowed with \[airframe\]"):
         with_overrides(ac, fuel_fraction=0.5)
+    bare = load_aircraft(_write(folder, None, {k: v for k, v in table.items() if k != "gear"},
+                                name="nogear.toml"))
+    assert bare.airframe.gear == {} and build_structural_model(bare).forms.n_h == 32
+    with pytest.raises(AircraftModelError, match=r"airframe.gear: missing \(case 'ground' needs"):
+        build_structural_model(bare, "ground")
 
 
 def test_an_engine_that_is_not_the_decks_is_refused(beam):
@@ -382,7 +387,7 @@ def test_both_fmus_run_the_twin(beam, fmu, tmp_path):
 def test_a_campaign_runs_the_twin(beam, tmp_path):
     """The campaign takes the twin's aircraft file (its workers get the text,
     the modal file named by its absolute path): every case's peaks equal the
-    built-in's; taxi and wing fuel are refused with [airframe]."""
+    built-in's; wing fuel is refused with [airframe], taxi without its gear grids."""
     from campaign_helpers import tiny_campaign
 
     from harness.campaign.cases import run_case
@@ -407,15 +412,28 @@ def test_a_campaign_runs_the_twin(beam, tmp_path):
             for k in ("max", "min"):
                 assert abs(r2["peaks"][n][k] - pk[k]) <= 1e-9 * scale, (a.name, n, k)
     bad = tmp_path / "bad.toml"
-    bad.write_text(twin.read_text(encoding="utf-8").replace("[taxi]\nenabled = false\n",
-                                                            "[taxi]\n")
-                   .replace("fuel_fractions = [0.0]", "fuel_fractions = [0.0, 0.5]", 1),
+    taxi_on = twin.read_text(encoding="utf-8").replace("[taxi]\nenabled = false\n", "[taxi]\n")
+    bad.write_text(taxi_on.replace("fuel_fractions = [0.0]", "fuel_fractions = [0.0, 0.5]", 1)
+                   .replace("fuel_fractions = [0.0]\nn_f", "fuel_fractions = [0.5]\nn_f"),
                    encoding="utf-8")
     with pytest.raises(CampaignError) as ei:
         load_campaign(bad)
     msg = "\n".join(ei.value.problems)
-    assert "taxi.enabled: true but the aircraft's airframe is modal data" in msg
     assert "flight_points.SL.fuel_fractions: [0.0, 0.5]" in msg
+    assert "taxi.fuel_fractions: [0.5]" in msg
+    assert "taxi.enabled" not in msg
+    taxi = tmp_path / "taxi.toml"
+    taxi.write_text(taxi_on, encoding="utf-8")
+    assert len(expand_cases(load_campaign(taxi))) == 7      # the twin maps its gear: taxi allowed
+    # an [airframe] without the gear grids: taxi is refused, naming the key
+    folder, _, table, _ = beam
+    nogear = _write(folder, None, {k: v for k, v in table.items() if k != "gear"},
+                    name="nogear.toml")
+    bad.write_text(taxi_on.replace(str(beam[3]), str(nogear)), encoding="utf-8")
+    with pytest.raises(CampaignError, match=r"taxi.enabled: true but the aircraft's airframe is "
+                                            r"modal data \(\[airframe\]\) that maps no landing "
+                                            r"gear"):
+        load_campaign(bad)
 
 
 def test_the_modal_file_is_a_regular_file_and_the_model_follows_its_data(beam, tmp_path):

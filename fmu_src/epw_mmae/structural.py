@@ -27,7 +27,7 @@ from .aircraft import Aircraft, AircraftError, AircraftModelError
 from .coupled import CoupledModel, Mode, build_coupled, coupled_modes, track
 from .engines import BOND_NAMES, EngineInputs, preset_inputs
 from .loads import SectionLoads, section_loads, static_1g
-from .structure.airframe import CASE_REFUSAL, airframe_forms, build_airframe_structure
+from .structure.airframe import airframe_forms, build_airframe_structure
 from .structure.model import Structure, build_structure
 from .structure.modes import (
     RCOND_MIN,
@@ -235,8 +235,6 @@ def _check_arguments(ac: Aircraft, case: str, n_modes) -> None:
         raise AircraftModelError(
             [(f"settings.support: {ac.support!r} cannot stand on the landing gear (allowed: "
              "case 'flight' only; case 'ground' needs support = 'free')")], _source(ac, case))
-    if case == "ground" and ac.airframe is not None:
-        raise AircraftModelError([CASE_REFUSAL], _source(ac, case))
     legs = sorted(g.name for g in ac.gear)
     if case == "ground" and legs != ["main", "nose"]:
         raise AircraftModelError(
@@ -348,8 +346,11 @@ def _airframe_model(ac: Aircraft, case: str, n_modes, fail):
         raise
     except ModeCountError as exc:
         key = "n_modes" if n_modes is not None else "settings.n_modes"
-        raise fail(f"{key}: {exc.n_modes} is out of range (allowed: 1 .. {exc.available}, the "
-                   f"elastic modes of the airframe's modal data {ac.airframe.modal_file})") from exc
+        what = ("the modes of the airframe's modal data on its landing gear: its rigid plunge "
+                "and pitch, its elastic modes and the unsprung masses" if case == "ground"
+                else "the elastic modes of the airframe's modal data")
+        raise fail(f"{key}: {exc.n_modes} is out of range (allowed: 1 .. {exc.available}, "
+                   f"{what} {ac.airframe.modal_file})") from exc
     except Exception as exc:
         raise fail(_explain(exc)) from exc
     return st, forms

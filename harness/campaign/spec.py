@@ -536,10 +536,15 @@ def parse_campaign(data: Mapping[str, Any], source: str = "campaign", *,
         r.add("taxi.enabled: true but the aircraft has no nose and main gear (wheelbase 0); "
               "set taxi.enabled = false")
     if ac is not None and ac.airframe is not None:
-        # an airframe from modal data: its mass and fuel are the data's, no landing gear
-        if x_on:
-            r.add("taxi.enabled: true but the aircraft's airframe is modal data ([airframe]), "
-                  "which has no landing gear (allowed: false)")
+        # an airframe from modal data: its mass and fuel are the data's; on the
+        # ground its landing gear needs the legs' grids (airframe.gear)
+        if x_on and not ac.airframe.gear:
+            r.add("taxi.enabled: true but the aircraft's airframe is modal data ([airframe]) "
+                  "that maps no landing gear (allowed: false, or the grid of each leg's oleo, "
+                  "[airframe.gear.<leg>] grid = <id>)")
+        if x_on and any(f != 0.0 for f in x_fuel):
+            r.add(f"taxi.fuel_fractions: {list(x_fuel)} (allowed: [0.0] with [airframe]: the "
+                  "fuel is in the modal data's mass)")
         for fp in fps:
             if any(f != 0.0 for f in fp.fuel_fractions):
                 r.add(f"flight_points.{fp.name}.fuel_fractions: {list(fp.fuel_fractions)} "

@@ -26,6 +26,9 @@ key                          meaning
                              mass, rigidly, in the deck
 ``engines.<e>.wing_section`` a section table: the wing cut inboard of the pylon
 ``engines.<e>.pylon_root``   a section table: the pylon cut at the wing
+``gear.<leg>.grid``          the grid where gear leg ``<leg>``'s oleo attaches
+                             (its vertical motion drives the oleo; the ground
+                             case needs one for each ``[[gear]]`` leg)
 ===========================  ====================================================
 
 A section table has ``grid`` (the loads are about its position), ``toward``
@@ -66,10 +69,11 @@ DECK_REFUSAL = ("reading a deck from the aircraft file is not supported (pyNastr
                 "airframe.npz`, and name it as modal_file")
 
 _KEYS = ("modal_file", "deck", "units", "axes", "wing_axis", "tail_axis", "fuselage_axis",
-         "wing_root", "engines", "note")
+         "wing_root", "engines", "gear", "note")
 _AXIS_NAMES = {"x": 0, "y": 1, "z": 2}
 _ENGINE_KEYS = ("grid", "mass_element", "wing_section", "pylon_root", "note")
 _SECTION_KEYS = ("grid", "toward", "free_body", "note")
+_GEAR_KEYS = ("grid", "note")
 
 
 @dataclass(frozen=True, eq=False)
@@ -162,6 +166,9 @@ class Airframe:
     engines : dict of str -> AirframeEngine
     data : ModalData
         In SI (not in ``repr`` or comparisons: the hash stands for it).
+    gear : dict of str -> int
+        The grid where each landing-gear leg's oleo attaches (``gear.<leg>.grid``),
+        by leg name; empty when the table has no ``gear`` (then flight only).
     """
 
     modal_file: str = field(repr=False, compare=False)
@@ -174,6 +181,7 @@ class Airframe:
     wing_root: AirframeSection
     engines: Mapping[str, AirframeEngine]
     data: ModalData = field(repr=False, compare=False)
+    gear: Mapping[str, int] = field(default_factory=dict)
 
 
 def _read_axes(r, d: Mapping) -> np.ndarray | None:
@@ -320,11 +328,54 @@ def _section(r, d: Any, path: str, default_toward: int | None) -> AirframeSectio
     return AirframeSection(grid, toward, free)
 
 
+def _gear(r, d: Mapping, gear_names: tuple[str, ...]) -> dict[str, int] | None:
+    """``gear``: the oleo's attach grid of each leg of the aircraft file's
+    ``[[gear]]`` (every leg, each grid once); {} when the key is absent, None
+    on a problem."""
+    if "gear" not in d:
+        return {}
+    gd = d["gear"]
+    if not isinstance(gd, dict):
+        r.problem(f"airframe.gear: {_show(gd)} is not a table (allowed: a table per gear leg, "
+                  "[airframe.gear.<leg>] with grid)")
+        return None
+    ok = True
+    for k in gd:
+        if k not in gear_names:
+            ok = False
+            r.problem(f"airframe.gear.{k}: no such gear leg (the aircraft file's [[gear]] legs: "
+                      f"{list(gear_names)})")
+    out, first = {}, {}
+    for name in gear_names:
+        gp = f"airframe.gear.{name}."
+        g = gd.get(name)
+        if not isinstance(g, dict):
+            ok = False
+            r.problem(f"{gp[:-1]}: missing (a table with grid, the grid where the leg's oleo "
+                      "attaches; every [[gear]] leg needs one)" if g is None
+                      else f"{gp[:-1]}: {_show(g)} is not a table (allowed: a table with grid)")
+            continue
+        r.unknown(g, _GEAR_KEYS, gp)
+        grid = _id(r, g, "grid", gp)
+        if grid is None:
+            ok = False
+            continue
+        if grid in first:
+            ok = False
+            r.problem(f"{gp}grid: GRID {grid} is also airframe.gear.{first[grid]}.grid "
+                      "(allowed: a grid of its own for each leg)")
+            continue
+        first[grid] = name
+        out[name] = grid
+    return out if ok else None
+
+
 def read_airframe(r, d: Any, engine_names: tuple[str, ...], has_tail: bool,
-                  base_dir: Path | None) -> Airframe | None:
+                  base_dir: Path | None, gear_names: tuple[str, ...] = ()) -> Airframe | None:
     """The ``[airframe]`` table ``d`` read with the aircraft reader ``r``
     (problems recorded there, by key); its modal file loaded and every grid
     it names looked up.  None when it cannot be built (the problems say why).
+    ``gear_names``: the legs of the aircraft file's ``[[gear]]``.
     """
     p = "airframe."
     if not isinstance(d, dict):
@@ -383,6 +434,7 @@ def read_airframe(r, d: Any, engine_names: tuple[str, ...], has_tail: bool,
         prt = _section(r, e.get("pylon_root"), ep + "pylon_root.", grid)
         if None not in (grid, mel, wsec, prt):
             engines[name] = AirframeEngine(grid, mel, wsec, prt)
+    gear = _gear(r, d, gear_names)
     path = Path(mf)
     if not path.is_absolute():
         path = (base_dir or Path.cwd()) / path
@@ -429,6 +481,7 @@ def read_airframe(r, d: Any, engine_names: tuple[str, ...], has_tail: bool,
             named += [(f"{key}.grid", (sec.grid,)), (f"{key}.toward", (sec.toward,)),
                       (f"{key}.free_body", sec.free_body)]
     named += [(f"engines.{n}.grid", (e.grid,)) for n, e in engines.items()]
+    named += [(f"gear.{n}.grid", (g,)) for n, g in (gear or {}).items()]
     known = set(data.grid_id.tolist())
     for key, ids in named:
         missing = [g for g in ids if g not in known]
@@ -447,14 +500,14 @@ def read_airframe(r, d: Any, engine_names: tuple[str, ...], has_tail: bool,
             r.problem(f"airframe.engines.{n}.mass_element: {e.mass_element} is not a CONM2 or "
                       f"CONM1 of '{mf}' (the card that holds the engine's mass)")
     if not ok or wing_root is None or len(engines) != len(engine_names) or not wing_axis \
-            or (has_tail and not tail_axis):
+            or (has_tail and not tail_axis) or gear is None:
         return None
     sha = hashlib.sha256(blob).hexdigest()
     return Airframe(modal_file=str(path.resolve()), sha256=sha, units=units,
                     axes=tuple(d.get("axes", ["x", "y", "z"])),
                     wing_axis=wing_axis, tail_axis=tail_axis, fuselage_axis=fuselage_axis,
                     wing_root=wing_root,
-                    engines=engines, data=data)
+                    engines=engines, data=data, gear=gear)
 
 
 def piece_of(data: ModalData, card_id: int) -> int:

@@ -583,7 +583,7 @@ def _parse(data: Mapping[str, Any], base_dir: Path | None = None) -> tuple[Aircr
     airframe = None
     if "airframe" in data:
         airframe = read_airframe(r, data["airframe"], tuple(e.name for e in engines),
-                                 "tail" in data, base_dir)
+                                 "tail" in data, base_dir, tuple(g.name for g in gear))
         if airframe is None:
             r.incomplete = True
     ac = Aircraft(

@@ -44,17 +44,27 @@ from __future__ import annotations
 import itertools
 
 import numpy as np
+import scipy.linalg as la
 import scipy.sparse as sp
+from scipy.linalg import lapack
 
 from ..aircraft import Aircraft, AircraftModelError
 from ..aircraft.airframe import piece_of
 from ..aircraft.checks import SPAN_TOLERANCE
-from .fe import NDOF, element_frame, rigid_transport
+from .fe import NDOF, Triplets, element_frame, rigid_transport
 from .model import UP, Element, MassPieces, Section, Structure, engine_mass_at_cm
-from .modes import BasicForms, ModeCountError, _orient
+from .modes import (
+    RCOND_MIN,
+    BasicForms,
+    FlexibilityError,
+    ModeCountError,
+    _orient,
+    canonical_clusters,
+    flexibility_eigenpairs,
+)
 
-__all__ = ["CASE_REFUSAL", "ENGINE_MASS_RTOL", "ORTHOGONALITY_TOL", "POSITION_RTOL", "RIGID_SPAN_TOL",
-           "SYMMETRY_TOL", "airframe_forms", "build_airframe_structure"]
+__all__ = ["ENGINE_MASS_RTOL", "GEAR_MISSING", "ORTHOGONALITY_TOL", "POSITION_RTOL", "RIGID_SPAN_TOL",
+           "SYMMETRY_TOL", "airframe_forms", "build_airframe_structure", "ground_forms"]
 
 #: [1] the engine's mass card may differ from the aircraft file's engine
 #: (mass and inertia moved to the attach grid) by this fraction of its largest
@@ -72,9 +82,10 @@ ORTHOGONALITY_TOL = 1.0e-6
 #: symmetry, per metre of the mode's largest translation
 SYMMETRY_TOL = 1.0e-9
 
-CASE_REFUSAL = ("case: 'ground' is not supported with [airframe] (the landing gear would "
-                 "have to be in the modal data; allowed: 'flight'; the taxi studies need the "
-                 "beam builder's airframe)")
+#: the ground case of an [airframe] table without ``gear``
+GEAR_MISSING = ("airframe.gear: missing (case 'ground' needs, for each [[gear]] leg, the grid "
+                "where its oleo attaches: [airframe.gear.nose] grid = <id>, "
+                "[airframe.gear.main] grid = <id>; allowed without it: case 'flight')")
 
 
 #: the beam blocks of a grid's local DOFs (u1 u2 u3 t1 t2 t3), as
@@ -212,13 +223,25 @@ def _section(name, sec, idx, coords, axis_segments, attach_idx) -> tuple[Section
 def build_airframe_structure(ac: Aircraft, case: str = "flight") -> Structure:
     """The base structure of an aircraft whose ``[airframe]`` names modal data.
 
+    Parameters
+    ----------
+    ac : Aircraft
+    case : {"flight", "ground"}
+        ``ground``: one node per landing-gear leg is appended after the
+        grids, the leg's unsprung mass (vertical only), at the position of
+        the grid its oleo attaches to (``airframe.gear.<leg>.grid``), as the
+        beam builder puts it at its fuselage node; ``gear_nodes`` maps each
+        leg to (that grid's index, the unsprung node).
+
     Raises
     ------
     AircraftModelError
         Every problem of the mapping against the data and the aircraft file.
+    ValueError
+        ``case`` is not allowed.
     """
-    if case != "flight":
-        raise AircraftModelError([CASE_REFUSAL], _source(ac))
+    if case not in ("flight", "ground"):
+        raise ValueError(f"case: {case!r} is not allowed (allowed: 'flight', 'ground')")
     af = ac.airframe
     d = af.data
     coords = d.xyz
@@ -286,19 +309,109 @@ def build_airframe_structure(ac: Aircraft, case: str = "flight") -> Structure:
             probs.append(problem)
         else:
             sections[sec.name] = sec
+    legs = ac.gear if case == "ground" else ()
+    if case == "ground" and not af.gear:
+        probs.append(GEAR_MISSING)
+        legs = ()
+    gear_nodes = {}
+    for k, g in enumerate(legs):
+        i = d.index(af.gear[g.name])            # every leg named, each in the file: read_airframe
+        gear_nodes[g.name] = (i, n + k)
+        comp.append(f"gear.{g.name}")
+        dx = float(coords[i, 0] - g.x)
+        if abs(dx) > POSITION_RTOL * ac.wing.semi_span:
+            probs.append(f"airframe.gear.{g.name}.grid: GRID {af.gear[g.name]} at x = "
+                         f"{coords[i, 0]:.6g} m is {abs(dx):.3g} m from the {g.name} leg's x = "
+                         f"{g.x:.6g} m (allowed: {POSITION_RTOL:g} of the semi-span: the runway "
+                         "reaches each leg at its x, the wheelbase)")
     if probs:
         raise AircraftModelError(probs, _source(ac))
     keep = ~drop[d.mass_piece]
-    air = MassPieces(NDOF * n, d.mass_row[keep], d.mass_col[keep], d.mass_val[keep],
-                     d.mass_piece[keep])
-    eye = sp.identity(NDOF * n, format="csr")
+    rows, cols, vals, pieces = (d.mass_row[keep], d.mass_col[keep], d.mass_val[keep],
+                                d.mass_piece[keep])
+    if legs:
+        # the unsprung masses: one piece each, on their node's vertical DOF
+        u = np.array([NDOF * gear_nodes[g.name][1] + 1 for g in legs], np.int64)
+        rows, cols = np.r_[rows, u], np.r_[cols, u]
+        vals = np.r_[vals, [g.unsprung_mass for g in legs]]
+        pieces = np.r_[pieces, len(d.piece_label) + np.arange(len(legs))]
+        coords = np.vstack([coords, [coords[gear_nodes[g.name][0]] for g in legs]])
+    n_all = len(coords)
+    air = MassPieces(NDOF * n_all, rows, cols, vals, pieces)
+    eye = sp.identity(NDOF * n_all, format="csr")
     return Structure(
         aircraft=ac, case=case, coords=coords, component=tuple(comp), elements=tuple(elements),
-        T=eye, full_index=np.arange(NDOF * n), K=None, M=None, C=None, K_cat={},
+        T=eye, full_index=np.arange(NDOF * n_all), K=None, M=None, C=None, K_cat={},
         M_airframe_full=air.matrix(), element_mass=tuple(np.zeros((12, 12)) for _ in elements),
         node_mass={}, attach_node=attach_idx, sections=sections, spans=spans,
-        fuselage_nodes=np.zeros(0, int), gear_nodes={}, airframe_mass=air,
+        fuselage_nodes=np.zeros(0, int), gear_nodes=gear_nodes, airframe_mass=air,
     )
+
+
+def _rigid_motions(xyz: np.ndarray, M) -> tuple:
+    """The exact rigid motions of the symmetric half aircraft from the grid
+    positions ``xyz`` [m] and its mass ``M`` (6 per grid): surge (1 m along
+    x), plunge (1 m along y), pitch (1 rad about z through the centre of
+    mass, M-orthogonal to both), the mass [kg] and the centre's x, y [m]."""
+    n = len(xyz)
+    surge, plunge, pitch0 = np.zeros((n, 6)), np.zeros((n, 6)), np.zeros((n, 6))
+    surge[:, 0] = 1.0
+    plunge[:, 1] = 1.0
+    pitch0[:, 0], pitch0[:, 1], pitch0[:, 5] = -xyz[:, 1], xyz[:, 0], 1.0
+    s, p, r0 = surge.ravel(), plunge.ravel(), pitch0.ravel()
+    mass_total = float(p @ (M @ p))
+    x_cg = float(p @ (M @ r0)) / mass_total
+    y_cg = -float(s @ (M @ r0)) / float(s @ (M @ s))
+    pitch = r0 - x_cg * p + y_cg * s
+    return s, p, pitch, mass_total, x_cg, y_cg
+
+
+def _rigid_span_problems(d, motions) -> list[str]:
+    """The exact rigid ``motions`` ((name, vector) pairs) that are not in the
+    span of the data's rigid modes."""
+    probs = []
+    R = d.phi[:, d.rigid]
+    if not R.shape[1]:
+        return [("airframe.modal_file: the data have no rigid modes (allowed: the free "
+                 "airframe's, with settings.support = 'free'; a clamped one needs "
+                 "settings.support = 'clamped')")]
+    for name, v in motions:
+        c, *_ = np.linalg.lstsq(R, v, rcond=None)
+        res = float(np.linalg.norm(R @ c - v) / np.linalg.norm(v))
+        if not res <= RIGID_SPAN_TOL:
+            probs.append(f"airframe.modal_file: the rigid {name} of the half aircraft is "
+                         f"not a combination of the data's {R.shape[1]} rigid modes "
+                         f"(relative residual {res:.3g}, allowed: {RIGID_SPAN_TOL:g}): "
+                         "the airframe must be free in its plane of symmetry")
+    return probs
+
+
+def _shape_problems(xyz: np.ndarray, phi: np.ndarray, kinds, M,
+                    what: str = "the retained set") -> list[str]:
+    """The shapes ``phi`` (6 per grid, columns named by ``kinds``) that move
+    the plane of symmetry out of it, or are not M-orthogonal."""
+    probs = []
+    n = len(xyz)
+    on_plane = np.nonzero(np.abs(xyz[:, 2]) < 1e-9)[0]
+    if on_plane.size:
+        anti = np.abs(phi.reshape(n, 6, -1)[on_plane][:, 2:5, :]).max(axis=(0, 1))
+        u = np.abs(phi.reshape(n, 6, -1)[:, :3, :]).max(axis=(0, 1))
+        bad = np.nonzero(anti > SYMMETRY_TOL * u)[0]
+        if bad.size:
+            probs.append(f"airframe.modal_file: {bad.size} retained modes (the first: "
+                         f"{kinds[bad[0]]} {int(bad[0]) + 1}) move grids on the plane of "
+                         "symmetry z = 0 out of it (u_z, theta_x or theta_y; allowed: the "
+                         "symmetric half aircraft, T3 R1 R2 fixed there)")
+    G = phi.T @ (M @ phi)
+    dg = np.sqrt(np.abs(np.diag(G)))
+    off = np.abs(G - np.diag(np.diag(G))) / np.outer(dg, dg)
+    if off.size and not off.max() <= ORTHOGONALITY_TOL:
+        i, j = np.unravel_index(int(np.argmax(off)), off.shape)
+        probs.append(f"airframe.modal_file: modes {i + 1} and {j + 1} of {what} are "
+                     f"not orthogonal in the data's mass (|phi_i^T M phi_j| / sqrt(m_i m_j) = "
+                     f"{off[i, j]:.3g}, allowed: {ORTHOGONALITY_TOL:g}): the shapes and the "
+                     "masses are not of one model")
+    return probs
 
 
 def airframe_forms(st: Structure, n_modes: int | None = None) -> BasicForms:
@@ -309,7 +422,9 @@ def airframe_forms(st: Structure, n_modes: int | None = None) -> BasicForms:
     st : Structure
         From :func:`build_airframe_structure`.
     n_modes : int, optional
-        Elastic modes retained (default: the aircraft's ``n_modes``).
+        Elastic modes retained (default: the aircraft's ``n_modes``); on the
+        ground, the lowest modes of the airframe on its gear
+        (:func:`ground_forms`).
 
     Raises
     ------
@@ -318,6 +433,8 @@ def airframe_forms(st: Structure, n_modes: int | None = None) -> BasicForms:
     AircraftModelError
         The data's rigid modes or shapes do not fit the aircraft (every problem).
     """
+    if st.case == "ground":
+        return ground_forms(st, n_modes)
     ac = st.aircraft
     d = ac.airframe.data
     n_modes = ac.n_modes if n_modes is None else int(n_modes)
@@ -337,29 +454,8 @@ def airframe_forms(st: Structure, n_modes: int | None = None) -> BasicForms:
     n = st.n_nodes
     xyz = st.coords
     if ac.support == "free":
-        surge, plunge, pitch0 = np.zeros((n, 6)), np.zeros((n, 6)), np.zeros((n, 6))
-        surge[:, 0] = 1.0
-        plunge[:, 1] = 1.0
-        pitch0[:, 0], pitch0[:, 1], pitch0[:, 5] = -xyz[:, 1], xyz[:, 0], 1.0
-        s, p, r0 = surge.ravel(), plunge.ravel(), pitch0.ravel()
-        mass_total = float(p @ (M @ p))
-        x_cg = float(p @ (M @ r0)) / mass_total
-        y_cg = -float(s @ (M @ r0)) / float(s @ (M @ s))
-        pitch = r0 - x_cg * p + y_cg * s
-        R = d.phi[:, d.rigid]
-        if not R.shape[1]:
-            probs.append("airframe.modal_file: the data have no rigid modes (allowed: the free "
-                         "airframe's, with settings.support = 'free'; a clamped one needs "
-                         "settings.support = 'clamped')")
-        else:
-            for name, v in (("plunge", p), ("pitch", pitch)):
-                c, *_ = np.linalg.lstsq(R, v, rcond=None)
-                res = float(np.linalg.norm(R @ c - v) / np.linalg.norm(v))
-                if not res <= RIGID_SPAN_TOL:
-                    probs.append(f"airframe.modal_file: the rigid {name} of the half aircraft is "
-                                 f"not a combination of the data's {R.shape[1]} rigid modes "
-                                 f"(relative residual {res:.3g}, allowed: {RIGID_SPAN_TOL:g}): "
-                                 "the airframe must be free in its plane of symmetry")
+        _, p, pitch, mass_total, x_cg, y_cg = _rigid_motions(xyz, M)
+        probs += _rigid_span_problems(d, (("plunge", p), ("pitch", pitch)))
         phi = np.ascontiguousarray(np.column_stack([p, pitch, phi_el]))
         kinds = ("plunge", "pitch") + ("elastic",) * n_modes
         m_diag = np.concatenate([[mass_total, float(pitch @ (M @ pitch))], m_el])
@@ -377,26 +473,7 @@ def airframe_forms(st: Structure, n_modes: int | None = None) -> BasicForms:
         x_cg = float(p @ (M @ r0.ravel())) / mass_total
         phi, kinds, m_diag, k_diag = phi_el, ("elastic",) * n_modes, m_el, k_el
         cg = np.array([x_cg, np.nan, 0.0])
-    # the plane of symmetry: no antisymmetric motion there
-    on_plane = np.nonzero(np.abs(xyz[:, 2]) < 1e-9)[0]
-    if on_plane.size:
-        anti = np.abs(phi.reshape(n, 6, -1)[on_plane][:, 2:5, :]).max(axis=(0, 1))
-        u = np.abs(phi.reshape(n, 6, -1)[:, :3, :]).max(axis=(0, 1))
-        bad = np.nonzero(anti > SYMMETRY_TOL * u)[0]
-        if bad.size:
-            probs.append(f"airframe.modal_file: {bad.size} retained modes (the first: "
-                         f"{kinds[bad[0]]} {int(bad[0]) + 1}) move grids on the plane of "
-                         "symmetry z = 0 out of it (u_z, theta_x or theta_y; allowed: the "
-                         "symmetric half aircraft, T3 R1 R2 fixed there)")
-    G = phi.T @ (M @ phi)
-    dg = np.sqrt(np.abs(np.diag(G)))
-    off = np.abs(G - np.diag(np.diag(G))) / np.outer(dg, dg)
-    if off.size and not off.max() <= ORTHOGONALITY_TOL:
-        i, j = np.unravel_index(int(np.argmax(off)), off.shape)
-        probs.append(f"airframe.modal_file: modes {i + 1} and {j + 1} of the retained set are "
-                     f"not orthogonal in the data's mass (|phi_i^T M phi_j| / sqrt(m_i m_j) = "
-                     f"{off[i, j]:.3g}, allowed: {ORTHOGONALITY_TOL:g}): the shapes and the "
-                     "masses are not of one model")
+    probs += _shape_problems(xyz, phi, kinds, M)
     if probs:
         raise AircraftModelError(probs, _source(ac))
     M_hh, K_hh = np.diag(m_diag), np.diag(k_diag)
@@ -409,3 +486,171 @@ def airframe_forms(st: Structure, n_modes: int | None = None) -> BasicForms:
                       M_hh=M_hh, K_hh=K_hh, D_hh=D_hh,
                       K_cat_hh={"airframe": K_hh.copy()} if K_cat is None else K_cat,
                       cg=cg, mass=mass_total)
+
+
+def _gear_matrices(st: Structure) -> tuple[sp.csr_matrix, sp.csr_matrix]:
+    """The landing gear's stiffness and damping on the structure's DOFs
+    [N/m, N s/m]: each leg's oleo spring and damper between the vertical
+    DOF of its attach grid and its unsprung mass, its tyre from the unsprung
+    mass to the runway (vertical only, as :meth:`~.model._Builder.add_gear`)."""
+    N = NDOF * st.n_nodes
+    K, C = Triplets(N), Triplets(N)
+    for g in st.aircraft.gear:
+        a, u = st.gear_nodes[g.name]
+        K.add_spring(NDOF * a + 1, NDOF * u + 1, g.oleo_stiffness)
+        K.add_spring(NDOF * u + 1, None, g.tyre_stiffness)
+        C.add_spring(NDOF * a + 1, NDOF * u + 1, g.oleo_damping)
+    return K.csr(), C.csr()
+
+
+def ground_forms(st: Structure, n_modes: int | None = None) -> BasicForms:
+    """The basic forms of an airframe from modal data standing on its gear,
+    by component-mode synthesis.
+
+    The coordinates are the free airframe's modes and one vertical DOF per
+    unsprung mass: ``u_g = B c + sum_l e_l z_l`` with ``B = [plunge, pitch,
+    phi_1 .. phi_N]`` (the exact rigid plunge and pitch about the centre of
+    mass, as in flight, then **every** elastic mode of the file), ``z_l``
+    the vertical motion of leg ``l``'s unsprung mass.  Leg ``l`` couples
+    them through the vertical motion of its attach grid ``a_l``, the row
+    ``v_l = B[6 a_l + 1]`` (aircraft axes), as the beam builder's gear does
+    (:meth:`~.model._Builder.add_gear`): the energies
+
+        V = 1/2 c^T diag(k_B) c + sum_l 1/2 k_o,l (v_l c - z_l)^2 + 1/2 k_t,l z_l^2
+        T = 1/2 c_dot^T diag(m_B) c_dot + sum_l 1/2 m_u,l z_l_dot^2
+        R = sum_l 1/2 c_o,l (v_l c_dot - z_l_dot)^2      (the oleo dampers)
+
+    with ``m_B = B^T M B`` from the data's mass and ``k_B = m_B omega^2``
+    from its frequencies (0 for plunge and pitch).  The in-vacuo eigenproblem
+    of (K, M) is solved as the beam builder solves its own (the flexibility
+    form of the diagonally scaled stiffness, :func:`~.modes.flexibility_eigenpairs`);
+    its ``n_modes`` lowest modes, on every grid ``B y_c`` and on the unsprung
+    nodes ``y_z``, are the basic forms, normalised as the beam builder's.
+
+    Rigid motions, by structure: the gear is vertical only, so it restrains
+    exactly the rigid motions that move an attach grid vertically, plunge and
+    pitch (two legs at different x); surge moves no grid vertically
+    (its vertical rows are zero by construction), stays a free rigid motion
+    and is left out, as the beam builder leaves it out on the ground
+    (:func:`~.modes.rigid_body_modes`: surge only).  Every ground mode is
+    therefore elastic (kind ``elastic``): the modal damping ``zeta`` applies
+    to all of them, and the oleo dampers add ``phi^T C phi`` to ``D_hh``
+    (the beam builder's damping, term for term).  The file's own rigid
+    modes are not coordinates: they are checked to span plunge and pitch
+    (as in flight) and replaced by the exact ones; the basis (surge
+    included) is checked M-orthogonal.
+
+    With the file's complete basis (every mode of the independent DOFs) the
+    synthesis is an exact change of coordinates and the forms are the beam
+    builder's own ground forms; a truncated file gives the Rayleigh-Ritz
+    approximation from its modes (each frequency from above).
+
+    Nearly repeated frequencies: the canonical basis of a cluster is taken
+    on the physical shapes (:func:`~.modes.canonical_clusters` with a weight
+    per DOF of the structure), so it does not depend on the file's modes.
+
+    Parameters
+    ----------
+    st : Structure
+        From :func:`build_airframe_structure` with ``case = "ground"``.
+    n_modes : int, optional
+        Ground modes retained (default: the aircraft's ``n_modes``), at most
+        2 + the file's elastic modes + the legs.
+
+    Raises
+    ------
+    ModeCountError
+        More modes asked for than the synthesis has.
+    FlexibilityError
+        The airframe on its gear is not stiff (the legs restrain no pitch).
+    AircraftModelError
+        The data's rigid modes or shapes do not fit the aircraft (every problem).
+    """
+    ac = st.aircraft
+    d = ac.airframe.data
+    n_modes = ac.n_modes if n_modes is None else int(n_modes)
+    g = len(d.grid_id)
+    legs = ac.gear
+    elastic = np.nonzero(~d.rigid)[0]
+    n_b = 2 + len(elastic)
+    n_c = n_b + len(legs)
+    if n_modes > n_c:
+        raise ModeCountError(n_modes, n_c)
+    xyz = d.xyz
+    M = MassPieces(NDOF * g, d.mass_row, d.mass_col, d.mass_val, d.mass_piece).matrix()
+    s, p, pitch, _, _, _ = _rigid_motions(xyz, M)
+    probs = _rigid_span_problems(d, (("plunge", p), ("pitch", pitch)))
+    phi_el = d.phi[:, elastic]
+    # each elastic shape to a largest translation of 1 m (the scale of the
+    # coordinates only; the forms are normalised after the solution)
+    u = np.abs(phi_el.reshape(g, 6, -1)[:, :3, :]).max(axis=(0, 1))
+    B = np.column_stack([p, pitch, phi_el / u])
+    probs += _shape_problems(xyz, np.column_stack([s, B]),
+                             ("surge", "plunge", "pitch") + ("elastic",) * len(elastic), M,
+                             "the basis on the gear (surge, plunge, pitch, the file's elastic "
+                             "modes)")
+    if probs:
+        raise AircraftModelError(probs, _source(ac))
+    m_b = np.einsum("ij,ij->j", B, M @ B)
+    k_b = np.r_[0.0, 0.0, m_b[2:] * (2.0 * np.pi * d.f_hz[elastic]) ** 2]
+    Ks = np.diag(np.r_[k_b, [gl.tyre_stiffness for gl in legs]])
+    Ms = np.diag(np.r_[m_b, [gl.unsprung_mass for gl in legs]])
+    for k, gl in enumerate(legs):
+        e = np.zeros(n_c)
+        e[:n_b] = B[NDOF * st.gear_nodes[gl.name][0] + 1]
+        e[n_b + k] = -1.0
+        Ks += gl.oleo_stiffness * np.outer(e, e)
+    # kd > 0: every coordinate is elastic (k_B > 0) or on a spring (plunge and
+    # pitch on the oleos, the unsprung masses on the tyres)
+    sc = 1.0 / np.sqrt(np.diag(Ks))
+    Kss = Ks * sc[:, None] * sc[None, :]
+    U, info = lapack.dpotrf(Kss, lower=0, clean=1)
+    if info > 0:
+        raise FlexibilityError("ground", info - 1, 0.0)
+    rcond, _ = lapack.dpocon(U, float(np.abs(Kss).sum(axis=0).max()))
+    if not rcond >= RCOND_MIN:
+        # the softest direction: the deflection under a uniform load
+        z = la.cho_solve((U, False), np.ones(n_c))
+        raise FlexibilityError("ground", int(np.argmax(np.abs(z))), float(rcond))
+    mu, Z = flexibility_eigenpairs(U, Ms * sc[:, None] * sc[None, :], n_modes)
+    y = sc[:, None] * la.solve_triangular(U, Z)
+    # the shapes on every DOF of the structure: the grids, then the unsprung masses
+    shapes = np.zeros((NDOF * st.n_nodes, y.shape[1]))
+    shapes[:NDOF * g] = B @ y[:n_b]
+    for k, gl in enumerate(legs):
+        shapes[NDOF * st.gear_nodes[gl.name][1] + 1] = y[n_b + k]
+    w = 1.0 + np.arange(NDOF * st.n_nodes) / (NDOF * st.n_nodes)
+    mu, shapes = canonical_clusters(mu, shapes, w)
+    mu, phi = mu[:n_modes], np.ascontiguousarray(shapes[:, :n_modes])
+    phi = phi * _orient(st, phi)
+    # the structure's mass: the data's whole g-set mass and the unsprung masses
+    Mg = sp.csr_matrix((np.r_[d.mass_val, [gl.unsprung_mass for gl in legs]],
+                        (np.r_[d.mass_row, [NDOF * st.gear_nodes[gl.name][1] + 1 for gl in legs]],
+                         np.r_[d.mass_col, [NDOF * st.gear_nodes[gl.name][1] + 1 for gl in legs]])),
+                       shape=(NDOF * st.n_nodes,) * 2)
+    # generalised masses from M, stiffnesses from them and the eigenvalues (as
+    # the beam builder: round-off relative to each mode)
+    m_el = np.einsum("ij,ij->j", phi, Mg @ phi)
+    k_el = m_el / mu
+    K_gear, C_gear = _gear_matrices(st)
+    Kg_hh = phi.T @ (K_gear @ phi)
+    Kg_hh = 0.5 * (Kg_hh + Kg_hh.T)
+    M_hh, K_hh = np.diag(m_el), np.diag(k_el)
+    omega = np.sqrt(k_el / m_el)
+    D_hh = np.diag(2.0 * ac.modal_damping * omega * m_el) + phi.T @ (C_gear @ phi)
+    D_hh = 0.5 * (D_hh + D_hh.T)
+    K_cat = _energy_categories(st, phi, [])
+    if K_cat is None:
+        K_cat = {"airframe": K_hh - Kg_hh}
+    K_cat["gear"] = Kg_hh
+    # mass and centre of mass of the half aircraft on its gear (unsprung
+    # masses included), as the beam builder's ground case
+    pl = np.zeros(NDOF * st.n_nodes)
+    pl[1::NDOF] = 1.0
+    mass_total = float(pl @ (Mg @ pl))
+    r0 = np.zeros((st.n_nodes, NDOF))
+    r0[:, 1] = st.coords[:, 0]
+    x_cg = float(pl @ (Mg @ r0.ravel())) / mass_total
+    return BasicForms(structure=st, phi=phi, phi_gh=phi, kind=("elastic",) * n_modes,
+                      f_hz=omega / (2 * np.pi), M_hh=M_hh, K_hh=K_hh, D_hh=D_hh,
+                      K_cat_hh=K_cat, cg=np.array([x_cg, np.nan, 0.0]), mass=mass_total)

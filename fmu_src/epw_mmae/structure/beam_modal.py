@@ -6,7 +6,9 @@ as the Nastran export numbers them), its basic forms on every node (plunge
 and pitch flagged rigid), its mass as pieces (each element's consistent
 mass ``CBAR <k + 1>``, each lumped mass and each rigidly attached engine a
 ``CONM2``/``CONM1`` numbered after the elements, as in the export), and the
-``[airframe]`` table that maps them back onto the aircraft.  An aircraft
+``[airframe]`` table that maps them back onto the aircraft (the gear legs
+on the fuselage nodes at their stations, as the beam builder's ground case
+has them).  An aircraft
 file with both gives the beam builder's own coupled model through the
 ``[airframe]`` path: the test of that path independent of Nastran, and a
 template of the mapping.
@@ -20,7 +22,7 @@ from ..aircraft import Aircraft
 from ..modal_data import FORMAT
 from .fe import NDOF, beam_element
 from .model import _builder, build_structure
-from .modes import basic_forms
+from .modes import basic_forms, rigid_body_modes
 
 __all__ = ["airframe_table", "beam_modal_data", "table_toml"]
 
@@ -77,13 +79,25 @@ def _pieces(st, bld):
     return cat(rows), cat(cols), cat(vals), cat(piece), labels
 
 
-def beam_modal_data(ac: Aircraft) -> dict:
+def beam_modal_data(ac: Aircraft, n_modes: int | str | None = None) -> dict:
     """The arrays of a modal-data file (epw-modal/2, SI) of the beam
-    builder's airframe of ``ac`` in flight, with its ``n_modes`` elastic
-    modes (for :func:`epw_mmae.modal_data.write_modal_data`)."""
+    builder's airframe of ``ac`` in flight (for
+    :func:`epw_mmae.modal_data.write_modal_data`).
+
+    Parameters
+    ----------
+    ac : Aircraft
+    n_modes : int or "all", optional
+        Elastic modes written (default: the aircraft's ``n_modes``); ``"all"``:
+        every elastic mode of the independent DOFs, the complete basis (with
+        the rigid plunge and pitch, all but surge, which the basic forms
+        leave out).
+    """
     st = build_structure(ac, "flight")
     bld, _ = _builder(ac, "flight")
-    forms = basic_forms(st)
+    if n_modes == "all":
+        n_modes = len(st.full_index) - rigid_body_modes(st)[0].shape[1]
+    forms = basic_forms(st, n_modes)
     if bld.springs:
         raise ValueError("beam_modal_data: the flight case has no springs (a bug)")
     r, c, v, piece, labels = _pieces(st, bld)
@@ -138,6 +152,9 @@ def airframe_table(ac: Aircraft, modal_file: str) -> dict:
             "wing_section": section(f"{e}.wing_section"),
             "pylon_root": section(f"{e}.pylon_root")}
         for e in ac.engine_names}
+    if ac.gear:
+        # each leg's oleo on the fuselage node at its station, as add_gear puts it
+        table["gear"] = {g.name: {"grid": bld.fus_node(g.x) + 1} for g in ac.gear}
     return table
 
 
