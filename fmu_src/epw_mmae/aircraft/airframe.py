@@ -328,17 +328,18 @@ def _section(r, d: Any, path: str, default_toward: int | None) -> AirframeSectio
     return AirframeSection(grid, toward, free)
 
 
-def _gear(r, d: Mapping, gear_names: tuple[str, ...]) -> dict[str, int] | None:
+def _gear(r, d: Mapping, gear_names: tuple[str, ...]) -> tuple[dict[str, int], bool]:
     """``gear``: the oleo's attach grid of each leg of the aircraft file's
-    ``[[gear]]`` (every leg, each grid once); {} when the key is absent, None
-    on a problem."""
+    ``[[gear]]`` (every leg, each grid once), and whether it is without
+    problems (the grids read are looked up in the file either way); {} when
+    the key is absent."""
     if "gear" not in d:
-        return {}
+        return {}, True
     gd = d["gear"]
     if not isinstance(gd, dict):
         r.problem(f"airframe.gear: {_show(gd)} is not a table (allowed: a table per gear leg, "
                   "[airframe.gear.<leg>] with grid)")
-        return None
+        return {}, False
     ok = True
     for k in gd:
         if k not in gear_names:
@@ -367,7 +368,7 @@ def _gear(r, d: Mapping, gear_names: tuple[str, ...]) -> dict[str, int] | None:
             continue
         first[grid] = name
         out[name] = grid
-    return out if ok else None
+    return out, ok
 
 
 def read_airframe(r, d: Any, engine_names: tuple[str, ...], has_tail: bool,
@@ -434,7 +435,7 @@ def read_airframe(r, d: Any, engine_names: tuple[str, ...], has_tail: bool,
         prt = _section(r, e.get("pylon_root"), ep + "pylon_root.", grid)
         if None not in (grid, mel, wsec, prt):
             engines[name] = AirframeEngine(grid, mel, wsec, prt)
-    gear = _gear(r, d, gear_names)
+    gear, gear_ok = _gear(r, d, gear_names)
     path = Path(mf)
     if not path.is_absolute():
         path = (base_dir or Path.cwd()) / path
@@ -481,7 +482,7 @@ def read_airframe(r, d: Any, engine_names: tuple[str, ...], has_tail: bool,
             named += [(f"{key}.grid", (sec.grid,)), (f"{key}.toward", (sec.toward,)),
                       (f"{key}.free_body", sec.free_body)]
     named += [(f"engines.{n}.grid", (e.grid,)) for n, e in engines.items()]
-    named += [(f"gear.{n}.grid", (g,)) for n, g in (gear or {}).items()]
+    named += [(f"gear.{n}.grid", (g,)) for n, g in gear.items()]
     known = set(data.grid_id.tolist())
     for key, ids in named:
         missing = [g for g in ids if g not in known]
@@ -500,7 +501,7 @@ def read_airframe(r, d: Any, engine_names: tuple[str, ...], has_tail: bool,
             r.problem(f"airframe.engines.{n}.mass_element: {e.mass_element} is not a CONM2 or "
                       f"CONM1 of '{mf}' (the card that holds the engine's mass)")
     if not ok or wing_root is None or len(engines) != len(engine_names) or not wing_axis \
-            or (has_tail and not tail_axis) or gear is None:
+            or (has_tail and not tail_axis) or not gear_ok:
         return None
     sha = hashlib.sha256(blob).hexdigest()
     return Airframe(modal_file=str(path.resolve()), sha256=sha, units=units,
