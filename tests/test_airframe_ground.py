@@ -270,7 +270,8 @@ def test_a_stiff_airframe_stands_on_its_gear_as_a_rigid_body(folder):
     from scipy.linalg import eigh, eigvals
 
     f4 = np.sqrt(eigh(K4, Mq, eigvals_only=True)) / (2 * np.pi)
-    assert np.abs(forms.f_hz[:4] / f4 - 1.0).max() <= 1e-6, (forms.f_hz[:4], f4)
+    # measured 2.2e-9 (the elastic modes' share), and 2.1e-7 for the damped roots
+    assert np.abs(forms.f_hz[:4] / f4 - 1.0).max() <= 1e-8, (forms.f_hz[:4], f4)
 
     def roots(M_, C_, K_):
         n = len(M_)
@@ -281,7 +282,7 @@ def test_a_stiff_airframe_stands_on_its_gear_as_a_rigid_body(folder):
     r4 = roots(Mq, C4, K4)
     rh = roots(forms.M_hh, forms.D_hh, forms.K_hh)
     near = [rh[np.argmin(np.abs(rh - z))] for z in r4]
-    assert np.abs(np.array(near) - r4).max() <= 1e-5 * np.abs(r4).max()
+    assert np.abs(np.array(near) - r4).max() <= 1e-6 * np.abs(r4).max()
 
 
 def _problems(excinfo) -> str:

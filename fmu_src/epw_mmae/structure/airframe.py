@@ -21,7 +21,12 @@ rest reads of a :class:`~.model.Structure` and a :class:`~.modes.BasicForms`:
   elastic modes of the data, normalised as the beam builder's (largest
   translation 1 m, sum of cubed translations positive); generalised masses
   from the data's mass matrix, stiffnesses from them and the data's
-  frequencies.
+  frequencies;
+* on the ground (:func:`ground_forms`), the basic forms of the airframe on
+  its landing gear by component-mode synthesis: the free airframe's modes
+  (exact plunge and pitch, every elastic mode of the file) and one vertical
+  DOF per unsprung mass, the aircraft file's gear legs between the vertical
+  motion of the grids the ``[airframe]`` table names and the runway.
 
 Which modes are rigid is the data's flag, never a frequency threshold.  The
 checks tie the data to the aircraft file: the engine's mass card against
