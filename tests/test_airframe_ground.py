@@ -397,3 +397,28 @@ def test_both_fmus_taxi_the_complete_twin(complete, fmu, tmp_path):
                           for n in outs if np.abs(ref[n]).max() > 0.0)
     assert min(np.abs(ref[n]).max() for n in ("wing_root.M_x", "outer.wing_section.M_x")) > 0.0
     assert max(worst.values()) < TAXI_RTOL, worst
+
+
+def test_a_campaign_taxis_the_complete_twin(complete, tmp_path):
+    """A campaign with ``taxi.enabled`` on the twin (allowed: it maps its
+    gear): the taxi case's peaks (k_sigma times the RMS of each output,
+    about the 1 g loads) are the built-in's (measured 1.8e-9)."""
+    from campaign_helpers import tiny_campaign
+
+    from harness.campaign.cases import run_case
+    from harness.campaign.spec import expand_cases, load_campaign
+
+    p = tiny_campaign(tmp_path, two_mounts=False, gradients=(20.0,))
+    twin = tmp_path / "twin.toml"
+    twin.write_text(p.read_text(encoding="utf-8").replace(
+        "[campaign]\n", f"[campaign]\naircraft = {str(complete)!r}\n"), encoding="utf-8")
+    (a,) = [k for k in expand_cases(load_campaign(p)) if k.type == "taxi"]
+    c2 = load_campaign(twin)
+    (b,) = [k for k in expand_cases(c2) if k.type == "taxi"]
+    r1, r2 = run_case(a.definition, None), run_case(b.definition, c2.aircraft_text)
+    assert r1["peaks"].keys() == r2["peaks"].keys() and len(r1["peaks"]) >= 30
+    for n, pk in r1["peaks"].items():
+        scale = max(abs(pk["max"]), abs(pk["min"]))
+        assert scale > 0.0, n
+        for k in ("max", "min"):
+            assert abs(r2["peaks"][n][k] - pk[k]) <= 1e-8 * scale, (n, k)
