@@ -422,3 +422,23 @@ def test_a_campaign_taxis_the_complete_twin(complete, tmp_path):
         assert scale > 0.0, n
         for k in ("max", "min"):
             assert abs(r2["peaks"][n][k] - pk[k]) <= 1e-8 * scale, (n, k)
+
+
+def test_modes_with_a_surge_part_fly_but_do_not_stand(folder):
+    """Surge, the rigid motion the gear leaves free, is not a coordinate of
+    the synthesis: an elastic mode of the file that carries some (here 0.3 m
+    along x at every grid, still M-orthogonal to the others) would be held
+    by it, so the ground case refuses the file, naming the mode; in flight
+    (surge left out too, the rest orthogonal) the same file passes."""
+    def surge(d):
+        d = dict(d)
+        phi = d["phi"].copy()
+        phi[:, 0, 5] += 0.3
+        d["phi"] = phi
+        return d
+
+    ac = load_aircraft(_twin(folder, 30, data_edit=surge, name="surge"))
+    build_structural_model(ac, "flight")
+    with pytest.raises(AircraftModelError, match=r"mode 6 of the basis on the gear .* is not "
+                                                 r"orthogonal to the rigid surge"):
+        build_structural_model(ac, "ground")

@@ -392,9 +392,10 @@ def _rigid_span_problems(d, motions) -> list[str]:
 
 
 def _shape_problems(xyz: np.ndarray, phi: np.ndarray, kinds, M,
-                    what: str = "the retained set") -> list[str]:
+                    what: str = "the retained set", Mphi: np.ndarray | None = None) -> list[str]:
     """The shapes ``phi`` (6 per grid, columns named by ``kinds``) that move
-    the plane of symmetry out of it, or are not M-orthogonal."""
+    the plane of symmetry out of it, or are not M-orthogonal (``Mphi``:
+    ``M @ phi`` when the caller has it)."""
     probs = []
     n = len(xyz)
     on_plane = np.nonzero(np.abs(xyz[:, 2]) < 1e-9)[0]
@@ -407,7 +408,7 @@ def _shape_problems(xyz: np.ndarray, phi: np.ndarray, kinds, M,
                          f"{kinds[bad[0]]} {int(bad[0]) + 1}) move grids on the plane of "
                          "symmetry z = 0 out of it (u_z, theta_x or theta_y; allowed: the "
                          "symmetric half aircraft, T3 R1 R2 fixed there)")
-    G = phi.T @ (M @ phi)
+    G = phi.T @ (M @ phi if Mphi is None else Mphi)
     dg = np.sqrt(np.abs(np.diag(G)))
     off = np.abs(G - np.diag(np.diag(G))) / np.outer(dg, dg)
     if off.size and not off.max() <= ORTHOGONALITY_TOL:
@@ -590,13 +591,23 @@ def ground_forms(st: Structure, n_modes: int | None = None) -> BasicForms:
     # coordinates only; the forms are normalised after the solution)
     u = np.abs(phi_el.reshape(g, 6, -1)[:, :3, :]).max(axis=(0, 1))
     B = np.column_stack([p, pitch, phi_el / u])
-    probs += _shape_problems(xyz, np.column_stack([s, B]),
-                             ("surge", "plunge", "pitch") + ("elastic",) * len(elastic), M,
-                             "the basis on the gear (surge, plunge, pitch, the file's elastic "
-                             "modes)")
+    del phi_el
+    MB = M @ B
+    what = "the basis on the gear (plunge, pitch, the file's elastic modes)"
+    probs += _shape_problems(xyz, B, ("plunge", "pitch") + ("elastic",) * len(elastic), M,
+                             what, MB)
+    m_b = np.einsum("ij,ij->j", B, MB)
+    # surge, the free rigid motion left out, must not be in the basis either
+    off = np.abs(s @ MB) / np.sqrt(float(s @ (M @ s)) * m_b)
+    if not off.max() <= ORTHOGONALITY_TOL:
+        j = int(np.argmax(off))
+        probs.append(f"airframe.modal_file: mode {j + 1} of {what} is not orthogonal to the "
+                     f"rigid surge in the data's mass (|s^T M phi| / sqrt(m_s m) = "
+                     f"{off[j]:.3g}, allowed: {ORTHOGONALITY_TOL:g}): the file's modes are not "
+                     "the free airframe's")
+    del MB
     if probs:
         raise AircraftModelError(probs, _source(ac))
-    m_b = np.einsum("ij,ij->j", B, M @ B)
     k_b = np.r_[0.0, 0.0, m_b[2:] * (2.0 * np.pi * d.f_hz[elastic]) ** 2]
     Ks = np.diag(np.r_[k_b, [gl.tyre_stiffness for gl in legs]])
     Ms = np.diag(np.r_[m_b, [gl.unsprung_mass for gl in legs]])
@@ -624,10 +635,12 @@ def ground_forms(st: Structure, n_modes: int | None = None) -> BasicForms:
     shapes[:NDOF * g] = B @ y[:n_b]
     for k, gl in enumerate(legs):
         shapes[NDOF * st.gear_nodes[gl.name][1] + 1] = y[n_b + k]
+    del B
     w = 1.0 + np.arange(NDOF * st.n_nodes) / (NDOF * st.n_nodes)
     mu, shapes = canonical_clusters(mu, shapes, w)
     mu, phi = mu[:n_modes], np.ascontiguousarray(shapes[:, :n_modes])
-    phi = phi * _orient(st, phi)
+    del shapes
+    phi *= _orient(st, phi)
     # the structure's mass: the data's whole g-set mass and the unsprung masses
     Mg = sp.csr_matrix((np.r_[d.mass_val, [gl.unsprung_mass for gl in legs]],
                         (np.r_[d.mass_row, [NDOF * st.gear_nodes[gl.name][1] + 1 for gl in legs]],
