@@ -442,3 +442,47 @@ def test_modes_with_a_surge_part_fly_but_do_not_stand(folder):
     with pytest.raises(AircraftModelError, match=r"mode 6 of the basis on the gear .* is not "
                                                  r"orthogonal to the rigid surge"):
         build_structural_model(ac, "ground")
+
+
+def test_the_truncation_error_is_the_attach_grids_local_flexibility():
+    """Why a truncated file converges slowly, and what it misses: on the beam
+    builder's own flight (K, M), the synthesis from plunge, pitch and 30 modes
+    (Ritz, B^T K B and B^T M B) gives the ground frequencies to 3.5e-4; with
+    the two static attachment vectors added (inertia relief: a unit vertical
+    load at each attach grid, off the rigid motions) to 3.5e-7 (the first ten
+    3e-9).  The modal file has no place for such vectors (docs/user/nastran.md)."""
+    import scipy.linalg as la
+    from epw_mmae.structure.model import build_structure
+    from epw_mmae.structure.modes import basic_forms, rigid_body_modes, support_dofs
+
+    ac = example_aircraft()
+    st, stg = build_structure(ac, "flight"), build_structure(ac, "ground")
+    ref = build_structural_model(ac, "ground").forms.f_hz
+    K, M = st.K, st.M
+    R, names = rigid_body_modes(st)
+    f = np.setdiff1d(np.arange(len(K)), support_dofs(st, names))
+    where = {int(g): j for j, g in enumerate(st.full_index)}
+    att = [where[6 * stg.gear_nodes[g.name][0] + 1] for g in ac.gear]
+    MR = M @ R
+    P = np.eye(len(K)) - R @ la.solve(R.T @ MR, MR.T)
+    X = np.zeros((len(K), len(att)))
+    for k, a in enumerate(att):
+        F = P.T[:, a]                                   # the unit load, inertia relieved
+        X[f, k] = la.solve(K[np.ix_(f, f)], F[f], assume_a="pos")
+    X = P @ X
+    phi = basic_forms(st, 30).phi
+    err = {}
+    for name, B in (("modes", phi), ("modes + attachment", np.column_stack([phi, X]))):
+        nb, L = B.shape[1], len(ac.gear)
+        Ks, Ms = np.zeros((nb + L, nb + L)), np.zeros((nb + L, nb + L))
+        Ks[:nb, :nb], Ms[:nb, :nb] = B.T @ K @ B, B.T @ M @ B
+        for k, g in enumerate(ac.gear):
+            e = np.zeros(nb + L)
+            e[:nb], e[nb + k] = B[att[k]], -1.0
+            Ks += g.oleo_stiffness * np.outer(e, e)
+            Ks[nb + k, nb + k] += g.tyre_stiffness
+            Ms[nb + k, nb + k] = g.unsprung_mass
+        fz = np.sqrt(la.eigh(0.5 * (Ks + Ks.T), 0.5 * (Ms + Ms.T), eigvals_only=True)[:30])
+        err[name] = float(np.abs(fz / (2 * np.pi) / ref - 1.0).max())
+    assert 1e-4 < err["modes"] < 1e-3, err
+    assert err["modes + attachment"] < 1e-3 * err["modes"], err
