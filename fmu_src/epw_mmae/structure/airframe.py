@@ -587,10 +587,9 @@ def ground_forms(st: Structure, n_modes: int | None = None) -> BasicForms:
     s, p, pitch, _, _, _ = _rigid_motions(xyz, M)
     probs = _rigid_span_problems(d, (("plunge", p), ("pitch", pitch)))
     phi_el = d.phi[:, elastic]
-    # each elastic shape to a largest translation of 1 m (the scale of the
-    # coordinates only; the forms are normalised after the solution)
-    u = np.abs(phi_el.reshape(g, 6, -1)[:, :3, :]).max(axis=(0, 1))
-    B = np.column_stack([p, pitch, phi_el / u])
+    # each elastic shape to a largest entry of 1 (the scale of the coordinates
+    # only, never 0: gen_mass > 0; the forms are normalised after the solution)
+    B = np.column_stack([p, pitch, phi_el / np.abs(phi_el).max(axis=0)])
     del phi_el
     MB = M @ B
     what = "the basis on the gear (plunge, pitch, the file's elastic modes)"
