@@ -89,7 +89,7 @@ def test_the_complete_twin_on_its_gear_is_the_built_in_ground_case(ground_models
     for k in ("A", "B", "C", "D"):
         a, b = getattr(s1, k), getattr(s2, k)
         assert np.linalg.norm(a) > 0.0, k           # on the ground D (tyre forces) is not 0
-        # measured: A 3.9e-9, B 3.2e-10, C 6.1e-11, D 5.2e-10
+        # measured: A 3.9e-9, B 3.2e-10, C 6.1e-11, D 4.4e-10
         assert np.linalg.norm(a - b) <= 1e-8 * np.linalg.norm(a), k
     # the damping: modal zeta on every ground mode plus the oleo dampers projected
     assert _rel(f1.D_hh, f2.D_hh) <= 1e-8
