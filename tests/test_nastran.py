@@ -546,6 +546,46 @@ def test_export_command(tmp_path):
     assert [x["rigid"] for x in rows[:4]] == [True, True, True, False]
 
 
+def test_soft_springs_to_ground_and_inert_spcs_decide_the_rigid_modes(tmp_path):
+    """A spring to ground holds every rigid motion that moves it, however
+    soft against the stiffest element (a rigid motion is decided by the
+    geometry, not by K / max K); an SPC on a DOF nothing reaches holds
+    nothing."""
+    m = _beam(20, spc="")
+    for eid, g in ((900, 1), (903, 21)):                            # soft, to ground, in y
+        m.add_celas2(eid, 1.0e-10 * E * A / L, [g, 0], c1=2, c2=0)
+    m.add_grid(99, [L / 2, 0.0, 0.0])                               # an unsprung grid at 11
+    m.add_conm2(901, 99, 5.0)
+    m.add_celas2(902, 1.0e3, [11, 99], c1=3, c2=3)                  # z only, to grid 11
+    m.add_spc1(1, "12456", [99])                                    # the rest of 99 held
+    red, nm = _modes(m, tmp_path, n_modes=2)
+    # free: the six minus those moving grids 1 and 21 in y (y, rz): x, z, rx, ry (grid 99
+    # follows grid 11 in z); grid 99's SPCs restrain nothing
+    assert red.grounded and red.ground_restraint.shape[0] == 2
+    assert sorted(int(d) for d in red.inert_spc_dofs) == [6 * 21 + c for c in (0, 1, 3, 4, 5)]
+    assert nm.n_rigid == 4
+    K, phi = red.K, nm.phi_f
+    assert np.abs(K @ phi[:, :4]).max() < 1e-8 * abs(K).max()
+
+
+def test_ground_export_round_trip(tmp_path):
+    """The beam builder's ground case as a deck (gear springs to ground, the
+    unsprung grids held but in y) reads back with one rigid mode, the surge
+    the vertical gear does not restrain, and the builder's ground forms."""
+    from epw_mmae import build_structural_model, example_aircraft
+    from epw_mmae.nastran.export import export_aircraft
+
+    deck = export_aircraft(out_dir=tmp_path / "g", case="ground")
+    deck = Path(deck["deck"] if isinstance(deck, dict) else deck)
+    fb = np.asarray(build_structural_model(example_aircraft(), "ground").forms.f_hz)
+    nm = normal_modes(read_deck(deck), len(fb))
+    assert nm.n_rigid == 1
+    el = nm.f_hz[1:1 + len(fb)]
+    print(f"ground round trip: {len(fb)} forms, max rel. frequency error "
+          f"{np.max(np.abs(el / fb - 1)):.2e}")
+    assert np.max(np.abs(el / fb - 1)) < 1e-7
+
+
 def test_dmig_pieces_an_elements_matrix_whole_a_sum_by_grid_pair(tmp_path):
     """A DMIG whose grids all couple (an element's matrix) is one mass piece,
     taken by a free body only when wholly on its grids, as an element; a DMIG

@@ -90,6 +90,16 @@ class Reduced:
         The g-set DOF (``6 i + c``) of each f-set DOF.
     K, M : scipy.sparse.csr_matrix (n_f, n_f)
     spc_dofs, auto_spc_dofs : ndarray of int (g-set)
+    ground_restraint : scipy.sparse.csr_matrix (n_r, 6 n_g)
+        The motions the springs and bushes to ground restrain, one row per
+        restrained component (g-set DOF): a rigid motion that moves one is
+        not free, whatever the spring's stiffness (a tyre of 2.5e7 N/m in a
+        model whose stiffest element is 1e15 still holds the aircraft up).
+    inert_spc_dofs : ndarray of int (g-set)
+        The SPC'd DOF no element stiffness and no rigid element reaches (a
+        zero row of ``K_gg``, in no MPC row): they restrain nothing, so the
+        rigid motions of the rest are not held by them (a landing gear's
+        unsprung grid held in x: the airframe still surges freely).
     grounded : bool
         A spring or bush ties a DOF to ground (rigid motions are checked).
     n_modes : int or None
@@ -127,6 +137,8 @@ class Reduced:
     log: list = field(default_factory=list)
     mass_pieces: tuple | None = None
     stiff_pieces: tuple | None = None
+    inert_spc_dofs: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
+    ground_restraint: sp.csr_matrix | None = None
 
     def label(self, gdof: int) -> str:
         return f"GRID {int(self.grid_ids[gdof // 6])} component {gdof % 6 + 1}"
@@ -224,6 +236,9 @@ class _Assembler:
         self.mg = ([], [], [])
         self.used = np.zeros(n, bool)
         self.grounded = False
+        #: the motions a spring or bush to ground restrains: (grid index, rows
+        #: acting on the grid's six g-set DOF)
+        self.ground_rows: list[tuple[int, np.ndarray]] = []
         #: the card each mass chunk comes from (``CBAR 12``, ``CONM2 95``, ``DMIG MCORR``)
         self.tag = ""
         self.mb_tags: list[str] = []
@@ -493,6 +508,10 @@ def _add_celas(asm, elem):
     elif len(ends) == 1:
         asm.add_g("K", ends, [[k]])
         asm.grounded = True
+        if k != 0.0:
+            row = np.zeros((1, 6))
+            row[0, ends[0] % 6] = 1.0
+            asm.ground_rows.append((ends[0] // 6, row))
 
 
 def _add_cbush(asm, elem):
@@ -530,6 +549,10 @@ def _add_cbush(asm, elem):
         SA = rigid_transport(pa, p)
         asm.add_basic("K", [ia], SA.T @ Kl @ SA)
         asm.grounded = True
+        # the bush's stiff components, on the grid's g-set DOF (its CD frame)
+        D = (_blk(lam).T @ SA @ _blk(asm.lam[ia]))[kk != 0.0]
+        if len(D):
+            asm.ground_rows.append((ia, D))
         return
     Sab = np.hstack([-rigid_transport(pa, p), rigid_transport(pb, p)])
     asm.add_basic("K", [ia, ib], Sab.T @ Kl @ Sab)
@@ -963,14 +986,36 @@ def read_deck(path, model=None) -> Reduced:
         n_modes = getattr(meth, "nd", None)
         f_range = (getattr(meth, "v1", None), getattr(meth, "v2", None))
     spc_arr = np.array(sorted(spc), int)
+    # SPC'd DOF that restrain nothing: no stiffness reaches them (an exactly
+    # zero row of K_gg: no element touches the DOF) and no rigid element
+    # names them (a structural fact, no tolerance)
+    in_mpc = set(dep)
+    for row, _src in dep.values():
+        in_mpc.update(row)
+    k_rows = np.asarray(abs(K_gg).sum(axis=1)).ravel()
+    inert = np.array([d for d in spc_arr if k_rows[d] == 0.0 and d not in in_mpc], int)
     labels: list[str] = []          # the pieces' labels, of the mass and the stiffness
     return Reduced(grid_ids=asm.nids, xyz=asm.xyz, cd_frames=asm.lam, K_gg=K_gg, M_gg=M_gg,
                    G=G, f_dofs=f_dofs, K=K, M=M, spc_dofs=spc_arr,
                    auto_spc_dofs=indep[empty], grounded=asm.grounded,
                    n_modes=None if n_modes is None else int(n_modes), f_range=f_range,
                    wtmass=wtmass, not_used=not_used, log=log,
+                   inert_spc_dofs=inert, ground_restraint=_ground_restraint(asm),
                    mass_pieces=_pieces(asm, lam_g, "M", wtmass, labels),
                    stiff_pieces=_pieces(asm, lam_g, "K", 1.0, labels) + (labels,))
+
+
+def _ground_restraint(asm: _Assembler) -> sp.csr_matrix:
+    """The rows of :attr:`Reduced.ground_restraint` (sparse, g-set columns)."""
+    r_, c_, v_ = [], [], []
+    n = 0
+    for i, D in asm.ground_rows:
+        rr, cc = np.nonzero(D)
+        r_.extend((n + rr).tolist())
+        c_.extend((6 * i + cc).tolist())
+        v_.extend(D[rr, cc].tolist())
+        n += len(D)
+    return sp.csr_matrix((v_, (r_, c_)), shape=(n, asm.N))
 
 
 def _pieces(asm: _Assembler, lam_g, which: str, scale: float, labels: list):

@@ -133,7 +133,16 @@ def _rref(A, tol):
 def _allowed_rigid(red, Rg):
     Rf = Rg[red.f_dofs]
     kscale = float(np.abs(red.K.diagonal()).max())
-    blocks = [Rg[red.spc_dofs], (red.K @ Rf) / kscale]
+    # the SPCs hold the rigid motions, except those on DOF that restrain
+    # nothing (no stiffness, no rigid element reaches them: deck.Reduced)
+    held = np.setdiff1d(red.spc_dofs, getattr(red, "inert_spc_dofs", ()))
+    blocks = [Rg[held], (red.K @ Rf) / kscale]
+    # the springs and bushes to ground hold every motion that moves their
+    # components, however soft they are against the stiffest element: rows of
+    # the geometry, as the SPCs' (not of K, where kscale would drown them)
+    Gr = getattr(red, "ground_restraint", None)
+    if Gr is not None and Gr.shape[0]:
+        blocks.append(np.asarray(Gr @ Rg))
     # motions the rigid elements do not carry (they all do: a check)
     resid = red.G @ Rf - Rg
     resid[red.spc_dofs] = 0.0
