@@ -80,12 +80,66 @@ def _stable(res: Mapping) -> bool:
 # one pass over the results
 # --------------------------------------------------------------------------
 
+RECORD_KEY = "_record"   # marks a case record (:func:`case_record`) among results
+
+
+def case_record(res: Mapping) -> dict:
+    """What :class:`Accumulator` takes from one case's result, as arrays: the
+    few kB a worker returns to the driver instead of the result file's text.
+
+    Parameters
+    ----------
+    res : mapping
+        A case result (:func:`harness.campaign.cases.run_case`, or as read
+        back from its file).  A record is returned as it is.
+
+    Returns
+    -------
+    dict
+        ``stable``; ``outputs`` (names, in the result's order); ``P`` (n_out,
+        4): max, min [N or N m] (increments) and their times t_max, t_min [s]
+        (NaN: none, turbulence and taxi); ``corr`` (n_out, 2, 6): the
+        station's six components at the max and at the min (increments);
+        ``one_g`` (n_out,) [N or N m] (0 where the result has none);
+        ``one_g_trim``; ``hulls`` {(station, "a|b"): (2, k) array} (gusts);
+        ``cov`` {station: (6, 6) array} and ``design_scale`` [1]
+        (turbulence, taxi).  The same numbers as the result (float64).
+    """
+    if res.get(RECORD_KEY):
+        return res
+    rec: dict[str, Any] = {RECORD_KEY: 1, "stable": _stable(res)}
+    if not rec["stable"]:
+        return rec
+    pk, cr = res["peaks"], res["correlated"]
+    outs = tuple(pk)
+    one = res.get("one_g") or {}
+    nan = math.nan
+    rec["outputs"] = outs
+    rec["P"] = np.array([(pk[o]["max"], pk[o]["min"],
+                          nan if pk[o].get("t_max") is None else pk[o]["t_max"],
+                          nan if pk[o].get("t_min") is None else pk[o]["t_min"])
+                         for o in outs], float).reshape(len(outs), 4)
+    rec["corr"] = np.array([(cr[o]["max"], cr[o]["min"]) for o in outs],
+                           float).reshape(len(outs), 2, len(COMPONENTS))
+    rec["one_g"] = np.array([float(one.get(o, 0.0)) for o in outs], float)
+    if "one_g_trim" in res:
+        rec["one_g_trim"] = res["one_g_trim"]
+    if "hulls" in res:
+        rec["hulls"] = {(s, key): np.array(h, float).reshape(2, -1)
+                        for s, hs in res["hulls"].items() for key, h in hs.items()}
+    if "cov" in res:
+        rec["cov"] = {s: np.asarray(C, float) for s, C in res["cov"].items()}
+        rec["design_scale"] = float(res["design_scale"])
+    return rec
+
+
 class Accumulator:
     """Envelopes, peaks, hulls and ellipses of a campaign, gathered in one pass
     over the case results, so a campaign of any size is post-processed with
     little memory: per case only its peaks (an array of n_out × 2) are kept;
     the hull points of the gust cases are merged into their convex hull as
-    they come.
+    they come.  Each case is taken as its record (:func:`case_record`): one
+    array comparison per case finds the envelope values it sets.
 
     Parameters
     ----------
@@ -106,70 +160,87 @@ class Accumulator:
         keys = [None] if mounts is None else list(mounts)
         self.by_mount = mounts is not None
         self.env = {m: {} for m in keys}
+        n = len(self.outputs)
+        # per mount: the envelope's totals (n_out, [max, min]) and which are set
+        self._best = {m: np.full((n, 2), np.nan) for m in keys}
+        self._set = {m: np.zeros((n, 2), bool) for m in keys}
         self.peaks = {m: [] for m in keys}           # [(case, array (n_out, 2))]
-        self.hull = {}                                # (m, s, pair) -> [x list, y list, n]
+        self.hull = {}             # (m, s, pair) -> [[x arrays], [y arrays], n]
         self.ellipses = {}      # (m, s, pair, type) -> [(sa, sb, rho, k, label, x0, y0)]
         self.one_g_points = {}  # (m, s, pair) -> {(x0, y0)}: the 1-g points of the cases
         self.one_g_trim = {}    # m -> {(flight point or taxi label, fuel): trim info}
         self.unstable: list[str] = []
+        self._order = {}        # a record's output names -> index into them of self.outputs
+        self._pair_cols = [(s, p, 6 * i + COMPONENTS.index(p[0]), 6 * i + COMPONENTS.index(p[1]))
+                           for i, s in enumerate(self.stations) for p in self.pairs]
+
+    def _index(self, outs: tuple) -> np.ndarray | None:
+        if outs == self.outputs:
+            return None
+        idx = self._order.get(outs)
+        if idx is None:
+            pos = {o: k for k, o in enumerate(outs)}
+            idx = self._order[outs] = np.array([pos[o] for o in self.outputs])
+        return idx
 
     def add(self, case: Case, res: Mapping) -> None:
-        """Take one case's result."""
-        if not _stable(res):
+        """Take one case's result (or its record, :func:`case_record`)."""
+        rec = case_record(res)
+        if not rec["stable"]:
             self.unstable.append(case.label)
             return
         m = case.mount if self.by_mount else None
         if m not in self.env:
             return
         env = self.env[m]
-        pk = res["peaks"]
-        one = res.get("one_g") or {}
-        base = {o: float(one.get(o, 0.0)) for o in self.outputs}
-        P = np.empty((len(self.outputs), 2))
-        for j, o in enumerate(self.outputs):
-            p = pk[o]
-            b0 = base[o]
-            P[j] = (b0 + p["max"], b0 + p["min"])
-            s, comp = o.rsplit(".", 1)
-            for bound, inc in (("max", p["max"]), ("min", p["min"])):
-                v = b0 + inc
-                key = (s, comp, bound)
-                best = env.get(key)
-                if best is None or (v > best["value"] if bound == "max" else v < best["value"]):
-                    corr = res["correlated"][o][bound]
-                    env[key] = {"station": s, "component": comp, "bound": bound,
-                                "unit": COMPONENT_UNITS[comp], "value": v, "one_g": b0,
-                                "increment": inc, "case": case.id,
-                                "label": case.label, "type": case.type,
-                                "time": p[f"t_{bound}"],
-                                "correlated": [base[f"{s}.{c}"] + x
-                                               for c, x in zip(COMPONENTS, corr)]}
+        P4, corr, base = rec["P"], rec["corr"], rec["one_g"]
+        idx = self._index(rec["outputs"])
+        if idx is not None:
+            P4, corr, base = P4[idx], corr[idx], base[idx]
+        P = base[:, None] + P4[:, :2]                # totals: 1 g + increment
+        best, is_set = self._best[m], self._set[m]
+        with np.errstate(invalid="ignore"):
+            better = ~is_set | np.column_stack([P[:, 0] > best[:, 0], P[:, 1] < best[:, 1]])
+        if better.any():
+            for j, k in zip(*np.nonzero(better)):
+                s, comp = self.outputs[j].rsplit(".", 1)
+                bound = ("max", "min")[k]
+                i0 = 6 * (j // 6)
+                t = P4[j, 2 + k]
+                env[(s, comp, bound)] = {
+                    "station": s, "component": comp, "bound": bound,
+                    "unit": COMPONENT_UNITS[comp], "value": float(P[j, k]),
+                    "one_g": float(base[j]), "increment": float(P4[j, k]), "case": case.id,
+                    "label": case.label, "type": case.type,
+                    "time": None if math.isnan(t) else float(t),
+                    "correlated": (base[i0:i0 + 6] + corr[j, k]).tolist()}
+            best[better] = P[better]
+            is_set |= better
         self.peaks[m].append((case, P))
         d = case.definition
         where = (d.get("flight_point") or str(d.get("runway", "")), d.get("fuel_fraction"))
-        if "one_g_trim" in res:
-            self.one_g_trim.setdefault(m, {})[where] = {**res["one_g_trim"], "type": case.type}
-        for s in self.stations:
-            for pair in self.pairs:
-                a, b = pair
-                xa, yb = base[f"{s}.{a}"], base[f"{s}.{b}"]
-                self.one_g_points.setdefault((m, s, pair), set()).add((xa, yb))
-                if case.type == "gust":
-                    hx, hy = res["hulls"][s][f"{a}|{b}"]
-                    acc = self.hull.setdefault((m, s, pair), [[], [], 0])
-                    acc[0] += [xa + x for x in hx]
-                    acc[1] += [yb + y for y in hy]
-                    acc[2] += len(hx)
-                    if acc[2] > self._MERGE:
-                        x, y = convex_hull(acc[0], acc[1])
-                        acc[:] = [x.tolist(), y.tolist(), len(x)]
-                elif "cov" in res:
-                    C = np.asarray(res["cov"][s], float)
-                    ia, ib = COMPONENTS.index(a), COMPONENTS.index(b)
-                    sa, sb = math.sqrt(max(C[ia, ia], 0.0)), math.sqrt(max(C[ib, ib], 0.0))
-                    rho = C[ia, ib] / (sa * sb) if sa > 0.0 and sb > 0.0 else 0.0
-                    self.ellipses.setdefault((m, s, pair, case.type), []).append(
-                        (sa, sb, rho, float(res["design_scale"]), case.label, xa, yb))
+        if "one_g_trim" in rec:
+            self.one_g_trim.setdefault(m, {})[where] = {**rec["one_g_trim"], "type": case.type}
+        for s, pair, ja, jb in self._pair_cols:
+            a, b = pair
+            xa, yb = float(base[ja]), float(base[jb])
+            self.one_g_points.setdefault((m, s, pair), set()).add((xa, yb))
+            if case.type == "gust":
+                hx, hy = rec["hulls"][(s, f"{a}|{b}")]
+                acc = self.hull.setdefault((m, s, pair), [[], [], 0])
+                acc[0].append(xa + hx)
+                acc[1].append(yb + hy)
+                acc[2] += hx.size
+                if acc[2] > self._MERGE:
+                    x, y = convex_hull(np.concatenate(acc[0]), np.concatenate(acc[1]))
+                    acc[:] = [[x], [y], x.size]
+            elif "cov" in rec:
+                C = rec["cov"][s]
+                ia, ib = COMPONENTS.index(a), COMPONENTS.index(b)
+                sa, sb = math.sqrt(max(C[ia, ia], 0.0)), math.sqrt(max(C[ib, ib], 0.0))
+                rho = C[ia, ib] / (sa * sb) if sa > 0.0 and sb > 0.0 else 0.0
+                self.ellipses.setdefault((m, s, pair, case.type), []).append(
+                    (sa, sb, float(rho), rec["design_scale"], case.label, xa, yb))
 
     def envelope(self, mount: str | None = None) -> list[dict]:
         """Rows per station, component and bound (see :func:`envelope`)."""
@@ -193,18 +264,27 @@ class Accumulator:
         E = np.array([[env[(s, c, "max")]["value"] if (s, c, "max") in env else np.nan,
                        env[(s, c, "min")]["value"] if (s, c, "min") in env else np.nan]
                       for s, c in (o.rsplit(".", 1) for o in self.outputs)])
-        setter = {k: e["case"] for k, e in env.items()}
         names = [f"{s} {c}" for s, c in (o.rsplit(".", 1) for o in self.outputs)]
+        sets_of: dict[str, list[str]] = {}      # case id -> the envelope values it sets
+        for nm, o in zip(names, self.outputs):
+            s, c = o.rsplit(".", 1)
+            for b in ("max", "min"):
+                e = env.get((s, c, b))
+                if e is not None:
+                    sets_of.setdefault(e["case"], []).append(f"{nm} {b}")
+        lst = self.peaks[m]
         rows = []
-        with np.errstate(invalid="ignore", divide="ignore"):
-            for order, (case, P) in enumerate(self.peaks[m]):
-                R = np.where(np.column_stack([E[:, 0] > 0.0, E[:, 1] < 0.0]), P / E, 0.0)
-                R = np.nan_to_num(R, nan=0.0)
-                k = int(np.argmax(R))
-                crit = float(R.flat[k]) if R.size else 0.0
+        if lst:
+            Ps = np.stack([P for _, P in lst])                  # (cases, n_out, 2)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                R = np.where(np.column_stack([E[:, 0] > 0.0, E[:, 1] < 0.0]), Ps / E, 0.0)
+            R = np.nan_to_num(R, nan=0.0).reshape(len(lst), -1)
+            ks = np.argmax(R, axis=1) if R.shape[1] else np.zeros(len(lst), int)
+            crits = (R[np.arange(len(lst)), ks] if R.shape[1]
+                     else np.zeros(len(lst)))
+            for order, ((case, _), k, crit) in enumerate(zip(lst, ks.tolist(), crits.tolist())):
                 where = f"{names[k // 2]} {('max', 'min')[k % 2]}" if crit > 0.0 else ""
-                sets = [f"{nm} {b}" for nm, o in zip(names, self.outputs)
-                        for b in ("max", "min") if setter.get((*o.rsplit(".", 1), b)) == case.id]
+                sets = list(sets_of.get(case.id, ()))
                 rows.append({"case": case.id, "label": case.label, "type": case.type,
                              "mount": case.mount, "n_set": len(sets), "sets": sets,
                              "criticality": max(crit, 0.0), "most_critical_for": where,
@@ -223,7 +303,8 @@ class Accumulator:
         pair = tuple(pair)
         out: dict[str, Any] = {"units": (COMPONENT_UNITS[pair[0]], COMPONENT_UNITS[pair[1]])}
         acc = self.hull.get((m, station, pair))
-        out["gust"] = convex_hull(acc[0], acc[1]) if acc and acc[2] else None
+        out["gust"] = (convex_hull(np.concatenate(acc[0]), np.concatenate(acc[1]))
+                       if acc and acc[2] else None)
         out["one_g"] = sorted(self.one_g_points.get((m, station, pair), ()))
         for t in ("turbulence", "taxi"):
             el = self.ellipses.get((m, station, pair, t))
@@ -384,6 +465,60 @@ def plot_potato(path: Path, station: str, pair: tuple[str, str],
     return path
 
 
+#: ``potato/`` record of the figures drawn: PNG name -> the SHA-256 of what it shows
+PLOTS_NAME = "plots.json"
+
+
+def _plot_key(station: str, pair: tuple[str, str], data: Mapping[str, Mapping],
+              env: Mapping[str, Sequence[Mapping]], title: str) -> str:
+    """SHA-256 of everything one potato figure draws (:func:`plot_potato`):
+    its data (hulls, ellipses, 1-g points, every number's repr), the envelope
+    points, the title, and the code that draws it (this module's bytes and
+    matplotlib's version).  The same key: the same figure, not drawn again."""
+    import hashlib
+    import json
+    from importlib.metadata import PackageNotFoundError, version
+
+    def plain(x):
+        if isinstance(x, np.ndarray):
+            return x.tolist()
+        if isinstance(x, Mapping):
+            return {str(k): plain(v) for k, v in x.items()}
+        if isinstance(x, (list, tuple)):
+            return [plain(v) for v in x]
+        return x
+
+    try:
+        mpl = version("matplotlib")
+    except PackageNotFoundError:
+        mpl = None
+    a, b = pair
+    pts = {m: [e["correlated"] for e in lst if e["station"] == station
+               and e["component"] in (a, b) and e["case"] is not None] for m, lst in env.items()}
+    h = hashlib.sha256(Path(__file__).read_bytes())
+    h.update(json.dumps([station, list(pair), plain(data), pts, title, mpl]).encode())
+    return h.hexdigest()
+
+
+def _read_plot_keys(pdir: Path) -> dict:
+    import json
+    try:
+        keys = json.loads((pdir / PLOTS_NAME).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return {}
+    if not isinstance(keys, dict):
+        return {}
+    return {k: v for k, v in keys.items() if isinstance(k, str) and isinstance(v, str)}
+
+
+def _write_plot_keys(pdir: Path, keys: Mapping[str, str]) -> None:
+    import json
+    path = pdir / PLOTS_NAME
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    tmp.write_text(json.dumps(dict(keys), indent=1) + "\n", encoding="utf-8")
+    os.replace(tmp, path)
+
+
 # --------------------------------------------------------------------------
 # tables
 # --------------------------------------------------------------------------
@@ -440,7 +575,8 @@ def write_potato_csv(path: Path, station: str, pair: tuple[str, str],
 # --------------------------------------------------------------------------
 
 def postprocess(camp: Campaign, cases: Sequence[Case], load: Callable[[Case], Mapping | None],
-                out: Path, plots: bool = True) -> dict:
+                out: Path, plots: bool = True,
+                accumulated: tuple[Accumulator, int] | None = None) -> dict:
     """Envelopes, critical cases and potato plots of a campaign into ``out``.
 
     Parameters
@@ -452,7 +588,11 @@ def postprocess(camp: Campaign, cases: Sequence[Case], load: Callable[[Case], Ma
         only an :class:`Accumulator` is kept in memory).
     out : Path
     plots : bool
-        Write the potato PNGs.
+        Write the potato PNGs: only those whose content changed (each
+        figure's inputs hashed, :data:`PLOTS_NAME`); the others are kept.
+    accumulated : (Accumulator, int), optional
+        Every case already taken, in campaign order, and their number (the
+        driver feeds the records as they arrive): ``load`` is not called.
 
     Returns
     -------
@@ -463,13 +603,16 @@ def postprocess(camp: Campaign, cases: Sequence[Case], load: Callable[[Case], Ma
     """
     out = Path(out)
     mounts = [m.name for m in camp.mounts]
-    acc = Accumulator(camp.stations, camp.potato_pairs, mounts)
-    n_results = 0
-    for c in cases:
-        r = load(c)
-        if r is not None:
-            acc.add(c, r)
-            n_results += 1
+    if accumulated is not None:
+        acc, n_results = accumulated
+    else:
+        acc = Accumulator(camp.stations, camp.potato_pairs, mounts)
+        n_results = 0
+        for c in cases:
+            r = load(c)
+            if r is not None:
+                acc.add(c, r)
+                n_results += 1
     env = {m: acc.envelope(m) for m in mounts}
     crit = {m: acc.critical(camp.n_critical, m) for m in mounts}
     files = {"envelope": write_envelope_csv(out / "envelope.csv", env).name,
@@ -477,6 +620,8 @@ def postprocess(camp: Campaign, cases: Sequence[Case], load: Callable[[Case], Ma
     potatoes = []
     pdir = out / "potato"
     pdir.mkdir(exist_ok=True)
+    drawn = _read_plot_keys(pdir) if plots else {}
+    keys = {}
     for s in camp.stations:
         for pair in camp.potato_pairs:
             data = {m: acc.potato(s, pair, m) for m in mounts}
@@ -484,10 +629,15 @@ def postprocess(camp: Campaign, cases: Sequence[Case], load: Callable[[Case], Ma
             pc = write_potato_csv(pdir / f"{stem}.csv", s, pair, data)
             png = None
             if plots:
-                png = plot_potato(pdir / f"{stem}.png", s, pair, data, env,
-                                  f"{camp.name}\ncorrelated {pair[0]}–{pair[1]} at {s}")
+                title = f"{camp.name}\ncorrelated {pair[0]}–{pair[1]} at {s}"
+                png = pdir / f"{stem}.png"
+                keys[png.name] = _plot_key(s, pair, data, env, title)
+                if drawn.get(png.name) != keys[png.name] or not png.is_file():
+                    plot_potato(png, s, pair, data, env, title)
             potatoes.append((s, pair, png.relative_to(out).as_posix() if png else None,
                              pc.relative_to(out).as_posix()))
+    if plots:
+        _write_plot_keys(pdir, keys)
     return {"envelope": env, "critical": crit, "files": files, "potatoes": potatoes,
             "unstable": acc.unstable, "n_results": n_results, "one_g_trim": acc.one_g_trim}
 

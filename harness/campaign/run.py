@@ -70,6 +70,7 @@ import threading
 import time
 import uuid
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -81,7 +82,7 @@ from ..toolkit import json_default as _jsonable
 from ..toolkit import mount_from_json
 from .cases import gust_history, gust_twin, mirror_gust_result, run_case, run_cases
 from .matrix import campaign_summary, case_id, expand_cases
-from .post import one_g_report, postprocess, write_csv
+from .post import Accumulator, case_record, one_g_report, postprocess, write_csv
 from .schema import CASE_FORMAT, COMPONENT_UNITS, COMPONENTS, Campaign, CampaignError, Case
 from .spec import load_campaign
 
@@ -100,6 +101,8 @@ THREAD_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THRE
               "NUMEXPR_NUM_THREADS": "1"}
 CASES_DIR = "cases"
 LOG_NAME = "campaign_log.jsonl"
+#: the driver's probe file in ``cases/`` (a temporary's name: a crash leaves it to be cleaned)
+PROBE_PREFIX = ".probe.tmp-"
 
 
 # --------------------------------------------------------------------------
@@ -169,6 +172,56 @@ def finished_cases(out: Path, cases: Sequence[Case]) -> dict[str, dict]:
     return done
 
 
+def _finished_records(out: Path, cases: Sequence[Case]) -> dict[str, dict]:
+    """Case id -> record (:func:`harness.campaign.post.case_record`) of the
+    cases whose result files are valid (:func:`read_result`): what a rerun
+    reuses, read once."""
+    done = {}
+    for c in cases:
+        r = read_result(_result_path(out, c.id), c.id)
+        if r is not None:
+            done[c.id] = case_record(r)
+    return done
+
+
+class _InOrder:
+    """Feeds the case records to an :class:`~harness.campaign.post.Accumulator`
+    in campaign order, as they arrive (ties of the envelope go to the first
+    case in campaign order, as when the files are read after the run): a
+    record that comes early waits for those before it.  ``reused``: the
+    records of the cases finished before this run (taken, not copied)."""
+
+    def __init__(self, cases: Sequence[Case], acc: Accumulator, reused: dict[str, dict]):
+        self.cases, self.acc, self.reused = cases, acc, reused
+        self.waiting: dict[str, dict] = {}
+        self.i = self.n = 0
+
+    def put(self, cid: str, record: dict) -> None:
+        self.waiting[cid] = record
+        while self.i < len(self.cases):
+            c = self.cases[self.i]
+            rec = self.waiting.pop(c.id, None) or self.reused.pop(c.id, None)
+            if rec is None:
+                return
+            self.acc.add(c, rec)
+            self.n += 1
+            self.i += 1
+
+    def finish(self, load) -> tuple[Accumulator, int]:
+        """Every case not yet taken: its record, or ``load(case)`` (its file:
+        a case that failed has none), in order; (accumulator, cases taken)."""
+        for c in self.cases[self.i:]:
+            rec = self.waiting.pop(c.id, None) or self.reused.pop(c.id, None)
+            if rec is None:
+                r = load(c)
+                rec = case_record(r) if r is not None else None
+            if rec is not None:
+                self.acc.add(c, rec)
+                self.n += 1
+        self.i = len(self.cases)
+        return self.acc, self.n
+
+
 def _clean_temporaries(folder: Path) -> int:
     n = 0
     for p in folder.glob(".*.tmp-*"):
@@ -192,37 +245,93 @@ class _Log:
         with open(self.path, "a", encoding="utf-8") as fh:
             fh.write(json.dumps(rec) + "\n")
 
+    def many(self, event: str, records: Sequence[dict]) -> None:
+        """Several lines of one event (a task's results) in one write."""
+        if not records:
+            return
+        t = _dt.datetime.now(_dt.UTC).isoformat(timespec="milliseconds")
+        with open(self.path, "a", encoding="utf-8") as fh:
+            fh.write("".join(json.dumps({"event": event, "run": self.run, "time": t, **kw})
+                             + "\n" for kw in records))
+
 
 # --------------------------------------------------------------------------
 # running the cases
 # --------------------------------------------------------------------------
 
-def _serialised(res: dict, mirror_definitions) -> dict:
-    """What a worker sends back for one finished case: its result file's text
-    (``json.dumps`` of the result, what the driver would have written) and
-    the few fields the driver's log line takes, with the same for each down
-    gust mirrored from it (:func:`mirror_gust_result`)."""
-    out = {"id": res["id"], "text": json.dumps(res), "pid": res.get("pid"),
+_SHARED: dict[tuple[str, str], bool] = {}   # (folder, token) -> this worker sees the folder
+
+
+def _sees_folder(folder: str, token: str) -> bool:
+    """Whether this process shares the driver's campaign folder: it reads the
+    driver's probe file there (:data:`PROBE_PREFIX`) with this run's token.
+    A worker on another machine (no shared file system) does not, even where
+    the same path exists.  Asked once per run and process."""
+    key = (folder, token)
+    if key not in _SHARED:
+        try:
+            text = (Path(folder) / f"{PROBE_PREFIX}{token}").read_text(encoding="utf-8")
+        except OSError:
+            text = ""
+        _SHARED[key] = text == token
+    return _SHARED[key]
+
+
+def _finished(res: dict, folder: str | None) -> dict:
+    """What a worker sends back for one finished case: its record
+    (:func:`harness.campaign.post.case_record`, the arrays the envelope
+    needs), the fields of its log line and, when ``folder`` (the driver's
+    ``cases`` folder, which this worker sees) is None, its file's text; else
+    the file is written here, atomically, before the driver hears of it."""
+    text = json.dumps(res)
+    out = {"id": res["id"], "record": case_record(res), "pid": res.get("pid"),
            "host": res.get("host"), "elapsed_s": res.get("elapsed_s", 0.0)}
     if "mirrored_from" in res:
         out["mirrored_from"] = res["mirrored_from"]
-    out["mirrors"] = [_serialised(mirror_gust_result(res, d), ()) for d in mirror_definitions]
+    if folder is None:
+        out["text"] = text
+    else:
+        _atomic_write_text(Path(folder) / f"{res['id']}.json", text)
+        out["file"] = True
     return out
 
 
-def run_cases_serialised(definitions, aircraft_text: str | None = None,
-                         mirror_definitions=(), single: bool = False) -> list[dict]:
-    """A task of the Dask path: the cases run (:func:`run_cases`), each result
-    serialised in the worker (:func:`_serialised`) with the down gusts
-    mirrored from it (``mirror_definitions``: a list of definitions per
-    case), so the driver only writes text.  In a batch a case that raised
-    stays ``{"id", "error"}``; a ``single`` case's exception is raised (the
-    scheduler retries the task, as it did for :func:`run_case`)."""
-    mirror_definitions = list(mirror_definitions) or [()] * len(definitions)
-    if single:
-        return [_serialised(run_case(definitions[0], aircraft_text), mirror_definitions[0])]
-    return [r if "error" in r else _serialised(r, m)
-            for r, m in zip(run_cases(definitions, aircraft_text), mirror_definitions)]
+@dataclass(frozen=True)
+class _Task:
+    """A task's arguments, in one object: Dask does not walk it looking for
+    futures (it walks lists and dicts: a cost per task in the driver).
+    ``folder``: the driver's ``cases`` folder (None: return the texts),
+    ``token``: its probe's (:func:`_sees_folder`)."""
+
+    definitions: list
+    aircraft_text: str | None
+    mirror_definitions: list
+    single: bool
+    folder: str | None
+    token: str
+
+
+def run_task(task: _Task) -> list[dict]:
+    """A task of the Dask path: its cases run (:func:`run_cases`), each result
+    with the down gusts mirrored from it (``mirror_definitions``: a list of
+    definitions per case) written to the driver's folder here when this
+    worker sees it (:func:`_sees_folder`; else returned as text), and
+    returned as its record and log fields (:func:`_finished`), one flat
+    list.  In a batch a case that raised stays ``{"id", "error"}``; a
+    ``single`` case's exception is raised (the scheduler retries the task)."""
+    folder = task.folder if task.folder and _sees_folder(task.folder, task.token) else None
+    defs = task.definitions
+    mirror_definitions = list(task.mirror_definitions) or [()] * len(defs)
+    results = ([run_case(defs[0], task.aircraft_text)] if task.single
+               else run_cases(defs, task.aircraft_text))
+    items = []
+    for r, mdefs in zip(results, mirror_definitions):
+        if "error" in r:
+            items.append(r)
+            continue
+        items.append(_finished(r, folder))
+        items.extend(_finished(mirror_gust_result(r, d), folder) for d in mdefs)
+    return items
 
 
 def _start_client(scheduler: str | None, workers: int | None):
@@ -245,7 +354,7 @@ def _start_client(scheduler: str | None, workers: int | None):
 def execute_cases(todo: Sequence[Case], out: Path, aircraft_text: str | None, *,
                   serial: bool = False, client=None, scheduler: str | None = None,
                   workers: int | None = None, progress: bool = True, log=None,
-                  window_per_thread: int = 4, batch: int = 1) -> dict:
+                  window_per_thread: int = 4, batch: int = 1, on_record=None) -> dict:
     """Run ``todo`` and write each result to ``out/cases/<id>.json`` as it arrives.
 
     Parameters
@@ -297,38 +406,49 @@ def execute_cases(todo: Sequence[Case], out: Path, aircraft_text: str | None, *,
         else:
             run_todo.append(c)
 
+    def log_line(item: dict) -> dict:
+        return {"id": item["id"], "pid": item.get("pid"), "host": item.get("host"),
+                "elapsed_s": round(float(item.get("elapsed_s") or 0.0), 4),
+                **({"mirrored_from": item["mirrored_from"]} if "mirrored_from" in item
+                   else {})}
+
     def write(res: dict) -> None:
         # a case's file and its log line are written together or not at all:
         # a Ctrl-C between them would leave a result the log does not know
         with _interrupt_deferred():
             _atomic_write_text(_result_path(out, res["id"]), json.dumps(res))
             written.append(res["id"])
-            log("written", id=res["id"], pid=res.get("pid"), host=res.get("host"),
-                elapsed_s=round(float(res.get("elapsed_s", 0.0)), 4),
-                **({"mirrored_from": res["mirrored_from"]} if "mirrored_from" in res else {}))
+            log("written", **log_line(res))
         bar.update()
+        if on_record is not None:
+            on_record(res["id"], case_record(res))
         for c in mirrors.pop(res["id"], []):
             write(mirror_gust_result(res, c.definition))
 
-    def write_serialised(item: dict) -> None:
-        # as write(), with the text a worker made (run_cases_serialised)
+    def write_finished(items: list[dict]) -> None:
+        # a task's results (run_task): each file written by the worker (or
+        # here, from the text it sent), their log lines in one write
         with _interrupt_deferred():
-            _atomic_write_text(_result_path(out, item["id"]), item["text"])
-            written.append(item["id"])
-            log("written", id=item["id"], pid=item.get("pid"), host=item.get("host"),
-                elapsed_s=round(float(item.get("elapsed_s") or 0.0), 4),
-                **({"mirrored_from": item["mirrored_from"]} if "mirrored_from" in item
-                   else {}))
-        bar.update()
-        done_mirrors = {m["id"] for m in item["mirrors"]}
-        for m in item["mirrors"]:
-            write_serialised(m)
-        # down gusts the worker was not asked for (none as submitted): here, as before
-        left = [c for c in mirrors.pop(item["id"], []) if c.id not in done_mirrors]
-        if left:
-            up = read_result(_result_path(out, item["id"]), item["id"])
-            for c in left:
-                write(mirror_gust_result(up, c.definition))
+            for item in items:
+                if "text" in item:
+                    _atomic_write_text(_result_path(out, item["id"]), item["text"])
+                written.append(item["id"])
+            if hasattr(log, "many"):
+                log.many("written", [log_line(item) for item in items])
+            else:
+                for item in items:
+                    log("written", **log_line(item))
+        bar.update(len(items))
+        done_ids = {item["id"] for item in items}
+        for item in items:
+            if on_record is not None:
+                on_record(item["id"], item["record"])
+            # down gusts the worker was not asked for (none as submitted): here, as before
+            left = [c for c in mirrors.pop(item["id"], []) if c.id not in done_ids]
+            if left:
+                up = read_result(_result_path(out, item["id"]), item["id"])
+                for c in left:
+                    write(mirror_gust_result(up, c.definition))
 
     def mirror_finished() -> None:
         """Mirror the down gusts whose up twin was finished before this run."""
@@ -377,6 +497,13 @@ def execute_cases(todo: Sequence[Case], out: Path, aircraft_text: str | None, *,
         own_client = client
     run = uuid.uuid4().hex[:8]
     futures = {}
+    # the workers that see this file share the folder and write the results themselves
+    probe = out / CASES_DIR / f"{PROBE_PREFIX}{run}"
+    try:
+        _atomic_write_text(probe, run)
+        folder = str((out / CASES_DIR).resolve())
+    except OSError:
+        folder = None
     try:
         nthreads = max(1, sum(client.nthreads().values()))
         desc = (f"Dask scheduler {scheduler}" if scheduler else
@@ -391,15 +518,16 @@ def execute_cases(todo: Sequence[Case], out: Path, aircraft_text: str | None, *,
         pending = list(reversed(groups))    # pop() takes them in campaign order
 
         def submit_next(ac):
-            # the worker runs the cases and serialises each result with the down
-            # gusts mirrored from it: the driver writes text and a log line
+            # the worker runs the cases, mirrors the down gusts, writes the files
+            # (when it sees the folder) and returns their records: the driver
+            # writes log lines and feeds the envelope
             g = pending.pop()
             mirror_defs = [[m.definition for m in mirrors.get(c.id, [])] for c in g]
             single = len(g) == 1 and batch == 1
             key = (f"epw-case-{g[0].id}-{run}" if single
                    else f"epw-cases-{g[0].id}-{len(g)}-{run}")
-            f = client.submit(run_cases_serialised, [c.definition for c in g], text,
-                              mirror_defs, single, key=key, pure=False, retries=2)
+            task = _Task([c.definition for c in g], text, mirror_defs, single, folder, run)
+            f = client.submit(run_task, task, key=key, pure=False, retries=2)
             futures[f.key] = (f, g)
             ac.add(f)
 
@@ -421,8 +549,7 @@ def execute_cases(todo: Sequence[Case], out: Path, aircraft_text: str | None, *,
                     if "error" in r:
                         failed[r["id"]] = r["error"]
                         log("failed", id=r["id"], error=r["error"])
-                    else:
-                        write_serialised(r)
+                write_finished([r for r in res if "error" not in r])
             f.release()
             if time.monotonic() > t_window:         # workers may come and go
                 window = max(2, window_per_thread * max(1, sum(client.nthreads().values())))
@@ -433,6 +560,8 @@ def execute_cases(todo: Sequence[Case], out: Path, aircraft_text: str | None, *,
         mirror_failed()
     finally:
         bar.close()
+        with contextlib.suppress(OSError):
+            probe.unlink()
         if futures:
             try:
                 client.cancel([fut for fut, _ in futures.values()])
@@ -813,15 +942,18 @@ def run_campaign(campaign: Campaign | str | Path | None = None,
     _clean_temporaries(out / CASES_DIR)
     run_id = uuid.uuid4().hex[:8]
     log = _Log(out / LOG_NAME, run_id)
-    done = finished_cases(out, cases)
+    done = _finished_records(out, cases)
     todo = [c for c in cases if c.id not in done]
     log("start", campaign=camp.source, n_cases=len(cases), n_finished=len(done), n_todo=len(todo))
     _manifest(out, cases)
     text = camp.aircraft_text if camp.aircraft_path else None
+    feed = _InOrder(cases, Accumulator(camp.stations, camp.potato_pairs,
+                                       [m.name for m in camp.mounts]), done)
+    n_reused = len(done)
     try:
         ex = execute_cases(todo, out, text, serial=serial, client=client, scheduler=scheduler,
                            workers=workers, progress=progress, log=log,
-                           batch=batch) if todo else \
+                           batch=batch, on_record=feed.put) if todo else \
             {"written": [], "failed": {}, "executor": "none (every case was finished)",
              "n_workers": 0, "elapsed_s": 0.0}
     except KeyboardInterrupt:
@@ -830,8 +962,8 @@ def run_campaign(campaign: Campaign | str | Path | None = None,
         raise
     t_cases = time.perf_counter()
     with single_blas_thread():
-        post = postprocess(camp, cases, lambda c: read_result(_result_path(out, c.id), c.id),
-                           out, plots=plots)
+        post = postprocess(camp, cases, None, out, plots=plots, accumulated=feed.finish(
+            lambda c: read_result(_result_path(out, c.id), c.id)))
     t_post = time.perf_counter()
 
     spot, spot_note = None, ""
@@ -874,7 +1006,7 @@ def run_campaign(campaign: Campaign | str | Path | None = None,
     else:
         spot_note = "not run (fmu_check.n_cases = 0 or --no-fmu-check)."
     t_fmu = time.perf_counter()
-    run = {"n_cases": len(cases), "n_computed": len(ex["written"]), "n_reused": len(done),
+    run = {"n_cases": len(cases), "n_computed": len(ex["written"]), "n_reused": n_reused,
            "failed": ex["failed"], "executor": ex["executor"], "cases_s": ex["elapsed_s"],
            "total_s": time.perf_counter() - t_start}
     report = _report_md(out, camp, cases, post, run, spot, spot_note)
