@@ -97,11 +97,29 @@ def _cmd_flutter(args) -> int:
     return 0
 
 
-def build_parser() -> argparse.ArgumentParser:
+#: commands a module registers alone: ``python -m harness COMMAND`` builds only its
+#: parser (the other studies' imports, scipy.signal among them, cost about a second)
+_OWN_MODULE = {"campaign": "campaign"}
+
+
+def _command_of(argv) -> str | None:
+    """The command named on the command line (its first word not an option)."""
+    args = sys.argv[1:] if argv is None else list(argv)
+    return next((a for a in args if not a.startswith("-")), None)
+
+
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The command line's parser: every command, or only ``command`` when a
+    module registers it alone (:data:`_OWN_MODULE`)."""
     p = argparse.ArgumentParser(prog="python -m harness",
                                 description="EnginePylonWing studies and tools")
     _add_debug_argument(p, top=True)
     sub = p.add_subparsers(dest="command", required=True)
+    if command in _OWN_MODULE:
+        _register(sub, _OWN_MODULE[command])
+        for cmd in sub.choices.values():
+            _add_debug_argument(cmd)
+        return p
     m = sub.add_parser("modes", help="coupled-mode table: original mount and the released schemes")
     add_aircraft_argument(m)
     m.add_argument("--json", action="store_true", help="print a JSON list of modes")
@@ -141,20 +159,25 @@ def build_parser() -> argparse.ArgumentParser:
     host_env.register(sub)
     trim_study.register(sub)
     for name in STUDY_MODULES:
-        try:
-            mod = importlib.import_module(f"harness.{name}")
-        except ModuleNotFoundError as exc:
-            if exc.name == f"harness.{name}":
-                continue  # not written yet
-            raise
-        before = set(sub.choices)
-        mod.register(sub)
-        for cmd in set(sub.choices) - before:
-            if not sub.choices[cmd].get_default("fmu_positional"):   # its FMU is an argument
-                _add_fmu_argument(sub.choices[cmd])
+        _register(sub, name)
     for cmd in sub.choices.values():
         _add_debug_argument(cmd)
     return p
+
+
+def _register(sub, name: str) -> None:
+    """The commands of ``harness.<name>`` (a study module not written yet: none)."""
+    try:
+        mod = importlib.import_module(f"harness.{name}")
+    except ModuleNotFoundError as exc:
+        if exc.name == f"harness.{name}":
+            return  # not written yet
+        raise
+    before = set(sub.choices)
+    mod.register(sub)
+    for cmd in set(sub.choices) - before:
+        if not sub.choices[cmd].get_default("fmu_positional"):   # its FMU is an argument
+            _add_fmu_argument(sub.choices[cmd])
 
 
 def _add_fmu_argument(p: argparse.ArgumentParser) -> None:
@@ -207,7 +230,7 @@ def main(argv=None) -> int:
     input: one message on stderr, never a traceback unless ``--debug``)."""
     from .fmu_run import FMU_ENV
 
-    args = build_parser().parse_args(argv)
+    args = build_parser(_command_of(argv)).parse_args(argv)
     debug = bool(getattr(args, "debug", False)) or os.environ.get(DEBUG_ENV, "") not in ("", "0")
     before = os.environ.get(FMU_ENV)
     if getattr(args, "fmu", None):
