@@ -641,3 +641,74 @@ def test_short_gust_resolved_by_40_steps():
     assert len(got) == 12
     for n in fine:
         assert got[n] == pytest.approx(fine[n], rel=5e-3), n
+
+
+# --------------------------------------------------------------------------
+# what a worker writes and returns, the envelope fed from records, plots kept
+# --------------------------------------------------------------------------
+
+def test_worker_writes_its_results_where_it_sees_the_folder(tiny, tmp_path):
+    """A task (the Dask path's function, run here in-process) writes each
+    result file, its down-gust mirror's too, when it reads the driver's probe
+    in the folder; else it returns the files' texts (no shared file system).
+    Either way it returns each case's record, the numbers of its file."""
+    from harness.campaign import run as run_mod
+    from harness.campaign.post import case_record
+
+    _, cases = tiny
+    up, down = _gust(cases, "up", 20.0), _gust(cases, "down", 20.0)
+    folder = tmp_path / "cases"
+    folder.mkdir()
+    args = ([up.definition], None, [[down.definition]], True, str(folder))
+    items = run_mod.run_task(run_mod._Task(*args, "tok-no-probe"))      # no probe: texts
+    assert [i["id"] for i in items] == [up.id, down.id]
+    assert all("text" in i and "file" not in i for i in items)
+    assert not list(folder.glob("*.json"))
+    (folder / f"{run_mod.PROBE_PREFIX}tok1").write_text("tok1", encoding="utf-8")
+    items2 = run_mod.run_task(run_mod._Task(*args, "tok1"))
+    assert all(i.get("file") and "text" not in i for i in items2)
+    for it, old in zip(items2, items):
+        res = cmp.read_result(folder / f"{it['id']}.json", it["id"])
+        assert res is not None
+        ref = json.loads(old["text"])
+        for k in ("peaks", "correlated", "hulls", "one_g"):
+            assert res[k] == ref[k], k
+        rec = case_record(res)
+        for k in ("P", "corr", "one_g"):
+            assert np.array_equal(it["record"][k], rec[k], equal_nan=True), k
+        assert it["record"]["hulls"].keys() == rec["hulls"].keys()
+        assert all(np.array_equal(it["record"]["hulls"][h], rec["hulls"][h])
+                   for h in rec["hulls"])
+    assert items2[1]["mirrored_from"] == up.id
+    assert not list(folder.glob(".*.json.tmp-*"))
+
+
+def test_potato_plots_drawn_only_when_their_content_changes(tmp_path, monkeypatch):
+    from harness.campaign import post
+
+    f = tiny_campaign(tmp_path, gradients=(20.0,), two_mounts=False)
+    out = tmp_path / "out"
+    drawn = []
+    real = post.plot_potato
+    monkeypatch.setattr(post, "plot_potato", lambda p, *a, **k: drawn.append(p.name)
+                        or real(p, *a, **k))
+    r1 = cmp.run_campaign(f, out, serial=True, progress=False, fmu_check=False)
+    pngs = sorted(p["png"] for p in r1["potatoes"])
+    assert len(drawn) == len(pngs) > 0 and all((out / p).is_file() for p in pngs)
+    drawn.clear()
+    cmp.run_campaign(f, out, serial=True, progress=False, fmu_check=False)
+    assert drawn == []                                  # nothing changed: none drawn
+    victim = out / pngs[0]
+    victim.unlink()                                     # a figure gone: that one drawn
+    cmp.run_campaign(f, out, serial=True, progress=False, fmu_check=False)
+    assert drawn == [victim.name]
+    drawn.clear()
+    csvs = {p.name: p.read_text() for p in (out / "potato").glob("*.csv")}
+    g = tiny_campaign(tmp_path, gradients=(20.0, 60.0), two_mounts=False, name="more.toml")
+    cmp.run_campaign(g, out, serial=True, progress=False, fmu_check=False)
+    assert drawn                                        # more gusts: hulls changed
+    for png in pngs:                    # a figure kept shows the same hulls as before
+        name = png.split("/")[-1]
+        if name not in drawn:
+            csv_name = name[:-len(".png")] + ".csv"
+            assert (out / "potato" / csv_name).read_text() == csvs[csv_name], name
