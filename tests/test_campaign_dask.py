@@ -24,6 +24,7 @@ import pytest
 pytest.importorskip("distributed")
 
 from campaign_helpers import n_tiny_cases, tiny_campaign
+from distributed.diagnostics.plugin import SchedulerPlugin
 
 from harness import campaign as cmp
 from harness.campaign.spec import expand_cases, load_campaign
@@ -176,3 +177,57 @@ def test_interrupted_campaign_reruns_only_the_missing_cases(tmp_path, sig):
     w = _written(out)
     assert len(w) == n and len(set(w)) == n
     assert not list((out / "cases").glob(".*.tmp-*"))
+
+
+def test_a_case_that_raises_in_a_batch_is_reported_the_others_written(tmp_path):
+    """A batch of 4 with a case that raises (a definition of an unknown
+    type): that case runs again as a task of its own (the task key of a
+    single case, ``epw-case-<id>-...``), then is reported failed; the
+    batch's other cases are written; the workers wrote the files (they see
+    the folder: the driver wrote none from a text)."""
+    from distributed import Client, LocalCluster
+
+    from harness.campaign.matrix import case_id
+    from harness.campaign.schema import Case
+
+    f = tiny_campaign(tmp_path)
+    cases = [c for c in expand_cases(load_campaign(f)) if c.type == "gust"
+             and c.definition["direction"] == "up"][:4]
+    bogus = {**cases[1].definition, "type": "bogus"}
+    bad = Case(case_id(bogus), bogus, "a bogus case")
+    todo = [cases[0], bad, *cases[2:]]
+    out = tmp_path / "out"
+    (out / "cases").mkdir(parents=True)
+    cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                           dashboard_address=None, silence_logs=logging.ERROR,
+                           env=cmp.THREAD_ENV)
+    client = Client(cluster)
+    keys = []
+    try:
+        client.register_plugin(_Keys(), name="keys")
+        r = cmp.execute_cases(todo, out, None, client=client, progress=False, batch=4)
+        keys = client.run_on_scheduler(lambda dask_scheduler: dask_scheduler.plugins["keys"]
+                                       .keys)
+    finally:
+        client.close()
+        cluster.close()
+    assert list(r["failed"]) == [bad.id] and "bogus" in r["failed"][bad.id]
+    assert r["written"] == [c.id for c in todo if c is not bad]
+    assert [k for k in keys if k.startswith("epw-case-")] == [f"epw-case-{bad.id}-"
+                                                              + keys[0].rsplit("-", 1)[1]]
+    assert len([k for k in keys if k.startswith("epw-cases-")]) == 1
+    for c in todo:
+        if c is not bad:
+            assert cmp.read_result(out / "cases" / f"{c.id}.json", c.id)["pid"] != os.getpid()
+
+
+class _Keys(SchedulerPlugin):
+    """A scheduler plugin recording the keys of the tasks submitted."""
+
+    name = "keys"
+
+    def __init__(self):
+        self.keys = []
+
+    def update_graph(self, scheduler, *, keys, **kw):
+        self.keys.extend(str(k) for k in keys)

@@ -16,26 +16,37 @@ The parts:
 
 Execution
 ---------
-Each case is one task.  By default an embedded ``distributed.LocalCluster``
-with one single-threaded worker process per core (BLAS and OpenMP pinned to
-one thread); ``scheduler="tcp://HOST:PORT"`` sends the same tasks to an
-existing Dask cluster whose workers can import ``harness`` and ``epw_mmae``
-(they need no shared file system: a task gets the case definition and the
-aircraft file's text, and returns its result).  At most a few tasks per
-worker thread are in flight (a sliding window), so a campaign of any size
-keeps the scheduler's memory small.  A task returns each result as the text
-of its file (serialised in the worker, with the down gusts mirrored from it),
-and the driver writes it to ``DIR/cases/<id>.json`` the moment it arrives, atomically (a temporary name,
-then a rename), so a crash or Ctrl-C loses only the cases in flight and
-never leaves a half-written file that a rerun would take as done.  A rerun
-reads the finished files (a file counts when it parses and its definition
-hashes to its name) and submits only the missing cases; an edited campaign
-recomputes only the cases whose definitions changed.  A worker lost mid-run
-costs only its cases a retry: the scheduler reschedules them on the others
-(and the nanny restarts a local worker).  A case that raises is retried
-twice, then reported as failed while the others go on.  ``--batch N`` puts
-N consecutive cases into one task (Dask's cost per task spread over them;
-each result still written on its own; a lost worker costs its batches).
+A task runs a batch of consecutive cases (``--batch N``; by default
+:func:`auto_batch`: one case per task for a small campaign, up to 16 for a
+large one, so that Dask's cost per task, about 5 ms of the driver's CPU
+with the local scheduler, is spread over them).  By default an embedded
+``distributed.LocalCluster`` with one single-threaded worker process per
+core (BLAS and OpenMP pinned to one thread); ``scheduler="tcp://HOST:PORT"``
+sends the same tasks to an existing Dask cluster whose workers can import
+``harness`` and ``epw_mmae``.  At most a few tasks per worker thread are in
+flight (a sliding window), so a campaign of any size keeps the scheduler's
+memory small.
+
+A worker writes each result itself, with the down gusts mirrored from it,
+to ``DIR/cases/<id>.json``, atomically (a temporary name, then a rename),
+when it sees the driver's folder (it reads the driver's probe file there,
+``cases/.probe.tmp-<run>``); a worker that does not (no shared file
+system) sends the file's text, and the driver writes it.  Either way the
+task returns each case's record (:func:`harness.campaign.post.case_record`:
+its peaks, correlated loads, 1-g loads, hulls or covariances as arrays, a
+third of the file's size), which the driver feeds to the envelope in
+campaign order as it arrives, and one log line per result, a task's lines
+in one write.  So a crash or Ctrl-C loses only the cases in flight and
+never leaves a half-written file that a rerun would take as done (the
+last results of an interrupted run may have their files but not their log
+lines: the files are what a rerun counts).  A rerun reads the finished
+files (a file counts when it parses and its definition hashes to its name)
+and submits only the missing cases; an edited campaign recomputes only the
+cases whose definitions changed.  A worker lost mid-run costs only its
+tasks a retry: the scheduler reschedules them on the others (and the nanny
+restarts a local worker).  A case that raises is retried twice (in a batch:
+run again as a task of its own), then reported as failed while the others
+go on.
 
 ``DIR/campaign_log.jsonl`` records every run and every result written.
 
@@ -351,10 +362,24 @@ def _start_client(scheduler: str | None, workers: int | None):
     return Client(cluster), cluster
 
 
+#: the largest batch ``auto_batch`` chooses, and the tasks per worker thread it keeps
+AUTO_BATCH_MAX = 16
+AUTO_TASKS_PER_THREAD = 8
+
+
+def auto_batch(n_cases: int, n_threads: int) -> int:
+    """Cases per task when none is asked for: as many as keep at least
+    :data:`AUTO_TASKS_PER_THREAD` tasks for each worker thread (the last
+    tasks balance the load), at most :data:`AUTO_BATCH_MAX`.  A small
+    campaign gets one case per task; 10⁴ cases on 32 workers get 16."""
+    return max(1, min(AUTO_BATCH_MAX, n_cases // (AUTO_TASKS_PER_THREAD * max(1, n_threads))))
+
+
 def execute_cases(todo: Sequence[Case], out: Path, aircraft_text: str | None, *,
                   serial: bool = False, client=None, scheduler: str | None = None,
                   workers: int | None = None, progress: bool = True, log=None,
-                  window_per_thread: int = 4, batch: int = 1, on_record=None) -> dict:
+                  window_per_thread: int = 4, batch: int | None = None,
+                  on_record=None) -> dict:
     """Run ``todo`` and write each result to ``out/cases/<id>.json`` as it arrives.
 
     Parameters
@@ -374,12 +399,14 @@ def execute_cases(todo: Sequence[Case], out: Path, aircraft_text: str | None, *,
         Worker processes of the local cluster (default: the cores available).
     window_per_thread : int
         Tasks in flight per worker thread.
-    batch : int
+    batch : int or None
         Cases per Dask task (consecutive in campaign order, so they mostly
-        share a model).  1 (the default): each case its own task.  Larger
-        batches spread Dask's cost per task (a few ms) over several cases, at
-        the price of losing a whole batch's work with a worker; a case that
-        raises inside a batch is reported failed without a retry.
+        share a model).  1: each case its own task.  Larger batches spread
+        Dask's cost per task (about 5 ms of the driver's CPU with the local
+        scheduler) over several cases, at the price of a whole batch's work
+        lost with a worker; a case that raises inside a batch runs again on
+        its own (with a single case's retries).  None (the default):
+        :func:`auto_batch`.
 
     Returns
     -------
@@ -509,21 +536,22 @@ def execute_cases(todo: Sequence[Case], out: Path, aircraft_text: str | None, *,
         desc = (f"Dask scheduler {scheduler}" if scheduler else
                 "Dask local cluster" if cluster is not None else "Dask client given")
         desc += f", {len(client.nthreads())} workers, {nthreads} threads"
-        batch = max(1, int(batch))
+        batch = auto_batch(len(todo), nthreads) if batch is None else max(1, int(batch))
         if batch > 1:
             desc += f", {batch} cases per task"
         log("executor", what=desc)
         text = aircraft_text or None
-        groups = [list(todo[i:i + batch]) for i in range(0, len(todo), batch)]
-        pending = list(reversed(groups))    # pop() takes them in campaign order
+        by_id = {c.id: c for c in todo}
+        # (cases, single): pop() takes them in campaign order
+        pending = [(list(todo[i:i + batch]), batch == 1)
+                   for i in reversed(range(0, len(todo), batch))]
 
         def submit_next(ac):
             # the worker runs the cases, mirrors the down gusts, writes the files
             # (when it sees the folder) and returns their records: the driver
             # writes log lines and feeds the envelope
-            g = pending.pop()
+            g, single = pending.pop()
             mirror_defs = [[m.definition for m in mirrors.get(c.id, [])] for c in g]
-            single = len(g) == 1 and batch == 1
             key = (f"epw-case-{g[0].id}-{run}" if single
                    else f"epw-cases-{g[0].id}-{len(g)}-{run}")
             task = _Task([c.definition for c in g], text, mirror_defs, single, folder, run)
@@ -546,7 +574,11 @@ def execute_cases(todo: Sequence[Case], out: Path, aircraft_text: str | None, *,
                     log("failed", id=c.id, error=failed[c.id])
             else:
                 for r in res:
-                    if "error" in r:
+                    if "error" in r and len(g) > 1 and r["id"] in by_id:
+                        # a case that raised in a batch: again on its own, with the
+                        # retries of a single case
+                        pending.append(([by_id[r["id"]]], True))
+                    elif "error" in r:
                         failed[r["id"]] = r["error"]
                         log("failed", id=r["id"], error=r["error"])
                 write_finished([r for r in res if "error" not in r])
@@ -886,7 +918,7 @@ def run_campaign(campaign: Campaign | str | Path | None = None,
                  tuned_dir: str | Path | None = None, scheduler: str | None = None,
                  workers: int | None = None, serial: bool = False, client=None,
                  progress: bool = True, fmu_check: bool = True, plots: bool = True,
-                 fmu: str | Path | None = None, batch: int = 1) -> dict:
+                 fmu: str | Path | None = None, batch: int | None = None) -> dict:
     """Run a load-case campaign into ``out`` (see the module notes).
 
     Parameters
@@ -919,8 +951,8 @@ def run_campaign(campaign: Campaign | str | Path | None = None,
         Write the potato PNGs.
     fmu : path, optional
         The FMU of the spot-check (default ``dist/EnginePylonWing.fmu``, built when stale).
-    batch : int
-        Cases per Dask task (default 1: each case a task; see :func:`execute_cases`).
+    batch : int or None
+        Cases per Dask task (default None: :func:`auto_batch`; see :func:`execute_cases`).
 
     Returns
     -------
@@ -1067,6 +1099,18 @@ def _cmd(args) -> int:
     return 1 if res["failed"] or any(not r["passed"] for r in spot) else 0
 
 
+def _batch_arg(text: str) -> int | None:
+    if text == "auto":
+        return None
+    try:
+        n = int(text)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"{text!r} (allowed: auto or an integer >= 1)")
+    return n
+
+
 def register(subparsers) -> argparse.ArgumentParser:
     """Add the ``campaign`` sub-command."""
     p = subparsers.add_parser(
@@ -1084,9 +1128,9 @@ def register(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--workers", type=int, default=None,
                    help="worker processes of the local cluster (default: the cores)")
     p.add_argument("--serial", action="store_true", help="no Dask: run the cases in this process")
-    p.add_argument("--batch", type=int, default=1,
-                   help="cases per Dask task (default 1: each case a task; larger batches "
-                        "cost less Dask overhead for short cases)")
+    p.add_argument("--batch", type=_batch_arg, default=None, metavar="N|auto",
+                   help="cases per Dask task (default auto: up to 16, keeping 8 tasks per "
+                        "worker thread; 1: each case a task)")
     p.add_argument("--tuned-dir", default="",
                    help="folder with tuned_<scheme>.json for mounts with tuned = true "
                         "(default: OUT/../tune)")
