@@ -169,8 +169,6 @@ def bench(n_gust: int = 80, n_turbulence: int = 12, workers: int = 2,
         res["wall"][name] = time.perf_counter() - t0
         res["cpu"][f"worker_{name}"] = (_cpu(client) - w0) / len(todo)
         res["cpu"][f"driver_{name}"] = d / len(todo)
-        res["cpu"][f"driver_net_{name}"] = max(
-            0.0, d - res["driver_idle_rate"] * res["wall"][name]) / len(todo)
 
     try:
         os.environ.update(THREAD_ENV)
@@ -186,15 +184,24 @@ def bench(n_gust: int = 80, n_turbulence: int = 12, workers: int = 2,
         client.run(lambda: __import__("harness.campaign.cases"))   # imports, as a first task does
         res["cluster_start_s"] = time.perf_counter() - t0
         try:
-            res["driver_idle_rate"] = _idle_rate(client)
+            idle = [_idle_rate(client)]
+            # the gust runs one after the other (the models stay built), each
+            # turbulence run from cold models as the first
             on_cluster(client, "gust_cold", gust, True)
             on_cluster(client, "gust_warm", gust, False)
-            on_cluster(client, "turbulence", turb, True)
             for b in batches:
                 on_cluster(client, f"gust_warm_b{b}", gust, False, batch=b)
-                on_cluster(client, f"turbulence_b{b}", turb, False, batch=b)
+            on_cluster(client, "turbulence", turb, True)
+            for b in batches:
+                on_cluster(client, f"turbulence_b{b}", turb, True, batch=b)
             res["task_roundtrip_s"] = _task_overhead(client)
-            res["driver_idle_rate_after"] = _idle_rate(client)
+            idle.append(_idle_rate(client))
+            res["driver_idle_rates"] = idle
+            res["driver_idle_rate"] = sum(idle) / len(idle)
+            for name, wall in res["wall"].items():
+                n_run = len(gust) if name.startswith("gust") else len(turb)
+                res["cpu"][f"driver_net_{name}"] = max(
+                    0.0, res["cpu"][f"driver_{name}"] - res["driver_idle_rate"] * wall / n_run)
         finally:
             client.close()
             cluster.close()
@@ -256,9 +263,9 @@ def _print(res: dict) -> None:
         print(f"{label:28s}{sr}{res['cluster'][kc]:9.1f}{eff:8.2f}{sc}"
               f"{1e3 * c['worker_' + kc]:9.1f}{1e3 * c['driver_' + kc]:8.2f}"
               f"{1e3 * c['driver_net_' + kc]:7.2f}")
-    print(f"driver CPU while the cluster idles: {1e3 * res['driver_idle_rate']:.0f} ms/s "
-          f"(after the runs {1e3 * res['driver_idle_rate_after']:.0f} ms/s); net: the driver "
-          "CPU less that rate over each run's wall time")
+    r0, r1 = res["driver_idle_rates"]
+    print(f"driver CPU while the cluster idles: {1e3 * r0:.0f} ms/s before the runs, "
+          f"{1e3 * r1:.0f} after; net: the driver CPU less their mean over each run's wall time")
     mixd = res["driver_net_per_case_mix"]
     print("driver net CPU per case of the default mix: "
           + ", ".join(f"{1e3 * v:.2f} ms ({b} per task)" for b, v in mixd.items()))
