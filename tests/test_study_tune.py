@@ -94,7 +94,9 @@ def test_tune_quick(tuned, structural, scheme):
         assert obj.size > 0 and opt[e]["objective_alone"] >= obj.max() - 1e-12, e
     # flutter margin kept (no growing root below 1.15 V_D)
     assert r["flutter"]["optimum_ok"], r["flutter"]
-    assert r["flutter"]["V_required"] == pytest.approx(287.5)
+    # V_D: the aircraft file's [speeds] V_D (EAS) as a TAS at sea level
+    assert r["flutter"]["V_D"] == ac.speeds.V_D and "[speeds]" in r["flutter"]["V_D_source"]
+    assert r["flutter"]["V_required"] == pytest.approx(1.15 * ac.speeds.V_D)
     # the FMU's calculated modes at the tuned mount inputs are the model's
     fc = r["fmu_check"]
     assert fc["match"], fc
