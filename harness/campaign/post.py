@@ -24,6 +24,13 @@ at a time: a mount is a design alternative, so each has its own envelope.
   around its own 1-g point), and the turbulence (and taxi) design ellipses
   centred on their 1-g points with the hull around them, every mount
   variant on one figure, the 1-g points marked.
+
+Why one module of about 700 lines: it is one stage of a campaign, the
+post-processing of its case records into envelopes, critical cases and
+potato plots, and its parts share the :class:`Accumulator` (the envelope,
+the ranking and the hulls are updated together, case by case, in campaign
+order, so ties resolve the same way in every path).  The piece that could
+move out is the plotting (``plot_potato`` and its content-hash keys).
 """
 
 from __future__ import annotations
