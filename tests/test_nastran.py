@@ -170,10 +170,19 @@ def test_pin_flags_equal_a_pinned_end(tmp_path):
     assert np.allclose(na.f_hz, nb.f_hz, rtol=1e-9, atol=0)
     # pinned-clamped: beta L = 3.9266
     assert abs(_elastic(na)[0] / _eb(3.926602312047919, I1) - 1) < 2e-3
-    # pinned at grid 1 and nothing else: a mechanism the rigid motions do not
-    # describe (the beam turns about the pin, grid 1 does not)
-    with pytest.raises(NastranInputError, match="singular stiffness"):
-        _modes(_beam(10, pa=56), tmp_path, "mech.bdf", 2)
+    # pinned at grid 1 and nothing else: the beam turns about the pin as a rigid
+    # body (grid 1's rotations, held, touch nothing: they hold nothing), two rigid
+    # modes, then the pinned-free tones (beta L = 3.9266, as pinned-clamped)
+    red, nm = _modes(_beam(10, pa=56), tmp_path, "mech.bdf", 2)
+    assert nm.n_rigid == 2 and sorted(int(d) % 6 for d in red.inert_spc_dofs) == [4, 5]
+    assert np.allclose(_elastic(nm), [_eb(3.926602312047919, I_) for I_ in (I1, I2)], rtol=2e-3)
+    # the inert DOF free no more than they should: the free end held in y and in
+    # rotation, the turns about the pin are held there, no rigid mode is left
+    m = _beam(10, pa=56)
+    m.add_spc1(1, "456", [11])
+    m.add_spc1(1, "2", [11])
+    _, nm2 = _modes(m, tmp_path, "held.bdf", 2)
+    assert nm2.n_rigid == 0
 
 
 def test_rotated_cp_cd_frames(tmp_path):

@@ -158,6 +158,17 @@ def _allowed_rigid(red, Rg):
     null = Vt[s <= RIGID_RTOL * max(1.0, s[0])]
     if not len(null):
         return np.zeros((6, 0))
+    # a motion that moves only held DOF (an inert SPC's: a grid held in y,
+    # nothing reaching it) is no mode of the f-set: keep the combinations
+    # with an f-set part (the f-set rows of the geometry, entries of order 1)
+    F = Rf @ null.T
+    _, sf, Wt = la.svd(F, full_matrices=True) if F.size else (None, np.zeros(0), None)
+    sf = np.concatenate([sf, np.zeros(len(null) - len(sf))])
+    moving = sf > RIGID_RTOL * max(1.0, float(np.abs(Rf).max(initial=0.0)))
+    if not moving.all():
+        if not moving.any():
+            return np.zeros((6, 0))
+        null = Wt[moving] @ null
     return _rref(null, 1e-12).T                # (6, n_r), canonical
 
 
@@ -244,12 +255,7 @@ def _normal_modes(red, n_modes, n_roots) -> NormalModes:
     if want > n_max:
         log.append(f"modes: {want} asked for, the model has {n_max} finite elastic modes")
         want = n_max
-    if n_r:
-        _, _, piv = la.qr(Rr.T, mode="economic", pivoting=True)
-        s = np.sort(piv[:n_r])
-    else:
-        s = np.zeros(0, int)
-    f = np.setdiff1d(np.arange(n_f), s)
+    _, f = determinate_support(Rr, n_f)
     Kff = K[f][:, f].tocsc()
     kd = Kff.diagonal()
     bad = np.nonzero(~(kd > 0.0))[0]
@@ -285,14 +291,33 @@ def _normal_modes(red, n_modes, n_roots) -> NormalModes:
     gm = np.einsum("ij,ij->j", phi_f, np.asarray(M @ phi_f))
     gk = np.concatenate([np.zeros(n_r), gm[n_r:] / mu])
     f_hz = np.sqrt(gk / gm) / (2 * np.pi)
-    n = len(red.grid_ids)
-    P = phi_g.reshape(n, 6, -1)
-    lam = red.cd_frames
-    phi_b = np.concatenate([np.einsum("nij,njk->nik", lam, P[:, :3]),
-                            np.einsum("nij,njk->nik", lam, P[:, 3:])], axis=1)
+    phi_b = basic_shapes(red, phi_g)
     rigid = np.arange(len(f_hz)) < n_r
     return NormalModes(f_hz=f_hz, rigid=rigid, gen_mass=gm, gen_stiffness=gk, phi_f=phi_f,
                        phi_g=phi_g, phi_basic=phi_b, n_rigid=n_r, log=log)
+
+
+def determinate_support(Rr: np.ndarray, n_f: int) -> tuple[np.ndarray, np.ndarray]:
+    """A statically determinate support of the rigid motions ``Rr`` (n_f x
+    n_r): the f-set DOF held (one per rigid motion, the pivots of a QR of the
+    motions, sorted) and the DOF left free (the rest, ascending)."""
+    n_r = Rr.shape[1]
+    if n_r:
+        _, _, piv = la.qr(Rr.T, mode="economic", pivoting=True)
+        s = np.sort(piv[:n_r])
+    else:
+        s = np.zeros(0, int)
+    return s, np.setdiff1d(np.arange(n_f), s)
+
+
+def basic_shapes(red, phi_g: np.ndarray) -> np.ndarray:
+    """Mode shapes on the g-set (CD frames, columns) in the basic frame,
+    ``(n_grids, 6, n_modes)``: translations and rotations each turned by the
+    grid's CD frame."""
+    P = phi_g.reshape(len(red.grid_ids), 6, -1)
+    lam = red.cd_frames
+    return np.concatenate([np.einsum("nij,njk->nik", lam, P[:, :3]),
+                           np.einsum("nij,njk->nik", lam, P[:, 3:])], axis=1)
 
 
 def _singular(red, f, dof):

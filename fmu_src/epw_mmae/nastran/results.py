@@ -455,7 +455,7 @@ def file_modes(red, ev: Eigenvectors, *, basic: bool = False, norm: str | None =
     NastranInputError
         Every mode (and grid) that fails a check.
     """
-    from .eigen import NormalModes, _allowed_rigid, _orient, rigid_motions
+    from .eigen import NormalModes, _allowed_rigid, _orient, basic_shapes, rigid_motions
 
     src = f"eigenvectors '{ev.path}' on the deck"
     label = [f"mode {int(m)}" for m in ev.mode]
@@ -638,9 +638,7 @@ def file_modes(red, ev: Eigenvectors, *, basic: bool = False, norm: str | None =
     ev_keep = np.concatenate([np.zeros(n_r), eig[n_r:keep]])
     gk = gm * ev_keep
     f_hz = np.sqrt(ev_keep) / (2 * np.pi)
-    Pg = pg.reshape(ng, 6, -1)
-    phi_b = np.concatenate([np.einsum("nij,njk->nik", lam, Pg[:, :3]),
-                            np.einsum("nij,njk->nik", lam, Pg[:, 3:])], axis=1)
+    phi_b = basic_shapes(red, pg)
     return NormalModes(f_hz=f_hz, rigid=np.arange(keep) < n_r, gen_mass=gm, gen_stiffness=gk,
                        phi_f=pf, phi_g=pg, phi_basic=phi_b, n_rigid=n_r, log=log)
 
@@ -655,14 +653,10 @@ def _flexibility(K, Rr, r, red):
     statically determinate support (one f-set DOF per rigid mode, pivoted QR
     of the rigid motions, as :func:`~.eigen.normal_modes`); the support's
     rows of ``r`` are its reactions."""
+    from .eigen import determinate_support
+
     n_f = K.shape[0]
-    n_r = Rr.shape[1]
-    if n_r:
-        _, _, piv = la.qr(Rr.T, mode="economic", pivoting=True)
-        s = np.sort(piv[:n_r])
-    else:
-        s = np.zeros(0, int)
-    f = np.setdiff1d(np.arange(n_f), s)
+    _, f = determinate_support(Rr, n_f)
     Kff = K[f][:, f].tocsc()
     d = 1.0 / np.sqrt(np.abs(Kff.diagonal()))
     Ks = (sp.diags(d) @ Kff @ sp.diags(d)).tocsc()
