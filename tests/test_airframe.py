@@ -491,3 +491,18 @@ def test_a_deck_in_x_aft_z_up_axes_comes_in_by_its_axes(beam, models, tmp_path):
     ac = load_aircraft(_write(tmp_path, _nastran_axes(data), table))
     with pytest.raises(AircraftModelError):
         build_structural_model(ac)
+
+
+def test_the_fatigue_sweep_of_a_modal_airframe_is_its_production_point(beam):
+    """The modal data hold the engines at their place, so the fatigue study's
+    l-bar sweep (which moves the outer engine) has the production point alone,
+    and another point asked for is refused, named."""
+    from harness.studies.fatigue import sweep_l_bars
+
+    twin = load_aircraft(beam[3])
+    e = twin.engine("outer")
+    assert sweep_l_bars(twin, quick=False) == [e.l_x1 / e.l_x2]
+    assert sweep_l_bars(twin, quick=True, l_bars=[e.l_x1 / e.l_x2]) == [e.l_x1 / e.l_x2]
+    with pytest.raises(ValueError, match=r"l_bars: \[0.4\].*\[airframe\]"):
+        sweep_l_bars(twin, quick=True, l_bars=[0.4])
+    assert len(sweep_l_bars(example_aircraft(), quick=True)) >= 3

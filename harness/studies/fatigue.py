@@ -365,9 +365,21 @@ SWEEP_ENGINES = ("outer",)   # the engines whose l_x1 the sweep varies
 
 def sweep_l_bars(ac: Aircraft, quick: bool, l_bars: Sequence[float] | None = None) -> list[float]:
     """The l̄ points of the sweep: ``l_bars`` (default 0.2 .. 1.4 by 0.2,
-    quick 0.4, 0.8, 1.2) and the production l̄ of the outer engine, sorted."""
+    quick 0.4, 0.8, 1.2) and the production l̄ of the outer engine, sorted.
+
+    An aircraft whose airframe is modal data (``[airframe]``) carries its
+    engines in that data at their production place, so the sweep, which
+    moves the outer engine, has the production point alone (an ``l_bars``
+    with another point is refused, naming it)."""
     e_out = ac.engine("outer")
     l_prod = e_out.l_x1 / e_out.l_x2
+    if getattr(ac, "airframe", None) is not None:
+        other = [float(l) for l in (l_bars or ()) if not math.isclose(l, l_prod, abs_tol=1e-9)]
+        if other:
+            raise ValueError(f"l_bars: {other} (allowed with [airframe]: the production "
+                             f"l-bar {l_prod:.6g} alone; the modal data hold the engine at "
+                             "its place)")
+        return [float(l_prod)]
     l_bars = list(QUICK_L_BARS if quick else DEFAULT_L_BARS) if l_bars is None else list(l_bars)
     if not any(math.isclose(l, l_prod, abs_tol=1e-9) for l in l_bars):
         l_bars.append(l_prod)
