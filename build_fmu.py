@@ -2,6 +2,7 @@
 
     python build_fmu.py                  # build and validate dist/EnginePylonWing.fmu
     python build_fmu.py --dest DIR       # build into DIR instead
+    python build_fmu.py --aircraft FILE  # the FMU of that aircraft, the file embedded in it
     python build_fmu.py --variables-md   # print the FMU variable table (Markdown; docs/reference/variables.md)
     python -m build_fmu                  # the same from an installed wheel: into ./dist
     python build_fmu.py --native [...]   # the native (no-Python) FMU instead: native_fmu.py
@@ -53,6 +54,21 @@ library ignores the GUID it is given, and the slave's ``guid`` attribute is
 only read by pythonfmu's builder); ``generationDateAndTime`` is
 ``SOURCE_DATE_EPOCH`` (default: HEAD's commit time; left out without
 either).  Beside the FMU, ``EnginePylonWing.fmu.json`` is its manifest.
+
+``--aircraft FILE`` (:func:`embedded_aircraft`): the FMU of a user's
+aircraft file, self-contained.  The file is validated once here (the
+reader's checks and the model built at the FMU's start values; every
+problem in one error, exit status 2, nothing written to ``--dest``) and
+embedded with the modal-data file its ``[airframe]`` table names, if any,
+and nothing else, as ``resources/aircraft/<name>`` and
+``resources/aircraft/<modal_file>`` (so that reference still resolves
+relative to the embedded file; it must be a relative path without ``..``).
+The slave's ``FMU_AIRCRAFT`` line names the embedded file; an empty
+``aircraft`` parameter then means it (a host may still give another path),
+the modelDescription's start values are that aircraft's
+(``epw_mmae.interface.fmu_variables``), and the GUID also hashes the
+embedded files' bytes.  Without ``--aircraft`` the build is the built-in
+example's, byte for byte as before.
 """
 
 from __future__ import annotations
@@ -69,7 +85,8 @@ import sys
 import tempfile
 import zipfile
 from collections.abc import Sequence
-from pathlib import Path
+from dataclasses import dataclass
+from pathlib import Path, PurePosixPath
 from xml.dom.minidom import parseString
 from xml.etree import ElementTree as ET
 
@@ -96,6 +113,9 @@ DISTRIBUTION = "enginepylonwing"       # pyproject.toml's [project] name
 # pythonfmu's builder options (the capability flags), recorded in the manifest
 BUILDER_OPTIONS = {"canGetAndSetFMUstate": True, "canSerializeFMUstate": True,
                    "needsExecutionTool": False, "canHandleVariableCommunicationStepSize": True}
+
+# resources/aircraft/: the aircraft file of build --aircraft and its modal data
+AIRCRAFT_DIR = "aircraft"
 
 # FMI 2.0 order of the children of fmiModelDescription
 _ORDER = ("ModelExchange", "CoSimulation", "UnitDefinitions", "TypeDefinitions", "LogCategories",
@@ -162,14 +182,25 @@ def package_version(package: Path = PACKAGE) -> str:
 _SLAVE_VERSION_LINE = re.compile(r"^FMU_VERSION = .*$", re.MULTILINE)
 
 
-def _stage_slave(tmp: Path, version: str) -> Path:
+_SLAVE_AIRCRAFT_LINE = re.compile(r"^FMU_AIRCRAFT = .*$", re.MULTILINE)
+
+
+def _stage_slave(tmp: Path, version: str, aircraft: str | None = None) -> Path:
     """A copy of the slave with the model package's version written into its
-    ``FMU_VERSION = ...`` line (exactly one)."""
+    ``FMU_VERSION = ...`` line (exactly one), and the embedded aircraft
+    file's name (``"aircraft/<name>"``) into its ``FMU_AIRCRAFT = ...`` line
+    when ``aircraft`` is given (without, that line is left as it is: None)."""
     text = SCRIPT.read_text(encoding="utf-8")
     text, n = _SLAVE_VERSION_LINE.subn(f"FMU_VERSION = {version!r}", text)
     if n != 1:
         raise BuildError([(f"{SCRIPT}: {n} lines 'FMU_VERSION = ...' at the start of a line "
                           "(allowed: exactly 1, where the build writes the version)")])
+    if aircraft is not None:
+        text, n = _SLAVE_AIRCRAFT_LINE.subn(f"FMU_AIRCRAFT = {aircraft!r}", text)
+        if n != 1:
+            raise BuildError([(f"{SCRIPT}: {n} lines 'FMU_AIRCRAFT = ...' at the start of a "
+                              "line (allowed: exactly 1, where the build names the embedded "
+                              "aircraft file)")])
     dest = tmp / "slave" / SCRIPT.name
     dest.parent.mkdir()
     dest.write_text(text, encoding="utf-8")
@@ -184,10 +215,147 @@ def _model_modules():
     return interface, aircraft
 
 
-def fmu_variables():
-    """The FMU's variables (``epw_mmae.interface.fmu_variables`` of the example)."""
+def fmu_variables(embedded: EmbeddedAircraft | None = None):
+    """The FMU's variables (``epw_mmae.interface.fmu_variables`` of the
+    example, or of the ``embedded`` aircraft)."""
     interface, aircraft = _model_modules()
-    return interface.fmu_variables(aircraft.example_aircraft())
+    if embedded is None:
+        return interface.fmu_variables(aircraft.example_aircraft())
+    return interface.fmu_variables(embedded.aircraft, embedded.name)
+
+
+@dataclass(frozen=True)
+class EmbeddedAircraft:
+    """An aircraft file validated for ``build --aircraft``, and what of it the
+    FMU carries.
+
+    Attributes
+    ----------
+    source : Path
+        The file given.
+    name : str
+        The aircraft file's name in the FMU's resources, ``"aircraft/<name>"``.
+    members : dict of str -> bytes
+        Every file embedded, by its name under ``resources/`` (the aircraft
+        file; the modal-data file its ``[airframe]`` names, at the same path
+        relative to it): the bytes that were validated.
+    aircraft : Aircraft
+        The aircraft read from them.
+    """
+
+    source: Path
+    name: str
+    members: dict
+    aircraft: object
+
+    def sha256(self) -> dict:
+        """SHA-256 (hex) of each embedded file's bytes, by name."""
+        return {n: hashlib.sha256(b).hexdigest() for n, b in sorted(self.members.items())}
+
+    def stage(self, tmp: Path) -> Path:
+        """Write the embedded files under ``tmp`` (``tmp/aircraft/...``, a
+        project folder of the FmuBuilder); the staged aircraft file is read
+        again and must be the aircraft validated."""
+        _, aircraft = _model_modules()
+        for name, data in self.members.items():
+            out = tmp.joinpath(*PurePosixPath(name).parts)
+            out.parent.mkdir(parents=True, exist_ok=True)
+            out.write_bytes(data)
+        staged = tmp.joinpath(*PurePosixPath(self.name).parts)
+        try:
+            again = aircraft.load_aircraft(staged)
+        except aircraft.AircraftError as exc:
+            raise BuildError([f"the embedded copy of {self.source}: {m}"
+                              for m in exc.problems]) from None
+        if repr(again) != repr(self.aircraft):
+            raise BuildError([(f"the embedded copy of {self.source} is not the aircraft "
+                               "validated (a file changed during the build?)")])
+        return tmp / AIRCRAFT_DIR
+
+
+def _start_params(variables):
+    """(parameters by name, mount inputs in order) at the variables' start values."""
+    from epw_mmae import interface, statespace
+    start = {v.name: v.start for v in variables}
+    params = {v.name: v.start for v in variables if v.causality == "parameter"}
+    return params, [float(start[n]) for n in statespace.mount_parameter_names(interface.ENGINES)]
+
+
+def embedded_aircraft(path: str | Path) -> EmbeddedAircraft:
+    """Validate the aircraft file ``path`` for ``build --aircraft`` and read
+    what the FMU will carry of it.
+
+    Checked once, here: the aircraft reader's checks (every problem of the
+    file and of the modal data its ``[airframe]`` names), the FMU's engines,
+    a modal file named by a relative path inside the file's folder (it is
+    embedded at that path), and the FMU's model built at its start values
+    (what the FMU does at initialisation when the host changes nothing).
+
+    Raises
+    ------
+    BuildError
+        ``bad_input``, every problem in one error, each naming the file.
+    """
+    interface, aircraft = _model_modules()
+    from epw_mmae import component
+
+    src = Path(path)
+    where = f"--aircraft {str(path)!r}"
+    try:
+        ac = aircraft.load_aircraft(src)
+    except aircraft.AircraftError as exc:
+        raise BuildError([f"{where}: {m}" for m in exc.problems], bad_input=True) from None
+    problems = []
+    if set(ac.engine_names) != set(interface.ENGINES):
+        problems.append(f"{where}: engines {sorted(ac.engine_names)!r} (the FMU needs exactly "
+                        f"the engines {list(interface.ENGINES)!r})")
+    try:
+        name, members = _aircraft_members(src, ac, where, problems)
+    except (OSError, UnicodeDecodeError, aircraft.AircraftError) as exc:
+        # the file was read a moment ago: changed or removed since
+        raise BuildError([f"{where}: cannot be read again ({exc})"], bad_input=True) from None
+    if problems:
+        raise BuildError(problems, bad_input=True)
+    emb = EmbeddedAircraft(source=src, name=name, members=members, aircraft=ac)
+    params, mount = _start_params(fmu_variables(emb))
+    try:
+        component.configure(params, mount, fmu_variables(emb), default_aircraft=str(src))
+    except component.ConfigurationError as exc:
+        raise BuildError([f"{where}: the FMU's model at its start values: {m}"
+                          for m in exc.problems], bad_input=True) from None
+    return emb
+
+
+def _aircraft_members(src: Path, ac, where: str, problems: list) -> tuple[str, dict]:
+    """(the aircraft file's name in resources/, every file to embed by name):
+    the file given and the modal-data file its ``[airframe]`` names; the
+    problems found are appended to ``problems``."""
+    _, aircraft = _model_modules()
+    toml_bytes = src.read_bytes()
+    name = f"{AIRCRAFT_DIR}/{src.name}"
+    members = {name: toml_bytes}
+    if ac.airframe is not None:
+        # the reference as the file writes it (the reader resolved it against the file's folder)
+        from epw_mmae import limits
+        from epw_mmae.datafile import file_failer, parse_toml
+        mf = parse_toml(toml_bytes.decode("utf-8"), limits.TOML_MAX_DEPTH,
+                        file_failer("--aircraft", src, aircraft.AircraftError))
+        mf = mf["airframe"]["modal_file"]
+        rel = PurePosixPath(*Path(mf).parts) if not Path(mf).is_absolute() else None
+        if rel is None or ".." in rel.parts or not rel.parts:
+            problems.append(f"{where}: airframe.modal_file: {mf!r} is not a path relative to the "
+                            "aircraft file's folder (the FMU embeds the modal data at that path "
+                            "beside the embedded aircraft file; allowed: a relative path "
+                            "without '..')")
+        else:
+            blob = (src.parent / Path(mf)).read_bytes()
+            if hashlib.sha256(blob).hexdigest() != ac.airframe.sha256:
+                problems.append(f"{where}: airframe.modal_file: {mf!r} changed while it was read")
+            modal_name = f"{AIRCRAFT_DIR}/{rel.as_posix()}"
+            if modal_name == name:
+                problems.append(f"{where}: airframe.modal_file: {mf!r} is the aircraft file")
+            members[modal_name] = blob
+    return name, members
 
 
 def _stage_package(tmp: Path) -> Path:
@@ -326,14 +494,45 @@ def _rewrite_zip(src: Path, dest: Path, md: bytes, binaries=None, renames=None,
     _repro().write_zip(dest, members, epoch)
 
 
-def python_guid(md_without_guid: bytes, fingerprint: str, version: str) -> str:
+def python_guid(md_without_guid: bytes, fingerprint: str, version: str,
+                embedded: dict | None = None) -> str:
     """The Python FMU's GUID: a SHA-256 of the model fingerprint of the start
     values, the version and the modelDescription written without GUID and
-    date.  The same sources give the same GUID on every machine, at every
-    build; another model, version or variable table another."""
-    h = hashlib.sha256(json.dumps([fingerprint, version,
-                                   hashlib.sha256(md_without_guid).hexdigest()]).encode())
+    date, and (``build --aircraft``) ``embedded``, the SHA-256 of each
+    embedded aircraft file by name (:meth:`EmbeddedAircraft.sha256`).  The
+    same sources give the same GUID on every machine, at every build;
+    another model, version, variable table or embedded file another."""
+    parts = [fingerprint, version, hashlib.sha256(md_without_guid).hexdigest()]
+    if embedded is not None:        # none: the example's GUID, as it always was
+        parts.append(dict(sorted(embedded.items())))
+    h = hashlib.sha256(json.dumps(parts).encode())
     return _repro().guid_of(h.hexdigest())
+
+
+def _start_problems(md: bytes, variables) -> list[str]:
+    """Where the modelDescription's start values (the slave's, as pythonfmu
+    wrote them) are not the variables' (a slave that did not read the
+    embedded aircraft would write the example's)."""
+    want = {v.name: v for v in variables}
+    problems = []
+    for x in ET.fromstring(md).find("ModelVariables"):
+        v = want.get(x.get("name"))
+        el = x.find(v.type) if v is not None else None
+        if el is None or el.get("start") is None or v.start is None:
+            continue
+        got = el.get("start")
+        if v.type == "Real":
+            ok = float(got) == float(f"{float(v.start):.16g}")
+        elif v.type == "Integer":
+            ok = int(got) == int(v.start)
+        elif v.type == "Boolean":
+            ok = got == ("true" if v.start else "false")
+        else:
+            ok = got == str(v.start)
+        if not ok:
+            problems.append(f"{v.name}: start {got!r} in the modelDescription, {v.start!r} in "
+                            "the interface")
+    return problems
 
 
 def check_against_model(variables) -> list[str]:
@@ -487,9 +686,12 @@ def _sources_in_root() -> list[str]:
     return sorted(set(out))
 
 
-def build(dest_dir: str | Path = DIST, *, check_model: bool = True, quiet: bool = False) -> Path:
+def build(dest_dir: str | Path = DIST, *, check_model: bool = True, quiet: bool = False,
+          aircraft: str | Path | None = None) -> Path:
     """Build, post-process and validate the FMU; returns its path (its
-    manifest, ``<path>.json``, beside it)."""
+    manifest, ``<path>.json``, beside it).  ``aircraft``: an aircraft file
+    to embed as the FMU's default (:func:`embedded_aircraft`); None or "":
+    the built-in example."""
     from fmpy.validation import validate_fmu
     from pythonfmu import FmuBuilder
 
@@ -499,12 +701,14 @@ def build(dest_dir: str | Path = DIST, *, check_model: bool = True, quiet: bool 
         raise BuildError(problems)
     version = package_version()
     epoch, epoch_from = build_date()
+    # validated before anything is written to dest_dir
+    embedded = embedded_aircraft(aircraft) if aircraft else None
     try:
         dest_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise BuildError([(f"--dest {str(dest_dir)!r}: cannot be created "
                           f"({exc.strerror or exc})")], bad_input=True) from None
-    variables = fmu_variables()
+    variables = fmu_variables(embedded)
     if check_model:
         problems = check_against_model(variables)
         if problems:
@@ -512,18 +716,27 @@ def build(dest_dir: str | Path = DIST, *, check_model: bool = True, quiet: bool 
     with tempfile.TemporaryDirectory(prefix="epw_fmu_build_") as tmp:
         tmp = Path(tmp)
         pkg = _stage_package(tmp)
+        project = [pkg]
+        if embedded is not None:
+            project.append(embedded.stage(tmp / "embedded"))
         raw = FmuBuilder.build_FMU(
-            _stage_slave(tmp, version), dest=tmp / "raw", project_files=[pkg],
-            **BUILDER_OPTIONS)
+            _stage_slave(tmp, version, embedded.name if embedded else None), dest=tmp / "raw",
+            project_files=project, **BUILDER_OPTIONS)
         with zipfile.ZipFile(raw) as z:
             md = z.read("modelDescription.xml")
             names = z.namelist()
+            for name, data in (embedded.members.items() if embedded else ()):
+                if f"resources/{name}" not in names or z.read(f"resources/{name}") != data:
+                    raise BuildError([f"resources/{name} in the FMU is not the file validated"])
         for required in ("resources/EnginePylonWing.py", "resources/epw_mmae/__init__.py",
                          "resources/epw_mmae/stepping.py", "resources/epw_mmae/interface.py",
                          "resources/epw_mmae/data/an124.toml",
                          "binaries/linux64/EnginePylonWing.so"):
             if required not in names:
                 raise BuildError([f"{required} is missing from the FMU"])
+        problems = _start_problems(md, variables)
+        if problems:
+            raise BuildError(problems)
         slave = _zip_text(raw, f"resources/{SCRIPT.name}")
         if f"\nFMU_VERSION = {version!r}" not in slave:
             raise BuildError([(f"resources/{SCRIPT.name} in the FMU does not record the version "
@@ -532,10 +745,11 @@ def build(dest_dir: str | Path = DIST, *, check_model: bool = True, quiet: bool 
         # the modelDescription with it and the build date
         _model_modules()
         from epw_mmae.component import start_fingerprint
-        fingerprint = start_fingerprint(variables)
+        fingerprint = start_fingerprint(
+            variables, str(embedded.source) if embedded is not None else None)
         guid = python_guid(postprocess_model_description(md, variables, version, guid="",
                                                          generated=None),
-                           fingerprint, version)
+                           fingerprint, version, embedded.sha256() if embedded else None)
         md = postprocess_model_description(md, variables, version, guid=guid,
                                            generated=_repro().fmi_date(epoch))
         binaries = {}          # zip name -> file to put there (replacing pythonfmu's)
@@ -568,7 +782,9 @@ def build(dest_dir: str | Path = DIST, *, check_model: bool = True, quiet: bool 
         source_date_epoch=epoch, source_date_epoch_from=epoch_from,
         generation_date_and_time=repro.fmi_date(epoch),
         options={"builder": dict(BUILDER_OPTIONS), "guard": guarded,
-                 "python_minimum": ".".join(map(str, python_min))},
+                 "python_minimum": ".".join(map(str, python_min)),
+                 **({"aircraft": {"source": str(embedded.source.resolve()),
+                                  "embedded": embedded.sha256()}} if embedded else {})},
         model_fingerprint=fingerprint, guid=guid,
         toolchain=repro.toolchain(cc, shutil.which(MINGW_CC) if "win64" in guarded else None))
     return out
@@ -634,6 +850,10 @@ def main(argv=None) -> int:
                     help="export the native (no-Python) FMU instead; its options: "
                          "python build_fmu.py --native --help")
     ap.add_argument("--dest", default=str(DIST), help="output folder (default: dist/)")
+    ap.add_argument("--aircraft", default="", metavar="FILE",
+                    help="an aircraft TOML file (with the modal data its [airframe] names) "
+                         "to embed as the FMU's default aircraft: validated now, the FMU "
+                         "self-contained (default: the built-in An-124-class example)")
     ap.add_argument("--variables-md", action="store_true",
                     help="print the variable table (Markdown) of the FMU in --dest, building "
                          "it first if it is not there")
@@ -641,11 +861,11 @@ def main(argv=None) -> int:
     try:
         if args.variables_md:
             fmu = Path(args.dest) / FMU_NAME
-            if not fmu.is_file():
-                fmu = build(args.dest)
+            if args.aircraft or not fmu.is_file():
+                fmu = build(args.dest, aircraft=args.aircraft)
             print(variables_markdown(fmu))
             return 0
-        out = build(args.dest)
+        out = build(args.dest, aircraft=args.aircraft)
     except BuildError as exc:
         print(exc, file=sys.stderr)
         return 2 if exc.bad_input else 1

@@ -9,7 +9,10 @@ component's log levels to FMI statuses, keeps exceptions out of pythonfmu
 and turns FMU states into bytes (:mod:`epw_mmae.fmu_state`).
 
 * Parameters (fixed): the flight or taxi case, the aircraft file and the
-  run-time settings that change the basic forms.  They cannot change after
+  run-time settings that change the basic forms.  An FMU built with
+  ``build_fmu.py --aircraft FILE`` carries that file (and its modal data)
+  in ``resources/aircraft/``; its name is written into ``FMU_AIRCRAFT``
+  and an empty ``aircraft`` parameter means it.  They cannot change after
   initialisation (FMI 2.0: variability fixed); a ``setReal`` then is an error.
 * Inputs: the gust at the nose, the runway elevations and the mount of each
   engine.  A mount input that changes enters the next step through the
@@ -78,6 +81,9 @@ from pythonfmu.enums import Fmi2Initial, Fmi2Status
 __all__ = ["EnginePylonWing"]
 
 FMU_VERSION = None  # the model package's __version__, written here by build_fmu.py
+# the aircraft file embedded in resources/ ("aircraft/<name>.toml", "/"-separated), written
+# here by build_fmu.py --aircraft: an empty ``aircraft`` parameter means it; None: the example
+FMU_AIRCRAFT = None
 PACKAGE = "epw_mmae"
 _PRIVATE_PREFIX = "_epw_mmae_fmu_"
 
@@ -168,7 +174,10 @@ class EnginePylonWing(Fmi2Slave):
         type(self)._codec = _submodule(pkg, "fmu_state")
         self._status = {component.INFO: Fmi2Status.ok, component.WARNING: Fmi2Status.warning,
                         component.DISCARD: Fmi2Status.discard, component.ERROR: Fmi2Status.error}
-        self._c = component.Component(self._log)
+        # the embedded aircraft: found in this instance's own resources, never the CWD
+        default = (os.path.join(os.path.realpath(resources), *FMU_AIRCRAFT.split("/"))
+                   if FMU_AIRCRAFT else None)
+        self._c = component.Component(self._log, default_aircraft=default, embedded=FMU_AIRCRAFT)
         self._register()
 
     def _register(self):

@@ -153,7 +153,8 @@ def check_parameters(params: Mapping, mount: Sequence[float], variables) -> list
     return problems
 
 
-def configure(params: Mapping, mount: Sequence[float], variables=None) -> Configuration:
+def configure(params: Mapping, mount: Sequence[float], variables=None,
+              default_aircraft: str | None = None) -> Configuration:
     """Build the FMU's model for its parameters and start mount.
 
     Parameters
@@ -167,6 +168,10 @@ def configure(params: Mapping, mount: Sequence[float], variables=None) -> Config
         [N/m, N m/rad; N s/m, N m s/rad; N m s].
     variables : tuple of Variable, optional
         The FMU's variables (their ranges); default those of the built-in example.
+    default_aircraft : str, optional
+        The aircraft file an empty ``aircraft`` parameter means (the file
+        embedded in the FMU's resources, ``build_fmu.py --aircraft``); None:
+        the built-in example.
 
     Raises
     ------
@@ -180,7 +185,7 @@ def configure(params: Mapping, mount: Sequence[float], variables=None) -> Config
     problems = check_parameters(params, p, variables)
     if problems:
         raise ConfigurationError(problems)
-    path = params["aircraft"]
+    path = params["aircraft"] or default_aircraft or ""
     try:
         ac = aircraft_mod.load_aircraft(path or None)
     except aircraft_mod.AircraftError as exc:
@@ -235,20 +240,23 @@ def _with_parameters(ac, params: Mapping):
                  for e in iface.ENGINES})
 
 
-def start_fingerprint(variables=None) -> str:
+def start_fingerprint(variables=None, default_aircraft: str | None = None) -> str:
     """:func:`model_fingerprint` of the model the FMU builds from its start
     values (a host that changes nothing), without building it: what the
     Python FMU's GUID is made from.
 
     ``variables``: the FMU's variables (default those of the built-in
     example, whose ``aircraft`` start is "": the example).
+    ``default_aircraft``: the file an empty ``aircraft`` means (see
+    :func:`configure`).
     """
     if variables is None:
         variables = iface.fmu_variables(aircraft_mod.example_aircraft())
     start = {v.name: v.start for v in variables}
     params = {v.name: v.start for v in variables if v.causality == "parameter"}
     mount = [float(start[n]) for n in ss.mount_parameter_names(iface.ENGINES)]
-    ac = _with_parameters(aircraft_mod.load_aircraft(params["aircraft"] or None), params)
+    ac = _with_parameters(
+        aircraft_mod.load_aircraft(params["aircraft"] or default_aircraft or None), params)
     case = "ground" if params["on_ground"] else "flight"
     return model_fingerprint(ac, case, float(params["V"]), float(params["rho"]), mount,
                              [c.name for c in iface.fmu_outputs()],
@@ -303,11 +311,37 @@ class Component:
     log : callable
         ``log(level, message)``, level ``"info"``, ``"warning"``, ``"discard"`` or
         ``"error"``.
+    default_aircraft : str, optional
+        The aircraft file an empty ``aircraft`` parameter means, whose
+        settings and mount are the start values: the file embedded in the
+        FMU (its absolute path in the unpacked resources; the FMU built
+        with ``build_fmu.py --aircraft``).  None: the built-in example.
+    embedded : str, optional
+        That file's name in the FMU (``"aircraft/<name>.toml"``), for the
+        ``aircraft`` parameter's description.
+
+    Notes
+    -----
+    A default aircraft that cannot be read (the FMU's resources changed
+    after the build, which validated it) leaves the example's start values;
+    initialisation with an empty ``aircraft`` then fails with the file's
+    problems.
     """
 
-    def __init__(self, log: Callable[[str, str], None]):
+    def __init__(self, log: Callable[[str, str], None], default_aircraft: str | None = None,
+                 embedded: str | None = None):
         self._log = log
-        self.variables = vs = iface.fmu_variables(aircraft_mod.example_aircraft())
+        self.default_aircraft = default_aircraft or None
+        defaults = None
+        if self.default_aircraft is not None:
+            try:
+                defaults = aircraft_mod.load_aircraft(self.default_aircraft)
+            except aircraft_mod.AircraftError:
+                defaults = None          # reported by configure at initialisation
+        if defaults is None:
+            defaults = aircraft_mod.example_aircraft()
+        self.variables = vs = iface.fmu_variables(defaults, embedded if self.default_aircraft
+                                                  else None)
         self.index = {v.name: i for i, v in enumerate(vs)}
         self._param_vr = [i for i, v in enumerate(vs) if v.causality == "parameter"]
         self._calc_vr = [i for i, v in enumerate(vs) if v.causality == "calculatedParameter"]
@@ -392,7 +426,8 @@ class Component:
         key = self._config_key()
         if self._early is None or self._early[0] != key:
             try:
-                cfg = configure(self.params(), self._pm.tolist(), self.variables)
+                cfg = configure(self.params(), self._pm.tolist(), self.variables,
+                                self.default_aircraft)
             except ConfigurationError as exc:
                 self._log(ERROR, f"get: {name} cannot be computed: " + "; ".join(exc.problems))
                 return math.nan
@@ -549,7 +584,8 @@ class Component:
             early, self._early = self._early, None
             mount = self._pm.tolist()
             cfg = (early[1] if early is not None and early[0] == self._config_key() else
-                   configure(self.params(), mount, self.variables))
+                   configure(self.params(), mount, self.variables,
+                             self.default_aircraft))
             stepper = cfg.stepper(self.t0)
         except ConfigurationError as exc:
             return self._fail(exc.problems)
@@ -758,7 +794,7 @@ class Component:
                     # inputs as they were when it was saved (they may have moved on)
                     mount = tree.get("config_mount") or [values[vr] for vr in self._mount_vr]
                     try:
-                        cfg = configure(params, mount, self.variables)
+                        cfg = configure(params, mount, self.variables, self.default_aircraft)
                     except ConfigurationError as exc:
                         raise ValueError("its configuration cannot be built: " + exc.args[0]) \
                             from None

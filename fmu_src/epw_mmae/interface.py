@@ -231,16 +231,23 @@ _PHYSICAL_TEXT = {
 }
 
 
-def fmu_variables(defaults) -> tuple[Variable, ...]:
+def fmu_variables(defaults, embedded: str | None = None) -> tuple[Variable, ...]:
     """The FMU's variables in value-reference order.
 
     Parameters
     ----------
     defaults : Aircraft
         The aircraft whose settings and mount give the start values (the
-        built-in example).
+        built-in example, or the aircraft embedded in the FMU).
+    embedded : str, optional
+        The name of the aircraft file embedded in the FMU's resources (e.g.
+        ``"aircraft/my.toml"``, ``build_fmu.py --aircraft``): the ``aircraft``
+        parameter's empty start value then means that file, and its
+        description says so.  None: empty means the built-in example.
     """
     ac = defaults
+    default_text = (f"the aircraft embedded in this FMU, resources/{embedded} (built with "
+                    "build_fmu.py --aircraft)" if embedded else "the built-in An-124-class example")
     P, C = "parameter", "calculatedParameter"
     v = [
         Variable("V", P, "Real", "m/s",
@@ -264,8 +271,8 @@ def fmu_variables(defaults) -> tuple[Variable, ...]:
                  f"1 .. {limits.N_MODES_MAX} (overrides the aircraft file)", int(ac.n_modes), 1,
                  limits.N_MODES_MAX, "fixed"),
         Variable("aircraft", P, "String", None, "path of an aircraft TOML file (a regular file "
-                 f"of at most {limits.AIRCRAFT_FILE_MAX_BYTES // 1000} kB); empty: the built-in "
-                 "An-124-class example", "", variability="fixed"),
+                 f"of at most {limits.AIRCRAFT_FILE_MAX_BYTES // 1000} kB); empty: {default_text}",
+                 "", variability="fixed"),
     ]
     for e in ENGINES:
         eng = ac.engine(e)
