@@ -85,7 +85,6 @@ import sys
 import tempfile
 import zipfile
 from collections.abc import Sequence
-from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 from xml.dom.minidom import parseString
 from xml.etree import ElementTree as ET
@@ -224,7 +223,6 @@ def fmu_variables(embedded: EmbeddedAircraft | None = None):
     return interface.fmu_variables(embedded.aircraft, embedded.name)
 
 
-@dataclass(frozen=True)
 class EmbeddedAircraft:
     """An aircraft file validated for ``build --aircraft``, and what of it the
     FMU carries.
@@ -243,10 +241,12 @@ class EmbeddedAircraft:
         The aircraft read from them.
     """
 
-    source: Path
-    name: str
-    members: dict
-    aircraft: object
+    # a plain class, not a dataclass: this module is also loaded by file path
+    # without an entry in sys.modules (tests, harness.fmu_run), where
+    # dataclasses cannot resolve the module's annotations
+
+    def __init__(self, source: Path, name: str, members: dict, aircraft):
+        self.source, self.name, self.members, self.aircraft = source, name, members, aircraft
 
     def sha256(self) -> dict:
         """SHA-256 (hex) of each embedded file's bytes, by name."""
