@@ -304,3 +304,34 @@ def test_the_example_build_is_unchanged(fmu):
     digest = hashlib.sha256(json.dumps([start_fingerprint(), __version__,
                                         hashlib.sha256(bare).hexdigest()]).encode()).hexdigest()
     assert md.guid == build_fmu._repro().guid_of(digest)
+
+
+# --------------------------------------------------------------------------
+# the component behind the slave, given the embedded file's path
+# --------------------------------------------------------------------------
+
+def test_the_component_takes_its_defaults_from_the_embedded_file(modified, tmp_path):
+    """``Component(default_aircraft=...)``: the start values are the file's and
+    an initialisation that changes nothing logs nothing; a default file that
+    is gone (resources changed after the build) leaves the example's start
+    values and fails the initialisation with an error naming the file."""
+    from epw_mmae import component
+
+    src, _ = modified
+    log = []
+    c = component.Component(lambda lv, m: log.append((lv, m)), default_aircraft=str(src),
+                            embedded="aircraft/mine.toml")
+    start = {v.name: v.start for v in c.variables}
+    assert (start["fuel_fraction"], start["inner.b_d1"], start["outer.l_x1"]) == (0.4, 3e8, 1.5)
+    c.enter_initialization()
+    c.exit_initialization()
+    assert c.phase == "run" and log == []
+    gone = tmp_path / "gone.toml"
+    log = []
+    c = component.Component(lambda lv, m: log.append((lv, m)), default_aircraft=str(gone),
+                            embedded="aircraft/gone.toml")
+    assert {v.name: v.start for v in c.variables}["fuel_fraction"] == 0.0
+    c.enter_initialization()
+    c.exit_initialization()
+    assert c.phase == "error"
+    assert any(lv == component.ERROR and str(gone) in m for lv, m in log), log
