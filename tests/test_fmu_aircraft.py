@@ -225,6 +225,16 @@ def test_the_twin_fmu_is_self_contained_and_the_built_in_fmu(twin, fmu):
     assert _worst(got, ref) <= 1e-10
 
 
+def test_the_twin_fmu_saves_and_restores_its_state(twin):
+    """FMU states of the twin's FMU (get, set, serialised into a fresh
+    instance, which builds its model from the embedded file again): the runs
+    after a restore are identical (fmu_driver's state_workflows)."""
+    r = run_scenario(twin[0], "state_workflows", env=SAME_BLAS)
+    assert r["get"] == OK and r["y1"] == r["y2"]
+    assert r["deser"] == OK and r["set"] == OK and r["y3"] == r["y1"]
+    assert r["reset"] == OK and r["yc_reset"] == r["yc"]
+
+
 # --------------------------------------------------------------------------
 # (c) bad input: one error, exit status 2, nothing written
 # --------------------------------------------------------------------------
