@@ -2,7 +2,8 @@
 
     python build_fmu.py                  # build and validate dist/EnginePylonWing.fmu
     python build_fmu.py --dest DIR       # build into DIR instead
-    python build_fmu.py --aircraft FILE  # the FMU of that aircraft, the file embedded in it
+    python build_fmu.py --aircraft FILE  # the FMU of that aircraft, the file embedded in it,
+                                         # into dist/<FILE's stem>/ (or --dest DIR)
     python build_fmu.py --variables-md   # print the FMU variable table (Markdown; docs/reference/variables.md)
     python -m build_fmu                  # the same from an installed wheel: into ./dist
     python build_fmu.py --native [...]   # the native (no-Python) FMU instead: native_fmu.py
@@ -686,16 +687,25 @@ def _sources_in_root() -> list[str]:
     return sorted(set(out))
 
 
-def build(dest_dir: str | Path = DIST, *, check_model: bool = True, quiet: bool = False,
+def default_dest(aircraft: str | Path | None = None) -> Path:
+    """Where the FMU goes without ``--dest``: :data:`DIST` for the example;
+    ``DIST/<the aircraft file's stem>/`` for ``--aircraft FILE``, so that it
+    never replaces the example's FMU, which the studies run
+    (``harness.fmu_run.fmu_path``)."""
+    return DIST / Path(aircraft).stem if aircraft else DIST
+
+
+def build(dest_dir: str | Path | None = None, *, check_model: bool = True, quiet: bool = False,
           aircraft: str | Path | None = None) -> Path:
     """Build, post-process and validate the FMU; returns its path (its
-    manifest, ``<path>.json``, beside it).  ``aircraft``: an aircraft file
-    to embed as the FMU's default (:func:`embedded_aircraft`); None or "":
-    the built-in example."""
+    manifest, ``<path>.json``, beside it).  ``dest_dir``: the folder
+    (default :func:`default_dest`).  ``aircraft``: an aircraft file to embed
+    as the FMU's default (:func:`embedded_aircraft`); None or "": the
+    built-in example."""
     from fmpy.validation import validate_fmu
     from pythonfmu import FmuBuilder
 
-    dest_dir = Path(dest_dir)
+    dest_dir = Path(dest_dir) if dest_dir is not None else default_dest(aircraft)
     problems = check_sources()
     if problems:
         raise BuildError(problems)
@@ -849,7 +859,9 @@ def main(argv=None) -> int:
     ap.add_argument("--native", action="store_true",
                     help="export the native (no-Python) FMU instead; its options: "
                          "python build_fmu.py --native --help")
-    ap.add_argument("--dest", default=str(DIST), help="output folder (default: dist/)")
+    ap.add_argument("--dest", default=None,
+                    help="output folder (default: dist/; with --aircraft FILE: dist/<FILE's "
+                         "stem>/, beside the example's FMU, never over it)")
     ap.add_argument("--aircraft", default="", metavar="FILE",
                     help="an aircraft TOML file (with the modal data its [airframe] names) "
                          "to embed as the FMU's default aircraft: validated now, the FMU "
@@ -859,6 +871,8 @@ def main(argv=None) -> int:
                          "it first if it is not there")
     args = ap.parse_args(argv)
     try:
+        if args.dest is None:
+            args.dest = str(default_dest(args.aircraft))
         if args.variables_md:
             fmu = Path(args.dest) / FMU_NAME
             if args.aircraft or not fmu.is_file():

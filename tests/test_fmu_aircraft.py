@@ -314,6 +314,9 @@ def test_the_example_build_is_unchanged(fmu):
     digest = hashlib.sha256(json.dumps([start_fingerprint(), __version__,
                                         hashlib.sha256(bare).hexdigest()]).encode()).hexdigest()
     assert md.guid == build_fmu._repro().guid_of(digest)
+    # an aircraft's FMU goes beside the example's (which the studies run), never over it
+    assert build_fmu.default_dest(None) == build_fmu.DIST
+    assert build_fmu.default_dest("x/mine.toml") == build_fmu.DIST / "mine"
 
 
 # --------------------------------------------------------------------------
