@@ -53,6 +53,7 @@ SNAP_TOL = 1e-9     # time alignments within this fraction of a step are snapped
 HISTORY_ROWS = 1 << 14   # held input rows kept at most (memory: 5 floats per row and input)
 COND_MAX = 1e7      # largest condition number of the modal transformation P
 MODAL_STEP_TOL = 1e-10  # the modal form must match the dense one to this of each output's peak
+PSI_KEEP = 4        # hold integrals kept per discretisation (column sets of changed parameters)
 
 
 class StepDiverged(ArithmeticError):
@@ -477,7 +478,7 @@ class _Discrete:
         arrays = [self.Phi, self.Gamma, self.M] + [getattr(self, k, None) for k in ("Eb", "ec", "er")]
         arrays += [G for _, G in self.windows]
         if self._psi is not None:
-            arrays += list(self._psi)
+            arrays += [a for pair in self._psi.values() for a in pair]
         return sum(a.nbytes for a in arrays if a is not None)
 
     def propagate(self, xi: np.ndarray, out: np.ndarray) -> None:
@@ -493,28 +494,49 @@ class _Discrete:
         if self.Eb is not None:
             np.dot(self.Eb, xi[b], out=out[b])
 
-    def psi(self):
-        """(Ψ0 − Ψ1) E and Ψ1 E in ξ (n, R), computed on first use."""
+    def psi(self, cols):
+        """(Ψ0 − Ψ1) E_a and Ψ1 E_a in ξ (n, a) for the columns ``cols`` of E
+        (the changed parameters' columns), computed on first use and kept
+        per column set (the last :data:`PSI_KEEP`).
+
+        Only the changed columns: in the system's own coordinates the hold
+        integrals are one exponential of size n + 2a, so a mount input that
+        moves one damper (a = 1) costs an exponential of about the
+        discretisation's own size, not of n + 2R with all R columns (2.5
+        times more at the example's R = 28).  Each column set is computed on
+        its own, whatever was computed before, so a restored state steps
+        with the same values as the run it was saved from."""
+        key = tuple(int(c) for c in cols)
+        hit = self._psi.get(key) if self._psi is not None else None
+        if hit is not None:
+            return hit
+        base, h = self.base, self.h
+        E = np.ascontiguousarray(base.E[:, list(key)])
+        if base.kind == "modal":
+            zc = base.lam_c * h
+            zr = base.lam_r * h
+            P0 = np.empty_like(E)
+            P1 = np.empty_like(E)
+            c, r, b = self.c_sl, self.r_sl, self.b_sl
+            P0[c] = _cmul_rows(h * _phi1(zc), E[c])
+            P1[c] = _cmul_rows(h * _phi2(zc), E[c])
+            P0[r] = (h * _phi1(zr))[:, None] * E[r]
+            P1[r] = (h * _phi2(zr))[:, None] * E[r]
+            if base.n_block:
+                _, _, p0, p1 = _hold_integrals(base.T11, np.zeros((base.n_block, 0)), E[b], h)
+                P0[b], P1[b] = p0, p1
+        else:
+            _, _, P0, P1 = _hold_integrals(base.sysd.A, np.zeros((base.n, 0)), E, h)
         if self._psi is None:
-            base, h = self.base, self.h
-            if base.kind == "modal":
-                zc = base.lam_c * h
-                zr = base.lam_r * h
-                E = base.E
-                P0 = np.empty_like(E)
-                P1 = np.empty_like(E)
-                c, r, b = self.c_sl, self.r_sl, self.b_sl
-                P0[c] = _cmul_rows(h * _phi1(zc), E[c])
-                P1[c] = _cmul_rows(h * _phi2(zc), E[c])
-                P0[r] = (h * _phi1(zr))[:, None] * E[r]
-                P1[r] = (h * _phi2(zr))[:, None] * E[r]
-                if base.n_block:
-                    _, _, p0, p1 = _hold_integrals(base.T11, np.zeros((base.n_block, 0)), E[b], h)
-                    P0[b], P1[b] = p0, p1
-            else:
-                _, _, P0, P1 = _hold_integrals(base.sysd.A, np.zeros((base.n, 0)), base.E, h)
-            self._psi = (np.ascontiguousarray(P0 - P1), np.ascontiguousarray(P1))
-        return self._psi
+            self._psi = {}
+        while len(self._psi) >= PSI_KEEP:
+            self._psi.pop(next(iter(self._psi)))
+        hit = self._psi[key] = (np.ascontiguousarray(P0 - P1), np.ascontiguousarray(P1))
+        return hit
+
+    def has_psi(self, cols) -> bool:
+        """Whether :meth:`psi` of these columns is already computed."""
+        return self._psi is not None and tuple(int(c) for c in cols) in self._psi
 
 
 # --------------------------------------------------------------------------

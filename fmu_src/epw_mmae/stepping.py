@@ -60,8 +60,9 @@ discretisation the cache does not hold: a step size not used with the
 current reference mount among the last ``cache_size``, an exact
 re-discretisation at a new mount (a change of more than
 :data:`REL_CHANGE_MAX`, or one held :data:`SETTLE_STEPS` steps), or the
-correction's hold integrals at a step size (the first corrected step there:
-one exponential of size n + 2R).  Nothing cheaper is exact: Φ = e^{A h} is a
+correction's hold integrals at a step size (the first corrected step there
+with a set of changed parameters: one exponential of size n + 2a, a the
+number of their columns in E, 1 for one damper).  Nothing cheaper is exact: Φ = e^{A h} is a
 new n × n matrix for every h and A, and the mount's low-rank structure does
 not carry through the exponential (the rank grows with every squaring).
 For the example (180 states) that is about 10 ms with scipy against a plain
@@ -422,16 +423,14 @@ class DiscreteStepper:
         c = self._corr
         if c is None or c[0] is not d:
             act = self._act
-            if d._psi is None:          # the hold integrals: an exponential of size n + 2R
+            if not d.has_psi(act):     # the hold integrals: an exponential of size n + 2a
                 t0 = time.perf_counter()
-                d.psi()
+                d.psi(act)
                 self.n_hold_integrals += 1
                 self._note_work(t0, mount=True)
                 self._trim_cache()
-            P0a, P1 = d.psi()
+            Psa, Psb = d.psi(act)
             Fa = np.ascontiguousarray(self._base.F[act])
-            Psa = np.ascontiguousarray(P0a[:, act])
-            Psb = np.ascontiguousarray(P1[:, act])
             c = (d, Fa, Psa, Psb, Fa @ Psb)
             self._corr = c
             self._minv = None
