@@ -89,7 +89,7 @@ def _real_root_max(model, inputs) -> float:
     x_w = −A_w⁻¹ B_w q, and (K + K_a_steady) q = 0.  So no root is filtered
     by its structural share here (the wing's divergence root has a large
     lag-state part that grows with V)."""
-    lam = np.linalg.eigvals(model.system(inputs).A)
+    lam = np.linalg.eigvals(model.state_matrix(inputs))
     sel = (np.abs(lam.imag) < 1e-9 * np.maximum(1.0, np.abs(lam))) & \
         (np.abs(lam) > NEUTRAL_ROOT_TOL)
     return float(lam.real[sel].max()) if sel.any() else -np.inf

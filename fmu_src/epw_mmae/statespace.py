@@ -504,7 +504,7 @@ class AeroelasticModel:
     # ------------------------------------------------------------------
     def eigenvalues(self, inputs=None) -> np.ndarray:
         """All eigenvalues of A [1/s]."""
-        return la.eigvals(self.system(inputs).A)
+        return la.eigvals(self.state_matrix(inputs))
 
     def _n_coupled_states(self) -> int:
         """Number of leading states that drive each other: q, q̇ and the
@@ -533,7 +533,9 @@ class AeroelasticModel:
         A : ndarray, optional
             The state matrix of ``inputs`` if already assembled.
         """
-        A = self.system(inputs).A if A is None else A
+        # the state matrix alone (the same array as system(inputs).A, without the
+        # output rows, a twentieth of a tuning's time)
+        A = self.state_matrix(inputs) if A is None else A
         k = self._n_coupled_states()
         n2 = 2 * self.structural.coupled.n
         if k == A.shape[0] or np.any(A[k:, :k]):
