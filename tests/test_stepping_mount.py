@@ -203,3 +203,36 @@ def test_state_round_trip_with_live_parameters(model):
         yb.append(st.outputs([0.5, 0, 0]))
     np.testing.assert_array_equal(np.array(ya), np.array(yb))
     assert stepping.STATE_VERSION == saved["version"]
+
+
+def test_incremental_parameter_bookkeeping_equals_the_full_one(model):
+    """set_parameters updates p − p_ref for the parameters that changed
+    alone; after any sequence of changes (one, several, back to the
+    reference, across a re-discretisation) the correction's inputs are the
+    ones a full recomputation gives: the changed columns, their Δp, whether
+    a correction is live, and the largest relative change."""
+    engines = model.aircraft.engine_names
+    terms = model.mount_terms()
+
+    def system(p):
+        return model.system(mount_inputs(p, engines))
+    st = DiscreteStepper(model.system(), PHYS, terms=terms, rebuild=system)
+    rng = np.random.default_rng(7)
+    p = terms.p_ref.copy()
+    P = p.size
+    checked = 0
+    for k in range(120):
+        if k % 17 == 16:
+            p = terms.p_ref.copy()                       # all back to the reference
+        else:
+            for i in rng.choice(P, size=int(rng.integers(1, 4)), replace=False):
+                p[i] = terms.p_ref[i] * (1.0 + 0.4 * rng.uniform(-1.0, 1.0))
+        st.set_parameters(p)
+        got = (st._act_key, st._dp_a.tolist(), st._live, st._rel)
+        st._dp_changed()                                  # the full recomputation
+        want = (st._act_key, st._dp_a.tolist(), st._live, st._rel)
+        assert got == want, k
+        checked += st._live
+        if k % 5 == 4:
+            st.step([0.5, 0.0, 0.0], 0.01)               # a change > 25 % re-discretises
+    assert checked > 50 and st.n_rediscretisations > 0

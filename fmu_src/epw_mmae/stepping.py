@@ -229,6 +229,8 @@ class DiscreteStepper:
         self._base = None
         self._xi = None
         self._live = False
+        self._act_key = None             # the changed columns of the correction (a tuple)
+        self._ref_lists = None           # p_ref, its scale and the column map as lists
         self.hist = InputHistory(self.n_phys)
         if terms is not None:
             self._p = np.array(terms.p_ref, float)
@@ -388,29 +390,81 @@ class DiscreteStepper:
         pl = p.tolist() if p.shape == self._p.shape else None
         if pl is None or not all(map(math.isfinite, pl)):
             raise ValueError(f"set_parameters: expected {self._p.shape[0]} finite values")
-        if pl != self._p.tolist():
+        old = self._p.tolist()
+        if pl != old:
             self._p[:] = p
-            self._dp_changed()
+            rc = self._ref_lists
+            if rc is not None and rc[0] is self._p_ref and rc[1] is self._p_scale:
+                self._dp_update(pl, [i for i, (a, b) in enumerate(zip(pl, old)) if a != b])
+            else:
+                self._dp_changed()
+
+    def _dp_update(self, pl: list, changed: list) -> None:
+        """:meth:`_dp_changed` for the parameters ``changed`` alone (the
+        same values: p − p_ref and its relative size of the other parameters
+        are as they were)."""
+        _, _, pref, scale, colp, cols_of, diff, relv, nz = self._ref_lists
+        moved = False
+        for i in changed:
+            d = pl[i] - pref[i]
+            diff[i] = d
+            relv[i] = abs(d) / scale[i]
+            if (d != 0.0) != (i in nz):
+                moved = True
+                if d != 0.0:
+                    nz.add(i)
+                else:
+                    nz.discard(i)
+        if moved:
+            self._set_active(sorted(c for i in nz for c in cols_of[i]))
+        act = self._act_key
+        self._live = bool(act)
+        self._dp_a = np.array([diff[colp[k]] for k in act], dtype=float)
+        self._settle = 0
+        self._minv = None
+        self._rel = max(relv) if act else 0.0
+
+    def _set_active(self, act: list) -> None:
+        """The changed columns of the correction (its matrices are kept
+        while they stay the same)."""
+        key = tuple(act)
+        if key != self._act_key:
+            self._act_key = key
+            self._act = np.array(act, dtype=np.intp)
+            self._corr = None
+            self._out_cache = None
 
     def _dp_changed(self) -> None:
         """Prepare the correction for p − p_ref (the per-column matrices are
-        kept while the set of changed columns stays the same)."""
+        kept while the set of changed columns stays the same).
+
+        In Python floats, not numpy: this runs every step of a host that
+        moves the mount, and on a few tens of values each numpy operation
+        costs more than the arithmetic (the same IEEE operations either way)."""
         t = self._terms
-        dp = (self._p - self._p_ref)[t.column_param]
-        act = np.nonzero(dp)[0]
-        key = tuple(act.tolist())
-        if key != getattr(self, "_act_key", None):
-            self._act_key = key
-            self._corr = None
-            self._out_cache = None
-        self._act = act
-        self._live = bool(act.size)      # a correction is stepped (some column changed)
-        self._dp_col = dp
-        self._dp_a = np.ascontiguousarray(dp[act])
+        rc = self._ref_lists
+        if rc is None or rc[0] is not self._p_ref or rc[1] is not self._p_scale:
+            colp = t.column_param.tolist()
+            cols_of = [[] for _ in range(self._p.shape[0])]
+            for k, i in enumerate(colp):
+                cols_of[i].append(k)
+            rc = (self._p_ref, self._p_scale, self._p_ref.tolist(), self._p_scale.tolist(),
+                  colp, cols_of, None, None, None)
+        pref, scale, colp = rc[2], rc[3], rc[4]
+        diff = [a - b for a, b in zip(self._p.tolist(), pref)]
+        relv = [abs(d) / c for d, c in zip(diff, scale)]
+        nz = {i for i, d in enumerate(diff) if d != 0.0}
+        # p − p_ref per parameter, its relative size and the changed parameters,
+        # kept for the next change of a few (_dp_update)
+        self._ref_lists = rc[:6] + (diff, relv, nz)
+        dcol = [diff[i] for i in colp]
+        act = [k for k, v in enumerate(dcol) if v != 0.0]
+        self._set_active(act)
+        self._live = bool(act)      # a correction is stepped (some column changed)
+        self._dp_a = np.array([dcol[k] for k in act], dtype=float)
         self._settle = 0
         self._minv = None                # (I − diag(dp) N0)⁻¹ diag(dp) for the current step
-        self._rel = (max((np.abs(self._p - self._p_ref) / self._p_scale).tolist())
-                     if act.size else 0.0)
+        self._rel = max(relv) if act else 0.0
 
     def _rel_change(self) -> float:
         """Largest |p − p_ref| / max(|p_ref|, floor) over the parameters."""
