@@ -645,3 +645,22 @@ def test_cached_and_fresh_discretisations_agree(case):
     assert np.isfinite(ys[0]).all()
     peak = np.maximum(np.abs(ys[1]).max(axis=0), 1e-300)
     assert (np.abs(ys[0] - ys[1]) / peak).max() <= 1e-10
+
+
+def test_ground_outputs_are_c_x_plus_d_u():
+    """On the runway every input channel is a physical input at the current
+    time (no gust delays), and D ≠ 0 (the gear forces follow the runway
+    elevations directly): y = C x + D u with u the current elevations under
+    the nose and the main gear, before the first step and after steps."""
+    from epw_mmae.aircraft import example_aircraft
+    from epw_mmae.statespace import build_model
+    s = build_model(example_aircraft(), "ground", V=10.0).system()
+    assert np.any(s.D) and not np.any(s.input_delays)
+    st = DiscreteStepper(s, PHYS)
+    src = [PHYS.index(n) for n in s.input_source]
+    for k in range(6):
+        u = [0.0, 0.01 * np.sin(0.7 * k), -0.02 * np.cos(0.3 * k)]
+        y = st.outputs(u)
+        want = s.C @ st.x + s.D @ np.array([u[j] for j in src])
+        assert np.allclose(y, want, rtol=1e-13, atol=1e-13 * np.abs(want).max()), k
+        st.step(u, 0.01)

@@ -171,6 +171,7 @@ class _SystemData:
         "C",
         "D",
         "D_nonzero",
+        "any_delayed",
         "delayed",
         "delays",
         "n",
@@ -178,6 +179,7 @@ class _SystemData:
         "ny",
         "sources_used",
         "src",
+        "src_list",
         "system",
         "tau_max",
         "token",
@@ -224,6 +226,8 @@ class _SystemData:
         self.delays = delays
         self.delayed = delays > 0.0
         self.src = np.array([physical_inputs.index(s) for s in sources], dtype=np.intp)
+        self.src_list = self.src.tolist()
+        self.any_delayed = bool(self.delayed.any())
         self.sources_used = tuple(sorted(set(self.src.tolist())))
         self.n, self.nu, self.ny = n, nu, ny
         self.tau_max = float(delays.max()) if nu else 0.0

@@ -821,6 +821,14 @@ class DiscreteStepper:
 
     def _channels_at_t(self, u_phys) -> np.ndarray:
         sysd = self._base.sysd
+        if not sysd.any_delayed:
+            # every channel is a physical input now (the gear on the runway): the
+            # same values as below, without the arrays a step's output read
+            # would otherwise build
+            u = self._ubuf
+            for j, s in enumerate(sysd.src_list):
+                u[j] = float(u_phys[s])
+            return u
         cur = np.array([float(u_phys[i]) for i in range(self.n_phys)])
         u = self._ubuf
         if not self._started or not sysd.delayed.any():
