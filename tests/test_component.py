@@ -112,6 +112,50 @@ def test_out_of_range_mount_input_discards_the_step_naming_it(running):
     assert c.do_step(t, 0.01)
 
 
+def test_physical_inputs_out_of_range_discard_whichever_way_they_were_set(running):
+    """The step refuses a physical input outside its range or NaN, naming
+    each, whether it was set through a value-reference list seen before (the
+    cached set plan, which checks the range when the value is set) or a new
+    one, and steps again once every input is back in range; a state holding
+    a NaN input restores that refusal."""
+    c, log = running
+    gust, nose = vr(c, "gust.w_y"), vr(c, "runway.h_nose")
+    both = [gust, nose]
+    c.set(both, [0.0, 0.0], "Real")          # a plan for the pair, and for each alone
+    c.set([gust], [0.0], "Real")
+    c.set([nose], [0.0], "Real")
+    t = c.stepper.t
+    for vrs, values, named in (
+            ([gust], [math.nan], ["gust.w_y = nan"]),
+            ([gust], [150.0], ["gust.w_y = 150.0"]),
+            (both, [-101.0, 11.0], ["gust.w_y = -101.0", "runway.h_nose = 11.0"]),
+            ([nose, gust], [math.inf, 1.0], ["runway.h_nose = inf"]),   # a new list: no plan
+    ):
+        c.set(vrs, values, "Real")
+        assert not c.do_step(t, 0.01)
+        level, msg = log[-1]
+        assert level == component.DISCARD and all(n in msg for n in named), msg
+        assert c.stepper.t == t
+        if len(named) == 1:
+            assert "gust.w_y" not in msg or "runway.h_nose" not in msg
+        c.set([gust], [1.0], "Real")         # one back in range: the other still refuses
+        if vrs != [gust]:
+            assert not c.do_step(t, 0.01)
+        c.set(both, [1.0, 0.0], "Real")
+        assert c.do_step(t, 0.01), log[-1]
+        t = c.stepper.t
+    c.set([gust], [math.nan], "Real")
+    saved = c.state()
+    c.set([gust], [0.0], "Real")
+    assert c.do_step(t, 0.01)
+    c.restore(saved)
+    t = c.stepper.t
+    assert not c.do_step(t, 0.01)
+    assert log[-1][0] == component.DISCARD and "gust.w_y = nan" in log[-1][1]
+    c.set([gust], [0.0], "Real")
+    assert c.do_step(t, 0.01)
+
+
 def test_state_round_trip_through_bytes_is_exact(running):
     c, _log = running
     out = list(range(c.out_vr0, c.out_vr0 + c.n_out))

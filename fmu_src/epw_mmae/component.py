@@ -372,6 +372,7 @@ class Component:
         self._time_warned = False
         self._slow_said: set[str] = set()     # why a step was slow, said once each
         self._u = [float(self.values[vr]) for vr in self._phys_vr]   # stepper order
+        self._u_bad = self._bad_inputs()
         self._pm = np.array([self.values[vr] for vr in self._mount_vr], float)
         self._pm_dirty: set[int] = set()
         self._ydirty = True
@@ -491,11 +492,20 @@ class Component:
         every problem.  Inputs are stored here and checked by the step."""
         plan = self._set_plans.get(vrs if type(vrs) is tuple else tuple(vrs))
         if plan is not None and len(values) == len(plan):
-            vals, u = self.values, self._u
-            for (vr, k), v in zip(plan, values):
+            vals, u, bad = self.values, self._u, self._u_bad
+            for (vr, k, lo, hi), v in zip(plan, values):
                 vals[vr] = v
                 if k >= 0:
                     u[k] = v
+                    # the step's range check, here once per value set (see _bad_inputs)
+                    try:
+                        ok = lo <= v <= hi
+                    except TypeError:
+                        ok = False
+                    if not ok:
+                        bad.add(k)
+                    elif bad:
+                        bad.discard(k)
                 else:
                     self._pm[-1 - k] = v
                     self._pm_dirty.add(-1 - k)
@@ -514,7 +524,12 @@ class Component:
                 self.variables[vr].causality == "input" for vr in vrs):
             if len(self._set_plans) >= _PLANS_MAX:
                 self._set_plans.clear()
-            self._set_plans[tuple(vrs)] = tuple((vr, self._slot[vr]) for vr in vrs)
+            plan = []                 # (value reference, slot, range of a physical input)
+            for vr in vrs:
+                k = self._slot[vr]
+                lo, hi = (self._phys_lo[k], self._phys_hi[k]) if k >= 0 else (None, None)
+                plan.append((vr, k, lo, hi))
+            self._set_plans[tuple(vrs)] = tuple(plan)
 
     def set_values(self, vrs, values) -> bool:
         """Set checked value references: parameters before the end of
@@ -547,6 +562,7 @@ class Component:
     def _inputs_changed(self, vrs) -> None:
         for k, vr in enumerate(self._phys_vr):
             self._u[k] = self.values[vr]
+        self._u_bad = self._bad_inputs()
         for vr in vrs:
             k = self._slot.get(vr, 0)
             if k < 0:
@@ -634,22 +650,22 @@ class Component:
             self._log(ERROR, f"doStep: communicationStepSize {h!r} is not allowed (allowed: "
                       "finite, > 0 s)")
             return False
-        u, lo, hi = self._u, self._phys_lo, self._phys_hi
-        for k in range(len(u)):
-            if not (lo[k] <= u[k] <= hi[k]):
-                return self._discard_input(current_time)
+        if self._u_bad:
+            return self._discard_input(current_time)
         if self._pm_dirty:
             problem = self._apply_mount()
             if problem:
                 self._log(DISCARD, f"step discarded at t = {current_time!r} s: {problem}")
                 return False
-        if not self._time_warned and abs(current_time - st.t) > 1e-9 * max(1.0, abs(st.t)):
-            self._time_warned = True
-            self._log(WARNING, f"currentCommunicationPoint {current_time!r} s is not the end of "
-                      f"the previous step ({st.t!r} s); stepping on from the FMU's own time")
+        if not self._time_warned:
+            ts = st.t
+            if abs(current_time - ts) > 1e-9 * max(1.0, abs(ts)):
+                self._time_warned = True
+                self._log(WARNING, f"currentCommunicationPoint {current_time!r} s is not the end "
+                          f"of the previous step ({ts!r} s); stepping on from the FMU's own time")
         first = st.n_steps == 0
         try:
-            st.step(u, h)
+            st.step(self._u, h)
         except stepping.StepDiverged as exc:
             self._log(DISCARD, f"step discarded at t = {current_time!r} s: {exc}; the "
                       "configuration is unstable at this airspeed (flutter or divergence)")
@@ -688,6 +704,21 @@ class Component:
                     f"size ({cost}); {kept}; a host with a deadline per step should allow for "
                     "this after a mount change (said once)")
         self._log(INFO, text)
+
+    def _bad_inputs(self) -> set:
+        """The physical inputs (their positions in ``_u``) outside their
+        ranges, NaN included: kept up to date wherever ``_u`` changes, so that
+        a step checks one set instead of every input (a value that does not
+        compare counts as out of range; the step's message then says why)."""
+        bad = set()
+        for k, v in enumerate(self._u):
+            try:
+                ok = self._phys_lo[k] <= v <= self._phys_hi[k]
+            except TypeError:
+                ok = False
+            if not ok:
+                bad.add(k)
+        return bad
 
     def _discard_input(self, t) -> bool:
         bad = []
