@@ -8,10 +8,15 @@ sees the same machine load (medians over the rounds, and the spread):
 * a plain step in an fmpy ``FMU2Slave`` loop (set ``gust.w_y``, doStep, get
   the issue's 4 outputs) against a trivial pythonfmu slave built the same way
   with the same 1 input and 4 outputs; the same with 35 outputs read;
-* where the plain step's time goes: the same loop on the model's
+* where the plain step's time goes: the same loop on the slave's hooks
+  called from Python (``set_real``, ``do_step``, ``get_real`` of the FMU's own
+  ``EnginePylonWing.py`` and model package, instantiated from its
+  ``resources/``; the same for the trivial slave), on the model's
   ``Component`` alone (set, do_step, get: no FMI, no pythonfmu, no fmpy) and
-  on its ``DiscreteStepper`` alone (step + 4 outputs); the difference to the
-  FMU loop is the FMI path's (fmpy's ctypes calls, pythonfmu, the guard);
+  on its ``DiscreteStepper`` alone (step + 4 outputs).  The FMU loop minus
+  the hooks loop is the C path (fmpy's ctypes calls, the guard, pythonfmu's
+  library), to compare with the trivial slave's C path; the hooks minus
+  the Component is the slave adapter's own cost;
 * a step with a mount input new every step, with the gust: ``outer.d_d4``
   within ±5 % at 1.3 Hz (the live-mount correction only), and on a slow
   sine, ±30 % at 0.1 Hz (the correction, and an exact re-discretisation each
@@ -78,6 +83,8 @@ class {name}(Fmi2Slave):
 
 # the issue's 4 outputs, in its order
 OUTPUTS_4 = ("outer.pylon_root.M_x", "outer.wing_section.M_x", "outer.cm.a_y", "wing_root.M_x")
+# [s] the pause before each loop of the slow-sine group (see per_step_both)
+SETTLE_S = 0.3
 # the mount schedules: (amplitude [1], frequency [Hz]) of outer.d_d4 around its start value
 MOUNT_FAST = (0.05, 1.3)
 MOUNT_SLOW = (0.30, 0.1)
@@ -156,6 +163,57 @@ class Loop:
         self.fmu.freeInstance()
 
 
+class HooksLoop:
+    """The same loop on a slave's Python hooks (``set_real``, ``do_step``,
+    ``get_real``) called from Python: the slave class of the FMU at ``path``,
+    instantiated from its own ``resources/`` folder (no fmpy, no C), with
+    lists for the value references and values as pythonfmu passes them."""
+
+    def __init__(self, path, input_name, output_names, name):
+        import importlib.util
+        import zipfile
+
+        from fmpy import read_model_description
+        md = read_model_description(str(path))
+        vr = {v.name: v.valueReference for v in md.modelVariables}
+        self._dir = tempfile.TemporaryDirectory(prefix="epw_bench_hooks_")
+        with zipfile.ZipFile(path) as z:
+            z.extractall(self._dir.name)
+        res = os.path.join(self._dir.name, "resources")
+        ident = md.coSimulation.modelIdentifier
+        spec = importlib.util.spec_from_file_location(f"_bench_hooks_{name}",
+                                                      os.path.join(res, ident + ".py"))
+        mod = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(mod)     # pythonfmu from this environment
+        self.slave = s = getattr(mod, ident)(instance_name=name, resources=res)
+        s.setup_experiment(0.0, None, None)
+        s.enter_initialization_mode()
+        s.exit_initialization_mode()
+        self.vin = [vr[input_name]]
+        self.vout = [vr[n] for n in output_names]
+        self.t = 0.0
+        self.k = 0
+
+    def run(self, n, h=0.01):
+        s, vin, vout = self.slave, self.vin, self.vout
+        t, k = self.t, self.k
+        set_real, do_step, get_real = s.set_real, s.do_step, s.get_real
+        sin = math.sin
+        t0, c0 = time.perf_counter(), time.process_time()
+        for _ in range(n):
+            set_real(list(vin), [sin(0.05 * k)])
+            do_step(t, h)
+            t += h
+            k += 1
+            get_real(list(vout))
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+        self.t, self.k = t, k
+        return wall / n * 1e6, cpu / n * 1e6
+
+    def close(self):
+        self.slave.terminate()
+
+
 class ComponentLoop:
     """The same loop on the model's :class:`epw_mmae.component.Component`
     alone (set, do_step, get, as the slave calls them; no FMI), or with
@@ -210,16 +268,26 @@ def per_step(loops: dict, n: int, rounds: int) -> dict:
     return {k: (v["wall"][0], v["wall"][1]) for k, v in r["loops"].items()}
 
 
-def per_step_both(loops: dict, n: int, rounds: int) -> dict:
+def per_step_both(loops: dict, n: int, rounds: int, settle: float = 0.0) -> dict:
     """Interleaved rounds: per-step cost [µs] of each loop by the wall clock
     and by processor time, each as (median, min, max); and the load average
-    (1 min) before and after the rounds."""
+    (1 min) before and after the rounds.
+
+    ``settle`` [s]: a pause before each loop is timed.  OpenBLAS's threads
+    spin for a while after a threaded product (a re-discretisation) before
+    they sleep, and processor time counts every thread of the process: without
+    the pause, the spinning after one loop's products falls into the next
+    loop's figure (it did: the plain step measured 63 µs after the slow-sine
+    loop against 38 µs in the other group).
+    """
     for lp in loops.values():
         lp.run(200)                          # warm-up: first discretisation, caches
     load0 = os.getloadavg()[0]
     samples = {k: ([], []) for k in loops}
     for _ in range(rounds):
         for k, lp in loops.items():
+            if settle:
+                time.sleep(settle)
             w, c = lp.run(n)
             samples[k][0].append(w)
             samples[k][1].append(c)
@@ -392,6 +460,9 @@ def main(argv=None) -> int:
         loops = {
             "FMU, 4 outputs": Loop(path, "gust.w_y", OUTPUTS_4, "b4"),
             "trivial, 4 outputs": Loop(triv4, "u", [f"y{i}" for i in range(4)], "t4"),
+            "slave hooks alone, 4 outputs": HooksLoop(path, "gust.w_y", OUTPUTS_4, "h4"),
+            "trivial hooks alone, 4 outputs": HooksLoop(triv4, "u", [f"y{i}" for i in range(4)],
+                                                        "th4"),
             "Component alone, 4 outputs": ComponentLoop(OUTPUTS_4),
             "DiscreteStepper alone, 4 outputs": ComponentLoop(OUTPUTS_4, stepper_only=True),
             "FMU, 35 outputs": Loop(path, "gust.w_y", outs35, "b35"),
@@ -409,10 +480,11 @@ def main(argv=None) -> int:
             f"FMU, outer.d_d4 every step {slow}": Loop(path, "gust.w_y", OUTPUTS_4, "bs",
                                                       mount=("outer.d_d4", d4) + MOUNT_SLOW),
         }
-        res_slow = per_step_both(slow_loops, args.steps, args.rounds)
+        res_slow = per_step_both(slow_loops, args.steps, args.rounds, settle=SETTLE_S)
         for lp in list(loops.values()) + [slow_loops[f"FMU, outer.d_d4 every step {slow}"]]:
             lp.close()
     base = {"FMU, 4 outputs": "trivial, 4 outputs",
+            "slave hooks alone, 4 outputs": "trivial hooks alone, 4 outputs",
             "Component alone, 4 outputs": "trivial, 4 outputs",
             "DiscreteStepper alone, 4 outputs": "trivial, 4 outputs",
             "FMU, 35 outputs": "trivial, 35 outputs",
@@ -435,12 +507,16 @@ def main(argv=None) -> int:
         print(f"  {name}: plain step / trivial slave {p4:.2f} x with 4 outputs (target <= 2.0: "
               f"{'met' if p4 <= 2.0 else 'NOT met'}), {p35:.2f} x with 35; mount input new every "
               f"step / plain step {pf:.2f} x ({fast}), {ps:.2f} x ({slow}) (target <= 3)")
-    fmi = L["FMU, 4 outputs"]["cpu"][0] - L["Component alone, 4 outputs"]["cpu"][0]
-    print(f"  where the plain step's processor time goes: the FMI path (fmpy, pythonfmu, the "
-          f"guard, the slave) {fmi:.2f} µs (the trivial slave's whole step: "
-          f"{L['trivial, 4 outputs']['cpu'][0]:.2f}), the Component "
-          f"{L['Component alone, 4 outputs']['cpu'][0]:.2f} µs, of which the stepper "
-          f"{L['DiscreteStepper alone, 4 outputs']['cpu'][0]:.2f} µs")
+    cpu = {k: v["cpu"][0] for k, v in L.items()}
+    c_path = cpu["FMU, 4 outputs"] - cpu["slave hooks alone, 4 outputs"]
+    c_path_t = cpu["trivial, 4 outputs"] - cpu["trivial hooks alone, 4 outputs"]
+    adapter = cpu["slave hooks alone, 4 outputs"] - cpu["Component alone, 4 outputs"]
+    print(f"  where the plain step's processor time goes: the C path (fmpy's ctypes calls, the "
+          f"guard, pythonfmu's library) {c_path:.2f} µs (the trivial slave's: {c_path_t:.2f}), "
+          f"the slave's hooks over the Component {adapter:.2f} µs, the Component "
+          f"{cpu['Component alone, 4 outputs']:.2f} µs, of which the stepper "
+          f"{cpu['DiscreteStepper alone, 4 outputs']:.2f} µs (the trivial slave's hooks: "
+          f"{cpu['trivial hooks alone, 4 outputs']:.2f})")
     m = model_alone()
     print(f"\n  the model alone ({m['n_states']} states, {m['kind']} coordinates): stepper "
           f"{m['stepper_us']:.2f} µs/step with 4 outputs, dlsim {m['dlsim_us']:.2f} µs/step; "
