@@ -304,3 +304,32 @@ def test_slow_steps_are_said_once_per_cause():
     assert [m for lv, m in log if lv == component.INFO] == notes
     assert c.do_step(0.005, 0.02)
     assert len([m for lv, m in log if lv == component.INFO]) == 3
+
+
+@pytest.mark.parametrize("t0", [0.0, 1.0e6])
+def test_a_communication_point_off_the_fmu_time_is_warned_once(t0):
+    """doStep at a currentCommunicationPoint more than 1e-9 max(1, |t|) s
+    from the end of the previous step warns once and steps on from the
+    FMU's own time; within that tolerance (a host's rounding) nothing is
+    said.  At t = 1e6 s the tolerance is 1e-3 s: an offset of 1e-6 s, over
+    the 1e-9 s below which the step is not compared further, still says
+    nothing."""
+    log = Log()
+    c = component.Component(log)
+    c.setup_experiment(t0)
+    c.enter_initialization()
+    c.exit_initialization()
+    st, h = c.stepper, 0.01
+    assert c.do_step(t0, h)
+    assert c.do_step(st.t + 0.5e-9 * max(1.0, abs(t0)), h)
+    assert c.do_step(st.t - 0.5e-9 * max(1.0, abs(t0)), h)
+    if t0:
+        assert c.do_step(st.t + 1e-6, h)
+    assert component.WARNING not in log.levels(), log
+    t_fmu = st.t
+    assert c.do_step(t_fmu + 3e-9 * max(1.0, abs(t0)), h)
+    warnings = [m for lv, m in log if lv == component.WARNING]
+    assert len(warnings) == 1 and "is not the end of the previous step" in warnings[0]
+    assert repr(t_fmu) in warnings[0] and st.t == t_fmu + h
+    assert c.do_step(st.t + 1.0, h)                    # said once
+    assert len([m for lv, m in log if lv == component.WARNING]) == 1

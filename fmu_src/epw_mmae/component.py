@@ -659,11 +659,13 @@ class Component:
                 return False
         if not self._time_warned:
             ts = st.t
-            if abs(current_time - ts) > 1e-9 * max(1.0, abs(ts)):
+            d = current_time - ts
+            # the tolerance is 1e-9 max(1, |t|) >= 1e-9: the usual step (|d| <= 1e-9) is
+            # settled by the first test alone, without abs and max
+            if (d > 1e-9 or d < -1e-9) and abs(d) > 1e-9 * max(1.0, abs(ts)):
                 self._time_warned = True
                 self._log(WARNING, f"currentCommunicationPoint {current_time!r} s is not the end "
                           f"of the previous step ({ts!r} s); stepping on from the FMU's own time")
-        first = st.n_steps == 0
         try:
             st.step(self._u, h)
         except stepping.StepDiverged as exc:
@@ -671,8 +673,10 @@ class Component:
                       "configuration is unstable at this airspeed (flutter or divergence)")
             return False
         self._ydirty = True
-        if st.last_work is not None and not first:
-            self._say_slow(st.last_work, current_time, h)
+        work = st.last_work
+        # the first step of a run says nothing: n_steps is 1 after it (a step adds one)
+        if work is not None and st.n_steps != 1:
+            self._say_slow(work, current_time, h)
         return True
 
     def _say_slow(self, work: stepping.StepWork, t: float, h: float) -> None:
