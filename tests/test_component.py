@@ -112,6 +112,50 @@ def test_out_of_range_mount_input_discards_the_step_naming_it(running):
     assert c.do_step(t, 0.01)
 
 
+def test_physical_inputs_out_of_range_discard_whichever_way_they_were_set(running):
+    """The step refuses a physical input outside its range or NaN, naming
+    each, whether it was set through a value-reference list seen before (the
+    cached set plan, which checks the range when the value is set) or a new
+    one, and steps again once every input is back in range; a state holding
+    a NaN input restores that refusal."""
+    c, log = running
+    gust, nose = vr(c, "gust.w_y"), vr(c, "runway.h_nose")
+    both = [gust, nose]
+    c.set(both, [0.0, 0.0], "Real")          # a plan for the pair, and for each alone
+    c.set([gust], [0.0], "Real")
+    c.set([nose], [0.0], "Real")
+    t = c.stepper.t
+    for vrs, values, named in (
+            ([gust], [math.nan], ["gust.w_y = nan"]),
+            ([gust], [150.0], ["gust.w_y = 150.0"]),
+            (both, [-101.0, 11.0], ["gust.w_y = -101.0", "runway.h_nose = 11.0"]),
+            ([nose, gust], [math.inf, 1.0], ["runway.h_nose = inf"]),   # a new list: no plan
+    ):
+        c.set(vrs, values, "Real")
+        assert not c.do_step(t, 0.01)
+        level, msg = log[-1]
+        assert level == component.DISCARD and all(n in msg for n in named), msg
+        assert c.stepper.t == t
+        if len(named) == 1:
+            assert "gust.w_y" not in msg or "runway.h_nose" not in msg
+        c.set([gust], [1.0], "Real")         # one back in range: the other still refuses
+        if vrs != [gust]:
+            assert not c.do_step(t, 0.01)
+        c.set(both, [1.0, 0.0], "Real")
+        assert c.do_step(t, 0.01), log[-1]
+        t = c.stepper.t
+    c.set([gust], [math.nan], "Real")
+    saved = c.state()
+    c.set([gust], [0.0], "Real")
+    assert c.do_step(t, 0.01)
+    c.restore(saved)
+    t = c.stepper.t
+    assert not c.do_step(t, 0.01)
+    assert log[-1][0] == component.DISCARD and "gust.w_y = nan" in log[-1][1]
+    c.set([gust], [0.0], "Real")
+    assert c.do_step(t, 0.01)
+
+
 def test_state_round_trip_through_bytes_is_exact(running):
     c, _log = running
     out = list(range(c.out_vr0, c.out_vr0 + c.n_out))
@@ -260,3 +304,32 @@ def test_slow_steps_are_said_once_per_cause():
     assert [m for lv, m in log if lv == component.INFO] == notes
     assert c.do_step(0.005, 0.02)
     assert len([m for lv, m in log if lv == component.INFO]) == 3
+
+
+@pytest.mark.parametrize("t0", [0.0, 1.0e6])
+def test_a_communication_point_off_the_fmu_time_is_warned_once(t0):
+    """doStep at a currentCommunicationPoint more than 1e-9 max(1, |t|) s
+    from the end of the previous step warns once and steps on from the
+    FMU's own time; within that tolerance (a host's rounding) nothing is
+    said.  At t = 1e6 s the tolerance is 1e-3 s: an offset of 1e-6 s, over
+    the 1e-9 s below which the step is not compared further, still says
+    nothing."""
+    log = Log()
+    c = component.Component(log)
+    c.setup_experiment(t0)
+    c.enter_initialization()
+    c.exit_initialization()
+    st, h = c.stepper, 0.01
+    assert c.do_step(t0, h)
+    assert c.do_step(st.t + 0.5e-9 * max(1.0, abs(t0)), h)
+    assert c.do_step(st.t - 0.5e-9 * max(1.0, abs(t0)), h)
+    if t0:
+        assert c.do_step(st.t + 1e-6, h)
+    assert component.WARNING not in log.levels(), log
+    t_fmu = st.t
+    assert c.do_step(t_fmu + 3e-9 * max(1.0, abs(t0)), h)
+    warnings = [m for lv, m in log if lv == component.WARNING]
+    assert len(warnings) == 1 and "is not the end of the previous step" in warnings[0]
+    assert repr(t_fmu) in warnings[0] and st.t == t_fmu + h
+    assert c.do_step(st.t + 1.0, h)                    # said once
+    assert len([m for lv, m in log if lv == component.WARNING]) == 1
