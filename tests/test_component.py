@@ -333,3 +333,42 @@ def test_a_communication_point_off_the_fmu_time_is_warned_once(t0):
     assert repr(t_fmu) in warnings[0] and st.t == t_fmu + h
     assert c.do_step(st.t + 1.0, h)                    # said once
     assert len([m for lv, m in log if lv == component.WARNING]) == 1
+
+
+def test_a_mount_input_set_to_its_value_every_step_is_no_change():
+    """A host that sets every input at every step (the harness's runs do)
+    hands the mount its own value: the stepper's parameters are not touched
+    and the outputs are those of a run that never sets it; a refused value
+    set again is refused again, and the value that was there before is taken
+    back."""
+    def make():
+        c = component.Component(Log())
+        c.enter_initialization()
+        c.exit_initialization()
+        return c
+    a, b = make(), make()
+    k, g = vr(a, "outer.d_d4"), vr(a, "gust.w_y")
+    d4 = a.values[k]
+    out = list(range(a.out_vr0, a.out_vr0 + 8))
+    # the first set of these inputs makes the set plan (the general path marks
+    # every mount input it sets); from then on the plan's path
+    a.set([g, k], [0.0, d4], "Real")
+    b.set([g], [0.0], "Real")
+    assert a.do_step(0.0, 0.01) and b.do_step(0.0, 0.01)
+    calls = []
+    original = a.stepper.set_parameters
+    a.stepper.set_parameters = lambda p: (calls.append(1), original(p))
+    t = 0.01
+    for i in range(20):
+        a.set([g, k], [math.sin(0.3 * i), d4], "Real")
+        b.set([g], [math.sin(0.3 * i)], "Real")
+        assert a.do_step(t, 0.01) and b.do_step(t, 0.01)
+        t += 0.01
+        assert a.get(out, "Real") == b.get(out, "Real")
+    assert calls == []
+    for _ in range(2):
+        a.set([g, k], [0.0, -1.0], "Real")
+        assert not a.do_step(t, 0.01)
+    a.set([g, k], [0.0, d4], "Real")
+    assert a.do_step(t, 0.01)
+    assert calls == [1]

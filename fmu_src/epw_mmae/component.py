@@ -506,7 +506,11 @@ class Component:
                         bad.add(k)
                     elif bad:
                         bad.discard(k)
-                else:
+                elif v != self._pm[-1 - k]:
+                    # a mount input set to the value it has (a host that sets every
+                    # input at every step) is no change: the stepper has it already
+                    # (or it was refused and is still marked), and the step skips
+                    # the mount's bookkeeping
                     self._pm[-1 - k] = v
                     self._pm_dirty.add(-1 - k)
             self._ydirty = True
