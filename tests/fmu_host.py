@@ -21,6 +21,17 @@ MARK = "@@EPW-RESULT@@"
 BLAS_THREADS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")
 
 
+def load_script(name: str, path: str | Path):
+    """The project's script at ``path`` (``build_fmu.py``,
+    ``reproducible_fmu.py``: top-level files, not in a package) imported as a
+    module of its own under ``name``."""
+    import importlib.util
+    spec = importlib.util.spec_from_file_location(name, path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
 def run_scenario(fmu: str | Path, name: str, timeout: float = 300.0, env: dict | None = None,
                  driver: Path = DRIVER, **args):
     """The JSON result of scenario ``name`` of ``driver`` (default

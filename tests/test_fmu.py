@@ -34,7 +34,7 @@ from epw_mmae.statespace import build_model, mount_inputs, mount_vector
 from epw_mmae.stepping import DiscreteStepper
 from fmpy import read_model_description
 from fmpy.validation import validate_fmu
-from fmu_host import run_scenario
+from fmu_host import load_script, run_scenario
 
 OK, WARNING, DISCARD, ERROR, FATAL = 0, 1, 2, 3, 4
 PHYS = interface.PHYSICAL_INPUTS
@@ -53,14 +53,7 @@ BUSY_HOST = SAME_BLAS
 OUTPUTS = tuple(c.name for c in interface.fmu_outputs())
 
 
-def _load(name, path):
-    spec = importlib.util.spec_from_file_location(name, path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
-build_fmu = _load("build_fmu", ROOT / "build_fmu.py")
+build_fmu = load_script("build_fmu", ROOT / "build_fmu.py")
 
 
 @pytest.fixture(scope="session")

@@ -15,7 +15,6 @@ The FMUs run in processes of their own (``tests/fmu_host.py``).
 from __future__ import annotations
 
 import hashlib
-import importlib.util
 import json
 import re
 import shutil
@@ -33,7 +32,7 @@ pytest.importorskip("pythonfmu")
 from epw_mmae import interface
 from epw_mmae.aircraft import example_aircraft, example_path, load_aircraft
 from fmpy import read_model_description
-from fmu_host import run_scenario
+from fmu_host import load_script, run_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 OK, WARNING = 0, 1
@@ -41,14 +40,7 @@ OK, WARNING = 0, 1
 SAME_BLAS = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
 
 
-def _load(name, path):
-    spec = importlib.util.spec_from_file_location(name, path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
-build_fmu = _load("build_fmu", ROOT / "build_fmu.py")
+build_fmu = load_script("build_fmu", ROOT / "build_fmu.py")
 
 
 def _build(*args, cwd=ROOT):

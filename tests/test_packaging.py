@@ -19,7 +19,6 @@
 from __future__ import annotations
 
 import glob
-import importlib.util
 import json
 import os
 import re
@@ -32,6 +31,7 @@ from pathlib import Path
 
 import epw_mmae
 import pytest
+from fmu_host import load_script
 
 ROOT = Path(__file__).resolve().parents[1]
 VERSION = epw_mmae.__version__
@@ -40,14 +40,7 @@ _NOT_SOURCES = (".git", ".venv", "build", "dist", "results", "*.egg-info", "__py
                 ".pytest_cache", "*.pyc", "*.pyo")
 
 
-def _load(name, path):
-    spec = importlib.util.spec_from_file_location(name, path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
-build_fmu = _load("_pkg_build_fmu", ROOT / "build_fmu.py")
+build_fmu = load_script("_pkg_build_fmu", ROOT / "build_fmu.py")
 
 
 def _sources(tree: Path) -> list[str]:

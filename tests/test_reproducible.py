@@ -20,7 +20,6 @@ computed model differs in its last bits; and the rules of
 from __future__ import annotations
 
 import hashlib
-import importlib.util
 import json
 import os
 import shutil
@@ -31,6 +30,7 @@ from pathlib import Path
 from xml.etree import ElementTree as ET
 
 import pytest
+from fmu_host import load_script
 
 pytestmark = pytest.mark.xdist_group("reproducible")
 
@@ -45,14 +45,7 @@ KINDS = {"python": ([], "EnginePylonWing.fmu"),
          "native": (["--native", "--no-cache"], "EnginePylonWingNative.fmu")}
 
 
-def _load(name, path):
-    spec = importlib.util.spec_from_file_location(name, path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
-repro = _load("_repro_reproducible_fmu", ROOT / "reproducible_fmu.py")
+repro = load_script("_repro_reproducible_fmu", ROOT / "reproducible_fmu.py")
 
 
 def _sha(data: bytes) -> str:
