@@ -727,9 +727,10 @@ def test_round_trip_through_an_aircraft_file(tmp_path):
     an aircraft file whose [airframe] names the modal file -> the built-in
     coupled model.
 
-    The structural dynamics are the same to the deck's printing: the state
-    matrix A to 1e-8 of its norm (its stiffness part goes with f^2, and the
-    deck's frequencies are the builder's to 2e-9), the input matrix B and the
+    The structural dynamics are the same: the state matrix A to 1e-8 of its
+    norm (measured 3.5e-9: its stiffness part goes with f^2, and the deck's
+    frequencies are the builder's to 2e-9; not the deck's printing, which
+    written in double-precision fields agrees no better), the input matrix B and the
     whole output matrix C to 1e-8, the coupled frequencies to 1e-8, the tones'
     names exactly.  The loads too: every section's load operators (wing root,
     each engine's wing section and pylon root) and its 1 g loads, at rest
