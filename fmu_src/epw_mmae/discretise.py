@@ -228,7 +228,7 @@ class _SystemData:
         self.src = np.array([physical_inputs.index(s) for s in sources], dtype=np.intp)
         self.src_list = self.src.tolist()
         self.any_delayed = bool(self.delayed.any())
-        self.sources_used = tuple(sorted(set(self.src.tolist())))
+        self.sources_used = tuple(sorted(set(self.src_list)))
         self.n, self.nu, self.ny = n, nu, ny
         self.tau_max = float(delays.max()) if nu else 0.0
         self.D_nonzero = bool(np.any(D))

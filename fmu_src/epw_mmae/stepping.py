@@ -393,36 +393,7 @@ class DiscreteStepper:
         old = self._p.tolist()
         if pl != old:
             self._p[:] = p
-            rc = self._ref_lists
-            if rc is not None and rc[0] is self._p_ref and rc[1] is self._p_scale:
-                self._dp_update(pl, [i for i, (a, b) in enumerate(zip(pl, old)) if a != b])
-            else:
-                self._dp_changed()
-
-    def _dp_update(self, pl: list, changed: list) -> None:
-        """:meth:`_dp_changed` for the parameters ``changed`` alone (the
-        same values: p − p_ref and its relative size of the other parameters
-        are as they were)."""
-        _, _, pref, scale, colp, cols_of, diff, relv, nz = self._ref_lists
-        moved = False
-        for i in changed:
-            d = pl[i] - pref[i]
-            diff[i] = d
-            relv[i] = abs(d) / scale[i]
-            if (d != 0.0) != (i in nz):
-                moved = True
-                if d != 0.0:
-                    nz.add(i)
-                else:
-                    nz.discard(i)
-        if moved:
-            self._set_active(sorted(c for i in nz for c in cols_of[i]))
-        act = self._act_key
-        self._live = bool(act)
-        self._dp_a = np.array([diff[colp[k]] for k in act], dtype=float)
-        self._settle = 0
-        self._minv = None
-        self._rel = max(relv) if act else 0.0
+            self._dp_changed([i for i, (a, b) in enumerate(zip(pl, old)) if a != b])
 
     def _set_active(self, act: list) -> None:
         """The changed columns of the correction (its matrices are kept
@@ -434,34 +405,54 @@ class DiscreteStepper:
             self._corr = None
             self._out_cache = None
 
-    def _dp_changed(self) -> None:
+    def _dp_changed(self, changed: list | None = None) -> None:
         """Prepare the correction for p − p_ref (the per-column matrices are
         kept while the set of changed columns stays the same).
 
-        In Python floats, not numpy: this runs every step of a host that
-        moves the mount, and on a few tens of values each numpy operation
-        costs more than the arithmetic (the same IEEE operations either way)."""
-        t = self._terms
+        ``changed``: the parameters that moved since the last call, when
+        only they did (:meth:`set_parameters`); then p − p_ref is updated for
+        them alone.  Without it, or after p_ref has changed, everything is
+        recomputed.  In Python floats, not numpy: this runs every step of a
+        host that moves the mount, and on a few tens of values each numpy
+        operation costs more than the arithmetic (the same IEEE operations
+        either way)."""
         rc = self._ref_lists
-        if rc is None or rc[0] is not self._p_ref or rc[1] is not self._p_scale:
-            colp = t.column_param.tolist()
+        if changed is None or rc is None or rc[0] is not self._p_ref \
+                or rc[1] is not self._p_scale:
+            colp = self._terms.column_param.tolist()
             cols_of = [[] for _ in range(self._p.shape[0])]
             for k, i in enumerate(colp):
                 cols_of[i].append(k)
-            rc = (self._p_ref, self._p_scale, self._p_ref.tolist(), self._p_scale.tolist(),
-                  colp, cols_of, None, None, None)
-        pref, scale, colp = rc[2], rc[3], rc[4]
-        diff = [a - b for a, b in zip(self._p.tolist(), pref)]
-        relv = [abs(d) / c for d, c in zip(diff, scale)]
-        nz = {i for i, d in enumerate(diff) if d != 0.0}
-        # p − p_ref per parameter, its relative size and the changed parameters,
-        # kept for the next change of a few (_dp_update)
-        self._ref_lists = rc[:6] + (diff, relv, nz)
-        dcol = [diff[i] for i in colp]
-        act = [k for k, v in enumerate(dcol) if v != 0.0]
-        self._set_active(act)
+            pref, scale = self._p_ref.tolist(), self._p_scale.tolist()
+            diff = [a - b for a, b in zip(self._p.tolist(), pref)]
+            relv = [abs(d) / c for d, c in zip(diff, scale)]
+            nz = {i for i, d in enumerate(diff) if d != 0.0}
+            # p − p_ref per parameter, its relative size and the moved parameters,
+            # kept with what they were computed from for the next change of a few
+            self._ref_lists = rc = (self._p_ref, self._p_scale, pref, scale, colp, cols_of,
+                                    diff, relv, nz)
+            moved = True
+        else:
+            _, _, pref, scale, colp, cols_of, diff, relv, nz = rc
+            p = self._p
+            moved = False
+            for i in changed:
+                d = float(p[i]) - pref[i]
+                diff[i] = d
+                relv[i] = abs(d) / scale[i]
+                if (d != 0.0) != (i in nz):
+                    moved = True
+                    if d != 0.0:
+                        nz.add(i)
+                    else:
+                        nz.discard(i)
+        if moved:
+            # the columns of the moved parameters, ascending (each column is one
+            # parameter's)
+            self._set_active(sorted(c for i in nz for c in cols_of[i]))
+        act = self._act_key
         self._live = bool(act)      # a correction is stepped (some column changed)
-        self._dp_a = np.array([dcol[k] for k in act], dtype=float)
+        self._dp_a = np.array([diff[colp[k]] for k in act], dtype=float)
         self._settle = 0
         self._minv = None                # (I − diag(dp) N0)⁻¹ diag(dp) for the current step
         self._rel = max(relv) if act else 0.0
@@ -831,7 +822,7 @@ class DiscreteStepper:
             return u
         cur = np.array([float(u_phys[i]) for i in range(self.n_phys)])
         u = self._ubuf
-        if not self._started or not sysd.delayed.any():
+        if not self._started:
             u[:] = np.where(sysd.delayed, 0.0, cur[sysd.src])
             return u
         hist = self.hist
