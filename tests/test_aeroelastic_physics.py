@@ -17,6 +17,7 @@ from epw_mmae.flutter import flutter_sweep
 from epw_mmae.limits import A_INF_DEFAULT
 from epw_mmae.statespace import (
     STRUCTURAL_SHARE,
+    _structural_share,
     build_model,
     root_participation,
 )
@@ -87,6 +88,26 @@ def test_root_share_does_not_depend_on_lag_state_scaling(goland):
     assert np.all(share[growing] > STRUCTURAL_SHARE)
     lag = np.abs(lam - (-0.0455 * 260.0 / (0.5 * 1.8288))) < 0.5   # near the slow Wagner pole
     assert lag.any() and np.all(share[lag] < STRUCTURAL_SHARE)
+
+
+def test_root_share_by_the_real_inverse_is_the_complex_one():
+    """The structural share is computed from LAPACK's real eigenvectors and a
+    real inverse (a quarter of the complex inverse's work); it equals the
+    definition Σ_{k<n} |(X⁻¹)ᵢₖ Xₖᵢ| / Σ_k |(X⁻¹)ᵢₖ Xₖᵢ| from the complex
+    inverse, for a matrix with complex pairs and real roots, and the
+    columns out of LAPACK's pair order take the complex inverse."""
+    import scipy.linalg as la
+
+    rng = np.random.default_rng(5)
+    A = rng.normal(size=(40, 40))
+    lam, X = la.eig(A)
+    assert np.count_nonzero(lam.imag > 0) >= 5 and np.count_nonzero(lam.imag == 0) >= 2
+    P = np.abs(la.inv(X).T * X)
+    want = P[:24].sum(axis=0) / P.sum(axis=0)
+    np.testing.assert_allclose(_structural_share(lam, X, 24), want, rtol=1e-12, atol=1e-14)
+    order = rng.permutation(40)                  # pairs no longer side by side
+    np.testing.assert_allclose(_structural_share(lam[order], X[:, order], 24), want[order],
+                               rtol=1e-12, atol=1e-14)
 
 
 def test_swept_wing_lift_slope_from_strips_equals_3d_formula():

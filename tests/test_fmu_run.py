@@ -132,6 +132,35 @@ def test_simulate_direct_loop_is_fmpys_to_the_bit(fmu, structural, monkeypatch):
         assert np.array_equal(direct[name], fmpy_own[name]), name
 
 
+def test_simulate_sets_only_the_inputs_given(fmu, structural, monkeypatch):
+    """The input table of a run holds the inputs given and nothing else (the
+    mount and the other inputs are start values, set once): each step sets
+    one value, not every input of the FMU.  The record is the same, to the
+    bit, as a run whose table repeats every mount input at every step."""
+    _ac, sm = structural
+    mount = sm.inputs("fig2", b=3e6, d=2e4)
+    h, n = 0.01, 80
+    t = np.arange(n + 1) * h
+    w = np.sin(2 * np.pi * 1.7 * t)
+    outs = ["outer.pylon_root.M_x", "wing_root.M_x"]
+    tables = []
+    real = fmu_run._simulate_cs
+
+    def seen(unzipdir, md, n_, step, sv, arr, *a):
+        tables.append(arr.dtype.names)
+        return real(unzipdir, md, n_, step, sv, arr, *a)
+
+    monkeypatch.setattr(fmu_run, "_simulate_cs", seen)
+    one = fmu_run.simulate(n * h, h, outs, inputs={"gust.w_y": (t, w)}, mount=mount, fmu=fmu)
+    assert tables[-1] == ("time", "gust.w_y")
+    held = {k: (t, np.full(t.shape, v)) for k, v in fmu_run.mount_start_values(mount).items()}
+    every = fmu_run.simulate(n * h, h, outs, inputs={"gust.w_y": (t, w), **held}, mount=mount,
+                             fmu=fmu)
+    assert len(tables[-1]) == 2 + len(held) and len(held) == 26
+    assert np.abs(one["wing_root.M_x"]).max() > 0.0
+    assert one.tobytes() == every.tobytes()
+
+
 def test_simulate_rejects_unknown_names(fmu):
     with pytest.raises(ValueError, match="not variables"):
         fmu_run.simulate(0.1, 0.01, ["no.such.output"], fmu=fmu)

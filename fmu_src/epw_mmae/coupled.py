@@ -342,15 +342,20 @@ def coupled_modes(cm: CoupledModel, inputs: dict[str, EngineInputs], f_max_hz: f
     return modes
 
 
-def _energy(cm: CoupledModel, inputs, q: np.ndarray) -> dict:
-    """Strain-energy fractions of one shape ``q`` (see :func:`_energies`)."""
-    return _energies(cm, inputs, np.asarray(q)[:, None])[0]
-
-
 def _energies(cm: CoupledModel, inputs, Q: np.ndarray) -> list[dict]:
     """Strain-energy fractions by mechanism of each column of ``Q``: the
     categories' qᴴ K_c q and each bond's b_k |q_dk|², the negative parts
     dropped, over their sum (all at once: one product per category)."""
+    keys, F = _energy_fractions(cm, inputs, Q)
+    return [dict(zip(keys, col)) for col in F.T.tolist()]
+
+
+def _energy_fractions(cm: CoupledModel, inputs, Q: np.ndarray) -> tuple[list, np.ndarray]:
+    """(keys, F): F[c, j] is the fraction [1] of column j's strain energy in
+    category keys[c] (see :func:`_energies`), 0 for a column without any.
+    The total is summed category by category in the order of ``keys``
+    (:func:`_sequential_sum`), the order the fractions have always been
+    summed in, so the names that depend on near ties do not move."""
     Qc = Q.conj()
     raw = {c: np.real(np.sum(Qc * (Kc @ Q), axis=0)) for c, Kc in cm.categories.items()}
     for name in cm.engines:
@@ -360,12 +365,48 @@ def _energies(cm: CoupledModel, inputs, Q: np.ndarray) -> list[dict]:
             raw[f"bond.{name}.{k + 1}"] = b[k] * Ad[k]
     keys = list(raw)
     vals = np.maximum(np.array([raw[k] for k in keys]), 0.0)      # (categories, modes)
-    out = []
-    for j in range(Q.shape[1]):
-        v = vals[:, j].tolist()
-        tot = sum(v)
-        out.append(dict(zip(keys, [x / tot for x in v])) if tot > 0 else dict.fromkeys(keys, 0.0))
+    tot = _sequential_sum(vals, range(len(keys)))
+    F = np.zeros_like(vals)
+    pos = tot > 0.0
+    F[:, pos] = vals[:, pos] / tot[pos]
+    return keys, F
+
+
+def _sequential_sum(F: np.ndarray, rows) -> np.ndarray:
+    """Σ F[r] over ``rows`` added one after the other, in their order (not
+    numpy's pairwise summation): per column the sum a loop over the rows
+    gives."""
+    rows = list(rows)
+    out = F[rows[0]].copy()
+    for r in rows[1:]:
+        out += F[r]
     return out
+
+
+@functools.cache
+def _groups(keys: tuple, by: str) -> tuple:
+    """((name, rows), ...) of the categories ``keys`` grouped by family
+    (``by`` "family") or by engine ("engine"; the categories of no engine
+    left out), the groups in the order of their first category and each
+    group's rows in the order of ``keys``."""
+    of = _family if by == "family" else _engine_of
+    groups: dict = {}
+    for i, c in enumerate(keys):
+        g = of(c)
+        if g is not None:
+            groups.setdefault(g, []).append(i)
+    return tuple((g, tuple(r)) for g, r in groups.items())
+
+
+def _largest_group(F: np.ndarray, groups: tuple) -> list:
+    """Per column of F, the name of the group with the largest sum of its
+    rows (the first of equal ones, as ``max`` over a dict in that order);
+    None for every column when there is no group."""
+    if not groups:
+        return [None] * F.shape[1]
+    G = np.array([_sequential_sum(F, rows) for _, rows in groups])
+    names = [g for g, _ in groups]
+    return [names[i] for i in np.argmax(G, axis=0).tolist()]
 
 
 @functools.cache
@@ -390,16 +431,6 @@ def _family(cat: str) -> str:
     if parts[0] == "bond":
         return {1: "SDV", 6: "SDV", 3: "SB", 4: "SB", 5: "SB", 2: "SPR"}[int(parts[2])]
     return cat
-
-
-def _dominant_engine(E: dict) -> str | None:
-    """The engine whose pylon and bonds hold the most energy."""
-    per: dict[str, float] = {}
-    for c, v in E.items():
-        e = _engine_of(c)
-        if e is not None:
-            per[e] = per.get(e, 0.0) + v
-    return max(per, key=per.get) if per else None
 
 
 @functools.cache
@@ -429,10 +460,16 @@ def engine_participation(energy: dict, engine: str, part: str = "all") -> float:
     tone SK1): this share says how much.
     """
     tot = 0.0
-    for c, v in energy.items():
-        if _engine_part(c, engine, part):
-            tot += v
+    for c in _part_keys(tuple(energy), engine, part):
+        tot += energy[c]
     return tot
+
+
+@functools.cache
+def _part_keys(keys: tuple, engine: str, part: str) -> tuple:
+    """The categories of ``keys`` that are pylon or bond terms of ``engine``
+    in ``part``, in the order of ``keys``."""
+    return tuple(c for c in keys if _engine_part(c, engine, part))
 
 
 @functools.cache
@@ -442,14 +479,6 @@ def _engine_part(c: str, engine: str, part: str) -> bool:
     parts = c.split(".")
     return parts[0] in ("pylon", "bond") and len(parts) > 2 and parts[1] == engine \
         and _family(c) in fam
-
-
-def _group_energy(E: dict) -> dict:
-    g: dict[str, float] = {}
-    for c, v in E.items():
-        f = _family(c)
-        g[f] = g.get(f, 0.0) + v
-    return g
 
 
 NUMBERED_FROM_ONE = ("SI", "SK", "SG1", "SIGO", "GEAR", "AF")
@@ -475,17 +504,23 @@ def label_modes(cm: CoupledModel, inputs, lam: np.ndarray, Q: np.ndarray,
             modes.append(Mode(label=kinds[i], f_hz=0.0, zeta=0.0, eigenvalue=0j, q=q,
                               energy={c: 0.0 for c in cm.categories}))
     M = cm.M
+    if not len(lam):
+        return modes
     # normalise: largest component real positive
-    Qn = np.empty_like(Q) if len(lam) else Q
-    for j in range(len(lam)):
-        q = Q[:, j]
-        Qn[:, j] = q / q[np.argmax(np.abs(q))]
-    energies = _energies(cm, inputs, Qn) if len(lam) else []
+    cols = np.arange(len(lam))
+    Qn = Q / Q[np.argmax(np.abs(Q), axis=0), cols]
+    keys, F = _energy_fractions(cm, inputs, Qn)
+    key_t = tuple(keys)
+    energies = [dict(zip(keys, col)) for col in F.T.tolist()]
+    # the family of each mode by its strain energy, and the engine whose
+    # pylon and bonds hold the most (both over every column at once)
+    by_energy = _largest_group(F, _groups(key_t, "family"))
+    dominant = _largest_group(F, _groups(key_t, "engine"))
     # kinetic-energy share of the rigid coordinates: a mode of the free
     # aircraft that moves mostly as a rigid body (short period, or the
     # plunge subsidence with aerodynamics) is named after them
     shares = np.zeros(len(lam))
-    if rigid and len(lam):
+    if rigid:
         Qr = np.zeros_like(Qn)
         Qr[rigid] = Qn[rigid]
         shares = (np.real(np.sum(Qr.conj() * (M @ Qr), axis=0))
@@ -494,14 +529,11 @@ def label_modes(cm: CoupledModel, inputs, lam: np.ndarray, Q: np.ndarray,
         lj = complex(lam[j])
         q = Qn[:, j].copy()
         w = abs(lj)
-        E = energies[j]
-        share = float(shares[j])
-        if share > 0.5:
+        if float(shares[j]) > 0.5:
             amp = {kinds[i]: abs(q[i]) ** 2 * M[i, i] for i in rigid}
             fam = max(amp, key=amp.get)
         else:
-            g = _group_energy(E)
-            fam = max(g, key=g.get)
+            fam = by_energy[j]
         counts[fam] = counts.get(fam, 0) + 1
         c = counts[fam]
         if fam in NUMBERED_FROM_ONE:
@@ -509,8 +541,8 @@ def label_modes(cm: CoupledModel, inputs, lam: np.ndarray, Q: np.ndarray,
         else:
             label = fam if c == 1 else f"{fam}{c}"
         modes.append(Mode(label=label, f_hz=w / (2 * np.pi), zeta=-lj.real / w, eigenvalue=lj,
-                          q=q, energy=E,
-                          engine=_dominant_engine(E) if fam in ENGINE_TONES else None))
+                          q=q, energy=energies[j],
+                          engine=dominant[j] if fam in ENGINE_TONES else None))
     return modes
 
 

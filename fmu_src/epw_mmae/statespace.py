@@ -635,10 +635,36 @@ def root_participation(A: np.ndarray, n_struct: int):
     # inverse costs a fraction of LAPACK's left vectors; λ and X are
     # LAPACK's right-only results, the same bits as with the left ones
     lam, X = la.eig(A, left=False, right=True)
-    P = np.abs(la.inv(X).T * X)
+    return lam, X, _structural_share(lam, X, n_struct)
+
+
+def _structural_share(lam: np.ndarray, X: np.ndarray, n_struct: int) -> np.ndarray:
+    """The structural share of each root (see :func:`root_participation`)
+    from the magnitudes |(X⁻¹)ᵢₖ| |Xₖᵢ|, by a real inverse.
+
+    LAPACK's real eigenvectors V (X's columns of a complex pair λ, λ̄ are
+    Vᵢ ± i Vᵢ₊₁) give X = V T with T's 2 × 2 blocks [[1, 1], [i, −i]], so
+    X⁻¹ = T⁻¹ V⁻¹: the pair's rows of X⁻¹ are (Rᵢ ∓ i Rᵢ₊₁) / 2 with
+    R = V⁻¹, of magnitude hypot(Rᵢ, Rᵢ₊₁) / 2 for both.  The real inverse
+    costs a quarter of the complex one (0.35 against 1.4 ms for the
+    136-state block).  Where the columns are not in LAPACK's pair order
+    (a conjugate right after each root of positive imaginary part), the
+    complex inverse is taken."""
+    lead = np.flatnonzero(lam.imag > 0.0)
+    nxt = lead + 1
+    paired = (nxt.size == 0 or (nxt[-1] < lam.size and np.array_equal(lam[nxt], lam[lead].conj())
+              and np.array_equal(X[:, nxt], X[:, lead].conj())))
+    if paired and np.count_nonzero(lam.imag) == 2 * lead.size:
+        V = X.real.copy()
+        V[:, nxt] = X[:, lead].imag
+        R = la.inv(V)
+        psi = np.abs(R)
+        psi[lead] = psi[nxt] = 0.5 * np.hypot(R[lead], R[nxt])
+        P = psi.T * np.abs(X)
+    else:
+        P = np.abs(la.inv(X).T * X)
     tot = P.sum(axis=0)
-    share = P[:n_struct].sum(axis=0) / np.where(tot > 0.0, tot, 1.0)
-    return lam, X, share
+    return P[:n_struct].sum(axis=0) / np.where(tot > 0.0, tot, 1.0)
 
 
 def _without_dead_gust_states(aero: StripAero) -> StripAero:
