@@ -609,6 +609,39 @@ def test_kernel_variants_give_the_same_bits(flight, lib, tmp_path):
     np.testing.assert_array_equal(xs[0], xs[1])
 
 
+def test_skipping_the_zero_columns_gives_the_same_bits(flight, lib, tmp_path):
+    """The step's product [Phi | Gamma] z skips, per group of 4 rows, the
+    columns where those rows are exact zeros (the gust states' rows: A is
+    block triangular, nothing but the gust drives them).  The core built to
+    take every column (EPW_FULL_ROWS, the product as it was) steps to the
+    same bits, through new step sizes, a mount jump and a small mount change;
+    the example does have that structure (its Phi is zero below the coupled
+    states' columns), so the ranges are not all full."""
+    full = _load(_compile(tmp_path / "libepw_core_full.so", [NATIVE / "epw_core.c"],
+                          extra=("-DEPW_FULL_ROWS",)))
+    A = np.asarray(flight.system.A)
+    n = A.shape[0]
+    corner = [k for k in range(1, n) if not np.any(A[k:, :k])]
+    assert corner and n - min(corner) >= 8      # the trailing gust states
+    p0 = np.array(flight.terms.p_ref, float)
+    xs, ys = [], []
+    for L in (lib, full):
+        c = Core(Model(L, flight.blob))
+        y = []
+        for kk in range(60):
+            if kk in (20, 40):
+                p = p0.copy()
+                p[0 if kk == 20 else 9] = 1e12 if kk == 20 else 1.1 * p0[9]
+                c.set_mount(p)
+            assert c.step([np.sin(0.1 * kk), 0.0, 0.0], (0.005, 0.0123, 0.02)[kk % 3]) == EPW_OK
+            y.append(c.outputs([np.sin(0.1 * kk), 0.0, 0.0]))
+        xs.append(c.x)
+        ys.append(np.array(y))
+    assert np.abs(xs[0]).max() > 0.0
+    np.testing.assert_array_equal(xs[0], xs[1])
+    np.testing.assert_array_equal(ys[0], ys[1])
+
+
 def test_cache_is_a_bounded_lru(flight, lib):
     """Twenty step sizes through the core's EPW_CACHE_ENTRIES = 16 slots: the
     last sixteen are kept (stepping at them computes nothing), the first was

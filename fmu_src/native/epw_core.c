@@ -240,19 +240,26 @@ static double dot_n(const double *restrict a, const double *restrict b, size_t k
 }
 
 /*
- * out[i] = row i of M (row stride ld, ld % 4 == 0) . z over ld values, for i < n:
- * the step's product [Phi | Gamma] [x; u].  The same four partial sums per
- * row as dot4, so every variant gives the same bits (ISO C: no contraction
- * into fused multiply-adds).  The product is most of a plain step.
+ * out[i] = row i of M (row stride ld, ld % 4 == 0) . z, for i < n: the step's
+ * product [Phi | Gamma] [x; u].  The same four partial sums per row as dot4,
+ * so every variant gives the same bits (ISO C: no contraction into fused
+ * multiply-adds).  The product is most of a plain step.
+ *
+ * Rows 4g .. 4g+3 are summed over the columns jlo[g] .. jhi[g] - 1 only
+ * (multiples of 4, from disc_col_ranges): outside them the four rows are
+ * exact zeros (the gust states' rows: nothing but their own strip's gust
+ * drives them, so A is block triangular and Phi with it), whose products
+ * would add +-0 to each partial sum.  Skipping them leaves every sum's bits
+ * as they were for a finite z, and a quarter of the example's product.
  */
 static void rows_dot4_1(const double *restrict M, size_t ld, const double *restrict z,
-                        double *restrict out, size_t n)
+                        double *restrict out, size_t n, const size_t *jlo, const size_t *jhi)
 {
     size_t i, j;
     for (i = 0; i < n; i++) {
         const double *a = M + i * ld;
         double s0 = 0.0, s1 = 0.0, s2 = 0.0, s3 = 0.0;
-        for (j = 0; j < ld; j += 4) {
+        for (j = jlo[i / 4]; j < jhi[i / 4]; j += 4) {
             s0 += a[j] * z[j];
             s1 += a[j + 1] * z[j + 1];
             s2 += a[j + 2] * z[j + 2];
@@ -279,14 +286,14 @@ static void rows_dot4_1(const double *restrict M, size_t ld, const double *restr
 #define EPW_ROWS4_AVX2 1
 __attribute__((target("avx2")))
 static void rows_dot4_4(const double *restrict M, size_t ld, const double *restrict z,
-                        double *restrict out, size_t n)
+                        double *restrict out, size_t n, const size_t *jlo, const size_t *jhi)
 {
     size_t i, j, q;
     for (i = 0; i + 4 <= n; i += 4) {
         const double *a0 = M + i * ld, *a1 = a0 + ld, *a2 = a1 + ld, *a3 = a2 + ld;
         double s0[4] = {0.0, 0.0, 0.0, 0.0}, s1[4] = {0.0, 0.0, 0.0, 0.0};
         double s2[4] = {0.0, 0.0, 0.0, 0.0}, s3[4] = {0.0, 0.0, 0.0, 0.0};
-        for (j = 0; j < ld; j += 4) {
+        for (j = jlo[i / 4]; j < jhi[i / 4]; j += 4) {
             for (q = 0; q < 4; q++) {
                 double zq = z[j + q];
                 s0[q] += a0[j + q] * zq;
@@ -301,20 +308,58 @@ static void rows_dot4_4(const double *restrict M, size_t ld, const double *restr
         out[i + 3] = (s3[0] + s3[1]) + (s3[2] + s3[3]);
     }
     if (i < n)
-        rows_dot4_1(M + i * ld, ld, z, out + i, n - i);
+        rows_dot4_1(M + i * ld, ld, z, out + i, n - i, jlo + i / 4, jhi + i / 4);
 }
 #endif
 
 static void rows_dot4(const double *restrict M, size_t ld, const double *restrict z,
-                      double *restrict out, size_t n)
+                      double *restrict out, size_t n, const size_t *jlo, const size_t *jhi)
 {
 #ifdef EPW_ROWS4_AVX2
     if (__builtin_cpu_supports("avx2")) {
-        rows_dot4_4(M, ld, z, out, n);
+        rows_dot4_4(M, ld, z, out, n, jlo, jhi);
         return;
     }
 #endif
-    rows_dot4_1(M, ld, z, out, n);
+    rows_dot4_1(M, ld, z, out, n, jlo, jhi);
+}
+
+/*
+ * The column range of each group of 4 rows of M (n x ld, ld % 4 == 0) for
+ * rows_dot4: jlo[g] the first column with a nonzero in rows 4g .. 4g+3
+ * rounded down to a multiple of 4, jhi[g] one past the last rounded up
+ * (0, 0 for a group of zero rows).  Exact zeros only: a structure, never a
+ * small value.  EPW_FULL_ROWS (a test build) takes every row over all ld
+ * columns, the product as it was before the ranges.
+ */
+static void disc_col_ranges(const double *M, size_t ld, size_t n, size_t *jlo, size_t *jhi)
+{
+    size_t g, i, j;
+    for (g = 0; 4 * g < n; g++) {
+        size_t lo = ld, hi = 0;
+#ifdef EPW_FULL_ROWS
+        jlo[g] = 0;
+        jhi[g] = ld;
+        continue;
+#endif
+        for (i = 4 * g; i < n && i < 4 * g + 4; i++) {
+            const double *a = M + i * ld;
+            for (j = 0; j < lo && a[j] == 0.0; j++)
+                ;
+            if (j < lo)
+                lo = j;
+            for (j = ld; j > hi && a[j - 1] == 0.0; j--)
+                ;
+            if (j > hi)
+                hi = j;
+        }
+        if (hi <= lo) {
+            jlo[g] = jhi[g] = 0;
+        } else {
+            jlo[g] = lo & ~(size_t)3u;
+            jhi[g] = pad4(hi);
+        }
+    }
 }
 
 /* y += a x over k4 values (k4 % 4 == 0) */
@@ -1639,6 +1684,7 @@ typedef struct {
     double h;                    /* the step size it was computed with */
     double *pref;                /* P: the reference mount it belongs to */
     double *MG;                  /* n x ldz: [Phi | Gamma] */
+    size_t *jlo, *jhi;           /* (n + 3) / 4: the columns of MG's row groups (disc_col_ranges) */
     int has_psi;
     double *PsaT, *PsbT;         /* R x ldn: ((Psi0 - Psi1) E)^T, (Psi1 E)^T */
     long long *dm;               /* nu: whole steps of each delay */
@@ -1710,6 +1756,8 @@ static void disc_free(disc_t *d)
 {
     free(d->pref);
     free(d->MG);
+    free(d->jlo);
+    free(d->jhi);
     free(d->PsaT);
     free(d->PsbT);
     free(d->dm);
@@ -2063,7 +2111,9 @@ static disc_t *disc_get(epw_core *c, double h, const double *pref, const double 
         d->pref = (double *)xcalloc(m->P, sizeof(double));
         d->dm = (long long *)xcalloc(m->nu, sizeof(long long));
         d->dr = (double *)xcalloc(m->nu, sizeof(double));
-        if (!d->MG || !d->pref || !d->dm || !d->dr) {
+        d->jlo = (size_t *)xcalloc((m->n + 3) / 4, sizeof(size_t));
+        d->jhi = (size_t *)xcalloc((m->n + 3) / 4, sizeof(size_t));
+        if (!d->MG || !d->pref || !d->dm || !d->dr || !d->jlo || !d->jhi) {
             disc_free(d);
             *oom = 1;
             return NULL;
@@ -2086,6 +2136,7 @@ static disc_t *disc_get(epw_core *c, double h, const double *pref, const double 
             *oom = 1;
             return NULL;
         }
+        disc_col_ranges(d->MG, c->ldz, m->n, d->jlo, d->jhi);
         c->work_s += seconds_since(t0);
     }
     memcpy(d->pref, pref, m->P * sizeof(double));
@@ -2317,7 +2368,7 @@ again:
             z[n + j] = channel_average(c, j, h);
     }
     /* x_{k+1} = Phi x_k + Gamma u-bar: one product [Phi | Gamma] [x; u-bar] */
-    rows_dot4(d->MG, ldz, z, zn, n);
+    rows_dot4(d->MG, ldz, z, zn, n, d->jlo, d->jhi);
     /* the mount correction over the changed columns */
     if (!redisc && c->na) {
         const double *FT = m->FT;
