@@ -419,8 +419,11 @@ def _modal_holds(base: _Base, h: float, n_steps: int = 256) -> bool:
 class _Discrete:
     """Everything cached for one (base, step size)."""
 
-    def __init__(self, base: _Base, h: float):
+    def __init__(self, base: _Base, h: float, psi_cols: tuple = ()):
         self.h = h
+        self._psi = None
+        # the columns whose hold integrals come with Φ and Γ (see _combined)
+        self.psi_cols = tuple(int(c) for c in psi_cols) if base.kind == "dense" else ()
         self.hkey = step_size_key(h)
         self.base = base
         sysd = base.sysd
@@ -446,9 +449,10 @@ class _Discrete:
                 self.Eb = None
             self.Phi = None
             self.Gamma = G
+        elif self.psi_cols:
+            self.Phi, self.Gamma = self._combined()
         else:
             self.Phi, self.Gamma = discretise_zoh(sysd.A, sysd.B, h)
-        self._psi = None
         # delays as whole steps m and fractions r
         m, r = delay_split(sysd.delays, h)
         self.m, self.r = m, r
@@ -514,6 +518,9 @@ class _Discrete:
         hit = self._psi.get(key) if self._psi is not None else None
         if hit is not None:
             return hit
+        if key == self.psi_cols:
+            self._combined()
+            return self._psi[key]
         base, h = self.base, self.h
         E = np.ascontiguousarray(base.E[:, list(key)])
         if base.kind == "modal":
@@ -531,12 +538,34 @@ class _Discrete:
                 P0[b], P1[b] = p0, p1
         else:
             _, _, P0, P1 = _hold_integrals(base.sysd.A, np.zeros((base.n, 0)), E, h)
+        return self._keep_psi(key, P0, P1)
+
+    def _keep_psi(self, key: tuple, P0: np.ndarray, P1: np.ndarray):
         if self._psi is None:
             self._psi = {}
         while len(self._psi) >= PSI_KEEP:
             self._psi.pop(next(iter(self._psi)))
         hit = self._psi[key] = (np.ascontiguousarray(P0 - P1), np.ascontiguousarray(P1))
         return hit
+
+    def _combined(self):
+        """Φ, Γ and the hold integrals of the columns ``psi_cols`` from one
+        exponential of size n + n_u + 2a (:func:`_hold_integrals`), the hold
+        integrals kept: at a re-discretised mount the parameters that moved
+        from the start are the ones that move on (a mount input on a slow
+        sine), and their hold integrals, needed at the next step, come for
+        the cost of 2a more rows of the discretisation's own exponential
+        instead of an exponential of n + 2a of their own (13.7 -> 8.3 ms
+        for the example's n = 180, n_u = 24, a = 1, one thread).  The
+        columns are a function of the reference mount alone (those of the
+        parameters that differ from the stepper's own reference), and a
+        column set is computed the same way whenever it is computed, so a
+        restored state steps with the same bits as the run it came from."""
+        sysd, h = self.base.sysd, self.h
+        E = np.ascontiguousarray(self.base.E[:, list(self.psi_cols)])
+        Phi, Gam, P0, P1 = _hold_integrals(sysd.A, sysd.B, E, h)
+        self._keep_psi(self.psi_cols, P0, P1)
+        return Phi, Gam
 
     def has_psi(self, cols) -> bool:
         """Whether :meth:`psi` of these columns is already computed."""

@@ -336,7 +336,7 @@ class DiscreteStepper:
         key = (self._base.sysd.token, hk)
         d = self._cache.get(key)
         if d is None or d.base is not self._base:
-            d = _Discrete(self._base, float(h))
+            d = _Discrete(self._base, float(h), self._moved_columns())
             self.n_discretisations += 1
             miss = True
             self._cache[key] = d
@@ -350,6 +350,20 @@ class DiscreteStepper:
         if miss:
             self._note_work(t0, mount=False)
         return d
+
+    def _moved_columns(self) -> tuple:
+        """The columns of the parameters whose reference p_ref differs from
+        the stepper's own (terms.p_ref): at a re-discretised mount, those
+        that a host moves, whose hold integrals the discretisation computes
+        with Φ and Γ (:meth:`_Discrete._combined`).  Empty at the start's
+        reference, so an unchanged mount discretises as before."""
+        if self._terms is None:
+            return ()
+        p0 = self._terms.p_ref
+        moved = {i for i, (a, b) in enumerate(zip(self._p_ref.tolist(), p0.tolist())) if a != b}
+        if not moved:
+            return ()
+        return tuple(k for k, i in enumerate(self._terms.column_param.tolist()) if i in moved)
 
     def _trim_cache(self) -> None:
         """Drop the least recently used discretisations beyond ``cache_size``
