@@ -586,6 +586,24 @@ def test_transition_matches_scipy_expm(flight, lib, h):
     assert rel <= REL_TOL
 
 
+def _schedule(L, blob, p0):
+    """60 steps of a sine input through new step sizes, a mount jump at step
+    20 (an exact re-discretisation) and a small mount change at step 40 (the
+    correction's hold integrals): the core after them and its outputs after
+    each step."""
+    c = Core(Model(L, blob))
+    y = []
+    for k in range(60):
+        if k in (20, 40):
+            p = p0.copy()
+            p[0 if k == 20 else 9] = 1e12 if k == 20 else 1.1 * p0[9]
+            c.set_mount(p)
+        u = [np.sin(0.1 * k), 0.0, 0.0]
+        assert c.step(u, (0.005, 0.0123, 0.02)[k % 3]) == EPW_OK
+        y.append(c.outputs(u))
+    return c, np.array(y)
+
+
 def test_kernel_variants_give_the_same_bits(flight, lib, tmp_path):
     """The products of a discretisation have an AVX2 variant chosen at load
     time (matmul, rows_dot4): the core without the variants (EPW_NO_CLONES,
@@ -597,13 +615,7 @@ def test_kernel_variants_give_the_same_bits(flight, lib, tmp_path):
     p0 = np.array(flight.terms.p_ref, float)
     xs = []
     for L in (lib, plain):
-        c = Core(Model(L, flight.blob))
-        for k in range(60):
-            if k in (20, 40):
-                p = p0.copy()
-                p[0 if k == 20 else 9] = 1e12 if k == 20 else 1.1 * p0[9]
-                c.set_mount(p)
-            assert c.step([np.sin(0.1 * k), 0.0, 0.0], (0.005, 0.0123, 0.02)[k % 3]) == EPW_OK
+        c, _ = _schedule(L, flight.blob, p0)
         assert c.count("discretisations") > 3 and c.count("rediscretisations") >= 1
         xs.append(c.x)
     np.testing.assert_array_equal(xs[0], xs[1])
@@ -624,22 +636,10 @@ def test_skipping_the_zero_columns_gives_the_same_bits(flight, lib, tmp_path):
     corner = [k for k in range(1, n) if not np.any(A[k:, :k])]
     assert corner and n - min(corner) >= 8      # the trailing gust states
     p0 = np.array(flight.terms.p_ref, float)
-    xs, ys = [], []
-    for L in (lib, full):
-        c = Core(Model(L, flight.blob))
-        y = []
-        for kk in range(60):
-            if kk in (20, 40):
-                p = p0.copy()
-                p[0 if kk == 20 else 9] = 1e12 if kk == 20 else 1.1 * p0[9]
-                c.set_mount(p)
-            assert c.step([np.sin(0.1 * kk), 0.0, 0.0], (0.005, 0.0123, 0.02)[kk % 3]) == EPW_OK
-            y.append(c.outputs([np.sin(0.1 * kk), 0.0, 0.0]))
-        xs.append(c.x)
-        ys.append(np.array(y))
-    assert np.abs(xs[0]).max() > 0.0
-    np.testing.assert_array_equal(xs[0], xs[1])
-    np.testing.assert_array_equal(ys[0], ys[1])
+    (ca, ya), (cb, yb) = (_schedule(L, flight.blob, p0) for L in (lib, full))
+    assert np.abs(ca.x).max() > 0.0
+    np.testing.assert_array_equal(ca.x, cb.x)
+    np.testing.assert_array_equal(ya, yb)
 
 
 def test_cache_is_a_bounded_lru(flight, lib):

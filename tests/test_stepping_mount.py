@@ -238,42 +238,48 @@ def test_incremental_parameter_bookkeeping_equals_the_full_one(model):
     assert checked > 50 and st.n_rediscretisations > 0
 
 
-def run_slow_sine(model, n=800, h=0.01, separate=False, save_at=None):
-    """outer.d_d4 on a sine of ±30 % (0.5 Hz) with a gust: every few hundred
-    steps the value has moved 25 % from its reference and is re-discretised.
-    ``separate``: the hold integrals each in an exponential of their own (as
-    before they came with the discretisation).  Returns the outputs, the
-    stepper, and the state and step index saved at step ``save_at``."""
+def slow_sine(model):
+    """outer.d_d4 on a sine of ±30 % (0.5 Hz) with a gust, at h = 0.01 s:
+    every few hundred steps the value has moved 25 % from its reference and
+    is re-discretised.  Returns a new stepper of the mount's terms and
+    ``at(k) -> (p, u)``, the mount and the physical inputs of step k."""
     engines = model.aircraft.engine_names
     terms = model.mount_terms()
     i = list(terms.names).index("outer.d_d4")
 
     def system(p):
         return model.system(mount_inputs(p, engines))
-    st = DiscreteStepper(model.system(), PHYS, terms=terms, rebuild=system)
-    if separate:
-        st._moved_columns = lambda: ()
-    y, saved = [], None
-    for k in range(n):
-        if k == save_at:
-            saved = st.get_state()
+
+    def at(k):
         p = terms.p_ref.copy()
-        p[i] *= 1.0 + 0.3 * np.sin(2 * np.pi * 0.5 * k * h)
+        p[i] *= 1.0 + 0.3 * np.sin(2 * np.pi * 0.5 * k * 0.01)
+        return p, [2.0 * np.sin(2 * np.pi * 1.7 * k * 0.01), 0.0, 0.0]
+    return DiscreteStepper(model.system(), PHYS, terms=terms, rebuild=system), at
+
+
+def run_from(st, at, k0, n):
+    """Steps k0 .. n-1 of ``at`` on ``st``: the outputs after each."""
+    y = []
+    for k in range(k0, n):
+        p, u = at(k)
         st.set_parameters(p)
-        u = [2.0 * np.sin(2 * np.pi * 1.7 * k * h), 0.0, 0.0]
-        st.step(u, h)
+        st.step(u, 0.01)
         y.append(st.outputs(u))
-    return np.array(y), st, saved
+    return np.array(y)
 
 
 def test_moved_parameters_hold_integrals_come_with_the_discretisation(model):
     """At a re-discretised mount the hold integrals of the parameters that
     moved from the start are computed with Φ and Γ, in one exponential: the
     slow sine computes no exponential of its own for them after the first,
-    and steps as the separate exponentials do to round-off (1e-12 of each
+    and steps as the separate exponentials do (the hold integrals each in an
+    exponential of their own, as before) to round-off (1e-12 of each
     output's peak)."""
-    y, st, _ = run_slow_sine(model)
-    y_sep, st_sep, _ = run_slow_sine(model, separate=True)
+    st, at = slow_sine(model)
+    y = run_from(st, at, 0, 800)
+    st_sep, _ = slow_sine(model)
+    st_sep._moved_columns = lambda: ()
+    y_sep = run_from(st_sep, at, 0, 800)
     assert st.n_rediscretisations >= 3
     assert st.n_rediscretisations == st_sep.n_rediscretisations
     assert st.n_hold_integrals == 1                       # the start's, before any move
@@ -289,22 +295,12 @@ def test_a_fresh_stepper_continues_a_re_discretised_state_to_the_bit(model):
     into a new stepper, continues with the same bits: which hold integrals
     come with a discretisation depends on the reference mount alone."""
     n, k0 = 800, 500
-    y, st, saved = run_slow_sine(model, n=n, save_at=k0)
-    assert saved is not None and st.n_rediscretisations >= 3
+    st, at = slow_sine(model)
+    run_from(st, at, 0, k0)
+    saved = st.get_state()
+    y = run_from(st, at, k0, n)
+    assert st.n_rediscretisations >= 3
     assert not np.array_equal(saved["p_ref"], model.mount_terms().p_ref)
-    engines = model.aircraft.engine_names
-    terms = model.mount_terms()
-    i = list(terms.names).index("outer.d_d4")
-
-    def system(p):
-        return model.system(mount_inputs(p, engines))
-    fresh = DiscreteStepper(model.system(), PHYS, terms=terms, rebuild=system)
+    fresh, _ = slow_sine(model)
     fresh.set_state(saved)
-    h = 0.01
-    for k in range(k0, n):
-        p = terms.p_ref.copy()
-        p[i] *= 1.0 + 0.3 * np.sin(2 * np.pi * 0.5 * k * h)
-        fresh.set_parameters(p)
-        u = [2.0 * np.sin(2 * np.pi * 1.7 * k * h), 0.0, 0.0]
-        fresh.step(u, h)
-        np.testing.assert_array_equal(fresh.outputs(u), y[k])
+    np.testing.assert_array_equal(run_from(fresh, at, k0, n), y)
