@@ -511,9 +511,10 @@ class _Discrete:
         integrals are one exponential of size n + 2a, so a mount input that
         moves one damper (a = 1) costs an exponential of about the
         discretisation's own size, not of n + 2R with all R columns (2.5
-        times more at the example's R = 28).  Each column set is computed on
-        its own, whatever was computed before, so a restored state steps
-        with the same values as the run it was saved from."""
+        times more at the example's R = 28).  Each column set is computed the
+        same way whatever was computed before (on its own, or the
+        ``psi_cols`` with Φ and Γ: :meth:`_combined`), so a restored state
+        steps with the same values as the run it was saved from."""
         key = tuple(int(c) for c in cols)
         hit = self._psi.get(key) if self._psi is not None else None
         if hit is not None:

@@ -646,8 +646,9 @@ def _structural_share(lam: np.ndarray, X: np.ndarray, n_struct: int) -> np.ndarr
     Vᵢ ± i Vᵢ₊₁) give X = V T with T's 2 × 2 blocks [[1, 1], [i, −i]], so
     X⁻¹ = T⁻¹ V⁻¹: the pair's rows of X⁻¹ are (Rᵢ ∓ i Rᵢ₊₁) / 2 with
     R = V⁻¹, of magnitude hypot(Rᵢ, Rᵢ₊₁) / 2 for both.  The real inverse
-    costs a quarter of the complex one (0.35 against 1.4 ms for the
-    136-state block).  Where the columns are not in LAPACK's pair order
+    has a quarter of the complex one's arithmetic (measured 0.6–0.8 against
+    1.4 ms for the 136-state block).  Where the columns are not in LAPACK's
+    pair order
     (a conjugate right after each root of positive imaginary part), the
     complex inverse is taken."""
     lead = np.flatnonzero(lam.imag > 0.0)
