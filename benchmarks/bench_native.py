@@ -159,9 +159,12 @@ int main(int argc, char **argv)
 """
 
 
-def core_alone(native: Path, tmp: Path, runs: int = 5) -> tuple[float, int]:
+def core_alone(native: Path, tmp: Path, runs: int = 9) -> tuple[tuple[float, float], int]:
     """µs per step + 4 outputs of the core in a C loop, compiled from the FMU's
-    sources with its flags (median of ``runs``), and the number of states."""
+    sources with its flags, as (median, min) of ``runs`` processes, and the
+    number of states.  The minimum is the steadier figure on a shared VM:
+    the same binary measured 4.4 or 7 µs from one process to the next
+    (issue 23), and noise only adds."""
     import statistics
     import zipfile as zf
     sys.path.insert(0, str(ROOT))
@@ -184,7 +187,8 @@ def core_alone(native: Path, tmp: Path, runs: int = 5) -> tuple[float, int]:
         raise RuntimeError(r.stderr)
     out = [subprocess.run([str(exe), str(d / "resources" / "model.bin")], capture_output=True,
                           text=True, check=True).stdout.split() for _ in range(runs)]
-    return statistics.median(float(o[0]) for o in out), int(out[0][1])
+    us = [float(o[0]) for o in out]
+    return (statistics.median(us), min(us)), int(out[0][1])
 
 
 OUTPUTS_4 = ("outer.pylon_root.M_x", "outer.wing_section.M_x", "outer.cm.a_y", "wing_root.M_x")
@@ -296,7 +300,8 @@ def main(argv=None) -> int:
               f"of {nat:.2f}; mount input new every step / plain step {mnt / nat:.2f} x (target "
               f"<= 2); Python FMU / native {L['Python FMU'][clock][0] / nat:.2f} x")
     print(f"  the native core alone ({n_states} states; step + 4 outputs in a C loop, no host): "
-          f"{core_us:.2f} µs per step (wall clock; load average {os.getloadavg()[0]:.2f}); the "
+          f"{core_us[0]:.2f} µs per step, median of 9 processes (min {core_us[1]:.2f}; wall "
+          f"clock; load average {os.getloadavg()[0]:.2f}); the "
           f"fmpy loop around the trivial C FMU: {L[triv_name]['wall'][0]:.2f} µs wall, "
           f"{L[triv_name]['cpu'][0]:.2f} µs processor time")
     if export_times:
