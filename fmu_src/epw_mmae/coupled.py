@@ -342,17 +342,11 @@ def coupled_modes(cm: CoupledModel, inputs: dict[str, EngineInputs], f_max_hz: f
     return modes
 
 
-def _energies(cm: CoupledModel, inputs, Q: np.ndarray) -> list[dict]:
-    """Strain-energy fractions by mechanism of each column of ``Q``: the
-    categories' qᴴ K_c q and each bond's b_k |q_dk|², the negative parts
-    dropped, over their sum (all at once: one product per category)."""
-    keys, F = _energy_fractions(cm, inputs, Q)
-    return [dict(zip(keys, col)) for col in F.T.tolist()]
-
-
 def _energy_fractions(cm: CoupledModel, inputs, Q: np.ndarray) -> tuple[list, np.ndarray]:
     """(keys, F): F[c, j] is the fraction [1] of column j's strain energy in
-    category keys[c] (see :func:`_energies`), 0 for a column without any.
+    mechanism keys[c], 0 for a column without any: the categories' qᴴ K_c q
+    and each bond's b_k |q_dk|², the negative parts dropped, over their sum
+    (all columns at once: one product per category).
     The total is summed category by category in the order of ``keys``
     (:func:`_sequential_sum`), the order the fractions have always been
     summed in, so the names that depend on near ties do not move."""
