@@ -416,6 +416,15 @@ def fingerprint(ex: Export, variables) -> str:
     return h.hexdigest()
 
 
+def native_modal_form(ex: Export):
+    """The modal form the native core steps in at the export mount
+    (:func:`epw_mmae.discretise.integrator_split_form`), or None (dense only).
+    The core checks it against the dense exponential at each step size."""
+    from epw_mmae import discretise
+    s = ex.system
+    return discretise.integrator_split_form(s.A, s.B, s.C)
+
+
 def guid_of(fp: str) -> str:
     """The FMU's GUID from the fingerprint (epw_fmi2.c derives the same)."""
     return _repro().guid_of(fp)
@@ -811,7 +820,8 @@ def export(cfg: Config | None = None, dest_dir: str | Path = DIST, *, name: str 
             fp = fingerprint(ex, nvars)
             guid = guid_of(fp)
             blob = native_blob.model_blob(ex.system, ex.terms, nvars,
-                                          description=ex.description, fingerprint=fp)
+                                          description=ex.description, fingerprint=fp,
+                                          modal=native_modal_form(ex))
             md = (model_description3 if fmi_version == 3 else model_description)(
                 ex, guid, repro.fmi_date(epoch))
             built = [j.wait() for j in jobs]

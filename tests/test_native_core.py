@@ -95,6 +95,7 @@ def _load(path: Path) -> ctypes.CDLL:
         "epw_core_last_work": (ctypes.c_int, [vp, dp]),
         "epw_core_prepare": (ctypes.c_int, [vp, ctypes.c_double, cp, sz]),
         "epw_core_get_x": (None, [vp, dp]),
+        "epw_core_modal": (ctypes.c_int, [vp]),
         "epw_core_state_size": (sz, [vp]),
         "epw_core_state_save": (ctypes.c_int, [vp, cp, sz]),
         "epw_core_state_load": (ctypes.c_int, [vp, cp, sz, cp, sz]),
@@ -203,6 +204,11 @@ class Core:
     @property
     def t(self) -> float:
         return self.L.epw_core_time(self.ptr)
+
+    @property
+    def modal(self) -> bool:
+        """Whether the core steps in its blob's modal coordinates."""
+        return bool(self.L.epw_core_modal(self.ptr))
 
     def count(self, what: str) -> int:
         return getattr(self.L, f"epw_core_n_{what}")(self.ptr)
@@ -355,6 +361,16 @@ def small_system(seed=0, n=6, delays=(0.0, 0.03, 0.05, 0.0)) -> Sys:
     sources = tuple(PHYS[0] if j % 2 == 0 else PHYS[2] for j in range(nu))
     return Sys(A, rng.normal(size=(n, nu)), rng.normal(size=(3, n)), rng.normal(size=(3, nu)),
                sources, np.array(delays, float))
+
+
+def modal_blob(fm: FmuModel, modal=None) -> bytes:
+    """The blob of ``fm`` with its modal form (as native_fmu exports it), or
+    with the ``modal`` form given."""
+    s = fm.system
+    form = discretise.integrator_split_form(s.A, s.B, s.C) if modal is None else modal
+    assert form is not None
+    return native_blob.model_blob(s, fm.terms, fm.variables, fingerprint=fingerprint(s),
+                                  description="the example with its modal form", modal=form)
 
 
 def small_blob(system, terms=None) -> bytes:
@@ -1295,10 +1311,13 @@ int main(int argc, char **argv)
 """
 
 
-def test_steps_allocate_nothing(flight, tmp_path):
+@pytest.mark.parametrize("form", ["dense", "modal"])
+def test_steps_allocate_nothing(flight, tmp_path, form):
     """Allocations only at parse, creation and new discretisations: none in
     plain steps (also jittered), correction steps with a new mount value
-    every step, outputs, state save and load."""
+    every step, outputs, state save and load; with the blob's modal form too
+    (its plain steps modal, the correction steps dense after the first
+    mount change)."""
     if _compiler() is None:
         pytest.skip("no C compiler")
     (tmp_path / "alloc.c").write_text(ALLOC_DRIVER)
@@ -1309,7 +1328,7 @@ def test_steps_allocate_nothing(flight, tmp_path):
     except AssertionError as exc:
         pytest.skip(f"the linker cannot wrap malloc (GNU ld --wrap): {exc}")
     blob = tmp_path / "flight.blob"
-    blob.write_bytes(flight.blob)
+    blob.write_bytes(flight.blob if form == "dense" else modal_blob(flight))
     res = subprocess.run([str(exe), str(blob)], capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stdout + res.stderr
     counts = dict(line.split(": ") for line in res.stdout.splitlines())

@@ -44,6 +44,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Hashable
+from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg as la
@@ -388,6 +389,78 @@ def _modal_basis(A: np.ndarray):
     lam_c = lam_rest[ip]
     lam_r = lam_rest[ir].real
     return P, Pinv, (lam_c, lam_r, T11)
+
+
+@dataclass(frozen=True)
+class IntegratorSplitForm:
+    """The modal form of a state matrix with its pure integrators split off:
+    the native core's (``epw_core.c``, ``disc_modal``), exported in its blob.
+
+    The integrators J are the states whose column of A is exactly zero (the
+    plunge displacement of the free aircraft: nothing depends on it), a
+    structure, not a small value.  The other states evolve on their own;
+    they are put in A's real eigenbasis (:func:`_modal_basis`), and each
+    integrator integrates them exactly: ẋ_J = R ξ + B_J u.  Kept in the
+    eigenbasis, the integrator would share a badly conditioned Schur block
+    with the near-zero root of the altitude/flight-path mode, whose round-off
+    puts up to 3e-8 of the peak into the ``cm.y`` outputs; split off it is
+    exact to about 4e-11 (issue 23).
+
+    Attributes (s = [pairs (Re z, Im z) | real roots | integrators], x = Pm s)
+    ----------
+    lam_c : ndarray (n_pair,) complex
+        The pairs' roots with Im > 0 [1/s].
+    lam_r : ndarray (n_real,)
+        The real roots [1/s].
+    Pm, Pmi : ndarray (n, n)
+        x = Pm s and s = Pmi x.
+    Bs : ndarray (n, n_u)
+        The input matrix of s: P⁻¹ B of the rest, then B_J.
+    Rs : ndarray (n_int, n − n_int)
+        ẋ_J = Rs ξ + B_J u: A[J, rest] P.
+    Cs : ndarray (n_y, n)
+        C Pm.
+    integrators : tuple of int
+        The states J.
+    """
+
+    lam_c: np.ndarray
+    lam_r: np.ndarray
+    Pm: np.ndarray
+    Pmi: np.ndarray
+    Bs: np.ndarray
+    Rs: np.ndarray
+    Cs: np.ndarray
+    integrators: tuple
+
+
+def integrator_split_form(A: np.ndarray, B: np.ndarray, C: np.ndarray):
+    """The :class:`IntegratorSplitForm` of (A, B, C), or None where the rest
+    has no well-conditioned real eigenbasis without a Schur block (then the
+    native core steps in the dense form only)."""
+    A, B, C = (np.asarray(M, float) for M in (A, B, C))
+    n = A.shape[0]
+    J = np.flatnonzero(~(A != 0.0).any(axis=0))
+    rest = np.setdiff1d(np.arange(n), J)
+    if not rest.size:
+        return None
+    try:
+        P, Pinv, parts = _modal_basis(A[np.ix_(rest, rest)])
+    except (la.LinAlgError, ValueError):
+        return None
+    if P is None or parts[2].shape[0]:
+        return None
+    nr, nj = rest.size, J.size
+    Pm = np.zeros((n, n))
+    Pm[np.ix_(rest, np.arange(nr))] = P
+    Pm[J, nr + np.arange(nj)] = 1.0
+    Pmi = np.zeros((n, n))
+    Pmi[np.ix_(np.arange(nr), rest)] = Pinv
+    Pmi[nr + np.arange(nj), J] = 1.0
+    return IntegratorSplitForm(
+        lam_c=np.asarray(parts[0], complex), lam_r=np.asarray(parts[1], float), Pm=Pm, Pmi=Pmi,
+        Bs=np.vstack([Pinv @ B[rest], B[J]]), Rs=A[np.ix_(J, rest)] @ P, Cs=C @ Pm,
+        integrators=tuple(int(j) for j in J))
 
 
 def _modal_holds(base: _Base, h: float, n_steps: int = 256) -> bool:

@@ -26,7 +26,8 @@ Header (offsets in bytes)::
      32  4  n_mount           mount parameters P             (0 .. MAX_MOUNT)
      36  4  n_cols            rank-one mount columns R       (0 .. MAX_COLS)
      40  4  n_vars            FMU variables                  (0 .. MAX_VARS)
-     44  4  flags             bit 0: mount terms present (else P = R = 0); others 0
+     44  4  flags             bit 0: mount terms present (else P = R = 0);
+                              bit 1: the modal form follows (below); others 0
      48  8  float_bytes       length of the float section
      56  8  int_bytes         length of the integer section
      64  8  str_bytes         length of the string section
@@ -53,6 +54,14 @@ Payload, in this order:
    the ``P`` mount parameter names, the ``n_vars`` variable names, then per
    variable its string start value: a uint32 length and the bytes, length
    0xFFFFFFFF meaning none (exactly the String variables have one).
+
+With flag bit 1, the modal form of A at the export mount
+(:class:`epw_mmae.discretise.IntegratorSplitForm`, s = [pairs | real roots |
+integrators], x = Pm s) closes the float section: ``Re λ`` and ``Im λ`` of
+the pairs (n_pair each, Im > 0), the real roots (n_real), ``Pm`` (n, n),
+``Pmi`` (n, n), ``Bs`` (n, nu), ``Rs`` (n_int, n − n_int), ``Cs`` (ny, n), all
+finite; and the integer section ends with n_pair, n_real, n_int (int32,
+2 n_pair + n_real + n_int = n, n_int < n).
 
 Variable rules: names non-empty and unique; (type, vr) unique; kind
 INPUT_PHYS: Real, index 0 .. n_phys-1; INPUT_MOUNT: Real, index 0 .. P-1;
@@ -115,6 +124,7 @@ BLOB_VERSION = 1
 HEADER_SIZE = 128
 _HEAD = struct.Struct("<8sIIIIIIIIIIQQQQII")     # 88 bytes, then 40 reserved
 FLAG_TERMS = 1
+FLAG_MODAL = 2
 
 # the codes of epw_core.h
 VAR_INPUT_PHYS = 1
@@ -234,7 +244,8 @@ def _check_variables(variables: Sequence[NativeVar], n_phys: int, P: int, ny: in
 
 
 def model_blob(system, terms, variables: Sequence[NativeVar], *, description: str,
-               fingerprint: str, physical_inputs: Sequence[str] | None = None) -> bytes:
+               fingerprint: str, physical_inputs: Sequence[str] | None = None,
+               modal=None) -> bytes:
     """The model blob of ``system`` with its mount ``terms`` and ``variables``.
 
     Parameters
@@ -256,6 +267,9 @@ def model_blob(system, terms, variables: Sequence[NativeVar], *, description: st
         Names and order of the physical inputs; default: the names of the
         ``VAR_INPUT_PHYS`` variables by index, or, without any, the distinct
         ``input_source`` names in order of appearance.
+    modal : IntegratorSplitForm, optional
+        The modal form of ``system`` (:func:`epw_mmae.discretise.integrator_split_form`):
+        the core steps in it at the export mount; None: dense only.
 
     Returns
     -------
@@ -351,6 +365,26 @@ def model_blob(system, terms, variables: Sequence[NativeVar], *, description: st
         if not nm or "\0" in nm or len(nm.encode("utf-8")) > MAX_STRING:
             problems.append(f"input name {nm!r}: empty, with a NUL or too long")
     problems += _check_variables(variables, n_phys, P, ny)
+    modal_floats, modal_ints = [], b""
+    if modal is not None:
+        lam_c = np.asarray(modal.lam_c, complex).reshape(-1)
+        lam_r = np.asarray(modal.lam_r, float).reshape(-1)
+        n_int = len(modal.integrators)
+        modal_floats = [lam_c.real, lam_c.imag, lam_r] + [
+            _f64(getattr(modal, k)) for k in ("Pm", "Pmi", "Bs", "Rs", "Cs")]
+        for nm, M, shape in (("Pm", modal_floats[3], (n, n)), ("Pmi", modal_floats[4], (n, n)),
+                             ("Bs", modal_floats[5], (n, nu)),
+                             ("Rs", modal_floats[6], (n_int, n - n_int)),
+                             ("Cs", modal_floats[7], (ny, n))):
+            if M.shape != shape:
+                problems.append(f"modal.{nm}: shape {M.shape}, expected {shape}")
+        if 2 * lam_c.size + lam_r.size + n_int != n or n_int >= n:
+            problems.append(f"modal: {lam_c.size} pairs, {lam_r.size} real roots and {n_int} "
+                            f"integrators for {n} states")
+        if not all(np.isfinite(M).all() for M in modal_floats) or not (lam_c.imag > 0).all():
+            problems.append("modal: not all finite, or a pair's root with Im <= 0")
+        modal_ints = np.array([lam_c.size, lam_r.size, n_int], dtype="<i4").tobytes()
+        flags |= FLAG_MODAL
     if problems:
         raise ValueError("model_blob: invalid model:\n  - " + "\n  - ".join(problems))
 
@@ -358,12 +392,12 @@ def model_blob(system, terms, variables: Sequence[NativeVar], *, description: st
     floats = b"".join(np.ascontiguousarray(a, dtype="<f8").tobytes() for a in (
         A, B, C, D, delays, E, F, Ec, p_ref, floor,
         np.array([float(v.start) for v in vs]), np.array([float(v.lo) for v in vs]),
-        np.array([float(v.hi) for v in vs])))
+        np.array([float(v.hi) for v in vs]), *modal_floats))
     ints = (src.astype("<i4").tobytes() + np.asarray(colp, dtype="<i4").tobytes()
             + np.array([v.vr for v in vs], dtype="<u4").tobytes()
             + np.array([v.kind for v in vs], dtype="<i4").tobytes()
             + np.array([v.type for v in vs], dtype="<i4").tobytes()
-            + np.array([v.index for v in vs], dtype="<i4").tobytes())
+            + np.array([v.index for v in vs], dtype="<i4").tobytes() + modal_ints)
 
     def s(text: str | None) -> bytes:
         if text is None:
@@ -457,12 +491,23 @@ def parse_blob(data: bytes) -> dict[str, Any]:
                           ("n_vars", n_vars, 0, MAX_VARS)):
         if not lo <= v <= hi:
             raise ValueError(f"parse_blob: {nm} = {v} (allowed: {lo} .. {hi})")
-    if flags & ~FLAG_TERMS or (not flags & FLAG_TERMS and (P or R)):
+    if flags & ~(FLAG_TERMS | FLAG_MODAL) or (not flags & FLAG_TERMS and (P or R)):
         raise ValueError(f"parse_blob: flags {flags:#x} do not match n_mount = {P}, "
                          f"n_cols = {R}")
     want_fb = 8 * (n * n + n * nu + ny * n + ny * nu + nu + 2 * n * R + ny * R + 2 * P
                    + 3 * n_vars)
     want_ib = 4 * (nu + R + 4 * n_vars)
+    n_pair = n_real = n_int = 0
+    if flags & FLAG_MODAL:
+        want_ib += 12
+        if ib != want_ib or HEADER_SIZE + fb + ib > len(data):
+            raise ValueError(f"parse_blob: the integer section of {ib} bytes does not hold the "
+                             f"modal form's sizes ({want_ib} bytes needed)")
+        n_pair, n_real, n_int = struct.unpack_from("<iii", data, HEADER_SIZE + fb + ib - 12)
+        if min(n_pair, n_real, n_int) < 0 or 2 * n_pair + n_real + n_int != n or n_int >= n:
+            raise ValueError(f"parse_blob: modal form of {n_pair} pairs, {n_real} real roots "
+                             f"and {n_int} integrators for {n} states")
+        want_fb += 8 * (2 * n_pair + n_real + 2 * n * n + n * nu + n_int * (n - n_int) + ny * n)
     if fb != want_fb or ib != want_ib:
         raise ValueError(f"parse_blob: float/integer sections of {fb}/{ib} bytes, the "
                          f"dimensions need {want_fb}/{want_ib}")
@@ -483,6 +528,15 @@ def parse_blob(data: bytes) -> dict[str, Any]:
                       ("p_ref", (P,)), ("floor", (P,)), ("start", (n_vars,)),
                       ("lo", (n_vars,)), ("hi", (n_vars,))):
         out[nm] = f.array("<f8", shape, nm)
+    out["modal"] = None
+    if flags & FLAG_MODAL:
+        md = {nm: f.array("<f8", shape, "modal " + nm) for nm, shape in (
+            ("lam_re", (n_pair,)), ("lam_im", (n_pair,)), ("lam_r", (n_real,)), ("Pm", (n, n)),
+            ("Pmi", (n, n)), ("Bs", (n, nu)), ("Rs", (n_int, n - n_int)), ("Cs", (ny, n)))}
+        if not all(np.isfinite(v).all() for v in md.values()) or not (md["lam_im"] > 0).all():
+            raise ValueError("parse_blob: the modal form is not all finite, or a pair's root "
+                             "has Im <= 0")
+        out["modal"] = md
     for nm in ("A", "B", "C", "D", "E", "F", "Ec", "p_ref"):
         if not np.isfinite(out[nm]).all():
             raise ValueError(f"parse_blob: {nm} contains NaN or inf")

@@ -95,9 +95,10 @@ typedef char epw_check_size_t[sizeof(size_t) <= sizeof(double) ? 1 : -1];
 #define MAX_BLOB_BYTES (1u << 29)
 #define NO_STRING 0xFFFFFFFFu
 #define FLAG_TERMS 1u
+#define FLAG_MODAL 2u         /* the blob carries the modal form of A at the export mount */
 
 /* ---- the state layout (see epw_core_state_save) ---- */
-#define STATE_VERSION 1u
+#define STATE_VERSION 2u
 #define STATE_HEADER 160u
 
 /* ======================================================================== */
@@ -970,6 +971,17 @@ struct epw_model {
     char *pool;              /* the strings, NUL-terminated */
     const char *description, *fingerprint;
     const char **phys_names, **mount_names;
+    /* the modal form of A at the export mount (blob flag FLAG_MODAL; native_blob.py):
+       s = [pairs (Re z, Im z) | real roots | integrators], x = Pm s */
+    int modal;
+    size_t npair, nreal, nint;
+    double *mlam;            /* 2 npair: Re, Im of each pair's root [1/s] */
+    double *mlamr;           /* nreal: the real roots [1/s] */
+    double *Pm, *Pmi;        /* n x ldn each: x = Pm s, s = Pmi x */
+    double *Bs;              /* n x nu: ds/dt's input matrix (the integrators' rows: B_J) */
+    double *Rs;              /* nint x ldn: the integrators' rates from the modal coordinates */
+    double *Cs;              /* ny x ldn: C Pm */
+    uint32_t modal_crc;      /* CRC-32 of the modal form's bytes in the blob (a state in s names it) */
 };
 
 void epw_model_free(epw_model *m)
@@ -997,6 +1009,13 @@ void epw_model_free(epw_model *m)
     free(m->pool);
     free((void *)m->phys_names);
     free((void *)m->mount_names);
+    free(m->mlam);
+    free(m->mlamr);
+    free(m->Pm);
+    free(m->Pmi);
+    free(m->Bs);
+    free(m->Rs);
+    free(m->Cs);
     free(m);
 }
 
@@ -1033,6 +1052,7 @@ int epw_model_parse(const void *blob, size_t len, epw_model **out, char *msg, si
 {
     const unsigned char *b = (const unsigned char *)blob;
     uint32_t version, hsize, n32, nu32, ny32, np32, P32, R32, nv32, flags, pcrc, hcrc;
+    uint32_t mpair = 0, mreal = 0, mint = 0;
     uint64_t fb, ib, sb, pb, want_fb, want_ib;
     size_t n, nu, ny, nphys, P, R, nvars, i, j, ldn;
     epw_model *m = NULL;
@@ -1115,7 +1135,7 @@ int epw_model_parse(const void *blob, size_t len, epw_model **out, char *msg, si
     P = P32;
     R = R32;
     nvars = nv32;
-    if ((flags & ~FLAG_TERMS) || (!(flags & FLAG_TERMS) && (P || R))) {
+    if ((flags & ~(FLAG_TERMS | FLAG_MODAL)) || (!(flags & FLAG_TERMS) && (P || R))) {
         set_msg(msg, msglen, "model blob: flags 0x%lx do not match n_mount = %lu, n_cols = %lu",
                 (unsigned long)flags, (unsigned long)P, (unsigned long)R);
         return EPW_ERROR;
@@ -1124,6 +1144,30 @@ int epw_model_parse(const void *blob, size_t len, epw_model **out, char *msg, si
                     nu + 2u * (uint64_t)n * R + (uint64_t)ny * R + 2u * (uint64_t)P +
                     3u * (uint64_t)nvars);
     want_ib = 4u * ((uint64_t)nu + R + 4u * (uint64_t)nvars);
+    if (flags & FLAG_MODAL) {
+        /* the modal form's sizes close the integer section (n_pair, n_real, n_int) */
+        const unsigned char *md;
+        want_ib += 12u;
+        if (ib != want_ib || fb > (uint64_t)len || (uint64_t)len - BLOB_HEADER - fb < ib) {
+            set_msg(msg, msglen, "model blob: the integer section of %llu bytes does not hold "
+                    "the modal form's sizes (%llu bytes needed)", (unsigned long long)ib,
+                    (unsigned long long)want_ib);
+            return EPW_ERROR;
+        }
+        md = b + BLOB_HEADER + fb + ib - 12u;
+        mpair = get_u32(md);
+        mreal = get_u32(md + 4);
+        mint = get_u32(md + 8);
+        if ((uint64_t)2u * mpair + mreal + mint != n || mint >= n) {
+            set_msg(msg, msglen, "model blob: modal form of %lu pairs, %lu real roots and %lu "
+                    "integrators for %lu states (allowed: 2 pairs + real + integrators = n, "
+                    "fewer integrators than states)", (unsigned long)mpair, (unsigned long)mreal,
+                    (unsigned long)mint, (unsigned long)n);
+            return EPW_ERROR;
+        }
+        want_fb += 8u * (2u * (uint64_t)mpair + mreal + 2u * (uint64_t)n * n +
+                         (uint64_t)n * nu + (uint64_t)mint * (n - mint) + (uint64_t)ny * n);
+    }
     if (fb != want_fb || ib != want_ib) {
         set_msg(msg, msglen, "model blob: float/integer sections of %llu/%llu bytes, the "
                 "dimensions need %llu/%llu", (unsigned long long)fb, (unsigned long long)ib,
@@ -1212,6 +1256,32 @@ int epw_model_parse(const void *blob, size_t len, epw_model **out, char *msg, si
     RDF(m->vars[c_].start, nvars, "start", isfinite(v));
     RDF(m->vars[c_].lo, nvars, "lo", !isnan(v));
     RDF(m->vars[c_].hi, nvars, "hi", !isnan(v));
+    if (flags & FLAG_MODAL) {
+        size_t nr_ = n - mint;
+        m->modal_crc = crc32_bytes(fp, (size_t)(b + BLOB_HEADER + fb - fp));
+        m->modal = 1;
+        m->npair = mpair;
+        m->nreal = mreal;
+        m->nint = mint;
+        m->mlam = (double *)xcalloc(2 * (size_t)mpair, sizeof(double));
+        m->mlamr = (double *)xcalloc(mreal, sizeof(double));
+        m->Pm = (double *)xcalloc(n * ldn, sizeof(double));
+        m->Pmi = (double *)xcalloc(n * ldn, sizeof(double));
+        m->Bs = (double *)xcalloc(n * nu, sizeof(double));
+        m->Rs = (double *)xcalloc(mint * ldn, sizeof(double));
+        m->Cs = (double *)xcalloc(ny * ldn, sizeof(double));
+        if (!m->mlam || !m->mlamr || !m->Pm || !m->Pmi || !m->Bs || !m->Rs || !m->Cs)
+            goto oom;
+        RDF(m->mlam[2 * c_], mpair, "modal Re lambda", isfinite(v));
+        RDF(m->mlam[2 * c_ + 1], mpair, "modal Im lambda", isfinite(v) && v > 0.0);
+        RDF(m->mlamr[c_], mreal, "modal real lambda", isfinite(v));
+        RDF(m->Pm[(c_ / n) * ldn + c_ % n], n * n, "modal Pm", isfinite(v));
+        RDF(m->Pmi[(c_ / n) * ldn + c_ % n], n * n, "modal Pmi", isfinite(v));
+        RDF(m->Bs[c_], n * nu, "modal Bs", isfinite(v));
+        RDF(m->Rs[(c_ / (nr_ ? nr_ : 1)) * ldn + c_ % (nr_ ? nr_ : 1)], mint * nr_, "modal Rs",
+            isfinite(v));
+        RDF(m->Cs[(c_ / n) * ldn + c_ % n], ny * n, "modal Cs", isfinite(v));
+    }
 #undef RDF
     /* ---- integer section ---- */
     ip = fp;
@@ -1243,6 +1313,8 @@ int epw_model_parse(const void *blob, size_t len, epw_model **out, char *msg, si
         v->index = (int)(int32_t)get_u32(ip + 4 * (3 * nvars + i));
     }
     ip += 16 * nvars;
+    if (flags & FLAG_MODAL)
+        ip += 12;          /* the modal form's sizes, read above */
     /* ---- string section ---- */
     s.p = ip;
     s.pos = 0;
@@ -1691,6 +1763,8 @@ typedef struct {
     double *dr;                  /* nu: fractions */
     long long K, K_out, Kw;
     int windows;                 /* the uniform (window) path may be taken */
+    int modal;                   /* MG and dg are the modal form's (see disc_modal) */
+    double *dg;                  /* n: the modal form's diagonal part of Phi */
 } disc_t;
 
 struct epw_core {
@@ -1733,6 +1807,7 @@ struct epw_core {
     double seed_h;               /* from a loaded state: the step size of its discretisation */
     hist_t hist;
     double *ubuf;                /* nu */
+    int modal;                   /* x (zbuf) holds the modal coordinates s of the model's modal form */
 };
 
 /* max(K, K_out) (+ extra) as a row count: beyond HISTORY_ROWS + 1 every use
@@ -1762,6 +1837,7 @@ static void disc_free(disc_t *d)
     free(d->PsbT);
     free(d->dm);
     free(d->dr);
+    free(d->dg);
     memset(d, 0, sizeof *d);
 }
 
@@ -1905,6 +1981,7 @@ static void core_rest(epw_core *c, double t0)
     c->last_slot = -1;
     c->last_h = 0.0;
     c->seed_h = 0.0;
+    c->modal = m->modal;      /* at the export mount: the modal form, where the blob has it */
 }
 
 epw_core *epw_core_new(const epw_model *m, double t0)
@@ -1993,7 +2070,33 @@ static double seconds_since(clock_t t0)
 
 void epw_core_get_x(const epw_core *c, double *x)
 {
-    memcpy(x, c->zbuf[c->zi], c->n * sizeof(double));
+    const double *z = c->zbuf[c->zi];
+    size_t i;
+    if (!c->modal) {
+        memcpy(x, z, c->n * sizeof(double));
+        return;
+    }
+    for (i = 0; i < c->n; i++)          /* x = Pm s */
+        x[i] = dot_n(c->m->Pm + i * c->m->ldn, z, c->n);
+}
+
+int epw_core_modal(const epw_core *c) { return c->modal; }
+
+/* Step in the system's own coordinates from now on: x = Pm s (a mount
+   change, or a step size where the modal form fails its check).  The
+   product costs one dense step; the state then carries its round-off. */
+static void leave_modal(epw_core *c)
+{
+    const epw_model *m = c->m;
+    double *z = c->zbuf[c->zi];
+    size_t i;
+    if (!c->modal)
+        return;
+    for (i = 0; i < c->n; i++)
+        c->tmp[i] = dot_n(m->Pm + i * m->ldn, z, c->n);
+    memcpy(z, c->tmp, c->n * sizeof(double));
+    c->modal = 0;
+    c->last_slot = -1;        /* the modal discretisation is not this one's any more */
 }
 
 void epw_core_set_mount(epw_core *c, const double *p)
@@ -2009,6 +2112,8 @@ void epw_core_set_mount(epw_core *c, const double *p)
         return;
     memcpy(c->p, p, c->m->P * sizeof(double));
     dp_changed(c);
+    if (c->na)                /* the modal form is that of the export mount alone */
+        leave_modal(c);
 }
 
 /* ---- discretisations ---- */
@@ -2079,6 +2184,201 @@ static void disc_delays(const epw_model *m, disc_t *d)
     d->windows = nu > 0 && d->K <= (long long)(HISTORY_ROWS / 4);
 }
 
+/* ---- the modal form ---- */
+/*
+ * With the blob's modal form (FLAG_MODAL, at the export mount: native_blob.py
+ * and discretise.integrator_split_form), s = [pairs | real roots |
+ * integrators] and x = Pm s.  The integrators are the states whose column
+ * of A is exactly zero (the plunge displacement: nothing depends on it), a
+ * structure; the rest is A's eigenbasis, a complex pair's coordinate
+ * z = Re z + i Im z with z' = lambda z + (w B) u.  Over a step of h with the
+ * held u-bar (issue 10's zero-order hold, exactly):
+ *
+ *     z+   = e^{lambda h} z + h phi1(lambda h) (w B) u-bar,
+ *     x_J+ = x_J + Re(r h phi1(lambda h) z) + (Re(r h^2 phi2(lambda h) (w B)) + h B_J) u-bar
+ *            (summed over the modes; r the integrator's rate per mode, Rs),
+ *
+ * phi1(z) = (e^z - 1)/z, phi2(z) = (e^z - 1 - z)/z^2.  MG holds the product
+ * part ([0 | Gamma_s] in the modal rows, the integrators' whole rows) and dg
+ * the diagonal part (disc_modal_diag).  Issue 23 admits the form at 1e-8 of
+ * each output's peak; it is checked against the dense exponential at each new
+ * step size (modal_check) and left for the dense form where it misses.
+ */
+#define MODAL_CHECK_STEPS 256   /* steps of a random input in the check */
+#define MODAL_CHECK_TOL 1e-9    /* largest |y_modal - y_dense| / peak |y_dense| of an output */
+
+/*
+ * e^{L h}, h phi1(L h) and h^2 phi2(L h) of a k x k block L (k = 2: a pair's
+ * [[Re, -Im], [Im, Re]], the real form of lambda; k = 1: a real root) from one
+ * exponential of [[L h, I h, 0], [0, 0, I h], [0, 0, 0]] (the dense
+ * discretisation's own expm_inplace): arithmetic alone, so every platform's
+ * binary computes the same bits (libm's exp, sin and cos differ between
+ * glibc and the win64 runtime in their last bits).  E, G1, G2: k x k, row-major.
+ */
+static void block_phis(const double *L, size_t k, double h, double *E, double *G1, double *G2)
+{
+    double w[8 * 6 * 8 + 2 * 8 + 6], *res;
+    size_t K = 3 * k, ld = 8, i, j;
+    memset(w, 0, sizeof w);
+    for (i = 0; i < k; i++) {
+        for (j = 0; j < k; j++)
+            w[i * ld + j] = L[i * k + j] * h;
+        w[i * ld + k + i] = h;
+        w[(k + i) * ld + 2 * k + i] = h;
+    }
+    res = expm_inplace(K, ld, w);
+    for (i = 0; i < k; i++)
+        for (j = 0; j < k; j++) {
+            E[i * k + j] = res[i * ld + j];
+            G1[i * k + j] = res[i * ld + k + j];
+            G2[i * k + j] = res[i * ld + 2 * k + j];
+        }
+}
+
+/* MG (n x ldz) and dg (n) of the modal form for d->h (see above) */
+static void disc_modal(const epw_model *m, disc_t *d, size_t ldz)
+{
+    size_t n = m->n, nu = m->nu, np = m->npair, nr = m->nreal, ni = m->nint, nrest = n - ni;
+    size_t k, j, q, a, ldn = m->ldn, nb;
+    double h = d->h, *MG = d->MG;
+    memset(MG, 0, n * ldz * sizeof(double));
+    /* the blocks: pairs (2 x 2), then real roots (1 x 1); r0 the block's first row */
+    for (nb = 0; nb < np + nr; nb++) {
+        size_t kk = nb < np ? 2 : 1, r0 = nb < np ? 2 * nb : 2 * np + (nb - np);
+        double L[4], E[4], G1[4], G2[4];
+        if (kk == 2) {
+            double re = m->mlam[2 * nb], im = m->mlam[2 * nb + 1];
+            L[0] = re;
+            L[1] = -im;
+            L[2] = im;
+            L[3] = re;
+        } else {
+            L[0] = m->mlamr[nb - np];
+        }
+        block_phis(L, kk, h, E, G1, G2);
+        d->dg[r0] = E[0];                  /* a pair: Re and Im of e^{lambda h} */
+        if (kk == 2)
+            d->dg[r0 + 1] = E[2];
+        for (a = 0; a < kk; a++)           /* Gamma_s = h phi1 Bs */
+            for (j = 0; j < nu; j++) {
+                double v = 0.0;
+                for (k = 0; k < kk; k++)
+                    v += G1[a * kk + k] * m->Bs[(r0 + k) * nu + j];
+                MG[(r0 + a) * ldz + n + j] = v;
+            }
+        for (q = 0; q < ni; q++) {         /* the integrators: Rs h phi1 and Rs h^2 phi2 Bs */
+            const double *rq = m->Rs + q * ldn + r0;
+            double *row = MG + (nrest + q) * ldz;
+            for (k = 0; k < kk; k++) {
+                double v = 0.0;
+                for (a = 0; a < kk; a++)
+                    v += rq[a] * G1[a * kk + k];
+                row[r0 + k] = v;
+            }
+            for (j = 0; j < nu; j++) {
+                double v = 0.0;
+                for (a = 0; a < kk; a++)
+                    for (k = 0; k < kk; k++)
+                        v += rq[a] * G2[a * kk + k] * m->Bs[(r0 + k) * nu + j];
+                row[n + j] += v;
+            }
+        }
+    }
+    for (q = 0; q < ni; q++) {
+        double *row = MG + (nrest + q) * ldz;
+        row[nrest + q] = 1.0;
+        d->dg[nrest + q] = 0.0;
+        for (j = 0; j < nu; j++)
+            row[n + j] += h * m->Bs[(nrest + q) * nu + j];
+    }
+}
+
+/* zn += the diagonal part of the modal Phi times z (after zn = MG z) */
+static void disc_modal_diag(const epw_model *m, const disc_t *d, const double *z, double *zn)
+{
+    size_t i, np = m->npair, r0 = 2 * np, r1 = r0 + m->nreal;
+    const double *dg = d->dg;
+    for (i = 0; i < np; i++) {
+        double a = dg[2 * i], b = dg[2 * i + 1], zr = z[2 * i], zi = z[2 * i + 1];
+        zn[2 * i] += a * zr - b * zi;
+        zn[2 * i + 1] += b * zr + a * zi;
+    }
+    for (i = r0; i < r1; i++)
+        zn[i] += dg[i] * z[i];
+}
+
+/* uniform in [-1, 1) from a xorshift64 generator (the check's input: any
+   input that moves every mode will do; fixed, so the check is repeatable) */
+static double check_uniform(uint64_t *st)
+{
+    uint64_t x = *st;
+    x ^= x << 13;
+    x ^= x >> 7;
+    x ^= x << 17;
+    *st = x;
+    return (double)(x >> 11) * (2.0 / 9007199254740992.0) - 1.0;
+}
+
+/* Whether the modal form of d reproduces the dense exponential of A_ref at
+   d->h to MODAL_CHECK_TOL of each output's peak over MODAL_CHECK_STEPS
+   steps of a random input (discretise._modal_holds): 1 yes, 0 no, -1 out of
+   memory.  The eigenvectors' round-off couples the modes a little every
+   step; this measures what it does to the outputs. */
+static int modal_check(epw_core *c, const disc_t *d)
+{
+    const epw_model *m = c->m;
+    size_t n = m->n, nu = m->nu, ny = m->ny, ldz = c->ldz, ldn = m->ldn, g4 = (n + 3) / 4;
+    size_t k, i, j;
+    double *Md = (double *)calloc(n * ldz, sizeof(double));
+    double *buf = (double *)calloc(4 * ldz + 2 * ny, sizeof(double));
+    size_t *lo = (size_t *)calloc(2 * g4, sizeof(size_t));
+    int ok = 1;
+    uint64_t st = 0x9E3779B97F4A7C15ull;
+    if (!Md || !buf || !lo || disc_zoh(m, c->A_ref, d->h, Md, ldz)) {
+        free(Md);
+        free(buf);
+        free(lo);
+        return -1;
+    }
+    {
+        double *za = buf, *zb = buf + ldz, *sa = buf + 2 * ldz, *sb = buf + 3 * ldz;
+        double *err = buf + 4 * ldz, *peak = err + ny, *t;
+        disc_col_ranges(Md, ldz, n, lo, lo + g4);
+        for (k = 0; k < MODAL_CHECK_STEPS; k++) {
+            for (j = 0; j < nu; j++)
+                za[n + j] = sa[n + j] = check_uniform(&st);
+            rows_dot4(Md, ldz, za, zb, n, lo, lo + g4);
+            rows_dot4(d->MG, ldz, sa, sb, n, d->jlo, d->jhi);
+            disc_modal_diag(m, d, sa, sb);
+            for (j = 0; j < nu; j++)
+                zb[n + j] = sb[n + j] = 0.0;
+            t = za;
+            za = zb;
+            zb = t;
+            t = sa;
+            sa = sb;
+            sb = t;
+            for (i = 0; i < ny; i++) {
+                double yd = dot_n(m->C0 + i * ldn, za, n), ym = dot_n(m->Cs + i * ldn, sa, n);
+                double e = fabs(ym - yd);
+                if (!isfinite(yd) || !isfinite(ym))
+                    ok = 0;
+                if (e > err[i])
+                    err[i] = e;
+                if (fabs(yd) > peak[i])
+                    peak[i] = fabs(yd);
+            }
+        }
+        for (i = 0; i < ny; i++)
+            if (!(err[i] <= MODAL_CHECK_TOL * peak[i]))
+                ok = 0;
+    }
+    free(Md);
+    free(buf);
+    free(lo);
+    return ok;
+}
+
 /* the discretisation of step h for the reference pref with matrix A (cached) */
 static disc_t *disc_get(epw_core *c, double h, const double *pref, const double *A, int *oom)
 {
@@ -2090,7 +2390,8 @@ static disc_t *disc_get(epw_core *c, double h, const double *pref, const double 
     step_key(h, &e, &mr);
     for (s = 0; s < CACHE_ENTRIES; s++) {
         d = &c->cache[s];
-        if (d->used && d->key_e == e && d->key_m == mr && pref_equal(d->pref, pref, m->P)) {
+        if (d->used && d->key_e == e && d->key_m == mr && d->modal == c->modal &&
+            pref_equal(d->pref, pref, m->P)) {
             d->stamp = ++c->clock;
             return d;
         }
@@ -2113,7 +2414,8 @@ static disc_t *disc_get(epw_core *c, double h, const double *pref, const double 
         d->dr = (double *)xcalloc(m->nu, sizeof(double));
         d->jlo = (size_t *)xcalloc((m->n + 3) / 4, sizeof(size_t));
         d->jhi = (size_t *)xcalloc((m->n + 3) / 4, sizeof(size_t));
-        if (!d->MG || !d->pref || !d->dm || !d->dr || !d->jlo || !d->jhi) {
+        d->dg = (double *)xcalloc(m->n, sizeof(double));
+        if (!d->MG || !d->pref || !d->dm || !d->dr || !d->jlo || !d->jhi || !d->dg) {
             disc_free(d);
             *oom = 1;
             return NULL;
@@ -2132,11 +2434,31 @@ static disc_t *disc_get(epw_core *c, double h, const double *pref, const double 
     }
     {
         clock_t t0 = clock();
-        if (disc_zoh(m, A, d->h, d->MG, c->ldz)) {
-            *oom = 1;
-            return NULL;
+        d->modal = 0;
+        if (c->modal) {
+            /* in modal coordinates the reference is the export mount: its modal form,
+               if it passes the check at this step size (else the dense form, from now on) */
+            int ok;
+            d->modal = 1;
+            disc_modal(m, d, c->ldz);
+            disc_col_ranges(d->MG, c->ldz, m->n, d->jlo, d->jhi);
+            ok = modal_check(c, d);
+            if (ok < 0) {
+                *oom = 1;
+                return NULL;
+            }
+            if (!ok) {
+                leave_modal(c);
+                d->modal = 0;
+            }
         }
-        disc_col_ranges(d->MG, c->ldz, m->n, d->jlo, d->jhi);
+        if (!d->modal) {
+            if (disc_zoh(m, A, d->h, d->MG, c->ldz)) {
+                *oom = 1;
+                return NULL;
+            }
+            disc_col_ranges(d->MG, c->ldz, m->n, d->jlo, d->jhi);
+        }
         c->work_s += seconds_since(t0);
     }
     memcpy(d->pref, pref, m->P * sizeof(double));
@@ -2369,6 +2691,8 @@ again:
     }
     /* x_{k+1} = Phi x_k + Gamma u-bar: one product [Phi | Gamma] [x; u-bar] */
     rows_dot4(d->MG, ldz, z, zn, n, d->jlo, d->jhi);
+    if (d->modal)
+        disc_modal_diag(m, d, z, zn);
     /* the mount correction over the changed columns */
     if (!redisc && c->na) {
         const double *FT = m->FT;
@@ -2509,7 +2833,7 @@ void epw_core_outputs(epw_core *c, const double *u_phys, const int *rows, size_t
             continue;
         }
         r = (size_t)rows[i];
-        v = dot_n(c->C_ref + r * ldn, x, n);
+        v = dot_n((c->modal ? m->Cs : c->C_ref) + r * ldn, x, n);   /* modal: na = 0 */
         if (na) {
             double sum = 0.0;
             for (a = 0; a < na; a++)
@@ -2530,7 +2854,7 @@ void epw_core_outputs(epw_core *c, const double *u_phys, const int *rows, size_t
 /* the state                                                                */
 /* ======================================================================== */
 /*
- * Layout (version 1), little-endian, no padding:
+ * Layout (version 2: version 1 with the modal bit), little-endian, no padding:
  *
  *     0   8  magic "EPWSTATE"
  *     8   4  version
@@ -2538,7 +2862,9 @@ void epw_core_outputs(epw_core *c, const double *u_phys, const int *rows, size_t
  *    16  64  the model's fingerprint (64 hex digits)
  *    80   4  n (states)          84   4  n_phys           88   4  n_mount
  *    92   4  N (history rows)    96   4  history capacity (InputHistory.cap)
- *   100   4  uni_from           104   4  started (0/1)    108   4  settle
+ *   100   4  uni_from           104   4  flags (bit 0: started; bit 1: x holds the
+ *                                                 modal coordinates s, x = Pm s)
+ *                                                                 108   4  settle
  *   112   8  n_steps            120   8  n_rediscretisations
  *   128   8  t0 [s]             136   8  t [s]            144   8  h of the discretisation
  *                                                                 in use (0: none)
@@ -2551,7 +2877,8 @@ void epw_core_outputs(epw_core *c, const double *u_phys, const int *rows, size_t
 size_t epw_core_state_size(const epw_core *c)
 {
     const epw_model *m = c->m;
-    return STATE_HEADER + 8 * (m->n + 2 * m->P + 3 * c->hist.N + 2 * m->nphys * c->hist.N) + 4;
+    return STATE_HEADER + 8 * (m->n + 2 * m->P + 3 * c->hist.N + 2 * m->nphys * c->hist.N) +
+           (c->modal ? 4 : 0) + 4;
 }
 
 int epw_core_state_save(const epw_core *c, void *buf, size_t len)
@@ -2580,7 +2907,7 @@ int epw_core_state_save(const epw_core *c, void *buf, size_t len)
     put_u32(p + 92, (uint32_t)hs->N);
     put_u32(p + 96, (uint32_t)hs->cap);
     put_u32(p + 100, (uint32_t)hs->uni_from);
-    put_u32(p + 104, (uint32_t)(c->started ? 1 : 0));
+    put_u32(p + 104, (uint32_t)((c->started ? 1 : 0) | (c->modal ? 2 : 0)));
     put_u32(p + 108, (uint32_t)c->settle);
     put_u64(p + 112, c->n_steps);
     put_u64(p + 120, c->n_redisc);
@@ -2608,6 +2935,10 @@ int epw_core_state_save(const epw_core *c, void *buf, size_t len)
     for (s = 0; s < m->nphys; s++)
         PUTV(hs->S + s * HISTORY_ROWS, hs->N);
 #undef PUTV
+    if (c->modal) {           /* the modal form x is in: the same bits on load, or refused */
+        put_u32(q, m->modal_crc);
+        q += 4;
+    }
     i = (size_t)(q - p);
     put_u32(q, crc32_bytes(p, i));
     return EPW_OK;
@@ -2661,7 +2992,7 @@ int epw_core_state_load(epw_core *c, const void *buf, size_t len, char *msg, siz
     N = N32;
     if (N > HISTORY_ROWS)
         FAIL("state: %lu history rows (allowed: 0 .. %u)", (unsigned long)N, HISTORY_ROWS);
-    need = STATE_HEADER + 8 * (m->n + 2 * P + 3 * N + 2 * nphys * N) + 4;
+    need = STATE_HEADER + 8 * (m->n + 2 * P + 3 * N + 2 * nphys * N) + ((st32 & 2) ? 4 : 0) + 4;
     if (need != len)
         FAIL("state: %lu bytes, its dimensions need %lu", (unsigned long)len,
              (unsigned long)need);
@@ -2678,9 +3009,22 @@ int epw_core_state_load(epw_core *c, const void *buf, size_t len, char *msg, siz
     if (uni32 > N)
         FAIL("state: uni_from = %lu (allowed: 0 .. %lu)", (unsigned long)uni32,
              (unsigned long)N);
-    if (st32 > 1 || (st32 == 0 && N != 0) || (st32 == 1 && N == 0))
-        FAIL("state: started = %lu with %lu history rows", (unsigned long)st32,
-             (unsigned long)N);
+    if (st32 > 3 || ((st32 & 1) == 0 && N != 0) || ((st32 & 1) == 1 && N == 0))
+        FAIL("state: flags %lu (bit 0 started, bit 1 modal) with %lu history rows",
+             (unsigned long)st32, (unsigned long)N);
+    if (st32 & 2) {
+        /* modal coordinates: of this model's modal form, at its export mount */
+        const unsigned char *pq = p + STATE_HEADER + 8 * m->n;
+        if (!m->modal)
+            FAIL("state: in modal coordinates, and this model has no modal form");
+        if (get_u32(p + len - 8) != m->modal_crc)
+            FAIL("state: in the modal coordinates of another export of this model (its modal "
+                 "form differs in its last bits, as another machine computes it)");
+        for (i = 0; i < 2 * P; i++)
+            if (!(get_f64(pq + 8 * i) == m->p_exp[i % P]))
+                FAIL("state: in modal coordinates away from the export mount (%s %s)",
+                     i < P ? "p" : "p_ref", m->mount_names[i % P]);
+    }
     if (settle32 > SETTLE_STEPS)
         FAIL("state: settle = %lu (allowed: 0 .. %d)", (unsigned long)settle32, SETTLE_STEPS);
     t0 = get_f64(p + 128);
@@ -2788,7 +3132,8 @@ int epw_core_state_load(epw_core *c, const void *buf, size_t len, char *msg, siz
     }
     c->t0 = t0;
     c->t = t;
-    c->started = (int)st32;
+    c->started = (int)(st32 & 1);
+    c->modal = (int)((st32 >> 1) & 1);
     c->n_steps = get_u64(p + 112);
     c->n_redisc = get_u64(p + 120);
     c->last_slot = -1;

@@ -122,8 +122,12 @@ size_t epw_core_n_steps(const epw_core *c);
 size_t epw_core_n_rediscretisations(const epw_core *c);
 /* added by the core: discretisations computed (cache misses) since creation */
 size_t epw_core_n_discretisations(const epw_core *c);
-/* added by the core: the state vector x (n_states values) */
+/* added by the core: the state vector x (n_states values; in the system's own
+   coordinates also while the core steps in modal ones) */
 void epw_core_get_x(const epw_core *c, double *x);
+/* 1 while the core steps in the modal coordinates of the blob's modal form
+   (the export mount, every step size so far passing the check), else 0 */
+int epw_core_modal(const epw_core *c);
 
 /* What the last epw_core_step computed beyond a plain step (issue 19, item
    5): 0, or bits of EPW_WORK_STEP_SIZE (a discretisation at a step size new
