@@ -460,7 +460,8 @@ def parse_blob(data: bytes) -> dict[str, Any]:
         ``version, n, nu, ny, n_phys, n_mount, n_cols, A, B, C, D, delays,
         src, E, F, Ec, p_ref, floor, column_param, physical_inputs,
         mount_names, variables`` (tuple of :class:`NativeVar`),
-        ``description, fingerprint, has_terms``.
+        ``description, fingerprint, has_terms``, and ``modal``: None, or the
+        modal form's arrays (``lam_re, lam_im, lam_r, Pm, Pmi, Bs, Rs, Cs``).
 
     Raises
     ------
