@@ -69,7 +69,10 @@ def run(fmu, npz_in, npz_out, params=None, outputs=None, logging=False):
     return {"init": st_init, "bad_steps": bad[:10], "n_bad": len(bad),
             "messages": [m for m in inst.messages if m[0] >= WARNING][:20],
             # information messages (status fmi2OK) of the steps, e.g. why one was slow
-            "notes": [m[1] for m in inst.messages if m[0] == OK and "discretising" in m[1]][:20]}
+            "notes": [m[1] for m in inst.messages if m[0] == OK and "discretising" in m[1]][:20],
+            # the native core leaving its modal form (a step's cost changes)
+            "form_notes": [m[1] for m in inst.messages
+                           if m[0] == OK and "steps in its dense form" in m[1]][:20]}
 
 
 def _steps(inst, vin, u, h, n):

@@ -288,7 +288,9 @@ def test_slow_steps_are_said_once_on_both_fmus(fmus, tmp_path):
     through the FMI log (a note: status fmi2OK, the step's result is right),
     with the cost in ms, on both FMUs; the first step (at the
     DefaultExperiment's step size, discretised in the initialisation) and the
-    repeats say nothing, and every step returns fmi2OK."""
+    repeats say nothing, and every step returns fmi2OK.  The native FMU also
+    says once that its core left the modal form for the dense one (issue 23:
+    a plain step costs more from then on)."""
     h = np.array([0.01] * 5 + [0.02] * 5 + [0.005] * 5 + [0.01] * 10 + [0.02] * 5)
     names = ["gust.w_y", "outer.b_d1", "inner.d_d3"]
     v = np.full((len(h), len(names)), np.nan)
@@ -305,6 +307,13 @@ def test_slow_steps_are_said_once_on_both_fmus(fmus, tmp_path):
         assert "step size h = 0.02 s is new" in notes[0] and "t = 0.05 s" in notes[0], notes
         assert "the mount inputs changed" in notes[1], notes
         assert all(re.search(r"spent \d+\.\d ms", m) and "said once" in m for m in notes), notes
+        # the native core leaves its modal form at the first mount change (step 12,
+        # t = 0.16 s), said once; the Python FMU has no such form
+        form = res["form_notes"]
+        if tag == "flight":
+            assert len(form) == 1 and "t = 0.16 s" in form[0] and "said once" in form[0], form
+        else:
+            assert not form, form
 
 
 def test_mach_above_08_is_warned_once_by_both_fmus(tmp_path, fmus):
