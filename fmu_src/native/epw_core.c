@@ -1148,7 +1148,8 @@ int epw_model_parse(const void *blob, size_t len, epw_model **out, char *msg, si
         /* the modal form's sizes close the integer section (n_pair, n_real, n_int) */
         const unsigned char *md;
         want_ib += 12u;
-        if (ib != want_ib || fb > (uint64_t)len || (uint64_t)len - BLOB_HEADER - fb < ib) {
+        if (ib != want_ib || fb > (uint64_t)len - BLOB_HEADER ||
+            (uint64_t)len - BLOB_HEADER - fb < ib) {
             set_msg(msg, msglen, "model blob: the integer section of %llu bytes does not hold "
                     "the modal form's sizes (%llu bytes needed)", (unsigned long long)ib,
                     (unsigned long long)want_ib);
