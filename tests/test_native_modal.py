@@ -7,8 +7,9 @@ and integrated exactly).  The issue admits the form at 1e-8 of each
 output's peak against the dense exact zero-order hold, over >= 10^4 steps
 of random inputs and over the gust and mount-change scenarios, at 1 ms and
 5 ms; the core checks it at every new step size and steps dense where it
-misses.  A mount change leaves it for the dense form (the form is the
-export mount's).  Compared here against the same core on the blob without
+misses.  A small mount change is corrected in the modal coordinates; an
+exact re-discretisation at a new mount leaves the form for the dense one
+(the form is the export mount's).  Compared here against the same core on the blob without
 the form (the dense steps of ``test_native_core.py``, which match the
 Python stepper).
 """
@@ -184,11 +185,12 @@ def test_gust_within_the_bar(flight, mblob, lib, h):
     assert worst <= BAR
 
 
-def test_mount_changes_leave_for_the_dense_form(flight, mblob, lib):
+def test_mount_jumps_leave_for_the_dense_form(flight, mblob, lib):
     """Issue 19's schedule (four step sizes, mount jumps to extreme values and
-    small changes): modal up to the first mount change, dense from it on,
-    every output within the bar of the dense core's; a reset starts modal
-    again and repeats the run to the bit."""
+    small changes): modal up to the first jump (an exact re-discretisation at
+    the new mount), dense from it on, every output within the bar of the
+    dense core's; a reset starts modal again and repeats the run to the
+    bit."""
     sched = issue19_schedule(flight, n=200)
     first = next(k for k, item in enumerate(sched) if item[2] is not None)
     yd, _ = _run(Core(Model(lib, flight.blob)), sched)
@@ -200,6 +202,38 @@ def test_mount_changes_leave_for_the_dense_form(flight, mblob, lib):
     assert core.modal
     ym2, _ = _run(core, sched)
     np.testing.assert_array_equal(ym2, ym)
+
+
+def _mount_sine(fm, n, h, amp=0.05, f_hz=1.3, name="outer.d_d4", seed=4):
+    """(u, h, mount) with ``name`` on a sine of ±amp about its export value
+    [1] at f_hz, new every step, and a random gust."""
+    rng = np.random.default_rng(seed)
+    j = list(fm.mount_names).index(name)
+    p0 = np.array(fm.terms.p_ref, float)
+    out = []
+    for k in range(n):
+        p = p0.copy()
+        p[j] *= 1.0 + amp * np.sin(2 * np.pi * f_hz * k * h)
+        out.append(([rng.normal(), 0.0, 0.0], h, p))
+    return out
+
+
+@pytest.mark.parametrize("h", [0.001, 0.005])
+def test_a_mount_input_every_step_stays_modal(flight, mblob, lib, h):
+    """A damper on a ±5 % sine, new every step, with a random gust: the
+    mount correction runs in the modal coordinates (F^T Pm, Pmi E and the
+    hold integrals block by block), the core never leaves the form, and
+    every output is within the bar of the dense core's (measured about
+    3e-11)."""
+    sched = _mount_sine(flight, 4000, h)
+    dense, modal = Core(Model(lib, flight.blob)), Core(Model(lib, mblob))
+    yd, _ = _run(dense, sched)
+    ym, mm = _run(modal, sched)
+    assert mm.all() and modal.count("rediscretisations") == 0
+    assert modal.count("hold_integrals") >= 1
+    worst = _worst(ym, yd)
+    print(f"h = {h}: worst output error {worst:.2e} of its peak")
+    assert worst <= BAR
 
 
 def test_a_form_that_misses_the_check_gives_the_dense_bits(flight, form, lib):
@@ -247,3 +281,19 @@ def test_modal_state_round_trip_is_bit_exact(flight, form, mblob, lib):
     rc, msg = other.load(st)
     assert rc == EPW_ERROR and "another export" in msg, msg
     assert other.t == 0.0 and other.modal
+
+
+def test_state_saved_in_a_mount_correction_continues_modal(flight, mblob, lib):
+    """A state saved while the mount correction runs in the modal
+    coordinates (p away from the export mount, p_ref at it) continues to
+    the bit in a fresh core, still modal."""
+    sched = _mount_sine(flight, 600, 0.005)
+    a = Core(Model(lib, mblob))
+    _run(a, sched[:300])
+    st = a.save()
+    ya, ma = _run(a, sched[300:])
+    b = Core(Model(lib, mblob))
+    assert b.load(st) == (EPW_OK, "ok")
+    yb, mb = _run(b, sched[300:])
+    np.testing.assert_array_equal(yb, ya)
+    assert ma.all() and mb.all()

@@ -981,6 +981,8 @@ struct epw_model {
     double *Bs;              /* n x nu: ds/dt's input matrix (the integrators' rows: B_J) */
     double *Rs;              /* nint x ldn: the integrators' rates from the modal coordinates */
     double *Cs;              /* ny x ldn: C Pm */
+    double *FTs;             /* R x ldn: the columns of F as rows, times Pm (F^T x = FTs s) */
+    double *Es;              /* n x R: Pmi E */
     uint32_t modal_crc;      /* CRC-32 of the modal form's bytes in the blob (a state in s names it) */
 };
 
@@ -1016,6 +1018,8 @@ void epw_model_free(epw_model *m)
     free(m->Bs);
     free(m->Rs);
     free(m->Cs);
+    free(m->FTs);
+    free(m->Es);
     free(m);
 }
 
@@ -1282,6 +1286,27 @@ int epw_model_parse(const void *blob, size_t len, epw_model **out, char *msg, si
         RDF(m->Rs[(c_ / (nr_ ? nr_ : 1)) * ldn + c_ % (nr_ ? nr_ : 1)], mint * nr_, "modal Rs",
             isfinite(v));
         RDF(m->Cs[(c_ / n) * ldn + c_ % n], ny * n, "modal Cs", isfinite(v));
+        /* the mount terms in s: F^T Pm and Pmi E (the correction steps in s too) */
+        m->FTs = (double *)xcalloc(R * ldn, sizeof(double));
+        m->Es = (double *)xcalloc(n * R, sizeof(double));
+        if (!m->FTs || !m->Es)
+            goto oom;
+        for (i = 0; i < R; i++)
+            for (j = 0; j < n; j++) {
+                double acc = 0.0;
+                size_t k_;
+                for (k_ = 0; k_ < n; k_++)
+                    acc += m->FT[i * ldn + k_] * m->Pm[k_ * ldn + j];
+                m->FTs[i * ldn + j] = acc;
+            }
+        for (i = 0; i < n; i++)
+            for (j = 0; j < R; j++) {
+                double acc = 0.0;
+                size_t k_;
+                for (k_ = 0; k_ < n; k_++)
+                    acc += m->Pmi[i * ldn + k_] * m->E[k_ * R + j];
+                m->Es[i * R + j] = acc;
+            }
     }
 #undef RDF
     /* ---- integer section ---- */
@@ -2113,8 +2138,6 @@ void epw_core_set_mount(epw_core *c, const double *p)
         return;
     memcpy(c->p, p, c->m->P * sizeof(double));
     dp_changed(c);
-    if (c->na)                /* the modal form is that of the export mount alone */
-        leave_modal(c);
 }
 
 /* ---- discretisations ---- */
@@ -2216,16 +2239,18 @@ static void disc_delays(const epw_model *m, disc_t *d)
  * binary computes the same bits (libm's exp, sin and cos differ between
  * glibc and the win64 runtime in their last bits).  E, G1, G2: k x k, row-major.
  */
-static void block_phis(const double *L, size_t k, double h, double *E, double *G1, double *G2)
+static void block_phis(const double *L, size_t k, double h, double *E, double *G1, double *G2,
+                       double *G3)
 {
-    double w[8 * 6 * 8 + 2 * 8 + 6], *res;
-    size_t K = 3 * k, ld = 8, i, j;
+    double w[8 * 8 * 8 + 2 * 8 + 8], *res;
+    size_t K = 4 * k, ld = 8, i, j;
     memset(w, 0, sizeof w);
     for (i = 0; i < k; i++) {
         for (j = 0; j < k; j++)
             w[i * ld + j] = L[i * k + j] * h;
         w[i * ld + k + i] = h;
         w[(k + i) * ld + 2 * k + i] = h;
+        w[(2 * k + i) * ld + 3 * k + i] = h;
     }
     res = expm_inplace(K, ld, w);
     for (i = 0; i < k; i++)
@@ -2233,7 +2258,25 @@ static void block_phis(const double *L, size_t k, double h, double *E, double *G
             E[i * k + j] = res[i * ld + j];
             G1[i * k + j] = res[i * ld + k + j];
             G2[i * k + j] = res[i * ld + 2 * k + j];
+            G3[i * k + j] = res[i * ld + 3 * k + j];
         }
+}
+
+/* block nb of the modal form: its size, first row and real form L of its root(s) */
+static size_t modal_block(const epw_model *m, size_t nb, size_t *r0, double *L)
+{
+    if (nb < m->npair) {
+        double re = m->mlam[2 * nb], im = m->mlam[2 * nb + 1];
+        *r0 = 2 * nb;
+        L[0] = re;
+        L[1] = -im;
+        L[2] = im;
+        L[3] = re;
+        return 2;
+    }
+    *r0 = 2 * m->npair + (nb - m->npair);
+    L[0] = m->mlamr[nb - m->npair];
+    return 1;
 }
 
 /* MG (n x ldz) and dg (n) of the modal form for d->h (see above) */
@@ -2245,18 +2288,10 @@ static void disc_modal(const epw_model *m, disc_t *d, size_t ldz)
     memset(MG, 0, n * ldz * sizeof(double));
     /* the blocks: pairs (2 x 2), then real roots (1 x 1); r0 the block's first row */
     for (nb = 0; nb < np + nr; nb++) {
-        size_t kk = nb < np ? 2 : 1, r0 = nb < np ? 2 * nb : 2 * np + (nb - np);
-        double L[4], E[4], G1[4], G2[4];
-        if (kk == 2) {
-            double re = m->mlam[2 * nb], im = m->mlam[2 * nb + 1];
-            L[0] = re;
-            L[1] = -im;
-            L[2] = im;
-            L[3] = re;
-        } else {
-            L[0] = m->mlamr[nb - np];
-        }
-        block_phis(L, kk, h, E, G1, G2);
+        size_t r0, kk;
+        double L[4], E[4], G1[4], G2[4], G3[4];
+        kk = modal_block(m, nb, &r0, L);
+        block_phis(L, kk, h, E, G1, G2, G3);
         d->dg[r0] = E[0];                  /* a pair: Re and Im of e^{lambda h} */
         if (kk == 2)
             d->dg[r0 + 1] = E[2];
@@ -2474,7 +2509,62 @@ static disc_t *disc_get(epw_core *c, double h, const double *pref, const double 
     return d;
 }
 
-/* (Psi0 - Psi1) E and Psi1 E of d (the current reference A_ref), computed on first use */
+/*
+ * The hold integrals of the modal form: Psi0 = h phi1(A h) and Psi1 =
+ * h phi2(A h) of A in s, block by block (block_phis: h phi1, h^2 phi2,
+ * h^3 phi3 of each root's block L).  A in s is [[Lambda, 0], [Rs, 0]], so an
+ * integrator's row of f(A) = sum_k c_k A^k is [Rs g(Lambda), c_0] with g(L) =
+ * sum_{k>=1} c_k L^(k-1): Psi0's is [Rs h^2 phi2, h] and Psi1's [Rs h^3 phi3 / h,
+ * h / 2] (times Es = Pmi E).  Into d->PsaT, d->PsbT as disc_psi.
+ */
+static void disc_psi_modal(const epw_model *m, disc_t *d, size_t ldn)
+{
+    size_t n = m->n, R = m->R, np = m->npair, nr = m->nreal, ni = m->nint, nrest = n - ni;
+    size_t nb, a, k, q, cc;
+    double h = d->h;
+    memset(d->PsaT, 0, R * ldn * sizeof(double));
+    memset(d->PsbT, 0, R * ldn * sizeof(double));
+    for (nb = 0; nb < np + nr; nb++) {
+        size_t r0, kk;
+        double L[4], E[4], G1[4], G2[4], G3[4];
+        kk = modal_block(m, nb, &r0, L);
+        block_phis(L, kk, h, E, G1, G2, G3);
+        for (cc = 0; cc < R; cc++) {
+            for (a = 0; a < kk; a++) {
+                double p0 = 0.0, p1 = 0.0;
+                for (k = 0; k < kk; k++) {
+                    double e = m->Es[(r0 + k) * R + cc];
+                    p0 += G1[a * kk + k] * e;
+                    p1 += G2[a * kk + k] / h * e;
+                }
+                d->PsaT[cc * ldn + r0 + a] = p0 - p1;
+                d->PsbT[cc * ldn + r0 + a] = p1;
+            }
+            for (q = 0; q < ni; q++) {
+                const double *rq = m->Rs + q * ldn + r0;
+                double p0 = 0.0, p1 = 0.0;
+                for (a = 0; a < kk; a++)
+                    for (k = 0; k < kk; k++) {
+                        double e = m->Es[(r0 + k) * R + cc];
+                        p0 += rq[a] * G2[a * kk + k] * e;
+                        p1 += rq[a] * G3[a * kk + k] / h * e;
+                    }
+                /* summed over the blocks here, the integrator's own column below */
+                d->PsaT[cc * ldn + nrest + q] += p0 - p1;
+                d->PsbT[cc * ldn + nrest + q] += p1;
+            }
+        }
+    }
+    for (cc = 0; cc < R; cc++)
+        for (q = 0; q < ni; q++) {
+            double e = m->Es[(nrest + q) * R + cc];
+            d->PsaT[cc * ldn + nrest + q] += h * e - 0.5 * h * e;
+            d->PsbT[cc * ldn + nrest + q] += 0.5 * h * e;
+        }
+}
+
+/* (Psi0 - Psi1) E and Psi1 E of d (the current reference A_ref; in s for a
+   modal d), computed on first use */
 static int disc_psi(epw_core *c, disc_t *d)
 {
     const epw_model *m = c->m;
@@ -2492,6 +2582,15 @@ static int disc_psi(epw_core *c, disc_t *d)
             d->PsaT = d->PsbT = NULL;
             return -1;
         }
+    }
+    if (d->modal) {
+        t0 = clock();
+        disc_psi_modal(m, d, ldn);
+        d->has_psi = 1;
+        c->n_psi++;
+        c->work |= EPW_WORK_MOUNT;
+        c->work_s += seconds_since(t0);
+        return 0;
     }
     w = (double *)calloc(expm_work_size(k, ld), sizeof(double));
     if (!w)
@@ -2532,7 +2631,8 @@ static int correction_prepare(epw_core *c, disc_t *d)
             return -1;
         for (a = 0; a < na; a++)
             for (b = 0; b < na; b++)
-                c->N0[a * na + b] = dot_n(c->m->FT + c->act[a] * ldn, d->PsbT + c->act[b] * ldn, n);
+                c->N0[a * na + b] = dot_n((d->modal ? c->m->FTs : c->m->FT) + c->act[a] * ldn,
+                                          d->PsbT + c->act[b] * ldn, n);
         c->corr_ok = 1;
         c->corr_slot = slot;
         c->corr_gen = d->gen;
@@ -2642,7 +2742,10 @@ int epw_core_step(epw_core *c, const double *u_phys, double h, char *msg, size_t
 again:
     if (redisc) {
         /* the exact system at the current p becomes the reference (committed
-           with the step, so that a refused step leaves everything as it was) */
+           with the step, so that a refused step leaves everything as it was
+           but the coordinates: the modal form is the export mount's, so the
+           state leaves it here, x = Pm s, for good) */
+        leave_modal(c);
         assemble_reference(m, c->p, c->A_new, c->C_new, c->rowbuf, c->g);
         A_use = c->A_new;
         d = disc_get(c, h, c->p, A_use, &oom);
@@ -2696,7 +2799,7 @@ again:
         disc_modal_diag(m, d, z, zn);
     /* the mount correction over the changed columns */
     if (!redisc && c->na) {
-        const double *FT = m->FT;
+        const double *FT = d->modal ? m->FTs : m->FT;    /* F^T x = FTs s */
         size_t ldn = c->ldn, na = c->na;
         if (correction_prepare(c, d)) {
             oom = 1;
@@ -2825,7 +2928,7 @@ void epw_core_outputs(epw_core *c, const double *u_phys, const int *rows, size_t
     if (need_u)
         channels_at_t(c, u_phys, c->ubuf);
     for (a = 0; a < na; a++)   /* dp F_a x for C(p) = C(p_ref) + Ec diag(dp) F^T */
-        c->g[a] = c->dp_a[a] * dot_n(m->FT + c->act[a] * ldn, x, n);
+        c->g[a] = c->dp_a[a] * dot_n((c->modal ? m->FTs : m->FT) + c->act[a] * ldn, x, n);
     for (i = 0; i < nrows; i++) {
         size_t r;
         double v;
@@ -2834,7 +2937,7 @@ void epw_core_outputs(epw_core *c, const double *u_phys, const int *rows, size_t
             continue;
         }
         r = (size_t)rows[i];
-        v = dot_n((c->modal ? m->Cs : c->C_ref) + r * ldn, x, n);   /* modal: na = 0 */
+        v = dot_n((c->modal ? m->Cs : c->C_ref) + r * ldn, x, n);
         if (na) {
             double sum = 0.0;
             for (a = 0; a < na; a++)
@@ -3021,10 +3124,10 @@ int epw_core_state_load(epw_core *c, const void *buf, size_t len, char *msg, siz
         if (get_u32(p + len - 8) != m->modal_crc)
             FAIL("state: in the modal coordinates of another export of this model (its modal "
                  "form differs in its last bits, as another machine computes it)");
-        for (i = 0; i < 2 * P; i++)
-            if (!(get_f64(pq + 8 * i) == m->p_exp[i % P]))
-                FAIL("state: in modal coordinates away from the export mount (%s %s)",
-                     i < P ? "p" : "p_ref", m->mount_names[i % P]);
+        for (i = 0; i < P; i++)
+            if (!(get_f64(pq + 8 * (P + i)) == m->p_exp[i]))
+                FAIL("state: in modal coordinates with a reference mount other than the "
+                     "export's (p_ref %s)", m->mount_names[i]);
     }
     if (settle32 > SETTLE_STEPS)
         FAIL("state: settle = %lu (allowed: 0 .. %d)", (unsigned long)settle32, SETTLE_STEPS);

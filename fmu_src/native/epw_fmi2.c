@@ -1397,9 +1397,10 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
             in->modal_said = 1;
             TIMES_TEXT();
             say(in, fmi2OK, "%s at t = %s s: the model now steps in its dense form, no longer "
-                "in the modal form of the export mount (the mount inputs moved from the "
-                "export's, a state saved in the dense form was set, or the form missed its accuracy "
-                "check at the step size h = %s s); "
+                "in the modal form of the export mount (the mount inputs moved so far from "
+                "the export's, or held a change so long, that the model was discretised anew "
+                "at the new mount; or a state saved in the dense form was set; or the form "
+                "missed its accuracy check at the step size h = %s s); "
                 "the results stay exact to round-off, a plain step costs about 1.5 times what "
                 "it did, and a reset returns to the modal form (said once)", FN, tt, hh);
         }
