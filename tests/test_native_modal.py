@@ -21,18 +21,14 @@ import zlib
 
 import numpy as np
 import pytest
+import test_native_core
 from epw_mmae import discretise, native_blob
 from test_native_core import (
     EPW_ERROR,
     EPW_OK,
-    NATIVE,
     PHYS,
     Core,
     Model,
-    _compile,
-    _compiler,
-    _load,
-    fmu_model,
     gust,
     issue19_schedule,
     modal_blob,
@@ -41,18 +37,10 @@ from test_native_core import (
 
 BAR = 1e-8     # issue 23: each output within this fraction of its peak
 
-
-@pytest.fixture(scope="module")
-def lib(tmp_path_factory):
-    if _compiler() is None:
-        pytest.skip("no C compiler (gcc or cc, or $CC) to build fmu_src/native/epw_core.c")
-    return _load(_compile(tmp_path_factory.mktemp("core") / "libepw_core.so",
-                          [NATIVE / "epw_core.c"]))
-
-
-@pytest.fixture(scope="module")
-def flight():
-    return fmu_model("flight", V=100.0)
+# the core library and the example's models: test_native_core's fixtures
+lib = test_native_core.lib
+flight = test_native_core.flight
+ground = test_native_core.ground
 
 
 @pytest.fixture(scope="module")
@@ -144,11 +132,6 @@ def test_blob_carries_the_form(flight, form, mblob, lib):
 # --------------------------------------------------------------------------
 # accuracy against the dense form
 # --------------------------------------------------------------------------
-
-
-@pytest.fixture(scope="module")
-def ground():
-    return fmu_model("ground", V=20.0)
 
 
 @pytest.mark.parametrize("case", ["flight", "ground"])

@@ -936,6 +936,21 @@ pade:
     return R;
 }
 
+/* C = A B of an r x k and a k x c matrix (row strides lda, ldb, ldc), each
+   entry summed over k in order: set-up work, not a step's */
+static void gemm_plain(size_t r, size_t k, size_t c, const double *A, size_t lda, const double *B,
+                       size_t ldb, double *C, size_t ldc)
+{
+    size_t i, j, q;
+    for (i = 0; i < r; i++)
+        for (j = 0; j < c; j++) {
+            double acc = 0.0;
+            for (q = 0; q < k; q++)
+                acc += A[i * lda + q] * B[q * ldb + j];
+            C[i * ldc + j] = acc;
+        }
+}
+
 /* ======================================================================== */
 /* the model                                                                */
 /* ======================================================================== */
@@ -1291,22 +1306,8 @@ int epw_model_parse(const void *blob, size_t len, epw_model **out, char *msg, si
         m->Es = (double *)xcalloc(n * R, sizeof(double));
         if (!m->FTs || !m->Es)
             goto oom;
-        for (i = 0; i < R; i++)
-            for (j = 0; j < n; j++) {
-                double acc = 0.0;
-                size_t k_;
-                for (k_ = 0; k_ < n; k_++)
-                    acc += m->FT[i * ldn + k_] * m->Pm[k_ * ldn + j];
-                m->FTs[i * ldn + j] = acc;
-            }
-        for (i = 0; i < n; i++)
-            for (j = 0; j < R; j++) {
-                double acc = 0.0;
-                size_t k_;
-                for (k_ = 0; k_ < n; k_++)
-                    acc += m->Pmi[i * ldn + k_] * m->E[k_ * R + j];
-                m->Es[i * R + j] = acc;
-            }
+        gemm_plain(R, n, n, m->FT, ldn, m->Pm, ldn, m->FTs, ldn);
+        gemm_plain(n, n, R, m->Pmi, ldn, m->E, R, m->Es, R);
     }
 #undef RDF
     /* ---- integer section ---- */
