@@ -625,16 +625,18 @@ def test_kernel_variants_give_the_same_bits(flight, lib, tmp_path):
     time (matmul, rows_dot4): the core without the variants (EPW_NO_CLONES,
     the baseline SSE2 code every x86-64 runs) steps to the same bits through
     new step sizes, a mount jump (an exact re-discretisation) and a small
-    mount change (the correction's hold integrals)."""
+    mount change (the correction's hold integrals), in the dense form and
+    from the modal one."""
     plain = _load(_compile(tmp_path / "libepw_core_plain.so", [NATIVE / "epw_core.c"],
                            extra=("-DEPW_NO_CLONES",)))
     p0 = np.array(flight.terms.p_ref, float)
-    xs = []
-    for L in (lib, plain):
-        c, _ = _schedule(L, flight.blob, p0)
-        assert c.count("discretisations") > 3 and c.count("rediscretisations") >= 1
-        xs.append(c.x)
-    np.testing.assert_array_equal(xs[0], xs[1])
+    for blob in (flight.blob, modal_blob(flight)):     # the dense and the modal step
+        xs = []
+        for L in (lib, plain):
+            c, _ = _schedule(L, blob, p0)
+            assert c.count("discretisations") > 3 and c.count("rediscretisations") >= 1
+            xs.append(c.x)
+        np.testing.assert_array_equal(xs[0], xs[1])
 
 
 def test_skipping_the_zero_columns_gives_the_same_bits(flight, lib, tmp_path):
@@ -652,10 +654,11 @@ def test_skipping_the_zero_columns_gives_the_same_bits(flight, lib, tmp_path):
     corner = [k for k in range(1, n) if not np.any(A[k:, :k])]
     assert corner and n - min(corner) >= 8      # the trailing gust states
     p0 = np.array(flight.terms.p_ref, float)
-    (ca, ya), (cb, yb) = (_schedule(L, flight.blob, p0) for L in (lib, full))
-    assert np.abs(ca.x).max() > 0.0
-    np.testing.assert_array_equal(ca.x, cb.x)
-    np.testing.assert_array_equal(ya, yb)
+    for blob in (flight.blob, modal_blob(flight)):   # the modal step's rows: [0 | Gamma_s]
+        (ca, ya), (cb, yb) = (_schedule(L, blob, p0) for L in (lib, full))
+        assert np.abs(ca.x).max() > 0.0
+        np.testing.assert_array_equal(ca.x, cb.x)
+        np.testing.assert_array_equal(ya, yb)
 
 
 def test_cache_is_a_bounded_lru(flight, lib):
