@@ -435,9 +435,24 @@ class IntegratorSplitForm:
 
 
 def integrator_split_form(A: np.ndarray, B: np.ndarray, C: np.ndarray):
-    """The :class:`IntegratorSplitForm` of (A, B, C), or None where the rest
-    has no well-conditioned real eigenbasis without a Schur block (then the
-    native core steps in the dense form only)."""
+    """The modal form of (A, B, C) with the pure integrators split off.
+
+    Parameters
+    ----------
+    A : ndarray (n, n)
+        State matrix [1/s, mixed per state].
+    B : ndarray (n, n_u)
+        Input matrix.
+    C : ndarray (n_y, n)
+        Output matrix.
+
+    Returns
+    -------
+    IntegratorSplitForm or None
+        None where the rest has no well-conditioned real eigenbasis without
+        a Schur block (:func:`_modal_basis`); the native core then steps in
+        the dense form only.
+    """
     A, B, C = (np.asarray(M, float) for M in (A, B, C))
     n = A.shape[0]
     J = np.flatnonzero(~(A != 0.0).any(axis=0))
