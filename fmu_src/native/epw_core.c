@@ -2109,9 +2109,10 @@ void epw_core_get_x(const epw_core *c, double *x)
 
 int epw_core_modal(const epw_core *c) { return c->modal; }
 
-/* Step in the system's own coordinates from now on: x = Pm s (a mount
-   change, or a step size where the modal form fails its check).  The
-   product costs one dense step; the state then carries its round-off. */
+/* Step in the system's own coordinates from now on: x = Pm s (an exact
+   re-discretisation at a new mount, or a step size where the modal form
+   fails its check).  The product costs one dense step; the state then
+   carries its round-off. */
 static void leave_modal(epw_core *c)
 {
     const epw_model *m = c->m;
