@@ -2115,13 +2115,10 @@ int epw_core_modal(const epw_core *c) { return c->modal; }
    carries its round-off. */
 static void leave_modal(epw_core *c)
 {
-    const epw_model *m = c->m;
     double *z = c->zbuf[c->zi];
-    size_t i;
     if (!c->modal)
         return;
-    for (i = 0; i < c->n; i++)
-        c->tmp[i] = dot_n(m->Pm + i * m->ldn, z, c->n);
+    epw_core_get_x(c, c->tmp);
     memcpy(z, c->tmp, c->n * sizeof(double));
     c->modal = 0;
     c->last_slot = -1;        /* the modal discretisation is not this one's any more */
@@ -2388,8 +2385,6 @@ static int modal_check(epw_core *c, const disc_t *d)
             rows_dot4(Md, ldz, za, zb, n, lo, lo + g4);
             rows_dot4(d->MG, ldz, sa, sb, n, d->jlo, d->jhi);
             disc_modal_diag(m, d, sa, sb);
-            for (j = 0; j < nu; j++)
-                zb[n + j] = sb[n + j] = 0.0;
             t = za;
             za = zb;
             zb = t;
@@ -2977,6 +2972,7 @@ void epw_core_outputs(epw_core *c, const double *u_phys, const int *rows, size_t
  *   152   8  total size in bytes
  *   160      x (n), p (n_mount), p_ref (n_mount), T (N), H (N), Hk (N),
  *            W (n_phys x N), S (n_phys x N): float64
+ *   end-8 4  with flags bit 1 only: the modal form's CRC-32 (epw_model.modal_crc)
  *   end-4 4  CRC-32 (zlib) of every byte before it
  */
 
