@@ -118,8 +118,7 @@ typedef struct {
     int any_dirty;
     int time_warned;
     int slow_said;                   /* EPW_WORK_* causes of a slow step said (once each) */
-    int modal_at_start;              /* the core stepped in its modal form after initialisation */
-    int modal_said;                  /* that it left the form: said (once) */
+    int modal_at_start;              /* modal after initialisation, and its leaving not said yet */
     const epw_var **by_vr[4];        /* per FMI type: value reference -> variable */
     unsigned n_by_vr[4];
     const epw_var **phys_var, **mount_var;   /* the variable of physical / mount input k */
@@ -546,7 +545,7 @@ static void to_start(Instance *in)
     in->any_dirty = 0;
     in->time_warned = 0;
     in->slow_said = 0;
-    in->modal_at_start = in->modal_said = 0;
+    in->modal_at_start = 0;
     in->t0 = 0.0;
     in->why[0] = 0;
     in->phase = PH_INSTANTIATED;
@@ -904,7 +903,6 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c)
     in->time_warned = 0;
     in->slow_said = 0;
     in->modal_at_start = epw_core_modal(in->core);
-    in->modal_said = 0;
     in->phase = PH_STEPPING;
     if (!differs) {
         /* the export's modes say whether the configuration is stable at V */
@@ -1392,17 +1390,17 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
         /* a step that discretised the model anew: said once per cause (the first
            step starts the run and says nothing) */
         if (work && !first) say_slow(in, work, secs, currentCommunicationPoint, h);
-        if (in->modal_at_start && !in->modal_said && !epw_core_modal(in->core)) {
+        if (in->modal_at_start && !epw_core_modal(in->core)) {
             /* the step's cost changes: a host with a deadline per step should know */
-            in->modal_said = 1;
+            in->modal_at_start = 0;          /* said once */
             TIMES_TEXT();
             say(in, fmi2OK, "%s at t = %s s: the model now steps in its dense form, no longer "
                 "in the modal form of the export mount (the mount inputs moved so far from "
                 "the export's, or held a change so long, that the model was discretised anew "
                 "at the new mount; or a state saved in the dense form was set; or the form "
                 "missed its accuracy check at the step size h = %s s); "
-                "the results stay exact to round-off, a plain step costs about 1.5 times what "
-                "it did, and a reset returns to the modal form (said once)", FN, tt, hh);
+                "the results stay exact to round-off, a plain step costs about 1.3 to 1.4 "
+                "times what it did, and a reset returns to the modal form (said once)", FN, tt, hh);
         }
         return st;
     }
